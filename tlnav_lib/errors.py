@@ -1,0 +1,64 @@
+"""The library's own exceptions.
+
+Every error a user can cause (a bad file, a bad spec, an impossible plan) is raised as a
+subclass of :class:`TlnavError` with a message that names the cause and where it is, so the
+command line can print it as one readable line and notebooks can show it as is.
+"""
+
+from __future__ import annotations
+
+
+class TlnavError(Exception):
+    """Base class of every error raised on purpose by tlnav_lib."""
+
+
+class MapError(TlnavError):
+    """A map file is missing, unreadable or malformed (the message names the file and cell/line)."""
+
+
+class ScenarioError(TlnavError):
+    """A scenario file is missing keys, has mistyped values or describes an impossible setup."""
+
+
+class SpecError(TlnavError):
+    """Base class of errors in a temporal-logic specification."""
+
+
+class SpecSyntaxError(SpecError):
+    """A formula does not parse; the message shows line, column and a caret under the text."""
+
+    def __init__(self, message: str, text: str = "", line: int = 1, column: int = 1):
+        self.text = text
+        self.line = line
+        self.column = column
+        self.reason = message
+        super().__init__(_with_caret(message, text, line, column))
+
+
+class UnknownPropositionError(SpecError):
+    """A formula names a proposition the scenario does not define."""
+
+
+class NoPlanError(TlnavError):
+    """No path of the transition system satisfies the specification (the message says why)."""
+
+
+class InfeasibleError(TlnavError):
+    """The tracking MILP has no solution; the message names the cause the user can act on."""
+
+
+class SolverError(TlnavError):
+    """The MILP solver failed for a reason other than infeasibility (time limit, numerical trouble)."""
+
+
+class NuSMVError(TlnavError):
+    """NuSMV is not installed, failed, or printed something that is not a counterexample."""
+
+
+def _with_caret(message: str, text: str, line: int, column: int) -> str:
+    """Format ``message`` with the offending line of ``text`` and a caret under ``column``."""
+    if not text:
+        return message
+    lines = text.splitlines() or [""]
+    src = lines[min(max(line, 1), len(lines)) - 1]
+    return f"{message} (line {line}, column {column})\n  {src}\n  {' ' * (column - 1)}^"

@@ -1,0 +1,480 @@
+"""Occupancy-grid maps: loading, saving, inflation and the exact signed distance to walls.
+
+Coordinate convention (everywhere in tlnav): world coordinates in metres, origin at the map's
+lower-left corner, x to the right, y up. Cell ``(i, j)`` is column ``i`` (x) and row ``j`` counted
+from the bottom; it covers ``[i*s, (i+1)*s) x [j*s, (j+1)*s)`` for cell size ``s``. Images and
+text grids are stored top row first, so their row 0 is the map's top row ``j = ny - 1``.
+
+The occupancy array is indexed ``occupied[i, j]`` (shape ``(nx, ny)``); to draw it with
+matplotlib use ``imshow(grid_map.occupied.T, origin="lower", extent=grid_map.extent)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from .errors import MapError
+
+#: Characters of the text grid format.
+WALL_CHARS = frozenset("#@")
+FREE_CHARS = frozenset(".")
+#: MovingAI benchmark characters (https://movingai.com/benchmarks/formats.html).
+MOVINGAI_FREE = frozenset(".GS")
+MOVINGAI_BLOCKED = frozenset("@OTW")
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box ``[x_min, x_max] x [y_min, y_max]`` in metres."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    def __post_init__(self):
+        if not (self.x_min <= self.x_max and self.y_min <= self.y_max):
+            raise MapError(
+                f"box [{self.x_min}, {self.x_max}] x [{self.y_min}, {self.y_max}] is empty: "
+                "need x_min <= x_max and y_min <= y_max"
+            )
+
+    @property
+    def center(self) -> tuple[float, float]:
+        """Centre ``(x, y)`` in metres."""
+        return (0.5 * (self.x_min + self.x_max), 0.5 * (self.y_min + self.y_max))
+
+    def contains(self, points) -> np.ndarray:
+        """Boolean mask of the points ``(N, 2)`` (or one point) inside the closed box."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        return (
+            (p[:, 0] >= self.x_min)
+            & (p[:, 0] <= self.x_max)
+            & (p[:, 1] >= self.y_min)
+            & (p[:, 1] <= self.y_max)
+        )
+
+    def shrink(self, margin: float) -> "Box | None":
+        """The box shrunk by ``margin`` metres on every side, or None if nothing is left."""
+        b = (self.x_min + margin, self.x_max - margin, self.y_min + margin, self.y_max - margin)
+        if b[0] > b[1] or b[2] > b[3]:
+            return None
+        return Box(*b)
+
+    def as_list(self) -> list[float]:
+        return [self.x_min, self.x_max, self.y_min, self.y_max]
+
+
+@dataclass(frozen=True, eq=False)
+class GridMap:
+    """A boolean occupancy grid with square cells.
+
+    Parameters
+    ----------
+    occupied : bool ndarray, shape (nx, ny)
+        ``occupied[i, j]`` is True when cell ``(i, j)`` is a wall.
+    cell_size : float
+        Side of a cell in metres (> 0).
+    """
+
+    occupied: np.ndarray
+    cell_size: float = 1.0
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self):
+        occ = np.asarray(self.occupied)
+        if occ.ndim != 2 or occ.shape[0] == 0 or occ.shape[1] == 0:
+            raise MapError(f"an occupancy grid must be a non-empty 2-D array, got shape {occ.shape}")
+        if not (isinstance(self.cell_size, (int, float)) and math.isfinite(self.cell_size)):
+            raise MapError(f"cell size must be a finite number of metres, got {self.cell_size!r}")
+        if self.cell_size <= 0:
+            raise MapError(f"cell size must be positive, got {self.cell_size} m")
+        occ = occ.astype(bool, copy=True)
+        occ.setflags(write=False)
+        object.__setattr__(self, "occupied", occ)
+        object.__setattr__(self, "cell_size", float(self.cell_size))
+
+    # -- geometry -----------------------------------------------------------------------------
+    @property
+    def nx(self) -> int:
+        """Number of columns (cells along x)."""
+        return self.occupied.shape[0]
+
+    @property
+    def ny(self) -> int:
+        """Number of rows (cells along y)."""
+        return self.occupied.shape[1]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(nx, ny)``: columns, rows."""
+        return self.occupied.shape
+
+    @property
+    def width(self) -> float:
+        """Extent along x in metres."""
+        return self.nx * self.cell_size
+
+    @property
+    def height(self) -> float:
+        """Extent along y in metres."""
+        return self.ny * self.cell_size
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(0, width, 0, height)`` for matplotlib's ``imshow(extent=...)``."""
+        return (0.0, self.width, 0.0, self.height)
+
+    @property
+    def num_free(self) -> int:
+        return int((~self.occupied).sum())
+
+    def in_bounds(self, i: int, j: int) -> bool:
+        return 0 <= i < self.nx and 0 <= j < self.ny
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        """The cell ``(i, j)`` containing the point ``(x, y)`` (metres); raises MapError if outside."""
+        i, j = math.floor(x / self.cell_size), math.floor(y / self.cell_size)
+        if not self.in_bounds(i, j):
+            raise MapError(
+                f"point ({x:g}, {y:g}) m is outside the map [0, {self.width:g}] x [0, {self.height:g}] m"
+            )
+        return (i, j)
+
+    def cells_of(self, points) -> np.ndarray:
+        """Cells ``(N, 2)`` int of the points ``(N, 2)`` metres (clipped to the map)."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        c = np.floor(p / self.cell_size).astype(int)
+        c[:, 0] = np.clip(c[:, 0], 0, self.nx - 1)
+        c[:, 1] = np.clip(c[:, 1], 0, self.ny - 1)
+        return c
+
+    def cell_center(self, i: int, j: int) -> tuple[float, float]:
+        """Centre ``(x, y)`` in metres of cell ``(i, j)``."""
+        return ((i + 0.5) * self.cell_size, (j + 0.5) * self.cell_size)
+
+    def cell_centers(self, cells) -> np.ndarray:
+        """Centres ``(N, 2)`` metres of the cells ``(N, 2)``."""
+        return (np.asarray(cells, dtype=float).reshape(-1, 2) + 0.5) * self.cell_size
+
+    def is_free(self, i: int, j: int) -> bool:
+        return self.in_bounds(i, j) and not self.occupied[i, j]
+
+    def cells_in_box(self, box: Box) -> np.ndarray:
+        """Cells ``(N, 2)`` whose centre lies in the closed ``box``."""
+        s = self.cell_size
+        i0 = max(0, math.ceil(box.x_min / s - 0.5))
+        i1 = min(self.nx - 1, math.floor(box.x_max / s - 0.5))
+        j0 = max(0, math.ceil(box.y_min / s - 0.5))
+        j1 = min(self.ny - 1, math.floor(box.y_max / s - 0.5))
+        if i0 > i1 or j0 > j1:
+            return np.zeros((0, 2), dtype=int)
+        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+        return np.stack([ii.ravel(), jj.ravel()], axis=1)
+
+    def nearest_free_cell(self, i: int, j: int) -> tuple[int, int] | None:
+        """The free cell closest (Euclidean, between centres) to cell ``(i, j)``, or None."""
+        free = np.argwhere(~self.occupied)
+        if len(free) == 0:
+            return None
+        k = int(np.argmin(((free - np.array([i, j])) ** 2).sum(axis=1)))
+        return (int(free[k, 0]), int(free[k, 1]))
+
+    # -- editing ------------------------------------------------------------------------------
+    def with_cells(self, cells, occupied: bool = True) -> "GridMap":
+        """A copy with the given cells ``[(i, j), ...]`` set to wall (or free)."""
+        occ = self.occupied.copy()
+        for i, j in cells:
+            if not self.in_bounds(i, j):
+                raise MapError(f"cell ({i}, {j}) is outside the {self.nx} x {self.ny} grid")
+            occ[i, j] = occupied
+        return GridMap(occ, self.cell_size)
+
+    # -- distances ----------------------------------------------------------------------------
+    def inflate(self, radius: float) -> "GridMap":
+        """Walls grown by a Euclidean disc of ``radius`` metres.
+
+        A cell becomes a wall when its centre is closer than ``radius`` to a wall of this map
+        (``signed_distance(centre) < radius``). So every free cell of the result has its centre at
+        least ``radius`` metres from every wall: that is what the symbolic planner relies on.
+        ``radius = 0`` returns an equal copy.
+        """
+        if not (isinstance(radius, (int, float)) and math.isfinite(radius)) or radius < 0:
+            raise MapError(f"inflation radius must be a non-negative number of metres, got {radius!r}")
+        if radius == 0 or not self.occupied.any():
+            return GridMap(self.occupied, self.cell_size)
+        d = self.distance_field()
+        return GridMap(self.occupied | (d < radius), self.cell_size)
+
+    def distance_field(self) -> np.ndarray:
+        """Signed distance (metres) at every cell centre, shape ``(nx, ny)``; see :meth:`signed_distance`."""
+        if "field" not in self._cache:
+            ii, jj = np.meshgrid(np.arange(self.nx), np.arange(self.ny), indexing="ij")
+            pts = self.cell_centers(np.stack([ii.ravel(), jj.ravel()], axis=1))
+            f = self.signed_distance(pts).reshape(self.nx, self.ny)
+            f.setflags(write=False)
+            self._cache["field"] = f
+        return self._cache["field"]
+
+    def signed_distance(self, points) -> np.ndarray:
+        """Exact Euclidean signed distance from points to the walls, in metres.
+
+        Walls are the union ``W`` of the occupied cell squares. For a point ``p`` outside ``W`` the
+        value is ``dist(p, W) >= 0``; inside ``W`` it is ``-dist(p, free space)``. Points on a wall
+        edge give 0. Points outside the map are measured the same way (the map's border is not a
+        wall unless its cells are). A map without walls gives ``+inf``.
+
+        Parameters
+        ----------
+        points : array_like, shape (N, 2) or (2,)
+            Positions ``(x, y)`` in metres.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+        """
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        if p.shape[1] != 2:
+            raise MapError(f"points must have shape (N, 2), got {np.shape(points)}")
+        out = np.empty(len(p))
+        if len(p) == 0:
+            return out
+        cells = self.cells_of(p)
+        inside = self.occupied[cells[:, 0], cells[:, 1]]
+        # Points outside the map grid are never "inside" a wall.
+        outside_map = (p[:, 0] < 0) | (p[:, 1] < 0) | (p[:, 0] >= self.width) | (p[:, 1] >= self.height)
+        inside &= ~outside_map
+        out[~inside] = self._distance_to(p[~inside], wall=True)
+        out[inside] = -self._distance_to(p[inside], wall=False)
+        return out
+
+    def _boundary_tree(self, wall: bool):
+        """KD-tree over centres of the wall (or free) cells that touch the other kind.
+
+        The nearest point of a union of cells, seen from outside it, lies on a face or corner of a
+        cell with a 4-neighbour of the other kind, so these cells suffice for exact distances.
+        """
+        key = ("tree", wall)
+        if key not in self._cache:
+            occ = self.occupied if wall else ~self.occupied
+            other = ~occ
+            pad = np.pad(other, 1, constant_values=False)
+            touches = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
+            if wall:
+                cells = np.argwhere(occ & touches)
+            else:
+                # free space also continues beyond the map's edge
+                edge = np.zeros_like(occ)
+                edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
+                cells = np.argwhere(occ & (touches | edge))
+            centers = self.cell_centers(cells) if len(cells) else np.zeros((0, 2))
+            self._cache[key] = (cKDTree(centers) if len(centers) else None, centers)
+        return self._cache[key]
+
+    def _distance_to(self, p: np.ndarray, wall: bool) -> np.ndarray:
+        if len(p) == 0:
+            return np.zeros(0)
+        tree, centers = self._boundary_tree(wall)
+        if tree is None:
+            return np.full(len(p), np.inf)
+        half = 0.5 * self.cell_size
+        d0, _ = tree.query(p)
+        # The nearest square has centre distance <= d0 + half*sqrt(2): search that ball exactly.
+        out = np.empty(len(p))
+        radii = d0 + half * math.sqrt(2.0) + 1e-9
+        for k, idx in enumerate(tree.query_ball_point(p, radii)):
+            q = np.abs(centers[idx] - p[k]) - half
+            np.maximum(q, 0.0, out=q)
+            out[k] = math.sqrt(float((q * q).sum(axis=1).min()))
+        if not wall:
+            # Beyond the map edge everything is free: distance to leave the map through the border.
+            to_edge = np.minimum.reduce([p[:, 0], p[:, 1], self.width - p[:, 0], self.height - p[:, 1]])
+            out = np.minimum(out, np.maximum(to_edge, 0.0))
+        return out
+
+    # -- text ---------------------------------------------------------------------------------
+    def to_text(self) -> str:
+        """The map in the text grid format: ``#`` wall, ``.`` free, first line = top row."""
+        rows = []
+        for j in range(self.ny - 1, -1, -1):
+            rows.append("".join("#" if self.occupied[i, j] else "." for i in range(self.nx)))
+        return "\n".join(rows) + "\n"
+
+    def __eq__(self, other):
+        if not isinstance(other, GridMap):
+            return NotImplemented
+        return self.cell_size == other.cell_size and np.array_equal(self.occupied, other.occupied)
+
+    def __hash__(self):
+        return hash((self.cell_size, self.occupied.shape, self.occupied.tobytes()))
+
+
+# ---- loaders ------------------------------------------------------------------------------------
+def _read_text(path: Path) -> str:
+    path = Path(path)
+    if not path.exists():
+        raise MapError(f"{path}: map file not found")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MapError(f"{path}: cannot read map file ({exc})") from None
+
+
+def _from_rows(rows: list[list[bool]], cell_size: float) -> GridMap:
+    """Rows top first -> GridMap indexed [i, j] with j from the bottom."""
+    arr = np.array(rows, dtype=bool)  # (ny, nx), top row first
+    return GridMap(arr[::-1, :].T, cell_size)
+
+
+def parse_text_map(text: str, cell_size: float = 1.0, source: str = "<text>") -> GridMap:
+    """Parse the text grid format (``#``/``@`` wall, ``.`` free, first line = top row)."""
+    lines = [ln.rstrip("\r") for ln in text.splitlines()]
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines:
+        raise MapError(f"{source}: the text grid is empty")
+    width = len(lines[0])
+    rows = []
+    for n, line in enumerate(lines, start=1):
+        if len(line) != width:
+            raise MapError(
+                f"{source}: line {n} has {len(line)} characters but line 1 has {width}: "
+                "all lines of a text grid must have the same length"
+            )
+        row = []
+        for c, ch in enumerate(line, start=1):
+            if ch in WALL_CHARS:
+                row.append(True)
+            elif ch in FREE_CHARS:
+                row.append(False)
+            else:
+                raise MapError(
+                    f"{source}: line {n}, column {c}: unknown character {ch!r} "
+                    "(use '#' or '@' for walls, '.' for free cells)"
+                )
+        rows.append(row)
+    return _from_rows(rows, cell_size)
+
+
+def load_text_map(path, cell_size: float = 1.0) -> GridMap:
+    """Load a text grid file (see :func:`parse_text_map`)."""
+    return parse_text_map(_read_text(path), cell_size, source=str(path))
+
+
+def save_text_map(grid_map: GridMap, path) -> None:
+    """Write ``grid_map`` in the text grid format."""
+    Path(path).write_text(grid_map.to_text(), encoding="utf-8")
+
+
+def load_movingai_map(path, cell_size: float = 1.0) -> GridMap:
+    """Load a MovingAI benchmark ``.map`` file.
+
+    Format: ``type octile`` / ``height H`` / ``width W`` / ``map`` then H lines of W characters;
+    ``.``, ``G``, ``S`` are free, ``@``, ``O``, ``T``, ``W`` are blocked.
+    """
+    text = _read_text(path)
+    lines = text.splitlines()
+    header: dict[str, str] = {}
+    k = 0
+    while k < len(lines) and lines[k].strip().lower() != "map":
+        parts = lines[k].split()
+        if parts:
+            if len(parts) != 2 or parts[0].lower() not in ("type", "height", "width"):
+                raise MapError(
+                    f"{path}: line {k + 1}: expected a header line 'type|height|width VALUE' or 'map', "
+                    f"got {lines[k]!r}"
+                )
+            header[parts[0].lower()] = parts[1]
+        k += 1
+    if k == len(lines):
+        raise MapError(f"{path}: no 'map' line: not a MovingAI .map file")
+    for key in ("height", "width"):
+        if key not in header:
+            raise MapError(f"{path}: header has no '{key}' line")
+        if not header[key].isdigit() or int(header[key]) == 0:
+            raise MapError(f"{path}: header '{key} {header[key]}' is not a positive integer")
+    h, w = int(header["height"]), int(header["width"])
+    body = lines[k + 1 :]
+    while body and not body[-1].strip():
+        body.pop()
+    if len(body) != h:
+        raise MapError(f"{path}: header says height {h} but the map has {len(body)} lines")
+    rows = []
+    for n, line in enumerate(body, start=k + 2):
+        line = line.rstrip("\r")
+        if len(line) != w:
+            raise MapError(f"{path}: line {n} has {len(line)} characters, header says width {w}")
+        row = []
+        for c, ch in enumerate(line, start=1):
+            if ch in MOVINGAI_FREE:
+                row.append(False)
+            elif ch in MOVINGAI_BLOCKED:
+                row.append(True)
+            else:
+                raise MapError(
+                    f"{path}: line {n}, column {c}: unknown MovingAI character {ch!r} "
+                    "(free: . G S; blocked: @ O T W)"
+                )
+        rows.append(row)
+    return _from_rows(rows, cell_size)
+
+
+def load_image_map(
+    path,
+    shape: tuple[int, int] | None = None,
+    cell_size: float = 1.0,
+    threshold: float = 0.5,
+    upsample: int = 1,
+) -> GridMap:
+    """Load an image as a map: dark pixels are walls.
+
+    The image is converted to grey levels in [0, 1], resampled to ``shape = (columns, rows)`` cells
+    with a box filter (each cell averages the pixels it covers), and a cell is a wall when its mean
+    grey level is below ``threshold``. ``upsample`` then splits every cell into ``upsample x upsample``
+    cells (the authors enlarge MATLAB's 41 x 52 ``complexMap`` 2x).
+
+    Parameters
+    ----------
+    path : path-like
+    shape : (int, int), optional
+        Columns and rows before upsampling; default: one cell per pixel.
+    cell_size : float
+        Metres per (final) cell.
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    if not path.exists():
+        raise MapError(f"{path}: map image not found")
+    try:
+        with Image.open(path) as im:
+            grey = im.convert("L")
+    except (UnidentifiedImageError, OSError) as exc:
+        raise MapError(f"{path}: cannot read the image ({exc})") from None
+    if shape is not None:
+        cols, rows = shape
+        if not (isinstance(cols, int) and isinstance(rows, int) and cols > 0 and rows > 0):
+            raise MapError(f"{path}: shape must be two positive integers [columns, rows], got {shape!r}")
+        grey = grey.resize((cols, rows), Image.BOX)
+    if not isinstance(upsample, int) or upsample < 1:
+        raise MapError(f"{path}: upsample must be a positive integer, got {upsample!r}")
+    a = np.asarray(grey, dtype=float) / 255.0  # (rows, cols), top row first
+    wall = a < threshold
+    if upsample > 1:
+        wall = np.kron(wall, np.ones((upsample, upsample), dtype=bool)).astype(bool)
+    return GridMap(wall[::-1, :].T, cell_size)
+
+
+def distance_field_edt(grid_map: GridMap) -> np.ndarray:
+    """Distance from each free cell centre to the nearest wall cell *centre* (scipy EDT), metres.
+
+    A cheaper approximation (centre-to-centre) kept for comparison; :meth:`GridMap.signed_distance`
+    is the exact point-to-square distance that ρ is measured on.
+    """
+    return ndimage.distance_transform_edt(~grid_map.occupied) * grid_map.cell_size

@@ -1,0 +1,412 @@
+"""Scenario files: a map, a start, named goal regions, an LTL spec and the controller settings.
+
+Scenarios are TOML files (read with :mod:`tomllib`), one per paper example in ``data/scenarios/``::
+
+    name = "Simple environment, Example A"
+    [map]
+    image = "../maps/simpleMap.jpg"   # or: grid = "x.txt"  or: movingai = "x.map" (relative to this file)
+    shape = [54, 52]                  # columns, rows (images only)
+    cell_size = 1.0                   # metres
+    inflate = 1.5                     # metres, walls grown for the symbolic planner
+    [start]
+    position = [7.0, 5.0]             # metres
+    [regions]
+    g1 = [44.0, 48.0, 6.0, 10.0]      # box x_min, x_max, y_min, y_max in metres
+    [spec]
+    ltl = "F g1 & G !obstacle"
+    [controller]
+    dt = 1.0
+    u_max = 1.0
+    rho_min = 1.0
+    q1 = 7.0
+    q2 = 0.4
+
+Optional keys: ``[map] upsample`` (split every image cell into k x k), ``threshold`` (grey level
+below which an image cell is a wall), ``fix_walls`` / ``fix_free`` (lists of ``[i, j]`` cells set by
+hand after loading, as the authors did); ``[controller] v_max`` (m/s per axis); any other string in
+``[spec]`` is kept in ``Scenario.alt_specs`` (e.g. the paper's printed formula).
+
+The proposition ``obstacle`` is always defined: it holds on the walls of the inflated map.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import MapError, ScenarioError
+from .maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map
+
+#: Name of the proposition that holds on the inflated walls.
+OBSTACLE = "obstacle"
+_RESERVED = {OBSTACLE, "true", "false", "X", "F", "G", "U", "R", "W", "M"}
+
+
+def data_path(*parts: str) -> Path:
+    """Path inside the project's ``data/`` folder (override the folder with ``TLNAV_DATA``)."""
+    root = os.environ.get("TLNAV_DATA")
+    base = Path(root) if root else Path(__file__).resolve().parent.parent / "data"
+    return base.joinpath(*parts)
+
+
+@dataclass(frozen=True)
+class Region:
+    """A named goal region: an axis-aligned box in metres."""
+
+    name: str
+    box: Box
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return self.box.center
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Settings of the tracking MILP (the paper's and the authors' defaults).
+
+    Attributes
+    ----------
+    dt : float
+        Sampling period in seconds (the authors' code: 1 s).
+    u_max : float
+        Bound on each acceleration component |a_x|, |a_y| in m/s².
+    rho_min : float
+        Minimum distance to the walls of the non-inflated map, metres.
+    q1, q2 : float
+        Weights of Σ‖u_k‖₁ and Σ‖y_k − τ_k‖₁ in the cost J.
+    v_max : float
+        Bound on each velocity component |v_x|, |v_y| in m/s.
+    """
+
+    dt: float = 1.0
+    u_max: float = 1.0
+    rho_min: float = 1.0
+    q1: float = 7.0
+    q2: float = 0.4
+    v_max: float = 2.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A planning problem: raw and inflated map, start, regions, spec and controller settings."""
+
+    name: str
+    grid_map: GridMap
+    inflate_radius: float
+    inflated_map: GridMap
+    start: tuple[float, float]
+    regions: Mapping[str, Region]
+    spec: str
+    controller: ControllerSettings = field(default_factory=ControllerSettings)
+    alt_specs: Mapping[str, str] = field(default_factory=dict)
+    source: Path | None = None
+
+    @property
+    def start_cell(self) -> tuple[int, int]:
+        return self.grid_map.cell_of(*self.start)
+
+    @property
+    def propositions(self) -> tuple[str, ...]:
+        """Region names in file order, then ``obstacle``."""
+        return tuple(self.regions) + (OBSTACLE,)
+
+    def goal_cell(self, name: str) -> tuple[int, int]:
+        """The cell of a region's rounded centroid (the authors' goal cell)."""
+        cx, cy = self.regions[name].center
+        return self.grid_map.cell_of(cx, cy)
+
+    def with_changes(self, **changes) -> "Scenario":
+        """A validated copy with some fields replaced (``inflate_radius`` re-inflates the map)."""
+        if "controller" in changes and isinstance(changes["controller"], Mapping):
+            changes["controller"] = replace(self.controller, **changes["controller"])
+        if "grid_map" in changes or "inflate_radius" in changes:
+            gm = changes.get("grid_map", self.grid_map)
+            changes["inflated_map"] = gm.inflate(changes.get("inflate_radius", self.inflate_radius))
+        new = replace(self, **changes)
+        validate_scenario(new)
+        return new
+
+
+# ---- reading ------------------------------------------------------------------------------------
+class _Reader:
+    """Typed access to a TOML table, with errors that name the file and the key."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, msg: str):
+        raise ScenarioError(f"{self.source}: key '{key}': {msg}")
+
+    def table(self, doc: Mapping, key: str, required: bool = True) -> Mapping:
+        if key not in doc:
+            if required:
+                raise ScenarioError(f"{self.source}: missing table [{key}]")
+            return {}
+        if not isinstance(doc[key], Mapping):
+            self.fail(key, f"expected a table [{key}], got {type(doc[key]).__name__}")
+        return doc[key]
+
+    def number(self, t: Mapping, key: str, prefix: str, default: float | None = None,
+               positive: bool = False, nonneg: bool = False) -> float:
+        full = f"{prefix}.{key}"
+        if key not in t:
+            if default is None:
+                raise ScenarioError(f"{self.source}: missing key '{full}' (a number)")
+            return default
+        v = t[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            self.fail(full, f"expected a number, got {v!r}")
+        if positive and v <= 0:
+            self.fail(full, f"must be positive, got {v}")
+        if nonneg and v < 0:
+            self.fail(full, f"must not be negative, got {v}")
+        return float(v)
+
+    def numbers(self, t: Mapping, key: str, prefix: str, n: int, what: str) -> list[float]:
+        full = f"{prefix}.{key}" if prefix else key
+        if key not in t:
+            raise ScenarioError(f"{self.source}: missing key '{full}' ({what})")
+        v = t[key]
+        if (not isinstance(v, list) or len(v) != n
+                or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in v)):
+            self.fail(full, f"expected {what} (a list of {n} numbers), got {v!r}")
+        return [float(a) for a in v]
+
+    def string(self, t: Mapping, key: str, prefix: str) -> str:
+        full = f"{prefix}.{key}" if prefix else key
+        if key not in t:
+            raise ScenarioError(f"{self.source}: missing key '{full}' (a string)")
+        if not isinstance(t[key], str):
+            self.fail(full, f"expected a string, got {t[key]!r}")
+        return t[key]
+
+    def cells(self, t: Mapping, key: str, prefix: str) -> list[tuple[int, int]]:
+        full = f"{prefix}.{key}"
+        v = t.get(key, [])
+        if not isinstance(v, list) or any(
+            not isinstance(c, list) or len(c) != 2 or not all(isinstance(a, int) and not isinstance(a, bool) for a in c)
+            for c in v
+        ):
+            self.fail(full, f"expected a list of [i, j] integer cells, got {v!r}")
+        return [tuple(c) for c in v]
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a scenario TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        Missing file, bad TOML, missing or mistyped keys, regions outside the map or inside
+        walls, a start inside a wall after inflation (with the nearest free cell).
+    MapError
+        The map file it names is missing or malformed.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ScenarioError(f"{path}: scenario file not found")
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc})") from None
+    return scenario_from_dict(doc, base_dir=path.parent, source=path)
+
+
+def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
+                       source: Path | str | None = None, grid_map: GridMap | None = None) -> Scenario:
+    """Build a scenario from the TOML document ``doc`` (paths relative to ``base_dir``).
+
+    ``grid_map`` may be given instead of a map file (then ``[map]`` needs only ``inflate``).
+    """
+    src = str(source) if source is not None else "<scenario>"
+    r = _Reader(src)
+    base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
+    name = doc.get("name", Path(src).stem)
+    if not isinstance(name, str):
+        r.fail("name", f"expected a string, got {name!r}")
+
+    m = r.table(doc, "map")
+    cell_size = r.number(m, "cell_size", "map", default=1.0, positive=True)
+    inflate = r.number(m, "inflate", "map", default=0.0, nonneg=True)
+    if grid_map is None:
+        grid_map = _load_map(r, m, base_dir, cell_size)
+    fixes_wall = r.cells(m, "fix_walls", "map")
+    fixes_free = r.cells(m, "fix_free", "map")
+    for key, cells in (("fix_walls", fixes_wall), ("fix_free", fixes_free)):
+        for i, j in cells:
+            if not grid_map.in_bounds(i, j):
+                r.fail(f"map.{key}", f"cell [{i}, {j}] is outside the {grid_map.nx} x {grid_map.ny} grid")
+    if fixes_wall:
+        grid_map = grid_map.with_cells(fixes_wall, True)
+    if fixes_free:
+        grid_map = grid_map.with_cells(fixes_free, False)
+
+    st = r.table(doc, "start")
+    start = tuple(r.numbers(st, "position", "start", 2, "[x, y] in metres"))
+
+    regions: dict[str, Region] = {}
+    for rname, value in r.table(doc, "regions").items():
+        if rname in _RESERVED:
+            r.fail(f"regions.{rname}", f"'{rname}' is reserved; choose another region name")
+        if not rname.isidentifier():
+            r.fail(f"regions.{rname}", "region names must be identifiers (letters, digits, _)")
+        xmin, xmax, ymin, ymax = r.numbers({rname: value}, rname, "regions", 4,
+                                           "[x_min, x_max, y_min, y_max] in metres")
+        if not (xmin < xmax and ymin < ymax):
+            r.fail(f"regions.{rname}", f"box {value} is empty: need x_min < x_max and y_min < y_max")
+        regions[rname] = Region(rname, Box(xmin, xmax, ymin, ymax))
+
+    sp = r.table(doc, "spec")
+    spec = r.string(sp, "ltl", "spec")
+    alt = {k: v for k, v in sp.items() if k != "ltl" and isinstance(v, str)}
+
+    c = r.table(doc, "controller", required=False)
+    defaults = ControllerSettings()
+    known = {"dt", "u_max", "rho_min", "q1", "q2", "v_max"}
+    for k in c:
+        if k not in known:
+            r.fail(f"controller.{k}", f"unknown key; known keys: {', '.join(sorted(known))}")
+    controller = ControllerSettings(
+        dt=r.number(c, "dt", "controller", defaults.dt, positive=True),
+        u_max=r.number(c, "u_max", "controller", defaults.u_max, positive=True),
+        rho_min=r.number(c, "rho_min", "controller", defaults.rho_min, nonneg=True),
+        q1=r.number(c, "q1", "controller", defaults.q1, nonneg=True),
+        q2=r.number(c, "q2", "controller", defaults.q2, nonneg=True),
+        v_max=r.number(c, "v_max", "controller", defaults.v_max, positive=True),
+    )
+    scenario = Scenario(
+        name=name,
+        grid_map=grid_map,
+        inflate_radius=inflate,
+        inflated_map=grid_map.inflate(inflate),
+        start=start,
+        regions=regions,
+        spec=spec,
+        controller=controller,
+        alt_specs=alt,
+        source=Path(source) if source is not None and not isinstance(source, str) else None,
+    )
+    validate_scenario(scenario, src)
+    return scenario
+
+
+def _load_map(r: _Reader, m: Mapping, base_dir: Path, cell_size: float) -> GridMap:
+    kinds = [k for k in ("image", "grid", "movingai") if k in m]
+    if len(kinds) != 1:
+        raise ScenarioError(
+            f"{r.source}: [map] needs exactly one of 'image', 'grid' or 'movingai' (a file path), "
+            f"found {kinds or 'none'}"
+        )
+    kind = kinds[0]
+    file = base_dir / r.string(m, kind, "map")
+    try:
+        if kind == "image":
+            shape = None
+            if "shape" in m:
+                v = m["shape"]
+                if not (isinstance(v, list) and len(v) == 2 and all(isinstance(a, int) and not isinstance(a, bool) and a > 0 for a in v)):
+                    r.fail("map.shape", f"expected [columns, rows] as two positive integers, got {v!r}")
+                shape = (v[0], v[1])
+            up = m.get("upsample", 1)
+            if not isinstance(up, int) or isinstance(up, bool) or up < 1:
+                r.fail("map.upsample", f"expected a positive integer, got {up!r}")
+            thr = r.number(m, "threshold", "map", default=0.5, positive=True)
+            return load_image_map(file, shape=shape, cell_size=cell_size, threshold=thr, upsample=up)
+        if kind == "grid":
+            return load_text_map(file, cell_size)
+        return load_movingai_map(file, cell_size)
+    except MapError as exc:
+        raise ScenarioError(f"{r.source}: [map] {exc}") from None
+
+
+def validate_scenario(s: Scenario, source: str | None = None) -> None:
+    """Check the start and regions against the maps; raise ScenarioError naming the problem."""
+    src = source or (str(s.source) if s.source else f"scenario '{s.name}'")
+    gm, inf = s.grid_map, s.inflated_map
+    x, y = s.start
+    if not (0 <= x < gm.width and 0 <= y < gm.height):
+        raise ScenarioError(
+            f"{src}: start ({x:g}, {y:g}) m is outside the map [0, {gm.width:g}) x [0, {gm.height:g}) m"
+        )
+    i, j = gm.cell_of(x, y)
+    if gm.occupied[i, j]:
+        near = gm.nearest_free_cell(i, j)
+        raise ScenarioError(
+            f"{src}: start ({x:g}, {y:g}) m is inside a wall (cell [{i}, {j}])"
+            + (f"; the nearest free cell is [{near[0]}, {near[1]}] at {gm.cell_center(*near)} m" if near else "")
+        )
+    if inf.occupied[i, j]:
+        near = inf.nearest_free_cell(i, j)
+        raise ScenarioError(
+            f"{src}: start ({x:g}, {y:g}) m (cell [{i}, {j}]) is inside a wall after inflating the walls "
+            f"by {s.inflate_radius:g} m"
+            + (f"; the nearest free cell is [{near[0]}, {near[1]}], centre {gm.cell_center(*near)} m"
+               if near else "; the inflated map has no free cell")
+        )
+    for reg in s.regions.values():
+        b = reg.box
+        if b.x_max <= 0 or b.y_max <= 0 or b.x_min >= gm.width or b.y_min >= gm.height:
+            raise ScenarioError(
+                f"{src}: region '{reg.name}' {b.as_list()} lies outside the map "
+                f"[0, {gm.width:g}] x [0, {gm.height:g}] m"
+            )
+        cells = inf.cells_in_box(b)
+        if len(cells) == 0:
+            raise ScenarioError(
+                f"{src}: region '{reg.name}' {b.as_list()} contains no cell centre; make it at least "
+                f"one cell ({gm.cell_size:g} m) wide"
+            )
+        if inf.occupied[cells[:, 0], cells[:, 1]].all():
+            raw_free = (~gm.occupied[cells[:, 0], cells[:, 1]]).any()
+            raise ScenarioError(
+                f"{src}: region '{reg.name}' {b.as_list()} lies entirely inside walls"
+                + (f" after inflating them by {s.inflate_radius:g} m" if raw_free else "")
+            )
+
+
+def paper_scenario(name: str) -> Scenario:
+    """The paper's scenarios: ``"simple"`` (Example A) or ``"complex"`` (Example B)."""
+    path = data_path("scenarios", f"{name}.toml")
+    if not path.exists():
+        known = sorted(p.stem for p in data_path("scenarios").glob("*.toml"))
+        raise ScenarioError(f"no scenario named '{name}'; the project has: {', '.join(known)}")
+    return load_scenario(path)
+
+
+def scenario_to_toml(s: Scenario, map_file: str | None = None) -> str:
+    """TOML text for ``s``, its map referenced as ``grid = map_file`` (default ``"<name>.txt"``).
+
+    Write the map itself beside it with :func:`tlnav_lib.maps.save_text_map`; hand fixes are
+    already part of that grid, so none are written.
+    """
+
+    def fmt(v: float) -> str:
+        return repr(float(v))
+
+    mf = map_file or f"{_slug(s.name)}.txt"
+    lines = [f"name = {_toml_str(s.name)}", "", "[map]", f"grid = {_toml_str(mf)}",
+             f"cell_size = {fmt(s.grid_map.cell_size)}", f"inflate = {fmt(s.inflate_radius)}", "",
+             "[start]", f"position = [{fmt(s.start[0])}, {fmt(s.start[1])}]", "", "[regions]"]
+    for reg in s.regions.values():
+        lines.append(f"{reg.name} = [{', '.join(fmt(v) for v in reg.box.as_list())}]")
+    lines += ["", "[spec]", f"ltl = {_toml_str(s.spec)}"]
+    for k, v in s.alt_specs.items():
+        lines.append(f"{k} = {_toml_str(v)}")
+    c = s.controller
+    lines += ["", "[controller]"] + [f"{k} = {fmt(getattr(c, k))}" for k in ("dt", "u_max", "rho_min", "q1", "q2", "v_max")]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_str(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+
+
+def _slug(text: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in text).strip("_").lower() or "scenario"

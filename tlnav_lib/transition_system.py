@@ -1,0 +1,182 @@
+"""The grid transition system of the symbolic planner (the paper's NuSMV ``MODULE grid``).
+
+One state per free cell of the *inflated* map; 4-connected moves (up, down, left, right) as
+edges, none into walls or off the map; each state is labelled with the atomic propositions true
+there: the regions whose box contains the cell centre. ``obstacle`` (the inflated walls) is a
+proposition too, but it is true at no state, since wall cells are not states: "always not
+obstacle" holds by construction, as in the authors' model.
+
+Two equivalent representations are kept:
+
+* ``graph``: a networkx ``DiGraph`` (the reference representation; nodes are cells ``(i, j)``
+  with attributes ``cell``, ``pos`` (metres) and ``props`` (frozenset of names));
+* compiled arrays for fast searches: ``cells`` (n, 2), ``csr`` (scipy CSR adjacency, n x n) and
+  ``labels`` (n,) bitmasks over ``propositions``.
+
+The networkx graph is built on first access, so code that only searches pays for the arrays only.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import networkx as nx
+import numpy as np
+import scipy.sparse as sp
+
+from .maps import GridMap
+from .scenario import OBSTACLE, Region, Scenario
+
+#: The four moves (di, dj): right, left, up, down.
+MOVES = ((1, 0), (-1, 0), (0, 1), (0, -1))
+
+
+@dataclass(frozen=True, eq=False)
+class TransitionSystem:
+    """A labelled 4-connected grid transition system.
+
+    Attributes
+    ----------
+    grid_map : GridMap
+        The (inflated) map whose free cells are the states.
+    propositions : tuple of str
+        Region names then ``"obstacle"``; bit ``k`` of a label is ``propositions[k]``.
+    cells : int ndarray, shape (n, 2)
+        Cell ``(i, j)`` of each state, in row-major order from the bottom-left.
+    csr : scipy.sparse.csr_array, shape (n, n)
+        Adjacency: ``csr[a, b] = 1`` iff a move leads from state a to state b.
+    labels : int64 ndarray, shape (n,)
+        Bitmask of the propositions true at each state.
+    start_index : int
+        State of the start cell.
+    build_s : float
+        Seconds it took to build the arrays.
+    """
+
+    grid_map: GridMap
+    propositions: tuple[str, ...]
+    regions: tuple[Region, ...]
+    cells: np.ndarray
+    csr: sp.csr_array
+    labels: np.ndarray
+    start_index: int
+    build_s: float = 0.0
+    _index: np.ndarray = field(default=None, repr=False)  # (nx, ny) -> state or -1
+
+    @property
+    def num_states(self) -> int:
+        return len(self.cells)
+
+    @property
+    def num_edges(self) -> int:
+        return int(self.csr.nnz)
+
+    @property
+    def start_cell(self) -> tuple[int, int]:
+        return tuple(int(v) for v in self.cells[self.start_index])
+
+    def index(self, cell) -> int:
+        """State number of cell ``(i, j)``, or -1 if it is not a state (wall or off the map)."""
+        i, j = cell
+        if not self.grid_map.in_bounds(i, j):
+            return -1
+        return int(self._index[i, j])
+
+    @cached_property
+    def index_of(self) -> dict[tuple[int, int], int]:
+        """Dictionary cell -> state number."""
+        return {(int(i), int(j)): k for k, (i, j) in enumerate(self.cells)}
+
+    def props_of(self, k: int) -> frozenset[str]:
+        """Propositions true at state ``k``."""
+        return self.props_of_mask(int(self.labels[k]))
+
+    def props_of_mask(self, mask: int) -> frozenset[str]:
+        """Propositions whose bit is set in the label bitmask ``mask``."""
+        return frozenset(p for b, p in enumerate(self.propositions) if mask >> b & 1)
+
+    def states_with(self, prop: str) -> np.ndarray:
+        """State numbers where proposition ``prop`` holds."""
+        b = self.propositions.index(prop)
+        return np.flatnonzero(self.labels >> b & 1)
+
+    @cached_property
+    def positions(self) -> np.ndarray:
+        """Cell centres (n, 2) in metres."""
+        return self.grid_map.cell_centers(self.cells)
+
+    @cached_property
+    def graph(self) -> nx.DiGraph:
+        """The networkx DiGraph (nodes are cells ``(i, j)``; attributes cell, pos, props)."""
+        names = [tuple(c) for c in self.cells.tolist()]
+        indptr, ind = self.csr.indptr.tolist(), self.csr.indices.tolist()
+        # dict-of-dicts construction is ~2x faster than add_edges_from for grid-sized graphs
+        g = nx.DiGraph({names[a]: {names[b]: {} for b in ind[indptr[a]:indptr[a + 1]]}
+                        for a in range(len(names))})
+        label_sets = {int(m): self.props_of_mask(int(m)) for m in np.unique(self.labels)}
+        for n, p, m in zip(names, self.positions.tolist(), self.labels.tolist()):
+            g.nodes[n].update(cell=n, pos=(p[0], p[1]), props=label_sets[m])
+        g.graph["start"] = self.start_cell
+        g.graph["propositions"] = self.propositions
+        return g
+
+
+def build_transition_system(scenario: Scenario, grid_map: GridMap | None = None,
+                            start=None) -> TransitionSystem:
+    """Build the transition system of ``scenario`` on its inflated map.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    grid_map : GridMap, optional
+        Use this map instead of ``scenario.inflated_map`` (e.g. to re-plan on an edited map).
+    start : (x, y), optional
+        Start position in metres instead of ``scenario.start``.
+    """
+    t0 = time.perf_counter()
+    gm = grid_map if grid_map is not None else scenario.inflated_map
+    start = scenario.start if start is None else start
+    regions = tuple(scenario.regions.values())
+    propositions = tuple(r.name for r in regions) + (OBSTACLE,)
+    free = ~gm.occupied
+    nx_, ny_ = gm.shape
+    # Row-major from the bottom-left: state order = j * nx + i (the authors' cell numbering).
+    jj, ii = np.nonzero(free.T)
+    cells = np.stack([ii, jj], axis=1).astype(np.int64)
+    n = len(cells)
+    index = np.full((nx_, ny_), -1, dtype=np.int64)
+    index[ii, jj] = np.arange(n)
+    rows, cols = [], []
+    for di, dj in MOVES:
+        ti, tj = ii + di, jj + dj
+        ok = (ti >= 0) & (ti < nx_) & (tj >= 0) & (tj < ny_)
+        ok[ok] &= free[ti[ok], tj[ok]]
+        rows.append(np.flatnonzero(ok))
+        cols.append(index[ti[ok], tj[ok]])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    csr = sp.csr_array((np.ones(len(r), dtype=np.int8), (r, c)), shape=(n, n))
+    csr.sort_indices()
+    labels = np.zeros(n, dtype=np.int64)
+    centers = gm.cell_centers(cells)
+    for b, reg in enumerate(regions):
+        labels[reg.box.contains(centers)] |= 1 << b
+    si, sj = gm.cell_of(*start)
+    start_index = int(index[si, sj])
+    if start_index < 0:
+        from .errors import ScenarioError
+
+        near = gm.nearest_free_cell(si, sj)
+        raise ScenarioError(
+            f"start ({start[0]:g}, {start[1]:g}) m (cell [{si}, {sj}]) is a wall of the planning map"
+            + (f"; the nearest free cell is [{near[0]}, {near[1]}]" if near else "")
+        )
+    index.setflags(write=False)
+    cells.setflags(write=False)
+    labels.setflags(write=False)
+    return TransitionSystem(
+        grid_map=gm, propositions=propositions, regions=regions, cells=cells, csr=csr,
+        labels=labels, start_index=start_index, build_s=time.perf_counter() - t0, _index=index,
+    )
