@@ -1,0 +1,873 @@
+"""Signal temporal logic (STL) in discrete time: formulas, a text syntax, quantitative robustness.
+
+Time is the sample index ``t = 0, 1, ..., N-1`` (sample ``t`` is taken at ``t * dt`` seconds).
+Temporal bounds are **in samples**; :func:`parse_stl` converts bounds written in seconds when it is
+given ``dt`` (they must be whole multiples of ``dt``).  With the authors' ``dt = 1 s`` the two agree.
+
+Quantitative (space) robustness ``ρ(φ, s, t)`` (Donzé & Maler 2010), operator by operator, exactly
+as rtamt's discrete-time offline interpreter computes it (``rtamt.StlDiscreteTimeSpecification``,
+checked against it in ``tests/test_stl.py``)::
+
+    ρ(e1 > e2, t)  = ρ(e1 >= e2, t) = e1(t) - e2(t)
+    ρ(e1 < e2, t)  = ρ(e1 <= e2, t) = e2(t) - e1(t)     (strict and non-strict agree, as in rtamt)
+    ρ(true, t)     = +inf,   ρ(false, t) = -inf
+    ρ(¬φ, t)       = -ρ(φ, t)
+    ρ(φ ∧ ψ, t)    = min(ρ(φ, t), ρ(ψ, t))
+    ρ(φ ∨ ψ, t)    = max(ρ(φ, t), ρ(ψ, t))
+    ρ(φ → ψ, t)    = max(-ρ(φ, t), ρ(ψ, t))
+    ρ(G[a,b] φ, t) = min_{t' ∈ [t+a, t+b] ∩ T} ρ(φ, t')
+    ρ(F[a,b] φ, t) = max_{t' ∈ [t+a, t+b] ∩ T} ρ(φ, t')
+    ρ(φ U[a,b] ψ, t) = max_{t' ∈ [t+a, t+b] ∩ T} min( ρ(ψ, t'), min_{t'' ∈ [t, t')} ρ(φ, t'') )
+
+where ``T = {0, ..., N-1}`` are the samples that exist.  Unbounded operators (``G φ``, ``F φ``,
+``φ U ψ``, or ``b = inf``) use ``b = N - 1 - t``.
+
+Conventions worth knowing (all rtamt's):
+
+* **Signals shorter than the window** are cut at their end: the min/max runs over the samples
+  that exist; over an empty set min is ``+inf`` and max is ``-inf`` (so ``G[5,9] φ`` at the
+  last sample is ``+inf`` and ``F[5,9] φ`` is ``-inf``).
+* **Until** requires φ on ``[t, t')``, *excluding* the instant ``t'`` where ψ is met (Donzé–Maler
+  write ``[t, t']``; rtamt uses the half-open interval and so do we).  For ``t' = t`` the inner min
+  is over the empty set, ``+inf``, so ``ρ(φ U[0,b] ψ, t) >= ρ(ψ, t)``.
+
+Text syntax (see :func:`parse_stl`)::
+
+    G[0,10](d > 1)          F[2,5] (x - 3 >= 0)        a U[0,3] b
+    alw (d > 1)             ev[0,20] (g1 > 0)         always (d > 1) -> eventually g1
+    !(x < 2) & (y >= 1 | z <= 0)
+
+A bare signal name used as a formula means ``name > 0``.  Map signals: :func:`wall_distance`
+(signed distance to the walls of the **non-inflated** map, metres) and :func:`box_depth` (signed
+depth inside a region box, metres); the paper's robustness numbers come from
+:func:`safety_robustness`, :func:`goal_robustness` and :func:`phi_robustness`.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Callable, Iterable, Mapping, Sequence, Union
+
+import numpy as np
+
+from .errors import SpecError, SpecSyntaxError
+
+# --------------------------------------------------------------------------------------------
+# Arithmetic expressions over signals
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Var:
+    """A named signal, e.g. ``d`` (one real value per sample)."""
+
+    name: str
+
+    def __str__(self) -> str:
+        return self.name
+
+
+@dataclass(frozen=True)
+class Num:
+    """A constant."""
+
+    value: float
+
+    def __str__(self) -> str:
+        return repr(float(self.value)) if not float(self.value).is_integer() else str(int(self.value))
+
+
+@dataclass(frozen=True)
+class Arith:
+    """``left op right`` with ``op`` one of ``+ - * /``."""
+
+    op: str
+    left: "Expr"
+    right: "Expr"
+
+    def __str__(self) -> str:
+        return f"({self.left} {self.op} {self.right})"
+
+
+@dataclass(frozen=True)
+class Negate:
+    """``-arg``."""
+
+    arg: "Expr"
+
+    def __str__(self) -> str:
+        return f"-({self.arg})"
+
+
+Expr = Union[Var, Num, Arith, Negate]
+
+# --------------------------------------------------------------------------------------------
+# Formulas
+# --------------------------------------------------------------------------------------------
+
+
+class _Formula:
+    """Shared behaviour of STL formula nodes (immutable values, printable in the text syntax)."""
+
+    def signals(self) -> frozenset[str]:
+        """Names of the signals the formula reads."""
+        out: set[str] = set()
+        _collect_signals(self, out)
+        return frozenset(out)
+
+
+@dataclass(frozen=True)
+class Const(_Formula):
+    """``true`` (robustness +inf) or ``false`` (-inf)."""
+
+    value: bool
+
+    def __str__(self) -> str:
+        return "true" if self.value else "false"
+
+
+@dataclass(frozen=True)
+class Predicate(_Formula):
+    """``lhs op rhs`` with ``op`` in ``> >= < <=``; robustness ``lhs - rhs`` (or ``rhs - lhs``)."""
+
+    lhs: Expr
+    op: str
+    rhs: Expr
+
+    def __post_init__(self):
+        if self.op not in (">", ">=", "<", "<="):
+            raise SpecError(f"predicate comparison must be one of > >= < <=, got {self.op!r}")
+
+    def __str__(self) -> str:
+        return f"({self.lhs} {self.op} {self.rhs})"
+
+
+@dataclass(frozen=True)
+class Not(_Formula):
+    arg: _Formula
+
+    def __str__(self) -> str:
+        return f"!{self.arg}"
+
+
+@dataclass(frozen=True)
+class And(_Formula):
+    left: _Formula
+    right: _Formula
+
+    def __str__(self) -> str:
+        return f"({self.left} & {self.right})"
+
+
+@dataclass(frozen=True)
+class Or(_Formula):
+    left: _Formula
+    right: _Formula
+
+    def __str__(self) -> str:
+        return f"({self.left} | {self.right})"
+
+
+@dataclass(frozen=True)
+class Implies(_Formula):
+    left: _Formula
+    right: _Formula
+
+    def __str__(self) -> str:
+        return f"({self.left} -> {self.right})"
+
+
+def _interval_text(lo: int, hi: int | None) -> str:
+    if lo == 0 and hi is None:
+        return ""
+    return f"[{lo},{'inf' if hi is None else hi}]"
+
+
+def _check_bounds(lo: int, hi: int | None) -> None:
+    if not (isinstance(lo, (int, np.integer)) and lo >= 0):
+        raise SpecError(f"temporal lower bound must be a non-negative whole number of samples, got {lo!r}")
+    if hi is not None and not (isinstance(hi, (int, np.integer)) and hi >= lo):
+        raise SpecError(f"temporal interval [{lo},{hi}] must have a whole upper bound >= the lower bound")
+
+
+@dataclass(frozen=True)
+class Always(_Formula):
+    """``G[lo,hi] arg``; bounds in samples, ``hi=None`` for unbounded."""
+
+    arg: _Formula
+    lo: int = 0
+    hi: int | None = None
+
+    def __post_init__(self):
+        _check_bounds(self.lo, self.hi)
+
+    def __str__(self) -> str:
+        return f"G{_interval_text(self.lo, self.hi)} {self.arg}"
+
+
+@dataclass(frozen=True)
+class Eventually(_Formula):
+    """``F[lo,hi] arg``; bounds in samples, ``hi=None`` for unbounded."""
+
+    arg: _Formula
+    lo: int = 0
+    hi: int | None = None
+
+    def __post_init__(self):
+        _check_bounds(self.lo, self.hi)
+
+    def __str__(self) -> str:
+        return f"F{_interval_text(self.lo, self.hi)} {self.arg}"
+
+
+@dataclass(frozen=True)
+class Until(_Formula):
+    """``left U[lo,hi] right``; bounds in samples, ``hi=None`` for unbounded."""
+
+    left: _Formula
+    right: _Formula
+    lo: int = 0
+    hi: int | None = None
+
+    def __post_init__(self):
+        _check_bounds(self.lo, self.hi)
+
+    def __str__(self) -> str:
+        return f"({self.left} U{_interval_text(self.lo, self.hi)} {self.right})"
+
+
+Formula = Union[Const, Predicate, Not, And, Or, Implies, Always, Eventually, Until]
+
+
+def _collect_signals(node, out: set[str]) -> None:
+    if isinstance(node, Var):
+        out.add(node.name)
+    elif isinstance(node, (Num, Const)):
+        return
+    elif isinstance(node, Predicate):
+        _collect_signals(node.lhs, out)
+        _collect_signals(node.rhs, out)
+    elif isinstance(node, Arith):
+        _collect_signals(node.left, out)
+        _collect_signals(node.right, out)
+    elif isinstance(node, (Negate, Not, Always, Eventually)):
+        _collect_signals(node.arg, out)
+    elif isinstance(node, (And, Or, Implies, Until)):
+        _collect_signals(node.left, out)
+        _collect_signals(node.right, out)
+
+
+# --------------------------------------------------------------------------------------------
+# Parser
+# --------------------------------------------------------------------------------------------
+
+_TOKEN_RE = re.compile(
+    r"""
+    (?P<ws>\s+)
+  | (?P<num>(?:\d+\.\d*|\.\d+|\d+)(?:[eE][+-]?\d+)?)
+  | (?P<ident>[A-Za-z_][A-Za-z0-9_]*)
+  | (?P<op><->|->|=>|>=|<=|&&|\|\||[<>!~&|()\[\],+\-*/])
+    """,
+    re.VERBOSE,
+)
+
+_ALWAYS = {"G", "alw", "always"}
+_EVENTUALLY = {"F", "ev", "eventually"}
+_UNTIL = {"U", "until"}
+_NOT = {"!", "~", "not"}
+_AND = {"&", "&&", "and"}
+_OR = {"|", "||", "or"}
+_IMPLIES = {"->", "=>", "implies"}
+_KEYWORDS = _ALWAYS | _EVENTUALLY | _UNTIL | {"not", "and", "or", "implies", "true", "false", "inf"}
+_CMP = {">", ">=", "<", "<="}
+
+
+@dataclass(frozen=True)
+class _Tok:
+    kind: str  # "num", "ident", "op", "end"
+    text: str
+    pos: int
+
+
+class _Fail(Exception):
+    def __init__(self, pos: int, message: str):
+        super().__init__(message)
+        self.pos = pos
+        self.message = message
+
+
+def _tokenize(text: str) -> list[_Tok]:
+    toks: list[_Tok] = []
+    pos = 0
+    while pos < len(text):
+        m = _TOKEN_RE.match(text, pos)
+        if m is None:
+            raise _Fail(pos, f"unexpected character {text[pos]!r}")
+        if m.lastgroup != "ws":
+            toks.append(_Tok(m.lastgroup, m.group(), pos))
+        pos = m.end()
+    toks.append(_Tok("end", "", len(text)))
+    return toks
+
+
+class _Parser:
+    def __init__(self, text: str, signals: frozenset[str] | None, dt: float | None):
+        self.text = text
+        self.toks = _tokenize(text)
+        self.i = 0
+        self.signals = signals
+        self.dt = dt
+
+    # helpers
+    def peek(self) -> _Tok:
+        return self.toks[self.i]
+
+    def take(self) -> _Tok:
+        tok = self.toks[self.i]
+        self.i += 1
+        return tok
+
+    def at(self, words) -> bool:
+        tok = self.peek()
+        return tok.kind in ("op", "ident") and tok.text in words
+
+    def expect(self, text: str, what: str) -> _Tok:
+        tok = self.peek()
+        if tok.text != text or tok.kind not in ("op", "ident"):
+            raise _Fail(tok.pos, f"expected {what}, found {_describe(tok)}")
+        return self.take()
+
+    # grammar
+    def formula(self):
+        left = self.disjunction()
+        if self.at(_IMPLIES):
+            self.take()
+            return Implies(left, self.formula())  # right associative
+        return left
+
+    def disjunction(self):
+        left = self.conjunction()
+        while self.at(_OR):
+            self.take()
+            left = Or(left, self.conjunction())
+        return left
+
+    def conjunction(self):
+        left = self.until()
+        while self.at(_AND):
+            self.take()
+            left = And(left, self.until())
+        return left
+
+    def until(self):
+        left = self.unary()
+        if self.at(_UNTIL):
+            self.take()
+            lo, hi = self.interval()
+            return Until(left, self.until(), lo, hi)  # right associative
+        return left
+
+    def unary(self):
+        if self.at(_NOT):
+            self.take()
+            return Not(self.unary())
+        if self.at(_ALWAYS) or self.at(_EVENTUALLY):
+            cls = Always if self.take().text in _ALWAYS else Eventually
+            lo, hi = self.interval()
+            return cls(self.unary(), lo, hi)
+        return self.primary()
+
+    def interval(self) -> tuple[int, int | None]:
+        if not (self.peek().kind == "op" and self.peek().text == "["):
+            return 0, None
+        self.take()
+        lo = self.bound(allow_inf=False)
+        self.expect(",", "',' between the interval bounds")
+        hi_tok = self.peek()
+        hi = self.bound(allow_inf=True)
+        self.expect("]", "']' closing the interval")
+        if hi is not None and hi < lo:
+            raise _Fail(hi_tok.pos, f"interval upper bound {hi} is below the lower bound {lo}")
+        return lo, hi
+
+    def bound(self, allow_inf: bool) -> int | None:
+        tok = self.peek()
+        if allow_inf and tok.kind == "ident" and tok.text == "inf":
+            self.take()
+            return None
+        if tok.kind != "num":
+            raise _Fail(tok.pos, f"expected a time bound (a number{' or inf' if allow_inf else ''}), "
+                                 f"found {_describe(tok)}")
+        self.take()
+        value = float(tok.text)
+        if self.dt is None:
+            if not value.is_integer():
+                raise _Fail(tok.pos, f"time bound {tok.text} must be a whole number of samples "
+                                     "(pass dt to write bounds in seconds)")
+            return int(value)
+        steps = value / self.dt
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, abs(steps)):
+            raise _Fail(tok.pos, f"time bound {tok.text} s is not a multiple of the sampling period dt = {self.dt} s")
+        return int(round(steps))
+
+    def primary(self):
+        tok = self.peek()
+        if tok.kind == "ident" and tok.text in ("true", "false"):
+            self.take()
+            return Const(tok.text == "true")
+        if tok.kind == "op" and tok.text == "(":
+            start = self.i
+            try:
+                self.take()
+                inner = self.formula()
+                self.expect(")", "')'")
+                nxt = self.peek()
+                if not (nxt.kind == "op" and nxt.text in _CMP | {"+", "-", "*", "/"}):
+                    return inner
+                # "(x - 3) >= 0": the parentheses belonged to an arithmetic expression.
+                raise _Fail(nxt.pos, f"a formula in parentheses cannot be followed by {nxt.text!r}")
+            except _Fail as first:
+                self.i = start
+                try:
+                    return self.predicate()
+                except _Fail as second:
+                    raise second if second.pos >= first.pos else first
+        return self.predicate()
+
+    def predicate(self):
+        start_tok = self.peek()
+        lhs = self.expr()
+        tok = self.peek()
+        if tok.kind == "op" and tok.text in _CMP:
+            self.take()
+            return Predicate(lhs, tok.text, self.expr())
+        if isinstance(lhs, Var):  # bare signal name: "name > 0"
+            return Predicate(lhs, ">", Num(0.0))
+        if start_tok.kind == "end":
+            raise _Fail(tok.pos, "expected a formula, found the end of the text")
+        raise _Fail(tok.pos, f"expected a comparison (>, >=, <, <=) after the expression, found {_describe(tok)}")
+
+    def expr(self):
+        left = self.term()
+        while self.peek().kind == "op" and self.peek().text in ("+", "-"):
+            op = self.take().text
+            left = Arith(op, left, self.term())
+        return left
+
+    def term(self):
+        left = self.factor()
+        while self.peek().kind == "op" and self.peek().text in ("*", "/"):
+            op = self.take().text
+            left = Arith(op, left, self.factor())
+        return left
+
+    def factor(self):
+        tok = self.peek()
+        if tok.kind == "op" and tok.text == "-":
+            self.take()
+            if self.peek().kind == "num":  # a negative literal, so that str(Num(-1)) parses back
+                return Num(-float(self.take().text))
+            return Negate(self.factor())
+        if tok.kind == "num":
+            self.take()
+            return Num(float(tok.text))
+        if tok.kind == "ident" and tok.text not in _KEYWORDS:
+            self.take()
+            if self.signals is not None and tok.text not in self.signals:
+                known = ", ".join(sorted(self.signals)) or "(none)"
+                raise _Fail(tok.pos, f"unknown signal {tok.text!r}; defined signals: {known}")
+            return Var(tok.text)
+        if tok.kind == "op" and tok.text == "(":
+            self.take()
+            inner = self.expr()
+            self.expect(")", "')'")
+            return inner
+        if tok.kind == "end":
+            raise _Fail(tok.pos, "expected a formula, found the end of the text")
+        raise _Fail(tok.pos, f"expected a signal, a number or '(', found {_describe(tok)}")
+
+
+def _describe(tok: _Tok) -> str:
+    return "the end of the text" if tok.kind == "end" else repr(tok.text)
+
+
+def _line_col(text: str, pos: int) -> tuple[int, int]:
+    line = text.count("\n", 0, pos) + 1
+    col = pos - (text.rfind("\n", 0, pos) + 1) + 1
+    return line, col
+
+
+def parse_stl(text: str, signals: Iterable[str] | None = None, *, dt: float | None = None) -> Formula:
+    """Parse an STL formula from text.
+
+    Grammar, loosest binding first: ``->`` (also ``=>``, ``implies``; right associative),
+    ``|`` (``||``, ``or``), ``&`` (``&&``, ``and``), ``U[a,b]`` (``until``; right associative),
+    then the prefix operators ``!`` (``~``, ``not``), ``G[a,b]`` (``alw``, ``always``) and
+    ``F[a,b]`` (``ev``, ``eventually``).  An interval may be left out (unbounded, ``[0, inf]``);
+    ``inf`` is allowed as the upper bound.  Atoms are ``true``, ``false``, comparisons
+    ``e1 op e2`` with ``op`` in ``> >= < <=`` between arithmetic expressions (``+ - * /``,
+    numbers, signal names, parentheses), and a bare signal name ``s`` meaning ``s > 0``.
+    Reserved words cannot name signals: ``G F U alw ev always eventually until not and or implies
+    true false inf``.
+
+    Parameters
+    ----------
+    text : str
+        The formula, e.g. ``"G[0,10](d > 1) & F (g1 > 0)"``.
+    signals : iterable of str, optional
+        The allowed signal names; any other name is an error that lists these.
+    dt : float, optional
+        Sampling period in seconds.  When given, interval bounds are read as seconds and converted
+        to samples (they must be multiples of ``dt``); otherwise bounds are whole sample counts.
+
+    Returns
+    -------
+    Formula
+        Bounds stored in samples; ``str(formula)`` prints them in samples and parses back (without
+        ``dt``) to an equal formula.
+
+    Raises
+    ------
+    SpecSyntaxError
+        With line, column and a caret under the offending token (including unknown signals).
+    """
+    if not isinstance(text, str):
+        raise SpecError(f"an STL formula must be text, got {type(text).__name__}")
+    if dt is not None and not (math.isfinite(dt) and dt > 0):
+        raise SpecError(f"sampling period dt must be a positive number of seconds, got {dt!r}")
+    names = None if signals is None else frozenset(signals)
+    try:
+        parser = _Parser(text, names, dt)
+        result = parser.formula()
+        tok = parser.peek()
+        if tok.kind != "end":
+            raise _Fail(tok.pos, f"unexpected {_describe(tok)} after a complete formula")
+    except _Fail as fail:
+        line, col = _line_col(text, fail.pos)
+        raise SpecSyntaxError(fail.message, text, line, col) from None
+    return result
+
+
+# --------------------------------------------------------------------------------------------
+# Robustness
+# --------------------------------------------------------------------------------------------
+
+SignalValue = Union[np.ndarray, Sequence[float], Callable[[Mapping[str, np.ndarray]], np.ndarray]]
+
+
+def _prepare_signals(formula, signals: Mapping[str, SignalValue]) -> tuple[dict[str, np.ndarray], int]:
+    needed = formula.signals()
+    missing = sorted(needed - set(signals))
+    if missing:
+        given = ", ".join(sorted(signals)) or "(none)"
+        raise SpecError(f"formula reads signal(s) {', '.join(missing)} not given; given signals: {given}")
+    arrays: dict[str, np.ndarray] = {}
+    for name, value in signals.items():
+        if not callable(value):
+            arr = np.asarray(value, dtype=float)
+            if arr.ndim != 1:
+                raise SpecError(f"signal {name!r} must be 1-D (one value per sample), got shape {arr.shape}")
+            arrays[name] = arr
+    for name in needed:
+        if callable(signals[name]):
+            arr = np.asarray(signals[name](dict(arrays)), dtype=float)
+            if arr.ndim != 1:
+                raise SpecError(f"derived signal {name!r} must return a 1-D array, got shape {arr.shape}")
+            arrays[name] = arr
+    lengths = {name: arrays[name].size for name in needed}
+    if len(set(lengths.values())) > 1:
+        raise SpecError(f"signals have different lengths: {lengths}")
+    n = next(iter(lengths.values())) if lengths else max((a.size for a in arrays.values()), default=0)
+    if n == 0:
+        raise SpecError("signals are empty: robustness needs at least one sample")
+    return arrays, n
+
+
+def _window(rho: np.ndarray, lo: int, hi: int | None, reduce, empty: float) -> np.ndarray:
+    """``out[t] = reduce(rho[t+lo : t+hi+1])`` over the existing samples, ``empty`` if none."""
+    n = rho.size
+    out = np.full(n, empty)
+    if lo > n - 1:
+        return out
+    if hi is None or hi >= n - 1:
+        acc = np.maximum.accumulate if reduce is np.max else np.minimum.accumulate
+        suffix = acc(rho[::-1])[::-1]  # reduce over [t, n-1]
+        out[: n - lo] = suffix[lo:]
+        return out
+    hi = min(hi, n - 1)
+    padded = np.concatenate([rho, np.full(hi + 1, empty)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded[lo:], hi - lo + 1)[:n]
+    return reduce(windows, axis=1)
+
+
+def _until(phi: np.ndarray, psi: np.ndarray, lo: int, hi: int | None) -> np.ndarray:
+    n = phi.size
+    last = n - 1 if hi is None else min(hi, n - 1)
+    phi_pad = np.concatenate([phi, np.full(n, np.inf)])
+    psi_pad = np.concatenate([psi, np.full(n, -np.inf)])
+    out = np.full(n, -np.inf)
+    running = np.full(n, np.inf)  # min of phi over [t, t+k)
+    for k in range(last + 1):
+        if k >= lo:
+            out = np.maximum(out, np.minimum(psi_pad[k:k + n], running))
+        running = np.minimum(running, phi_pad[k:k + n])
+    return out
+
+
+def _expr_values(e, arrays: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+    if isinstance(e, Var):
+        return arrays[e.name]
+    if isinstance(e, Num):
+        return np.full(n, float(e.value))
+    if isinstance(e, Negate):
+        return -_expr_values(e.arg, arrays, n)
+    if isinstance(e, Arith):
+        a, b = _expr_values(e.left, arrays, n), _expr_values(e.right, arrays, n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}[e.op](a, b)
+    raise SpecError(f"not an arithmetic expression: {e!r}")
+
+
+def _rho(f, arrays: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+    if isinstance(f, Predicate):
+        lhs, rhs = _expr_values(f.lhs, arrays, n), _expr_values(f.rhs, arrays, n)
+        return lhs - rhs if f.op in (">", ">=") else rhs - lhs
+    if isinstance(f, Const):
+        return np.full(n, np.inf if f.value else -np.inf)
+    if isinstance(f, Not):
+        return -_rho(f.arg, arrays, n)
+    if isinstance(f, And):
+        return np.minimum(_rho(f.left, arrays, n), _rho(f.right, arrays, n))
+    if isinstance(f, Or):
+        return np.maximum(_rho(f.left, arrays, n), _rho(f.right, arrays, n))
+    if isinstance(f, Implies):
+        return np.maximum(-_rho(f.left, arrays, n), _rho(f.right, arrays, n))
+    if isinstance(f, Always):
+        return _window(_rho(f.arg, arrays, n), f.lo, f.hi, np.min, np.inf)
+    if isinstance(f, Eventually):
+        return _window(_rho(f.arg, arrays, n), f.lo, f.hi, np.max, -np.inf)
+    if isinstance(f, Until):
+        return _until(_rho(f.left, arrays, n), _rho(f.right, arrays, n), f.lo, f.hi)
+    raise SpecError(f"not an STL formula: {f!r}")
+
+
+def robustness_signal(formula: Formula | str, signals: Mapping[str, SignalValue]) -> np.ndarray:
+    """Robustness ``ρ(φ, s, t)`` at every sample ``t = 0..N-1`` (semantics in the module docstring).
+
+    Parameters
+    ----------
+    formula : Formula or str
+        A formula, or text for :func:`parse_stl` (bounds in samples).
+    signals : mapping of str to array_like (N,) or callable
+        Signal name -> values per sample.  A callable value is a derived signal: it is called with
+        the dict of the array-valued signals and must return an array of shape (N,).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        May hold ``±inf`` (empty windows, ``true``/``false``).
+    """
+    if isinstance(formula, str):
+        formula = parse_stl(formula, signals.keys())
+    arrays, n = _prepare_signals(formula, signals)
+    return _rho(formula, arrays, n)
+
+
+def robustness(formula: Formula | str, signals: Mapping[str, SignalValue], t: int = 0) -> float:
+    """Robustness ``ρ(φ, s, t)`` at sample ``t`` (default 0: the whole trace satisfies φ iff > 0).
+
+    See :func:`robustness_signal` for the arguments; ``t`` is a sample index, ``0 <= t < N``.
+    """
+    rho = robustness_signal(formula, signals)
+    if not (0 <= int(t) < rho.size):
+        raise SpecError(f"time index t = {t} is outside the signal's {rho.size} samples")
+    return float(rho[int(t)])
+
+
+# --------------------------------------------------------------------------------------------
+# Map predicates and the paper's robustness numbers
+# --------------------------------------------------------------------------------------------
+
+
+def _points(xy) -> np.ndarray:
+    p = np.asarray(xy, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
+        raise SpecError(f"positions must have shape (N, 2) with N >= 1, got {p.shape}")
+    return p
+
+
+def wall_distance(grid_map, xy) -> np.ndarray:
+    """Signal ``d(t)``: signed distance in metres from each position to the nearest wall.
+
+    ``grid_map`` should be the **non-inflated** map (the paper measures ρ on it).  Positive in
+    free space, negative inside walls (``GridMap.signed_distance``).
+
+    Parameters
+    ----------
+    grid_map : GridMap
+    xy : array_like, shape (N, 2)
+        Positions in metres.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    return np.asarray(grid_map.signed_distance(_points(xy)), dtype=float)
+
+
+def box_depth(box, xy) -> np.ndarray:
+    """Signal ``g(t)``: signed depth in metres of each position inside an axis-aligned box.
+
+    Inside (or on the edge of) ``box`` it is the distance to the nearest edge,
+    ``min(x - x_min, x_max - x, y - y_min, y_max - y) >= 0``; outside it is minus the Euclidean
+    distance to the box.  So ``g > 0`` is "strictly inside" and its robustness is how far.
+
+    Parameters
+    ----------
+    box : Box
+        Has ``x_min, x_max, y_min, y_max`` in metres.
+    xy : array_like, shape (N, 2)
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    p = _points(xy)
+    x, y = p[:, 0], p[:, 1]
+    inside_depth = np.minimum.reduce([x - box.x_min, box.x_max - x, y - box.y_min, box.y_max - y])
+    dx = np.maximum.reduce([box.x_min - x, np.zeros_like(x), x - box.x_max])
+    dy = np.maximum.reduce([box.y_min - y, np.zeros_like(y), y - box.y_max])
+    return np.where(inside_depth >= 0, inside_depth, -np.hypot(dx, dy))
+
+
+def map_signals(grid_map, xy, regions: Mapping[str, object] | None = None, *, wall_signal: str = "d") -> dict[str, np.ndarray]:
+    """Signals of a trajectory for :func:`robustness`: ``d`` (:func:`wall_distance`) and one
+    :func:`box_depth` signal per region, named after it.
+
+    ``regions`` maps a name to a ``Box`` or to any object with a ``.box`` (a scenario ``Region``).
+    """
+    signals = {wall_signal: wall_distance(grid_map, xy)}
+    for name, region in (regions or {}).items():
+        if name == wall_signal:
+            raise SpecError(f"region name {name!r} clashes with the wall-distance signal name")
+        signals[name] = box_depth(getattr(region, "box", region), xy)
+    return signals
+
+
+@dataclass(frozen=True)
+class SafetyRobustness:
+    """Robustness of the safety part ``alw(d > rho_min)`` of the paper's φ.
+
+    Attributes
+    ----------
+    rho_safety : float
+        ``min_k d(x_k)``: the closest approach to a wall over the samples, metres (the paper's
+        Table 1 "ρ(φ)" column).  Equals the robustness of ``alw(d > 0)``.
+    margin : float
+        ``rho_safety - rho_min``: the robustness of Breach's ``alw(d > rho_min)``; ``>= 0`` means the
+        MILP's safety constraint holds.
+    rho_min : float
+        The required clearance in metres.
+    distances : ndarray, shape (N,)
+        ``d(x_k)`` per sample in metres.
+    """
+
+    rho_safety: float
+    margin: float
+    rho_min: float
+    distances: np.ndarray
+
+    @property
+    def satisfied(self) -> bool:
+        """True when ``rho_safety >= rho_min``."""
+        return self.margin >= 0.0
+
+
+def safety_robustness(grid_map, xy, rho_min: float) -> SafetyRobustness:
+    """Safety robustness of a trajectory against the walls of the **non-inflated** map.
+
+    Parameters
+    ----------
+    grid_map : GridMap
+        The raw (non-inflated) map.
+    xy : array_like, shape (N, 2)
+        Positions in metres (one per time step).
+    rho_min : float
+        Required clearance in metres.
+
+    Returns
+    -------
+    SafetyRobustness
+        ``rho_safety = min_k d(x_k)``, ``margin = rho_safety - rho_min``.
+    """
+    if not math.isfinite(rho_min):
+        raise SpecError(f"rho_min must be a finite distance in metres, got {rho_min!r}")
+    d = wall_distance(grid_map, xy)
+    rho = float(d.min())
+    return SafetyRobustness(rho_safety=rho, margin=rho - float(rho_min), rho_min=float(rho_min), distances=d)
+
+
+def sequenced_reach_formula(names: Sequence[str]) -> Formula:
+    """``F(g1 & F(g2 & ... F(gm)))``: visit the regions in this order (each ``g > 0``)."""
+    if not names:
+        return Const(True)
+    f: Formula = Eventually(Predicate(Var(names[-1]), ">", Num(0.0)))
+    for name in reversed(names[:-1]):
+        f = Eventually(And(Predicate(Var(name), ">", Num(0.0)), f))
+    return f
+
+
+def goal_robustness(xy, boxes: Sequence, *, ordered: bool = True) -> float:
+    """Robustness at ``t = 0`` of reaching the goal boxes, in metres.
+
+    ``ordered=True`` (default): the *sequenced reach* ``F(g1 ∧ F(g2 ∧ … F(gm)))`` with
+    ``g_i = box_depth(boxes[i], x) > 0`` — the boxes are entered in the given order (the intended
+    meaning of the paper's Example B).  ``ordered=False``: ``F g1 ∧ … ∧ F gm`` — each box is
+    entered at some time, any order (what the authors' NuSMV spec asks).  Positive means the path
+    gets strictly inside every box (by that many metres at the worst goal); negative is minus how
+    far it stays from the worst one.
+
+    Parameters
+    ----------
+    xy : array_like, shape (N, 2)
+        Positions in metres.
+    boxes : sequence of Box (or objects with ``.box``)
+        The goal regions, in visiting order.
+    ordered : bool, optional
+
+    Returns
+    -------
+    float
+        ``+inf`` when ``boxes`` is empty (nothing to reach).
+    """
+    p = _points(xy)
+    names = [f"g{k + 1}" for k in range(len(boxes))]
+    signals = {name: box_depth(getattr(b, "box", b), p) for name, b in zip(names, boxes)}
+    if not names:
+        return math.inf
+    if ordered:
+        formula = sequenced_reach_formula(names)
+    else:
+        formula = Eventually(Predicate(Var(names[0]), ">", Num(0.0)))
+        for name in names[1:]:
+            formula = And(formula, Eventually(Predicate(Var(name), ">", Num(0.0))))
+    return robustness(formula, signals)
+
+
+def phi_robustness(grid_map, xy, boxes: Sequence, rho_min: float, *, ordered: bool = True) -> dict[str, float]:
+    """The paper's φ robustness components for a trajectory, as a dict.
+
+    Returns
+    -------
+    dict
+        ``"safety"``: ``min_k d(x_k)`` in metres on the non-inflated map (robustness of
+        ``alw(d > 0)``; the number in Table 1);
+        ``"margin"``: ``safety - rho_min`` (robustness of Breach's ``alw(d > rho_min)``);
+        ``"goal"``: :func:`goal_robustness` (sequenced reach ``F(g1 ∧ F(g2 ∧ …))`` when
+        ``ordered``, else ``∧_i F g_i``), metres of depth inside the worst goal box.
+    """
+    safety = safety_robustness(grid_map, xy, rho_min)
+    return {"safety": safety.rho_safety, "margin": safety.margin,
+            "goal": goal_robustness(xy, boxes, ordered=ordered)}
