@@ -258,7 +258,8 @@ class GridMap:
         """KD-tree over centres of the wall (or free) cells that touch the other kind.
 
         The nearest point of a union of cells, seen from outside it, lies on a face or corner of a
-        cell with a 4-neighbour of the other kind, so these cells suffice for exact distances.
+        cell with a 4-neighbour of the other kind (or on the map's edge), so these cells suffice
+        for exact distances.
         """
         key = ("tree", wall)
         if key not in self._cache:
@@ -266,32 +267,29 @@ class GridMap:
             other = ~occ
             pad = np.pad(other, 1, constant_values=False)
             touches = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
-            if wall:
-                cells = np.argwhere(occ & touches)
-            else:
-                # free space also continues beyond the map's edge
-                edge = np.zeros_like(occ)
-                edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
-                cells = np.argwhere(occ & (touches | edge))
+            # cells on the map's edge also touch the free space beyond it
+            edge = np.zeros_like(occ)
+            edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
+            cells = np.argwhere(occ & (touches | edge))
             centers = self.cell_centers(cells) if len(cells) else np.zeros((0, 2))
             self._cache[key] = (cKDTree(centers) if len(centers) else None, centers)
         return self._cache[key]
 
     def _distance_to(self, p: np.ndarray, wall: bool) -> np.ndarray:
+        """Exact distance from ``p`` (M, 2) to the union of wall (or free) squares."""
+        out = np.full(len(p), np.inf)
         if len(p) == 0:
-            return np.zeros(0)
+            return out
         tree, centers = self._boundary_tree(wall)
-        if tree is None:
-            return np.full(len(p), np.inf)
-        half = 0.5 * self.cell_size
-        d0, _ = tree.query(p)
-        # The nearest square has centre distance <= d0 + half*sqrt(2): search that ball exactly.
-        out = np.empty(len(p))
-        radii = d0 + half * math.sqrt(2.0) + 1e-9
-        for k, idx in enumerate(tree.query_ball_point(p, radii)):
-            q = np.abs(centers[idx] - p[k]) - half
-            np.maximum(q, 0.0, out=q)
-            out[k] = math.sqrt(float((q * q).sum(axis=1).min()))
+        if tree is not None:
+            half = 0.5 * self.cell_size
+            d0, _ = tree.query(p)
+            # The nearest square has centre distance <= d0 + half*sqrt(2): search that ball exactly.
+            radii = d0 + half * math.sqrt(2.0) + 1e-9
+            for k, idx in enumerate(tree.query_ball_point(p, radii)):
+                q = np.abs(centers[idx] - p[k]) - half
+                np.maximum(q, 0.0, out=q)
+                out[k] = math.sqrt(float((q * q).sum(axis=1).min()))
         if not wall:
             # Beyond the map edge everything is free: distance to leave the map through the border.
             to_edge = np.minimum.reduce([p[:, 0], p[:, 1], self.width - p[:, 0], self.height - p[:, 1]])

@@ -1,0 +1,128 @@
+"""Scenario files: the paper's two scenarios load, and every bad input names its problem."""
+
+import textwrap
+
+import pytest
+
+from tlnav_lib import ScenarioError, load_scenario, paper_scenario, scenario_to_toml
+
+GRID = "\n".join(["#" * 12] + ["#" + "." * 10 + "#"] * 8 + ["#" * 12]) + "\n"
+
+GOOD = """
+name = "tiny"
+[map]
+grid = "m.txt"
+cell_size = 1.0
+inflate = 0.6
+[start]
+position = [2.5, 2.5]
+[regions]
+g1 = [7.0, 9.0, 6.0, 8.0]
+[spec]
+ltl = "F g1 & G !obstacle"
+[controller]
+rho_min = 0.5
+"""
+
+
+@pytest.fixture
+def write(tmp_path):
+    (tmp_path / "m.txt").write_text(GRID)
+
+    def _write(text, name="s.toml"):
+        p = tmp_path / name
+        p.write_text(textwrap.dedent(text))
+        return p
+
+    return _write
+
+
+def test_good_scenario_loads(write):
+    s = load_scenario(write(GOOD))
+    assert s.grid_map.shape == (12, 10)
+    assert s.start_cell == (2, 2)
+    assert list(s.regions) == ["g1"] and s.propositions == ("g1", "obstacle")
+    assert s.controller.rho_min == 0.5 and s.controller.q1 == 7.0  # default kept
+    # inflation by 0.6 m blocks the cells whose centre is 0.5 m from the outer wall (d < r)
+    assert s.inflated_map.occupied[1, 5] and not s.inflated_map.occupied[2, 5]
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (("[start]\nposition = [2.5, 2.5]", "[start]\nposition = [2.5]"), r"key 'start.position': expected \[x, y\]"),
+        (("[start]\nposition = [2.5, 2.5]", "[start]\npos = [2.5, 2.5]"), r"missing key 'start.position'"),
+        (('ltl = "F g1 & G !obstacle"', "ltl = 3"), r"key 'spec.ltl': expected a string, got 3"),
+        (("cell_size = 1.0", "cell_size = -1.0"), r"key 'map.cell_size': must be positive, got -1.0"),
+        (("inflate = 0.6", "inflate = -0.5"), r"key 'map.inflate': must not be negative"),
+        (("inflate = 0.6", 'inflate = "big"'), r"key 'map.inflate': expected a number, got 'big'"),
+        (("g1 = [7.0, 9.0, 6.0, 8.0]", "g1 = [70.0, 90.0, 6.0, 8.0]"), r"region 'g1' .* lies outside the map"),
+        (("g1 = [7.0, 9.0, 6.0, 8.0]", "g1 = [9.0, 7.0, 6.0, 8.0]"), r"key 'regions.g1': box .* is empty"),
+        (("g1 = [7.0, 9.0, 6.0, 8.0]", "g1 = [0.0, 1.0, 0.0, 9.0]"), r"region 'g1' .* lies entirely inside walls"),
+        (("g1 = [7.0, 9.0, 6.0, 8.0]", "obstacle = [7.0, 9.0, 6.0, 8.0]"), r"'obstacle' is reserved"),
+        (("rho_min = 0.5", "rho_min = 0.5\nspeed = 3"), r"key 'controller.speed': unknown key"),
+        (('grid = "m.txt"', 'grid = "missing.txt"'), r"missing.txt: map file not found"),
+        (('grid = "m.txt"', ''), r"needs exactly one of 'image', 'grid' or 'movingai'"),
+        (("[spec]", "[specs]"), r"missing table \[spec\]"),
+    ],
+)
+def test_bad_scenarios_name_the_problem(write, change, message):
+    old, new = change
+    assert old in GOOD
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(write(GOOD.replace(old, new)))
+    assert "s.toml" in str(info.value)
+
+
+def test_start_inside_wall_after_inflation_gives_nearest_free_cell(write):
+    text = GOOD.replace("position = [2.5, 2.5]", "position = [1.5, 1.5]")
+    with pytest.raises(ScenarioError, match=r"inside a wall after inflating the walls by 0.6 m; "
+                                            r"the nearest free cell is \[2, 2\]"):
+        load_scenario(write(text))
+    text = GOOD.replace("position = [2.5, 2.5]", "position = [0.5, 0.5]")
+    with pytest.raises(ScenarioError, match=r"is inside a wall \(cell \[0, 0\]\); the nearest free cell is \[1, 1\]"):
+        load_scenario(write(text))
+
+
+def test_missing_file_and_bad_toml(tmp_path):
+    with pytest.raises(ScenarioError, match="scenario file not found"):
+        load_scenario(tmp_path / "none.toml")
+    p = tmp_path / "bad.toml"
+    p.write_text("name = \n")
+    with pytest.raises(ScenarioError, match=r"bad.toml: not valid TOML"):
+        load_scenario(p)
+
+
+def test_toml_round_trip(write, tmp_path):
+    s = load_scenario(write(GOOD))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "tiny.txt").write_text(s.grid_map.to_text())
+    (out / "tiny.toml").write_text(scenario_to_toml(s, "tiny.txt"))
+    s2 = load_scenario(out / "tiny.toml")
+    assert s2.grid_map == s.grid_map and s2.inflated_map == s.inflated_map
+    assert s2.regions == s.regions and s2.spec == s.spec and s2.start == s.start
+    assert s2.controller == s.controller
+
+
+def test_paper_scenarios():
+    simple = paper_scenario("simple")
+    assert simple.start == (7.0, 5.0) and simple.goal_cell("g1") == (46, 8)
+    assert simple.inflate_radius == 1.5 and simple.spec == "F g1 & G !obstacle"
+    complex_ = paper_scenario("complex")
+    assert [complex_.goal_cell(g) for g in ("g1", "g2", "g3")] == [(10, 29), (50, 52), (91, 44)]
+    assert complex_.inflate_radius == 2.0
+    assert "paper" in complex_.alt_specs and "ordered" in complex_.alt_specs
+    with pytest.raises(ScenarioError, match="no scenario named 'nope'; the project has: complex, simple"):
+        paper_scenario("nope")
+
+
+def test_with_changes_reinflates(write):
+    s = load_scenario(write(GOOD))
+    s2 = s.with_changes(inflate_radius=1.6, start=(3.5, 3.5))
+    assert s2.inflated_map.occupied.sum() > s.inflated_map.occupied.sum()
+    assert s2.grid_map == s.grid_map
+    s3 = s.with_changes(controller={"rho_min": 2.0})
+    assert s3.controller.rho_min == 2.0 and s3.controller.q1 == s.controller.q1
+    with pytest.raises(ScenarioError, match="inside a wall after inflating"):
+        s.with_changes(inflate_radius=3.0)
