@@ -1,0 +1,823 @@
+"""LTL -> transition-based generalized Büchi automata (TGBA), our own translator.
+
+Two constructions, both followed by the same clean-up (useless-state pruning, removal of
+acceptance marks that cannot matter, bisimulation merging):
+
+* **Co-safe formulas** (syntactically: NNF with only ``X F U M & |``): a deterministic
+  automaton by formula progression. A state is a residual obligation kept as a minimal
+  positive DNF over subformulas; reading a letter progresses it. The residual ``true`` is the
+  ``final`` state (every continuation accepted), states from which every path reaches it are
+  merged into it, and the result is Moore-minimal. ``F g1 & ... & F gn`` gives 2^n states.
+* **Full LTL**: a tableau in the style of Gerth-Peled-Vardi-Wolper / Couvreur on NNF. A state
+  is a set of obligations; expanding it yields transitions (literals now, obligations next).
+  There is one acceptance set per ``U``/``F``/``M`` subformula; a transition belongs to it
+  unless it postponed that eventuality.
+
+Letters are bitmasks over :attr:`Automaton.propositions` (bit k set iff ``propositions[k]``
+holds). Per-state successor tables over all letters of the formula's own propositions are
+computed once, so :meth:`Automaton.step` is a tuple lookup.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Iterable
+
+from .ltl import FALSE, TRUE, Formula, is_syntactically_cosafe, parse_ltl, to_nnf
+
+__all__ = ["Edge", "Automaton", "translate"]
+
+
+@dataclass(frozen=True)
+class Edge:
+    """One transition ``src --guard / {acc}--> dst``.
+
+    ``guard`` is a propositional :class:`Formula` (a sum of products) over the automaton's
+    propositions; ``acc`` holds the acceptance-set indices the transition belongs to.
+    """
+
+    src: int
+    dst: int
+    guard: Formula
+    acc: frozenset[int]
+
+
+@dataclass(frozen=True)
+class Automaton:
+    """A transition-based generalized Büchi automaton with a single initial state.
+
+    A run is accepting iff it uses transitions of every acceptance set infinitely often
+    (``num_acceptance_sets == 0``: every infinite run is accepting). An automaton without
+    edges has the empty language.
+
+    Attributes
+    ----------
+    propositions : tuple of str
+        Letter bit k <-> ``propositions[k]``.
+    num_states, initial, num_acceptance_sets : int
+    edges : tuple of Edge
+    cosafe : bool
+        The formula is (syntactically) co-safe and the automaton deterministic, built by
+        progression; reaching a state of ``final`` after a finite prefix proves acceptance.
+    final : frozenset of int
+        States from which every continuation is accepted.
+    formula : Formula
+        The translated formula.
+    deterministic : bool
+        At most one successor per state and letter.
+    translate_s : float
+        Wall-clock translation time, seconds.
+    """
+
+    propositions: tuple[str, ...]
+    num_states: int
+    initial: int
+    num_acceptance_sets: int
+    edges: tuple[Edge, ...]
+    cosafe: bool
+    final: frozenset[int]
+    formula: Formula
+    deterministic: bool
+    translate_s: float
+    # step tables: _tables[q][local letter] -> ((q', acc_bitmask), ...); _proj maps a letter
+    # over `propositions` to one over the formula's own propositions (None: identity).
+    _tables: tuple = field(repr=False, compare=False, default=())
+    _local_bits: tuple = field(repr=False, compare=False, default=())
+    _proj: tuple | None = field(repr=False, compare=False, default=None)
+
+    @property
+    def num_edges(self) -> int:
+        return len(self.edges)
+
+    def is_empty(self) -> bool:
+        """Whether the language is empty (useless states are pruned, so: no edges)."""
+        return not self.edges
+
+    def step(self, q: int, letter: int) -> tuple[tuple[int, int], ...]:
+        """All ``(q', acc_bitmask)`` reachable from state ``q`` reading ``letter``.
+
+        ``letter`` is a bitmask over :attr:`propositions`; bit i of ``acc_bitmask`` is set
+        iff the transition belongs to acceptance set i.
+        """
+        proj = self._proj
+        if proj is not None:
+            local = proj[letter]
+        elif self._local_bits:
+            local = 0
+            for k, bit in enumerate(self._local_bits):
+                if letter & bit:
+                    local |= 1 << k
+        else:
+            local = letter
+        return self._tables[q][local]
+
+    def to_hoa(self) -> str:
+        """The automaton in HOA v1 (readable by ``spot.automaton``)."""
+        k = self.num_acceptance_sets
+        if k == 0:
+            acc_name, acc = "all", "0 t"
+        elif k == 1:
+            acc_name, acc = "Buchi", "1 Inf(0)"
+        else:
+            acc_name = f"generalized-Buchi {k}"
+            acc = f"{k} " + "&".join(f"Inf({i})" for i in range(k))
+        name = str(self.formula).replace("\\", "\\\\").replace('"', '\\"')
+        index = {p: i for i, p in enumerate(self.propositions)}
+        props = "trans-labels explicit-labels trans-acc"
+        if self.deterministic:
+            props += " deterministic"
+        lines = [
+            "HOA: v1",
+            f'name: "{name}"',
+            f"States: {self.num_states}",
+            f"Start: {self.initial}",
+            f"AP: {len(self.propositions)}" + "".join(f' "{p}"' for p in self.propositions),
+            f"acc-name: {acc_name}",
+            f"Acceptance: {acc}",
+            f"properties: {props}",
+            "--BODY--",
+        ]
+        by_src: dict[int, list[Edge]] = {q: [] for q in range(self.num_states)}
+        for e in self.edges:
+            by_src[e.src].append(e)
+        for q in range(self.num_states):
+            lines.append(f"State: {q}")
+            for e in by_src[q]:
+                mark = " {" + " ".join(map(str, sorted(e.acc))) + "}" if e.acc else ""
+                lines.append(f"[{_hoa_label(e.guard, index)}] {e.dst}{mark}")
+        lines.append("--END--")
+        return "\n".join(lines) + "\n"
+
+    def to_dot(self) -> str:
+        """Graphviz text (final states double-circled, acceptance marks in braces)."""
+        out = ["digraph automaton {", "  rankdir=LR;", '  init [shape=point, label=""];']
+        for q in range(self.num_states):
+            shape = "doublecircle" if q in self.final else "circle"
+            out.append(f'  {q} [shape={shape}, label="{q}"];')
+        out.append(f"  init -> {self.initial};")
+        for e in self.edges:
+            mark = " {" + ",".join(map(str, sorted(e.acc))) + "}" if e.acc else ""
+            label = (str(e.guard) + mark).replace('"', '\\"')
+            out.append(f'  {e.src} -> {e.dst} [label="{label}"];')
+        out.append("}")
+        return "\n".join(out) + "\n"
+
+
+def _hoa_label(g: Formula, index: dict[str, int]) -> str:
+    op = g.op
+    if op == "true":
+        return "t"
+    if op == "false":
+        return "f"
+    if op == "ap":
+        return str(index[g.name])
+    if op == "!":
+        return "!" + _hoa_label(g.children[0], index)
+    a, b = (_hoa_label(c, index) for c in g.children)
+    if op == "&":
+        return f"({a})&({b})" if "|" in a + b else f"{a}&{b}"
+    if op == "|":
+        return f"{a} | {b}"
+    raise ValueError(f"guard with temporal operator {op!r}")
+
+
+# ----------------------------------------------------------------------------------------
+# Public entry point
+# ----------------------------------------------------------------------------------------
+
+def translate(spec: str | Formula, propositions: Iterable[str] | None = None) -> Automaton:
+    """Translate an LTL formula into a transition-based generalized Büchi automaton.
+
+    Parameters
+    ----------
+    spec : str or Formula
+        The LTL specification.
+    propositions : iterable of str, optional
+        The letter alphabet (e.g. the transition system's propositions, in its bit order).
+        Every proposition of ``spec`` must be among them. Default: the formula's own, sorted.
+
+    Returns
+    -------
+    Automaton
+
+    Raises
+    ------
+    SpecSyntaxError, UnknownPropositionError
+
+    Examples
+    --------
+    >>> aut = translate("F g1 & F g2")
+    >>> aut.num_states, aut.cosafe, sorted(aut.final)
+    (4, True, [3])
+    """
+    t0 = time.perf_counter()
+    allowed = None if propositions is None else tuple(dict.fromkeys(propositions))
+    f = parse_ltl(spec, allowed)
+    props = allowed if allowed is not None else tuple(sorted(f.atoms()))
+    local = tuple(p for p in props if p in f.atoms())  # letters we actually distinguish
+    nnf = to_nnf(f)
+    cosafe = is_syntactically_cosafe(nnf)
+    if cosafe:
+        raw = _progression(nnf, local)
+    else:
+        raw = _tableau(nnf, local)
+    groups, initial, num_acc, final = _finish(*raw, keep_acceptance=cosafe)
+
+    n_local = len(local)
+    letters = 1 << n_local
+    bit_of = {p: 1 << i for i, p in enumerate(props)}
+    local_bits = tuple(bit_of[p] for p in local)
+    n = len(groups)
+    tables = []
+    edges = []
+    deterministic = True
+    for q in range(n):
+        row: list[list[tuple[int, int]]] = [[] for _ in range(letters)]
+        for (dst, acc), letterset in groups[q].items():
+            edges.append(Edge(q, dst, _guard(letterset, local, n_local),
+                              frozenset(i for i in range(num_acc) if acc >> i & 1)))
+            s = letterset
+            while s:
+                low = s & -s
+                row[low.bit_length() - 1].append((dst, acc))
+                s ^= low
+        deterministic &= all(len(r) <= 1 for r in row)
+        tables.append(tuple(tuple(sorted(r)) for r in row))
+
+    proj = None
+    if local_bits != tuple(1 << i for i in range(n_local)) and len(props) <= 16:
+        proj = []
+        for letter in range(1 << len(props)):
+            v = 0
+            for k, bit in enumerate(local_bits):
+                if letter & bit:
+                    v |= 1 << k
+            proj.append(v)
+        proj = tuple(proj)
+    return Automaton(
+        propositions=props, num_states=n, initial=initial, num_acceptance_sets=num_acc,
+        edges=tuple(edges), cosafe=cosafe, final=frozenset(final), formula=f,
+        deterministic=deterministic, translate_s=time.perf_counter() - t0,
+        _tables=tuple(tables), _local_bits=local_bits if proj is None else (), _proj=proj,
+    )
+
+
+# ----------------------------------------------------------------------------------------
+# Letter sets as truth tables: bit m of an int <-> local letter m.
+# ----------------------------------------------------------------------------------------
+
+def _var_masks(n: int) -> list[int]:
+    """masks[x] = set of letters (over n variables) in which variable x is true."""
+    full = (1 << (1 << n)) - 1
+    masks = []
+    for x in range(n):
+        block = ((1 << (1 << x)) - 1) << (1 << x)  # 2^x ones after 2^x zeros
+        period = 1 << (x + 1)
+        m = 0
+        for start in range(0, 1 << n, period):
+            m |= block << start
+        masks.append(m & full)
+    return masks
+
+
+def _guard(letterset: int, local: tuple[str, ...], n: int) -> Formula:
+    """A compact sum-of-products formula for a set of letters (Minato-Morreale ISOP)."""
+    full = (1 << (1 << n)) - 1
+    if letterset == full:
+        return TRUE
+    if letterset == 0:
+        return FALSE
+    masks = _var_masks(n)
+
+    def cof(fn: int, x: int) -> tuple[int, int]:
+        m, s = masks[x], 1 << x
+        hi = fn & m
+        lo = fn & ~m & full
+        return lo | (lo << s), hi | (hi >> s)
+
+    def isop(lower: int, upper: int, x: int):
+        if lower == 0:
+            return [], 0
+        if upper == full:
+            return [()], full
+        x -= 1
+        while x >= 0:
+            l0, l1 = cof(lower, x)
+            u0, u1 = cof(upper, x)
+            if l0 != l1 or u0 != u1:
+                break
+            x -= 1
+        c0, f0 = isop(l0 & ~u1 & full, u0, x)
+        c1, f1 = isop(l1 & ~u0 & full, u1, x)
+        rest = (l0 & ~f0 & full) | (l1 & ~f1 & full)
+        cs, fs = isop(rest, u0 & u1, x)
+        cover = [c + ((x, False),) for c in c0] + [c + ((x, True),) for c in c1] + cs
+        fn = (f0 & ~masks[x] & full) | (f1 & masks[x]) | fs
+        return cover, fn
+
+    cover, _ = isop(letterset, letterset, n)
+    terms = []
+    for cube in cover:
+        lits = [Formula("ap", (), local[x]) if val else Formula("!", (Formula("ap", (), local[x]),))
+                for x, val in sorted(cube)]
+        term = lits[0] if lits else TRUE
+        for lit in lits[1:]:
+            term = Formula("&", (term, lit))
+        terms.append(term)
+    g = terms[0]
+    for t in terms[1:]:
+        g = Formula("|", (g, t))
+    return g
+
+
+# ----------------------------------------------------------------------------------------
+# Construction 1: co-safe formulas by progression (deterministic)
+# ----------------------------------------------------------------------------------------
+# A residual obligation is a positive Boolean combination of "elements" (NNF subformulas
+# whose top operator is not & or |), kept as its minimal DNF: a frozenset of cubes, each a
+# frozenset of elements. {} is false, {frozenset()} is true. Monotone functions have a
+# unique minimal DNF, so equal residuals (propositionally) are equal states.
+
+_DNF_TRUE = frozenset({frozenset()})
+_DNF_FALSE: frozenset = frozenset()
+
+
+def _minimize(cubes: Iterable[frozenset]) -> frozenset:
+    out: list[frozenset] = []
+    for c in sorted(set(cubes), key=len):
+        if not any(o <= c for o in out):
+            out.append(c)
+    return frozenset(out)
+
+
+def _dnf_or(a: frozenset, b: frozenset) -> frozenset:
+    if a == _DNF_TRUE or b == _DNF_TRUE:
+        return _DNF_TRUE
+    return _minimize(a | b)
+
+
+def _dnf_and(a: frozenset, b: frozenset) -> frozenset:
+    if not a or not b:
+        return _DNF_FALSE
+    if a == _DNF_TRUE:
+        return b
+    if b == _DNF_TRUE:
+        return a
+    cubes = []
+    for x in a:
+        for y in b:
+            c = x | y
+            if not _contradictory(c):
+                cubes.append(c)
+    return _minimize(cubes)
+
+
+def _contradictory(cube: frozenset) -> bool:
+    for e in cube:
+        if e.op == "!" and e.children[0] in cube:
+            return True
+    return False
+
+
+def _dnf(f: Formula) -> frozenset:
+    if f.op == "true":
+        return _DNF_TRUE
+    if f.op == "false":
+        return _DNF_FALSE
+    if f.op == "&":
+        return _dnf_and(_dnf(f.children[0]), _dnf(f.children[1]))
+    if f.op == "|":
+        return _dnf_or(_dnf(f.children[0]), _dnf(f.children[1]))
+    return frozenset({frozenset({f})})
+
+
+def _progression(nnf: Formula, local: tuple[str, ...]):
+    """Deterministic automaton of a co-safe NNF formula; returns the raw graph for _finish."""
+    bit = {p: 1 << i for i, p in enumerate(local)}
+    letters = 1 << len(local)
+    memo: dict[tuple[Formula, int], frozenset] = {}
+
+    def prog(e: Formula, letter: int) -> frozenset:
+        key = (e, letter)
+        r = memo.get(key)
+        if r is not None:
+            return r
+        op, ch = e.op, e.children
+        if op == "true":
+            r = _DNF_TRUE
+        elif op == "false":
+            r = _DNF_FALSE
+        elif op == "ap":
+            r = _DNF_TRUE if letter & bit[e.name] else _DNF_FALSE
+        elif op == "!":
+            r = _DNF_FALSE if letter & bit[ch[0].name] else _DNF_TRUE
+        elif op == "&":
+            r = _dnf_and(prog(ch[0], letter), prog(ch[1], letter))
+        elif op == "|":
+            r = _dnf_or(prog(ch[0], letter), prog(ch[1], letter))
+        elif op == "X":
+            r = _dnf(ch[0])
+        elif op == "F":
+            r = _dnf_or(prog(ch[0], letter), frozenset({frozenset({e})}))
+        elif op == "U":
+            r = _dnf_or(prog(ch[1], letter),
+                        _dnf_and(prog(ch[0], letter), frozenset({frozenset({e})})))
+        elif op == "M":
+            r = _dnf_and(prog(ch[1], letter),
+                         _dnf_or(prog(ch[0], letter), frozenset({frozenset({e})})))
+        else:
+            raise ValueError(f"operator {op!r} in a co-safe formula")
+        memo[key] = r
+        return r
+
+    index: dict[frozenset, int] = {}
+    states: list[frozenset] = []
+    groups: list[dict[tuple[int, int], int]] = []
+
+    def state_id(d: frozenset) -> int:
+        if d not in index:
+            index[d] = len(states)
+            states.append(d)
+        return index[d]
+
+    initial = state_id(_dnf(nnf))
+    todo = deque([initial])
+    seen = {initial}
+    while todo:
+        q = todo.popleft()
+        d = states[q]
+        g: dict[tuple[int, int], int] = {}
+        if d == _DNF_TRUE:
+            g[(q, 1)] = (1 << letters) - 1  # the final self-loop carries acceptance set 0
+        elif d:
+            for letter in range(letters):
+                succ = _DNF_FALSE
+                for cube in d:
+                    c = _DNF_TRUE
+                    for e in cube:
+                        c = _dnf_and(c, prog(e, letter))
+                        if not c:
+                            break
+                    succ = _dnf_or(succ, c)
+                    if succ == _DNF_TRUE:
+                        break
+                if succ:
+                    r = state_id(succ)
+                    g[(r, 0)] = g.get((r, 0), 0) | (1 << letter)
+                    if r not in seen:
+                        seen.add(r)
+                        todo.append(r)
+        groups.append(g)
+
+    # Universal states: every letter leads (only) to universal states; merge them into true.
+    full = (1 << letters) - 1
+    if _DNF_TRUE in index:
+        t = index[_DNF_TRUE]
+        universal = {t}
+        changed = True
+        while changed:
+            changed = False
+            for q, g in enumerate(groups):
+                if q in universal:
+                    continue
+                covered = 0
+                ok = True
+                for (dst, _), ls in g.items():
+                    if dst not in universal:
+                        ok = False
+                        break
+                    covered |= ls
+                if ok and covered == full:
+                    universal.add(q)
+                    changed = True
+        for q in range(len(groups)):
+            if q in universal:
+                groups[q] = {(t, 1): full}
+            else:
+                new: dict[tuple[int, int], int] = {}
+                for (dst, acc), ls in groups[q].items():
+                    key = (t, 0) if dst in universal else (dst, acc)
+                    new[key] = new.get(key, 0) | ls
+                groups[q] = new
+        final = {t}
+    else:
+        final = set()
+    return groups, initial, 1, final, letters
+
+
+# ----------------------------------------------------------------------------------------
+# Construction 2: full LTL by tableau (GPVW / Couvreur style, transition-based acceptance)
+# ----------------------------------------------------------------------------------------
+
+def _conjuncts(f: Formula) -> frozenset:
+    """Top-level conjuncts of ``f`` as a set of obligations (``true`` -> empty set)."""
+    out = set()
+    stack = [f]
+    while stack:
+        g = stack.pop()
+        if g.op == "&":
+            stack.extend(g.children)
+        elif g.op != "true":
+            out.add(g)
+    return frozenset(out)
+
+
+def _tableau(nnf: Formula, local: tuple[str, ...]):
+    bit = {p: 1 << i for i, p in enumerate(local)}
+    letters = 1 << len(local)
+    masks = _var_masks(len(local))
+    full_letters = (1 << letters) - 1
+
+    eventualities: dict[Formula, int] = {}
+    stack = [nnf]
+    while stack:
+        g = stack.pop()
+        if g.op in ("U", "F", "M") and g not in eventualities:
+            eventualities[g] = len(eventualities)
+        stack.extend(g.children)
+    num_acc = len(eventualities)
+    all_acc = (1 << num_acc) - 1
+
+    def expand(obligations: frozenset) -> list[tuple[int, int, frozenset, int]]:
+        """All ways to meet `obligations`: (positive lits, negative lits, next, acc mask)."""
+        out: list[tuple[int, int, frozenset, int]] = []
+
+        def rec(todo: list, done: frozenset, pos: int, neg: int, nxt: frozenset, post: int):
+            while todo:
+                g = todo.pop()
+                if g in done:
+                    continue
+                done = done | {g}
+                op, ch = g.op, g.children
+                if op == "true":
+                    continue
+                if op == "false":
+                    return
+                if op == "ap":
+                    b = bit[g.name]
+                    if neg & b:
+                        return
+                    pos |= b
+                elif op == "!":
+                    b = bit[ch[0].name]
+                    if pos & b:
+                        return
+                    neg |= b
+                elif op == "&":
+                    todo = todo + [ch[1], ch[0]]
+                elif op == "X":
+                    nxt = nxt | _conjuncts(ch[0])
+                elif op == "G":
+                    todo = todo + [ch[0]]
+                    nxt = nxt | {g}
+                elif op == "|":
+                    rec(todo + [ch[1]], done, pos, neg, nxt, post)
+                    todo = todo + [ch[0]]
+                elif op == "F":  # a now, or postpone
+                    rec(list(todo), done, pos, neg, nxt | {g}, post | 1 << eventualities[g])
+                    todo = todo + [ch[0]]
+                elif op == "U":  # b now, or a now and postpone
+                    rec(todo + [ch[0]], done, pos, neg, nxt | {g}, post | 1 << eventualities[g])
+                    todo = todo + [ch[1]]
+                elif op == "M":  # a & b now, or b now and postpone
+                    rec(todo + [ch[1]], done, pos, neg, nxt | {g}, post | 1 << eventualities[g])
+                    todo = todo + [ch[1], ch[0]]
+                elif op == "R":  # a & b now, or b now and a R b next
+                    rec(todo + [ch[1]], done, pos, neg, nxt | {g}, post)
+                    todo = todo + [ch[1], ch[0]]
+                elif op == "W":  # b now, or a now and a W b next
+                    rec(todo + [ch[0]], done, pos, neg, nxt | {g}, post)
+                    todo = todo + [ch[1]]
+                else:
+                    raise ValueError(f"operator {op!r} not in NNF")
+            out.append((pos, neg, nxt, all_acc & ~post))
+
+        rec(list(obligations), frozenset(), 0, 0, frozenset(), 0)
+        # Drop expansions implied by a weaker one with at least the same acceptance.
+        out = list(dict.fromkeys(out))
+        kept = []
+        for e in out:
+            p, n_, x, a = e
+            if not any(e2 != e and e2[0] & p == e2[0] and e2[1] & n_ == e2[1] and e2[2] <= x
+                       and e2[3] & a == a for e2 in out):
+                kept.append(e)
+        return kept
+
+    index: dict[frozenset, int] = {}
+    states: list[frozenset] = []
+    groups: list[dict[tuple[int, int], int]] = []
+
+    def state_id(s: frozenset) -> int:
+        if s not in index:
+            index[s] = len(states)
+            states.append(s)
+        return index[s]
+
+    init = _conjuncts(nnf)
+    initial = state_id(init)
+    todo = deque([initial])
+    seen = {initial}
+    while todo:
+        q = todo.popleft()
+        g: dict[tuple[int, int], int] = {}
+        for pos, neg, nxt, acc in expand(states[q]):
+            ls = full_letters
+            for k in range(len(local)):
+                if pos >> k & 1:
+                    ls &= masks[k]
+                elif neg >> k & 1:
+                    ls &= ~masks[k]
+            ls &= full_letters
+            if not ls:
+                continue
+            r = state_id(nxt)
+            g[(r, acc)] = g.get((r, acc), 0) | ls
+            if r not in seen:
+                seen.add(r)
+                todo.append(r)
+        groups.append(g)
+    final = {index[frozenset()]} if frozenset() in index else set()
+    return groups, initial, num_acc, final, letters
+
+
+# ----------------------------------------------------------------------------------------
+# Clean-up shared by both constructions
+# ----------------------------------------------------------------------------------------
+
+def _sccs(n: int, succ: list[list[int]]) -> list[int]:
+    """Tarjan's SCCs (iterative); returns comp[q]."""
+    index = [-1] * n
+    low = [0] * n
+    comp = [-1] * n
+    on_stack = [False] * n
+    stack: list[int] = []
+    counter = 0
+    ncomp = 0
+    for root in range(n):
+        if index[root] != -1:
+            continue
+        work = [(root, 0)]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack[root] = True
+        while work:
+            v, i = work[-1]
+            if i < len(succ[v]):
+                work[-1] = (v, i + 1)
+                w = succ[v][i]
+                if index[w] == -1:
+                    index[w] = low[w] = counter
+                    counter += 1
+                    stack.append(w)
+                    on_stack[w] = True
+                    work.append((w, 0))
+                elif on_stack[w]:
+                    low[v] = min(low[v], index[w])
+            else:
+                work.pop()
+                if work:
+                    u = work[-1][0]
+                    low[u] = min(low[u], low[v])
+                if low[v] == index[v]:
+                    while True:
+                        w = stack.pop()
+                        on_stack[w] = False
+                        comp[w] = ncomp
+                        if w == v:
+                            break
+                    ncomp += 1
+    return comp
+
+
+def _dedupe(g: dict[tuple[int, int], int]) -> dict[tuple[int, int], int]:
+    """Per letter, drop (dst, acc) when (dst, acc') with acc' a strict superset is there."""
+    out = dict(g)
+    keys = list(out)
+    for k1 in keys:
+        for k2 in keys:
+            if k1 != k2 and k1[0] == k2[0] and (k1[1] & k2[1]) == k1[1] and k1 in out and k2 in out:
+                out[k1] &= ~out[k2]
+    return {k: v for k, v in out.items() if v}
+
+
+def _live(groups, num_acc):
+    """States that can reach an accepting SCC (one whose inner edges carry every set)."""
+    all_acc = (1 << num_acc) - 1
+    succ = [sorted({d for (d, _) in g}) for g in groups]
+    comp = _sccs(len(groups), succ)
+    acc_in: dict[int, int] = {}
+    for q, g in enumerate(groups):
+        for (d, a) in g:
+            if comp[d] == comp[q]:
+                acc_in[comp[q]] = acc_in.get(comp[q], 0) | a
+    good = {c for c, a in acc_in.items() if a == all_acc}
+    pred: list[list[int]] = [[] for _ in groups]
+    for q, s in enumerate(succ):
+        for d in s:
+            pred[d].append(q)
+    live = [comp[q] in good for q in range(len(groups))]
+    work = [q for q in range(len(groups)) if live[q]]
+    while work:
+        v = work.pop()
+        for u in pred[v]:
+            if not live[u]:
+                live[u] = True
+                work.append(u)
+    return live, comp
+
+
+def _bisimulation_quotient(groups, initial, final):
+    """Merge bisimilar states (same letters to the same classes with the same marks).
+
+    Returns (groups, 0, final) renumbered in BFS order from the initial state; states
+    unreachable from it are dropped.
+    """
+    states = range(len(groups))
+    block = [0] * len(groups)
+    nblocks = 1
+    while True:
+        sigs: dict = {}
+        new_block = [0] * len(groups)
+        for q in states:
+            sig: dict[tuple[int, int], int] = {}
+            for (d, a), ls in groups[q].items():
+                key = (block[d], a)
+                sig[key] = sig.get(key, 0) | ls
+            new_block[q] = sigs.setdefault(frozenset(_dedupe(sig).items()), len(sigs))
+        block = new_block
+        if len(sigs) == nblocks:
+            break
+        nblocks = len(sigs)
+    rep: dict[int, int] = {}
+    for q in states:
+        rep.setdefault(block[q], q)
+    order = {block[initial]: 0}
+    queue = deque([block[initial]])
+    quotient = []
+    while queue:
+        b = queue.popleft()
+        g: dict[tuple[int, int], int] = {}
+        for (d, a), ls in groups[rep[b]].items():
+            g[(block[d], a)] = g.get((block[d], a), 0) | ls
+        g = _dedupe(g)
+        for (db, a), _ in sorted(g.items(), key=lambda kv: ((kv[1] & -kv[1]).bit_length(), kv[0][1])):
+            if db not in order:
+                order[db] = len(order)
+                queue.append(db)
+        quotient.append((b, g))
+    out: list = [None] * len(order)
+    for b, g in quotient:
+        out[order[b]] = {(order[db], a): ls for (db, a), ls in g.items()}
+    new_final = {order[block[q]] for q in final if block[q] in order}
+    return out, 0, new_final
+
+
+def _finish(groups, initial, num_acc, final, letters, keep_acceptance):
+    """Prune useless states, merge bisimilar ones, strip marks that cannot matter, merge again.
+
+    Returns (groups, initial, num_acc, final) with initial == 0; an empty language gives a
+    single state without edges.
+    """
+    groups = [_dedupe(g) for g in groups]
+    live, _ = _live(groups, num_acc)
+    if not live[initial]:
+        return [{}], 0, num_acc, set()
+    groups = [{k: ls for k, ls in g.items() if live[k[0]]} if live[q] else {}
+              for q, g in enumerate(groups)]
+    groups, initial, final = _bisimulation_quotient(groups, initial, final)
+
+    # Marks on edges between SCCs are seen finitely often on any run: irrelevant.
+    _, comp = _live(groups, num_acc)
+    stripped = []
+    for q, g in enumerate(groups):
+        h: dict[tuple[int, int], int] = {}
+        for (d, a), ls in g.items():
+            key = (d, a if comp[d] == comp[q] else 0)
+            h[key] = h.get(key, 0) | ls
+        stripped.append(_dedupe(h))
+    groups = stripped
+    if not keep_acceptance and num_acc:
+        # An acceptance set on every cyclic edge constrains nothing; drop it.
+        on_all = (1 << num_acc) - 1
+        for q, g in enumerate(groups):
+            for (d, a) in g:
+                if comp[d] == comp[q]:
+                    on_all &= a
+        keep_bits = [i for i in range(num_acc) if not on_all >> i & 1]
+        if len(keep_bits) < num_acc:
+            renamed = []
+            for g in groups:
+                h = {}
+                for (d, a), ls in g.items():
+                    a2 = sum(1 << j for j, i in enumerate(keep_bits) if a >> i & 1)
+                    h[(d, a2)] = h.get((d, a2), 0) | ls
+                renamed.append(_dedupe(h))
+            groups = renamed
+            num_acc = len(keep_bits)
+    groups, initial, final = _bisimulation_quotient(groups, initial, final)
+    return groups, initial, num_acc, final
+
+
