@@ -310,8 +310,8 @@ def simulate_unicycle(ax, ay, dt: float, x0: float, y0: float, theta0: float = 0
     -----
     **The singularity at v = 0.**  ``ω = a_⊥ / v`` is undefined when the vehicle is stopped: a
     unicycle at rest cannot accelerate sideways, so the exact linearization breaks down there
-    (e.g. at the start of every plan).  We use this treatment: whenever ``|v| < v_eps`` and a
-    nonzero acceleration is commanded, the vehicle *turns in place* to the direction of the
+    (e.g. at the start of every plan).  We use this treatment: whenever ``|v| < v_eps`` and the
+    commanded acceleration has a sideways component, the vehicle *turns in place* to the direction of the
     commanded acceleration, ``θ ← atan2(a_y, a_x)``, keeping the part of its (tiny) velocity along
     the new heading, ``v ← v cos(Δθ)``.  A unicycle at rest can rotate freely, so this is physically
     admissible; from then on the command lies along the heading, so ``ω = 0`` and ``v̇ = |a|``
@@ -320,6 +320,8 @@ def simulate_unicycle(ax, ay, dt: float, x0: float, y0: float, theta0: float = 0
     exact law of eq. (7) is used; the integrator stops when ``|v|`` falls below ``v_eps`` in the
     middle of an interval (a terminal event) and applies the reset there.  Resets are counted in
     ``heading_resets``; the turn itself is instantaneous (an impulse of ω, not in ``omega``).
+    A command along the heading needs no turn (``ω = 0`` already), so braking to a stop and
+    then accelerating backwards drives the vehicle in reverse (``v < 0``) rather than turning it.
 
     Why not the alternatives: a plain floor ``v ← max(v, ε)`` in the division makes ω huge and
     drives the vehicle on a wrong curve; setting θ from the linear model's velocity direction
@@ -361,7 +363,10 @@ def simulate_unicycle(ax, ay, dt: float, x0: float, y0: float, theta0: float = 0
         t_now = t_start
         pending = grid
         for _ in range(10_000):  # each pass ends at the interval end or at a slow-down event
-            if abs(state[3]) < v_eps and (a[0] != 0.0 or a[1] != 0.0):
+            lateral = -np.sin(state[2]) * a[0] + np.cos(state[2]) * a[1]
+            # Turn in place only when the command has a sideways part (braking to a stop and
+            # reversing along the heading needs no turn: omega = 0 there anyway).
+            if abs(state[3]) < v_eps and abs(lateral) > 1e-9 * np.hypot(a[0], a[1]):
                 heading = np.arctan2(a[1], a[0])
                 turn = (heading - state[2] + np.pi) % (2.0 * np.pi) - np.pi
                 if abs(turn) > 1e-12:
