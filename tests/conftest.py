@@ -1,0 +1,39 @@
+"""Shared fixtures."""
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def from_spot():
+    """Convert a ``spot.formula`` into our :class:`Formula` by walking Spot's syntax tree."""
+    spot = pytest.importorskip("spot")
+    from tlnav_lib.ltl import FALSE, TRUE, Formula
+
+    binary = {spot.op_Implies: "->", spot.op_Equiv: "<->", spot.op_U: "U", spot.op_R: "R",
+              spot.op_W: "W", spot.op_M: "M"}
+    unary = {spot.op_Not: "!", spot.op_X: "X", spot.op_F: "F", spot.op_G: "G"}
+    nary = {spot.op_And: "&", spot.op_Or: "|"}
+
+    def convert(f):
+        k = f.kind()
+        if k == spot.op_tt:
+            return TRUE
+        if k == spot.op_ff:
+            return FALSE
+        if k == spot.op_ap:
+            return Formula("ap", (), f.ap_name())
+        ch = [convert(c) for c in f]
+        if k in unary:
+            return Formula(unary[k], (ch[0],))
+        if k in binary:
+            return Formula(binary[k], (ch[0], ch[1]))
+        if k == spot.op_Xor:
+            return Formula("!", (Formula("<->", (ch[0], ch[1])),))
+        if k in nary:
+            out = ch[0]
+            for c in ch[1:]:
+                out = Formula(nary[k], (out, c))
+            return out
+        raise ValueError(f"unsupported Spot operator in {f}")
+
+    return convert
