@@ -1,0 +1,244 @@
+"""Metrics of the paper's Table 1 for the four planners (RRT*, A*, LTL + MILP, LTL) on a scenario.
+
+For each planner the path whose numbers are reported is:
+
+* ``"LTL"``: the reference path of the symbolic planner itself (no tracking, no J);
+* ``"LTL + MILP"``: the MILP's tracked trajectory of that reference;
+* ``"A*"`` / ``"RRT*"``: the MILP's tracked trajectory of the baseline path resampled to one waypoint
+  per time step ("MILP + A*", "MILP + RRT*"), as the authors reported them.
+
+ρ is ``min_k d(p_k)``, the smallest distance (m) of the path's samples to the walls of the
+**non-inflated** map (:func:`tlnav_lib.stl.safety_robustness`); T is planning + tracking time (s);
+J the MILP cost ``q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
+from .stl import safety_robustness
+
+#: Row order of Table 1 (the paper's).
+PLANNERS = ("RRT*", "A*", "LTL + MILP", "LTL")
+
+#: Turns smaller than this (degrees) do not count as heading changes.
+HEADING_TOL_DEG = 1.0
+
+
+def heading_changes(path, tol_deg: float = HEADING_TOL_DEG) -> int:
+    """Number of vertices of the polyline where the heading turns by more than ``tol_deg`` degrees.
+
+    Zero-length steps (the vehicle standing still) are skipped.
+
+    Parameters
+    ----------
+    path : array_like, shape (N, 2)
+        Positions in metres.
+    """
+    p = np.asarray(path, dtype=float).reshape(-1, 2)
+    d = np.diff(p, axis=0)
+    d = d[np.linalg.norm(d, axis=1) > 1e-9]
+    if len(d) < 2:
+        return 0
+    h = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs((np.diff(h) + math.pi) % (2 * math.pi) - math.pi)
+    return int((turn > math.radians(tol_deg)).sum())
+
+
+def total_turning(path) -> float:
+    """Sum of the absolute heading changes along the polyline, radians."""
+    p = np.asarray(path, dtype=float).reshape(-1, 2)
+    d = np.diff(p, axis=0)
+    d = d[np.linalg.norm(d, axis=1) > 1e-9]
+    if len(d) < 2:
+        return 0.0
+    h = np.arctan2(d[:, 1], d[:, 0])
+    return float(np.abs((np.diff(h) + math.pi) % (2 * math.pi) - math.pi).sum())
+
+
+@dataclass(frozen=True)
+class PlannerRun:
+    """One planner on one scenario, with the metrics of Table 1.
+
+    Attributes
+    ----------
+    planner : str
+        One of :data:`PLANNERS`.
+    scenario : str
+        Short scenario key (``"simple"``, ``"complex"``) or name.
+    raw_path : ndarray, shape (M, 2)
+        The planner's own path (metres): the figure's curve for A*, RRT* and LTL.
+    path : ndarray, shape (N, 2)
+        The path the metrics are measured on (tracked trajectory, or the LTL reference itself).
+    distances : ndarray, shape (N,)
+        ``d(p_k)`` distance (m) to the raw map's walls per sample (Figures 4 and 5).
+    rho : float
+        ``min(distances)`` in metres.
+    rho_min : float
+    planning_s, tracking_s, total_s : float
+        Seconds (``tracking_s`` is 0 for ``"LTL"``).
+    J : float
+        MILP cost (NaN for ``"LTL"``).
+    length : float
+        Length of ``path`` in metres.
+    smoothness : int
+        Number of heading changes of ``path`` (:func:`heading_changes`).
+    tracking : TrackingResult or None
+    details : dict
+        Extra numbers (planner iterations, MILP sizes...).
+    """
+
+    planner: str
+    scenario: str
+    raw_path: np.ndarray
+    path: np.ndarray
+    distances: np.ndarray
+    rho: float
+    rho_min: float
+    planning_s: float
+    tracking_s: float
+    total_s: float
+    J: float
+    length: float
+    smoothness: int
+    tracking: object = None
+    details: dict = field(default_factory=dict)
+
+    @property
+    def margin(self) -> float:
+        """``rho - rho_min`` (m): robustness of ``alw(d > rho_min)``."""
+        return self.rho - self.rho_min
+
+
+def _run(planner, key, raw, path, grid_map, rho_min, planning_s, tracking, details) -> PlannerRun:
+    sr = safety_robustness(grid_map, path, rho_min)
+    tracking_s = float(tracking.timings["milp_s"]) if tracking is not None else 0.0
+    return PlannerRun(
+        planner=planner, scenario=key, raw_path=np.asarray(raw, float), path=np.asarray(path, float),
+        distances=sr.distances, rho=sr.rho_safety, rho_min=float(rho_min), planning_s=float(planning_s),
+        tracking_s=tracking_s, total_s=float(planning_s) + tracking_s,
+        J=float(tracking.J) if tracking is not None else math.nan, length=path_length(path),
+        smoothness=heading_changes(path), tracking=tracking, details=details,
+    )
+
+
+def track_baseline(scenario, base: BaselinePath, *, milp_settings=None):
+    """Track a baseline path with the MILP ("MILP + A*", "MILP + RRT*").
+
+    The path is resampled to one waypoint per time step with the LTL path's spacing (one cell
+    per step) and the goals are required at the resampled goal points.
+
+    Returns
+    -------
+    reference : ndarray, shape (N, 2)
+    tracking : TrackingResult
+    """
+    from .milp import track
+
+    ref, idx = resample_path(base.path, scenario.inflated_map.cell_size, base.goal_indices)
+    goals = [(n, scenario.regions[n].box, i) for n, i in zip(base.goals, idx)]
+    tr = track(scenario.grid_map, ref, goals=goals, start=scenario.start, controller=scenario.controller,
+               settings=milp_settings)
+    return ref, tr
+
+
+def evaluate_planners(scenario, key: str | None = None, *, ts=None, milp_settings=None,
+                      rrt_settings: RRTStarSettings | None = None, progress=None) -> dict[str, PlannerRun]:
+    """Run the four planners of Table 1 on ``scenario`` and measure them.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    key : str, optional
+        Label stored in the runs (default the scenario name).
+    ts : TransitionSystem, optional
+        Reuse a transition system built earlier.
+    milp_settings : MilpSettings, optional
+    rrt_settings : RRTStarSettings, optional
+    progress : callable, optional
+        Called with a short text before each step (e.g. a tqdm bar's ``set_postfix_str``).
+
+    Returns
+    -------
+    dict planner -> PlannerRun, in :data:`PLANNERS` order.
+    """
+    from . import pipeline
+    from .transition_system import build_transition_system
+
+    key = key or scenario.name
+    note = progress or (lambda _text: None)
+    rho_min = scenario.controller.rho_min
+    note(f"{key}: LTL")
+    ts_s = 0.0
+    if ts is None:  # building the transition system is part of the LTL stage's time
+        t0 = time.perf_counter()
+        ts = build_transition_system(scenario)
+        ts_s = time.perf_counter() - t0
+    ltl = pipeline.run(scenario, stage="ltl", ts=ts)
+    ltl_s = ltl.timings["ltl_s"] + ts_s
+    note(f"{key}: LTL + MILP")
+    full = pipeline.run(scenario, stage="full", reference=ltl.plan, milp_settings=milp_settings)
+    order = [g[0] for g in ltl.goals]
+    runs = {
+        "LTL": _run("LTL", key, ltl.reference, ltl.reference, scenario.grid_map, rho_min, ltl_s, None,
+                    {"cells": len(ltl.plan.cells), "product_states_explored": ltl.plan.product_states_explored}),
+        "LTL + MILP": _run("LTL + MILP", key, ltl.reference, full.tracking.positions, scenario.grid_map, rho_min,
+                           ltl_s, full.tracking, {"sizes": dict(full.tracking.sizes)}),
+    }
+    note(f"{key}: A*")
+    astar = plan_astar(scenario, order)
+    _, tr = track_baseline(scenario, astar, milp_settings=milp_settings)
+    runs["A*"] = _run("A*", key, astar.path, tr.positions, scenario.grid_map, rho_min, astar.planning_s, tr,
+                      dict(astar.details, raw_length=astar.length, sizes=dict(tr.sizes)))
+    note(f"{key}: RRT*")
+    rrt = rrt_star(scenario, order, settings=rrt_settings)
+    _, tr = track_baseline(scenario, rrt, milp_settings=milp_settings)
+    runs["RRT*"] = _run("RRT*", key, rrt.path, tr.positions, scenario.grid_map, rho_min, rrt.planning_s, tr,
+                        dict(rrt.details, raw_length=rrt.length, sizes=dict(tr.sizes)))
+    return {p: runs[p] for p in PLANNERS}
+
+
+def table1(runs: dict, paper_csv=None):
+    """Table 1 as a pandas DataFrame: our numbers beside the paper's.
+
+    Parameters
+    ----------
+    runs : dict
+        ``{map_key: {planner: PlannerRun}}`` with map keys ``"simple"``, ``"complex"``.
+    paper_csv : path, optional
+        The paper's numbers (columns planner, map, rho, time_s, J); default ``data/paper_table1.csv``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index (map, planner); columns ``rho`` (m), ``rho_paper``, ``T_plan_s``, ``T_track_s``,
+        ``T_s`` (total), ``T_paper_s``, ``J``, ``J_paper``, ``length_m``, ``heading_changes``,
+        ``margin`` (rho - rho_min).
+    """
+    import pandas as pd
+
+    from .scenario import data_path
+
+    paper = pd.read_csv(paper_csv or data_path("paper_table1.csv"))
+    ref = {(r.map, r.planner): r for r in paper.itertuples(index=False)}
+    rows = []
+    for key, by_planner in runs.items():
+        for planner in PLANNERS:
+            if planner not in by_planner:
+                continue
+            r = by_planner[planner]
+            p = ref.get((key, planner))
+            rows.append({
+                "map": key, "planner": planner,
+                "rho": r.rho, "rho_paper": getattr(p, "rho", math.nan),
+                "T_plan_s": r.planning_s, "T_track_s": r.tracking_s, "T_s": r.total_s,
+                "T_paper_s": getattr(p, "time_s", math.nan),
+                "J": r.J, "J_paper": getattr(p, "J", math.nan),
+                "length_m": r.length, "heading_changes": r.smoothness, "margin": r.margin,
+            })
+    return pd.DataFrame(rows).set_index(["map", "planner"])
