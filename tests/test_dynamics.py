@@ -136,3 +136,14 @@ def test_braking_then_reversing_needs_no_turn():
     assert traj.heading_resets == 0
     assert traj.v[-1] == pytest.approx(-1.0, abs=1e-9)  # driving backwards
     assert traj.max_deviation < 1e-9
+
+
+def test_regression_braking_to_rest_at_interval_end_does_not_stall():
+    # Braking along the heading to v = 0 exactly at a sample boundary used to re-fire the
+    # slow-down event forever; then a sideways command needs exactly one turn in place.
+    traj = simulate_unicycle([1.0, -1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, -1.0], 1.0, 0.0, 0.0)
+    assert traj.heading_resets == 1
+    assert traj.max_deviation < 1e-6
+    # east: 0.5 m + 0.5 m braking to rest; north: 0.5 m, 1 m coasting, 0.5 m braking to rest
+    assert (traj.x[-1], traj.y[-1]) == (pytest.approx(1.0, abs=1e-6), pytest.approx(2.0, abs=1e-6))
+    assert abs(traj.v[-1]) < 1e-6

@@ -362,19 +362,23 @@ def simulate_unicycle(ax, ay, dt: float, x0: float, y0: float, theta0: float = 0
         sample_index[k] = count
         t_now = t_start
         pending = grid
-        for _ in range(10_000):  # each pass ends at the interval end or at a slow-down event
+        stopped = False  # the previous pass ended at the slow-down event
+        for _ in range(3):  # a pass ends at the interval end, or at a slow-down event (then a reset)
             lateral = -np.sin(state[2]) * a[0] + np.cos(state[2]) * a[1]
             # Turn in place only when the command has a sideways part (braking to a stop and
             # reversing along the heading needs no turn: omega = 0 there anyway).
-            if abs(state[3]) < v_eps and abs(lateral) > 1e-9 * np.hypot(a[0], a[1]):
+            sideways = abs(lateral) > 1e-9 * np.hypot(a[0], a[1])
+            if (abs(state[3]) < v_eps or stopped) and sideways:
                 heading = np.arctan2(a[1], a[0])
                 turn = (heading - state[2] + np.pi) % (2.0 * np.pi) - np.pi
-                if abs(turn) > 1e-12:
-                    resets += 1
-                    state[3] *= np.cos(turn)
-                    state[2] += turn
+                resets += 1
+                state[3] *= np.cos(turn)
+                state[2] += turn
+                sideways = False
+            # With no sideways command, omega = 0 keeps it so for the whole interval: no reset can
+            # be needed, so the slow-down event is off (it would otherwise re-fire at v -> 0).
             sol = solve_ivp(rhs, (t_now, t_end), state, method="DOP853", rtol=rtol, atol=atol,
-                            events=event, dense_output=True)
+                            events=event if sideways else None, dense_output=True)
             if sol.status == -1:
                 raise TlnavError(f"unicycle integration failed on sample interval {k}: {sol.message}")
             t_stop = sol.t[-1]
@@ -389,10 +393,11 @@ def simulate_unicycle(ax, ay, dt: float, x0: float, y0: float, theta0: float = 0
             pending = pending[pending >= t_stop] if sol.status == 1 else pending[:0]
             state = sol.y[:, -1].copy()
             t_now = t_stop
+            stopped = sol.status == 1
             if sol.status == 0:
                 break
         else:
-            raise TlnavError(f"unicycle integration stalled on sample interval {k} (speed chattering at v_eps)")
+            raise TlnavError(f"unicycle integration stalled on sample interval {k} (internal error)")
     # final point
     sample_index[n_samples] = count
     rows_t.append(np.array([n_samples * dt]))
