@@ -22,7 +22,6 @@ import numpy as np
 
 from .errors import (
     MapError,
-    NoPlanError,
     ScenarioError,
     SpecSyntaxError,
     TlnavError,
@@ -109,6 +108,8 @@ class PlaygroundResult:
         Safety robustness ``min_k distances[k]`` in metres.
     metrics : dict
         Name -> value for the metrics table (ρ, J, times in seconds, MILP size, path length).
+    pipeline : PipelineResult
+        The full result of :func:`tlnav_lib.pipeline.run` (warnings, goals, ρ margin and goal).
     """
 
     stage: str
@@ -119,6 +120,7 @@ class PlaygroundResult:
     distances: np.ndarray
     rho: float
     metrics: dict = field(default_factory=dict)
+    pipeline: object = None
 
 
 class PlaygroundController:
@@ -429,8 +431,18 @@ class PlaygroundController:
         return out
 
     # -- planning ------------------------------------------------------------------------------
-    def plan(self, stage: str = "milp", **milp_options) -> PlaygroundResult:
+    def plan(self, stage: str = "milp", milp_settings=None) -> PlaygroundResult:
         """Run the pipeline on the current scenario up to ``stage`` (``"ltl"`` or ``"milp"``).
+
+        Calls :func:`tlnav_lib.pipeline.run` with the cached transition system.
+
+        Parameters
+        ----------
+        stage : {"ltl", "milp"}
+            Reference path only, or reference path + MILP tracking + unicycle (``"full"`` is
+            accepted as a synonym of ``"milp"``).
+        milp_settings : MilpSettings, optional
+            Options of :func:`tlnav_lib.milp.track`.
 
         Returns
         -------
@@ -441,36 +453,29 @@ class PlaygroundController:
         ------
         ScenarioError, SpecSyntaxError, UnknownPropositionError, NoPlanError, InfeasibleError, SolverError
         """
+        if stage == "full":
+            stage = "milp"
         if stage not in STAGES:
             raise ValueError(f"unknown stage {stage!r}; use one of {', '.join(STAGES)}")
-        from .product import plan_reference
+        from .pipeline import run
 
         t0 = time.perf_counter()
         scen = self.scenario()
         ts = self.transition_system()
         ts_s = time.perf_counter() - t0
-        reference = plan_reference(ts, scen.spec)
-        tracking = None
-        metrics = {"path moves": reference.num_moves,
-                   "automaton states": reference.automaton_states,
-                   "LTL time [s]": reference.timings.get("ltl_s", float("nan")),
-                   "TS build [s]": ts_s, "TS states": ts.num_states}
-        if stage == "milp":
-            from .milp import track
-
-            goals = [(name, scen.regions[name].box, idx) for name, idx in reference.region_visits
-                     if name in scen.regions]
-            tracking = track(scen.grid_map, reference.path, goals=goals, start=scen.start,
-                             controller=scen.controller, **milp_options)
-            xy = np.column_stack([np.asarray(tracking.x, float), np.asarray(tracking.y, float)])
-            metrics.update(_tracking_metrics(tracking))
-        else:
-            xy = np.asarray(reference.path, dtype=float)
+        pr = run(scen, stage="full" if stage == "milp" else "ltl", ts=ts, milp_settings=milp_settings)
+        reference, tracking = pr.plan, pr.tracking
+        xy = tracking.positions if tracking is not None else np.asarray(pr.reference, dtype=float)
         d = scen.grid_map.signed_distance(xy)
-        rho = float(d.min())
-        metrics = {"ρ [m]": rho, "ρ_min [m]": scen.controller.rho_min, **metrics,
-                   "total time [s]": time.perf_counter() - t0}
-        self.last_result = PlaygroundResult(stage, scen, reference, tracking, xy, d, rho, metrics)
+        metrics = {"ρ [m]": float(pr.rho["safety"]), "ρ_min [m]": scen.controller.rho_min,
+                   "path moves": reference.num_moves, "automaton states": reference.automaton_states,
+                   "TS states": ts.num_states, "TS build [s]": ts_s,
+                   "LTL time [s]": reference.timings.get("ltl_s", float("nan"))}
+        if tracking is not None:
+            metrics.update(_tracking_metrics(tracking))
+        metrics["total time [s]"] = time.perf_counter() - t0
+        self.last_result = PlaygroundResult(stage, scen, reference, tracking, xy, d,
+                                            float(d.min()), metrics, pipeline=pr)
         return self.last_result
 
     # -- export --------------------------------------------------------------------------------

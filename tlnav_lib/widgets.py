@@ -383,7 +383,10 @@ class PlaygroundApp:
         mode, p0, last = self._drag
         self._drag = None
         if event.xdata is not None and event.inaxes is self.ax_map:
-            last = (float(event.xdata), float(event.ydata))
+            p = (float(event.xdata), float(event.ydata))
+            if mode in ("paint", "erase"):
+                self.ctl.paint_segment(last, p, wall=(mode == "paint"))
+            last = p
         if mode == "region":
             gm = self.ctl.grid_map
             a = gm.cells_of([p0])[0]

@@ -1,0 +1,311 @@
+"""The playground's controller and its widgets, driven without a browser.
+
+Oracles: scipy.sparse.csgraph shortest paths on a grid graph built here from the occupancy array,
+a brute-force point-to-square distance to every wall cell, and load_scenario reading back what the
+playground saved.
+"""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from tlnav_lib import MapError, NoPlanError, ScenarioError, load_scenario
+from tlnav_lib.playground import PlaygroundController, guess_map_kind
+
+
+# ---- independent oracles ------------------------------------------------------------------------
+def brute_force_distance(occupied: np.ndarray, cell_size: float, points: np.ndarray) -> np.ndarray:
+    """Distance of each point to the union of wall squares, by checking every wall cell."""
+    walls = np.argwhere(occupied).astype(float) * cell_size  # lower-left corners (W, 2)
+    out = np.empty(len(points))
+    for k, p in enumerate(points):
+        dx = np.maximum.reduce([walls[:, 0] - p[0], np.zeros(len(walls)), p[0] - walls[:, 0] - cell_size])
+        dy = np.maximum.reduce([walls[:, 1] - p[1], np.zeros(len(walls)), p[1] - walls[:, 1] - cell_size])
+        out[k] = np.sqrt(dx * dx + dy * dy).min()
+    return out
+
+
+def grid_bfs_moves(free: np.ndarray, start, goal_cells) -> int:
+    """Fewest 4-connected moves from ``start`` to any of ``goal_cells`` over free cells (csgraph)."""
+    nx_, ny_ = free.shape
+    idx = -np.ones(free.shape, dtype=int)
+    cells = np.argwhere(free)
+    idx[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
+    rows, cols = [], []
+    for i, j in cells:
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            a, b = i + di, j + dj
+            if 0 <= a < nx_ and 0 <= b < ny_ and free[a, b]:
+                rows.append(idx[i, j])
+                cols.append(idx[a, b])
+    g = sp.csr_array((np.ones(len(rows)), (rows, cols)), shape=(len(cells), len(cells)))
+    dist = csgraph.shortest_path(g, unweighted=True, indices=idx[start])
+    return int(min(dist[idx[c]] for c in map(tuple, goal_cells) if idx[c] >= 0))
+
+
+@pytest.fixture
+def corridor():
+    """A 24 x 12 empty room (border walls), start on the left, g1 on the right, no inflation."""
+    c = PlaygroundController()
+    c.new_empty_map(24, 12)
+    c.set_param("inflate_radius", 0.0)
+    c.set_start(2.5, 2.5)
+    c.add_region("g1", [20.0, 22.0, 2.0, 4.0])
+    assert c.set_spec("F g1 & G !obstacle").ok
+    return c
+
+
+# ---- map editing changes the plan ---------------------------------------------------------------
+def test_wall_across_corridor_changes_path(corridor):
+    c = corridor
+    before = c.plan(stage="ltl")
+    goal = c.grid_map.cells_in_box(c.regions["g1"].box)
+    assert before.reference.num_moves == grid_bfs_moves(~c.grid_map.occupied, (2, 2), goal)
+    # a wall across the room at column 12 with a gap only at the top row j = 10
+    wall = [(12, j) for j in range(1, 10)]
+    for cell in wall:
+        assert c.paint(cell)
+    assert not c.paint(wall[0])  # painting twice changes nothing
+    after = c.plan(stage="ltl")
+    expected = grid_bfs_moves(~c.grid_map.occupied, (2, 2), goal)
+    assert after.reference.num_moves == expected > before.reference.num_moves
+    assert not set(after.reference.cells) & set(wall)
+    assert max(j for _, j in after.reference.cells) == 10  # through the gap
+    # erasing the wall again restores the short path
+    for cell in wall:
+        c.paint(cell, wall=False)
+    assert c.plan(stage="ltl").reference.num_moves == before.reference.num_moves
+
+
+def test_paint_segment_and_bounds(corridor):
+    c = corridor
+    n = c.paint_segment((5.5, 1.2), (5.5, 9.8))
+    assert n == 9 and c.grid_map.occupied[5, 1:10].all()
+    with pytest.raises(MapError, match="outside"):
+        c.paint((30, 3))
+    with pytest.raises(MapError, match="inside a wall"):
+        c.set_start(0.5, 0.5)
+
+
+def test_transition_system_cached_until_map_changes(corridor):
+    c = corridor
+    ts = c.transition_system()
+    c.set_param("rho_min", 0.7)
+    c.set_spec("F g1")
+    assert c.transition_system() is ts
+    c.paint((7, 7))
+    ts2 = c.transition_system()
+    assert ts2 is not ts and ts2.index((7, 7)) == -1
+    c.set_param("inflation", 1.0)
+    assert c.transition_system() is not ts2 and c.inflate_radius == 1.0
+
+
+# ---- re-planning with another rho_min -----------------------------------------------------------
+def test_rho_min_replan_keeps_clearance():
+    c = PlaygroundController()  # the paper's Simple map, Example A
+    c.set_param("rho_min", 1.0)
+    r1 = c.plan(stage="milp")
+    c.set_param("rho_min", 1.6)
+    r2 = c.plan(stage="milp")
+    occ = c.grid_map.occupied
+    for r, rho_min in ((r1, 1.0), (r2, 1.6)):
+        xy = np.column_stack([r.tracking.x, r.tracking.y])
+        d = brute_force_distance(occ, c.cell_size, xy)
+        assert d.min() >= rho_min - 1e-6
+        assert r.rho == pytest.approx(d.min(), abs=1e-9)
+        assert r.metrics["ρ [m]"] == pytest.approx(d.min(), abs=1e-9)
+    assert r1.tracking.J != pytest.approx(r2.tracking.J, rel=1e-6)
+    assert r1.rho != pytest.approx(r2.rho, abs=1e-6)
+    n = min(len(r1.tracking.x), len(r2.tracking.x))
+    assert np.abs(r1.trajectory[:n] - r2.trajectory[:n]).max() > 0.1
+    assert r2.metrics["MILP binaries"] > 0 and r2.metrics["MILP constraints"] > 0
+
+
+# ---- spec feedback --------------------------------------------------------------------------------
+def test_spec_feedback(corridor):
+    c = corridor
+    fb = c.set_spec("F (g1 &")
+    assert not fb.ok and fb.line == 1 and fb.column == 8 and "^" in fb.errors[0]
+    fb = c.set_spec("F g1 & F g7")
+    assert not fb.ok and "g7" in fb.errors[0] and "g1" in fb.errors[0]
+    assert not c.set_spec("   ").ok
+    fb = c.set_spec("F g1 & (F obstacle -> F g1)")
+    assert fb.ok and any("obstacle" in w and "vacuous" in w for w in fb.warnings)
+    assert c.spec == "F g1 & (F obstacle -> F g1)"
+    fb = c.set_spec("F g1 & G !obstacle")
+    assert fb.ok and fb.warnings == () and fb.formula == "F g1 & G !obstacle"
+
+
+def test_unreachable_region_feedback_and_no_plan(corridor):
+    c = corridor
+    c.add_region("g2", [16.0, 17.0, 8.0, 9.0])  # cell (16, 8), walled in below
+    for cell in [(15, 8), (17, 8), (16, 7), (16, 9)]:
+        c.paint(cell)
+    fb = c.set_spec("F g1 & F g2")
+    assert fb.ok and "no plan: g2 unreachable from the start" in fb.warnings
+    assert not any("g1" in w for w in fb.warnings)
+    with pytest.raises(NoPlanError, match="g2"):
+        c.plan(stage="ltl")
+    c.remove_region("g2")
+    assert not c.set_spec("F g1 & F g2").ok
+    with pytest.raises(ScenarioError, match="g2"):
+        c.remove_region("g2")
+
+
+def test_bad_regions_and_params(corridor):
+    c = corridor
+    with pytest.raises(ScenarioError, match="reserved"):
+        c.add_region("obstacle", [1, 3, 1, 3])
+    with pytest.raises(ScenarioError, match="identifier"):
+        c.add_region("2x", [1, 3, 1, 3])
+    with pytest.raises(ScenarioError, match="outside"):
+        c.add_region("g5", [50, 60, 1, 3])
+    with pytest.raises(ScenarioError, match="positive"):
+        c.set_param("dt", 0.0)
+    with pytest.raises(ScenarioError, match="unknown parameter"):
+        c.set_param("rho", 1.0)
+    r = c.add_region_cells("g3", (5, 6), (3, 4))
+    assert r.box.as_list() == [3.0, 6.0, 4.0, 7.0]
+    assert c.next_region_name() == "g2"
+
+
+# ---- map files ------------------------------------------------------------------------------------
+def test_load_map_files():
+    c = PlaygroundController()
+    text = "#####\n#...#\n#.#.#\n#...#\n#####\n"
+    c.load_map_file(text.encode(), "grid", name="room.txt")
+    assert c.grid_map.shape == (5, 5) and c.grid_map.occupied[2, 2] and not c.grid_map.occupied[1, 3]
+    mai = "type octile\nheight 3\nwidth 4\nmap\n@@@@\n@..T\n@@@@\n"
+    c.load_map_file(mai.encode(), "movingai", name="x.map")
+    assert c.grid_map.shape == (4, 3) and c.grid_map.occupied.sum() == 10
+    from PIL import Image
+
+    img = np.full((6, 8), 255, dtype=np.uint8)
+    img[0, :] = 0  # top row of the picture = top row j = 5 of the map
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format="PNG")
+    c.load_map_file(buf.getvalue(), "image", name="pic.png")
+    assert c.grid_map.shape == (8, 6) and c.grid_map.occupied[:, 5].all() and c.grid_map.occupied.sum() == 8
+    with pytest.raises(MapError, match="line 2"):
+        c.load_map_file(b"###\n#x#\n", "grid", name="bad.txt")
+    with pytest.raises(MapError, match="unknown map kind"):
+        c.load_map_file(b"", "pdf")
+    assert [guess_map_kind(n) for n in ("a.map", "b.TXT", "c.png")] == ["movingai", "grid", "image"]
+
+
+def test_paper_and_empty_maps():
+    c = PlaygroundController()
+    c.load_paper_map("complex")
+    assert set(c.regions) == {"g1", "g2", "g3"} and c.grid_map.shape == (104, 82)
+    c.new_empty_map(16, 10)
+    assert c.grid_map.occupied[0].all() and c.grid_map.occupied[:, -1].all()
+    assert c.grid_map.occupied[1:-1, 1:-1].sum() == 0
+    assert c.plan(stage="ltl").reference.region_visits[-1][0] == "g1"
+    with pytest.raises(ScenarioError, match="no paper map"):
+        c.load_paper_map("medium")
+    with pytest.raises(MapError, match="nx"):
+        c.new_empty_map(2, 10)
+
+
+# ---- saving ---------------------------------------------------------------------------------------
+def test_save_toml_round_trip(corridor, tmp_path):
+    c = corridor
+    c.paint_segment((10.5, 1.5), (10.5, 7.5))
+    c.add_region("g2", [4.0, 6.0, 8.0, 10.0])
+    c.set_spec("F g2 & F g1 & G !obstacle")
+    c.set_param("rho_min", 0.8)
+    c.set_param("inflation", 0.5)
+    toml, grid = c.save_toml(tmp_path / "edited.toml")
+    assert grid.exists() and grid.name == "edited_map.txt"
+    s = load_scenario(toml)
+    assert s.grid_map == c.grid_map
+    assert s.inflate_radius == 0.5 and s.inflated_map == c.inflated_map
+    assert dict(s.regions) == c.regions
+    assert s.spec == "F g2 & F g1 & G !obstacle"
+    assert s.start == c.start and s.controller == c.controller
+
+
+# ---- widgets, headless --------------------------------------------------------------------------
+class _Event:
+    def __init__(self, ax, x, y, button=1):
+        self.inaxes, self.xdata, self.ydata, self.button = ax, x, y, button
+
+
+def test_widgets_plan_button_and_sliders(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    assert not app.interactive  # Agg backend: the figure is an Image widget
+    app.plan_button.click()
+    first = app.metrics.value
+    assert "ρ [m]" in first and "tlnav-status-ok" in app.status.value
+    png_first = app.figure_widget.value
+    assert png_first[:4] == b"\x89PNG"
+    # a larger inflation radius keeps the LTL path further from the walls
+    rho_before = app.ctl.last_result.rho
+    app.sliders["inflate_radius"].value = 2.0
+    assert app.ctl.inflate_radius == 2.0 and app.ctl.last_result is None
+    app.plan_button.click()
+    assert app.metrics.value != first
+    assert app.ctl.last_result.rho > rho_before
+    assert app.figure_widget.value != png_first
+    # the MILP stage through the widgets, with ρ_min from the slider
+    app.sliders["inflate_radius"].value = 1.5
+    app.sliders["rho_min"].value = 1.3
+    app.stage.value = "milp"
+    app.plan_button.click()
+    res = app.ctl.last_result
+    assert res.tracking is not None and res.scenario.controller.rho_min == 1.3
+    assert res.rho >= 1.3 - 1e-6 and "J" in app.metrics.value and not app.plan_button.disabled
+    # save buttons write files
+    app.save_toml_button.click()
+    app.save_fig_button.click()
+    assert (tmp_path / "my_scenario.toml").exists() and (tmp_path / "my_scenario.png").exists()
+
+
+def test_widgets_mouse_editing_and_errors(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    app.map_choice.value = "empty"
+    app.empty_nx.value, app.empty_ny.value = 20, 12
+    app.load_button.click()
+    assert app.ctl.grid_map.shape == (20, 12)
+    ax = app.ax_map
+    app.mode.value = "paint"
+    app.on_press(_Event(ax, 8.5, 1.5))
+    app.on_motion(_Event(ax, 8.5, 4.0))
+    app.on_release(_Event(ax, 8.5, 6.5))
+    assert app.ctl.grid_map.occupied[8, 1:7].all() and app.ctl.grid_map.occupied[8].sum() == 8
+    app.mode.value = "region"
+    app.region_name.value = "home"
+    app.on_press(_Event(ax, 3.2, 8.1))
+    app.on_motion(_Event(ax, 4.0, 9.0))
+    app.on_release(_Event(ax, 4.9, 9.9))
+    assert app.ctl.regions["home"].box.as_list() == [3.0, 5.0, 8.0, 10.0]
+    assert "home" in app.region_remove.options
+    app.mode.value = "start"
+    app.on_press(_Event(ax, 14.5, 3.5))
+    assert app.ctl.start == (14.5, 3.5)
+    app.spec_text.value = "F home & F g1"
+    assert app.last_feedback.ok and "✓" in app.spec_feedback.value
+    app.plan_button.click()
+    cells = app.ctl.last_result.reference.cells
+    assert not any(i == 8 and 1 <= j <= 6 for i, j in cells)
+    # errors end up in the widgets, not as exceptions
+    app.spec_text.value = "F (home"
+    assert "column" in app.spec_feedback.value
+    app.plan_button.click()
+    assert "tlnav-status-error" in app.status.value and not app.plan_button.disabled
+    app.mode.value = "start"
+    app.on_press(_Event(ax, 8.5, 3.5))  # a wall
+    assert "inside a wall" in app.status.value and app.ctl.start == (14.5, 3.5)
