@@ -84,7 +84,7 @@ class Automaton:
     # step tables: _tables[q][local letter] -> ((q', acc_bitmask), ...); _proj maps a letter
     # over `propositions` to one over the formula's own propositions (None: identity).
     _tables: tuple = field(repr=False, compare=False, default=())
-    _local_bits: tuple = field(repr=False, compare=False, default=())
+    _local_bits: tuple | None = field(repr=False, compare=False, default=None)
     _proj: tuple | None = field(repr=False, compare=False, default=None)
 
     @property
@@ -103,14 +103,13 @@ class Automaton:
         """
         proj = self._proj
         if proj is not None:
-            local = proj[letter]
-        elif self._local_bits:
-            local = 0
-            for k, bit in enumerate(self._local_bits):
-                if letter & bit:
-                    local |= 1 << k
-        else:
-            local = letter
+            return self._tables[q][proj[letter]]
+        if self._local_bits is None:  # the formula uses every proposition, in order
+            return self._tables[q][letter]
+        local = 0
+        for k, bit in enumerate(self._local_bits):
+            if letter & bit:
+                local |= 1 << k
         return self._tables[q][local]
 
     def to_hoa(self) -> str:
@@ -247,7 +246,8 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
         tables.append(tuple(tuple(sorted(r)) for r in row))
 
     proj = None
-    if local_bits != tuple(1 << i for i in range(n_local)) and len(props) <= 16:
+    identity = n_local == len(props)  # local == props (same order)
+    if not identity and len(props) <= 16:
         proj = []
         for letter in range(1 << len(props)):
             v = 0
@@ -260,7 +260,7 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
         propositions=props, num_states=n, initial=initial, num_acceptance_sets=num_acc,
         edges=tuple(edges), cosafe=cosafe, final=frozenset(final), formula=f,
         deterministic=deterministic, translate_s=time.perf_counter() - t0,
-        _tables=tuple(tables), _local_bits=local_bits if proj is None else (), _proj=proj,
+        _tables=tuple(tables), _local_bits=None if identity else local_bits, _proj=proj,
     )
 
 
