@@ -23,6 +23,7 @@ from .scenario import (
     Region,
     Scenario,
     data_path,
+    figures_path,
     load_scenario,
     paper_scenario,
     scenario_from_dict,

@@ -53,6 +53,14 @@ def data_path(*parts: str) -> Path:
     return base.joinpath(*parts)
 
 
+def figures_path(*parts: str) -> Path:
+    """Path inside the project's ``figures/`` folder (override with ``TLNAV_FIGURES``), created if needed."""
+    root = os.environ.get("TLNAV_FIGURES")
+    base = Path(root) if root else Path(__file__).resolve().parent.parent / "figures"
+    base.mkdir(parents=True, exist_ok=True)
+    return base.joinpath(*parts)
+
+
 @dataclass(frozen=True)
 class Region:
     """A named goal region: an axis-aligned box in metres."""
