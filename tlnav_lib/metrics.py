@@ -15,7 +15,6 @@ J the MILP cost ``q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁``.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -174,11 +173,9 @@ def evaluate_planners(scenario, key: str | None = None, *, ts=None, milp_setting
     note = progress or (lambda _text: None)
     rho_min = scenario.controller.rho_min
     note(f"{key}: LTL")
-    ts_s = 0.0
-    if ts is None:  # building the transition system is part of the LTL stage's time
-        t0 = time.perf_counter()
-        ts = build_transition_system(scenario)
-        ts_s = time.perf_counter() - t0
+    # building the transition system is part of the LTL stage's time (NuSMV reads the model too)
+    ts = ts if ts is not None else build_transition_system(scenario)
+    ts_s = float(ts.build_s)
     ltl = pipeline.run(scenario, stage="ltl", ts=ts)
     ltl_s = ltl.timings["ltl_s"] + ts_s
     note(f"{key}: LTL + MILP")

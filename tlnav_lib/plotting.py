@@ -1,0 +1,174 @@
+"""Figures of the paper: maps with the four planners' paths, robustness over time, the NuSMV file.
+
+Every function draws on a matplotlib ``Axes`` it is given, or returns a new
+:class:`matplotlib.figure.Figure` built without pyplot (no global figure state, safe in scripts,
+tests and notebooks, where ``display(fig)`` shows it). Colours, legends and labels follow the
+paper's figures: "A*" black dashed, "RRT*" magenta dashed, "LTL" blue, "LTL + MILP" red,
+axes "X [meters]" / "Y [meters]".
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
+
+#: Line styles of the four planners, as in the paper's Figures 2-5.
+PLANNER_STYLE = {
+    "A*": dict(color="black", linestyle="--", linewidth=1.5),
+    "RRT*": dict(color="magenta", linestyle="--", linewidth=1.5),
+    "LTL": dict(color="blue", linestyle="-", linewidth=1.5),
+    "LTL + MILP": dict(color="red", linestyle="-", linewidth=1.5),
+}
+#: Legend order of the paper.
+LEGEND_ORDER = ("A*", "RRT*", "LTL", "LTL + MILP")
+
+
+def plot_map(ax, grid_map, inflated=None, regions=None, start=None, *, region_color="green",
+             show_labels: bool = True):
+    """Draw an occupancy grid (walls black), optionally its inflation (grey), regions and start.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    grid_map : GridMap
+        The raw map; walls are drawn black.
+    inflated : GridMap, optional
+        The inflated map; cells it adds are drawn light grey.
+    regions : mapping name -> Region (or Box), optional
+        Goal regions, drawn as filled boxes with their names.
+    start : (x, y), optional
+        Start position (m), drawn as a blue dot.
+    region_color : str
+    show_labels : bool
+        Write the region names.
+
+    Returns
+    -------
+    ax
+    """
+    img = grid_map.occupied.T.astype(float)
+    if inflated is not None:
+        img = np.where(grid_map.occupied.T, 1.0, np.where(inflated.occupied.T, 0.5, 0.0))
+    cmap = ListedColormap(["white", "#c8c8c8", "black"]) if inflated is not None else ListedColormap(["white", "black"])
+    ax.imshow(img, origin="lower", extent=grid_map.extent, cmap=cmap, vmin=0, vmax=1,
+              interpolation="nearest", zorder=0)
+    for name, reg in (regions or {}).items():
+        b = getattr(reg, "box", reg)
+        ax.add_patch(Rectangle((b.x_min, b.y_min), b.x_max - b.x_min, b.y_max - b.y_min,
+                               facecolor=region_color, edgecolor="black", linewidth=0.8, zorder=2))
+        if show_labels:
+            ax.text(b.x_max + 0.5, b.y_max + 0.5, name, fontsize=8, zorder=5)
+    if start is not None:
+        ax.plot([start[0]], [start[1]], "o", color="tab:blue", markersize=7, zorder=6)
+    ax.set_xlim(0, grid_map.width)
+    ax.set_ylim(0, grid_map.height)
+    ax.set_aspect("equal")
+    ax.set_xlabel("X [meters]")
+    ax.set_ylabel("Y [meters]")
+    return ax
+
+
+def plot_planners(ax, scenario, runs: dict, title: str | None = None):
+    """Map with each planner's path (the paper's Figures 2 and 3).
+
+    A*, RRT* and LTL are drawn as planned (``raw_path``); LTL + MILP as the tracked trajectory.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    scenario : Scenario
+    runs : dict planner -> PlannerRun
+    title : str, optional
+    """
+    plot_map(ax, scenario.grid_map, regions=scenario.regions, start=scenario.start)
+    for name in LEGEND_ORDER:
+        if name not in runs:
+            continue
+        r = runs[name]
+        p = r.path if name == "LTL + MILP" else r.raw_path
+        ax.plot(p[:, 0], p[:, 1], label=name, zorder=4, **PLANNER_STYLE[name])
+    ax.legend(loc="upper right", fontsize=8)
+    if title:
+        ax.set_title(title, fontweight="bold")
+    return ax
+
+
+def plot_robustness(ax, runs: dict, rho_min: float, title: str | None = None, dt: float = 1.0):
+    """Distance to the walls d(t) along each planner's path, with the ρ_min line (Figures 4, 5).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    runs : dict planner -> PlannerRun
+        Uses ``distances`` (one per time step).
+    rho_min : float
+        Required clearance (m), drawn as a cyan dashed line.
+    dt : float
+        Time step (s) for the x axis.
+    """
+    for name in LEGEND_ORDER:
+        if name in runs:
+            d = runs[name].distances
+            ax.plot(np.arange(len(d)) * dt, d, label=name, **PLANNER_STYLE[name])
+    ax.axhline(rho_min, color="cyan", linestyle="--", linewidth=1.5, label=rf"$\rho_{{min}}$ = {rho_min:g}")
+    ax.set_xlabel("Time Stamps (s)")
+    ax.set_ylabel(r"Robustness $d(t)$ [meters]")
+    ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
+    ax.legend(loc="upper left", fontsize=8)
+    if title:
+        ax.set_title(title, fontweight="bold")
+    return ax
+
+
+def smv_snapshot(smv_text: str, head: int = 28, tail: int = 6) -> str:
+    """The first ``head`` and last ``tail`` lines of a NuSMV file with a note of what was cut."""
+    lines = smv_text.rstrip("\n").splitlines()
+    if len(lines) <= head + tail + 1:
+        return "\n".join(lines)
+    cut = len(lines) - head - tail
+    return "\n".join(lines[:head] + [f"    -- ... {cut} more lines ..."] + lines[-tail:])
+
+
+def figure_smv(smv_text: str, title: str = r"NuSMV file for $\phi_2$", head: int = 28, tail: int = 6) -> Figure:
+    """Figure 1: a snapshot of the NuSMV model rendered as monospaced text."""
+    text = smv_snapshot(smv_text, head, tail)
+    n = text.count("\n") + 1
+    width = min(max(len(s) for s in text.splitlines()), 110)
+    fig = Figure(figsize=(max(6.0, 0.075 * width), 0.17 * n + 0.8))
+    ax = fig.add_subplot(111)
+    ax.axis("off")
+    ax.text(0.0, 1.0, text, family="monospace", fontsize=8, va="top", ha="left", transform=ax.transAxes)
+    ax.set_title(title)
+    return fig
+
+
+def figure_planners(scenario, runs: dict, title: str) -> Figure:
+    """Figures 2 and 3 as a new Figure."""
+    fig = Figure(figsize=(6.4, 5.2))
+    plot_planners(fig.add_subplot(111), scenario, runs, title)
+    fig.tight_layout()
+    return fig
+
+
+def figure_robustness(runs: dict, rho_min: float, title: str, dt: float = 1.0) -> Figure:
+    """Figures 4 and 5 as a new Figure."""
+    fig = Figure(figsize=(6.4, 4.8))
+    plot_robustness(fig.add_subplot(111), runs, rho_min, title, dt)
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig: Figure, out_dir, stem: str, formats=("png", "pdf"), dpi: int = 150) -> tuple[Path, ...]:
+    """Save ``fig`` as ``out_dir/stem.png`` and ``.pdf``; returns the paths written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in formats:
+        p = out / f"{stem}.{ext}"
+        fig.savefig(p, dpi=dpi)
+        paths.append(p)
+    return tuple(paths)

@@ -1,0 +1,279 @@
+"""``tlnav reproduce``: regenerate the paper's Figures 1-5 and Table 1 from scratch.
+
+:func:`run_all` runs the four planners (RRT*, A*, LTL + MILP, LTL) on both paper scenarios, writes
+the figures (PNG and PDF) and Table 1 (CSV, Markdown, LaTeX, plus notes explaining every
+difference from the paper) into ``out_dir``, and measures re-planning several specs on one cached
+transition system. Notebook 06 calls the same function.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import metrics, plotting
+from .scenario import figures_path, paper_scenario
+from .transition_system import build_transition_system
+
+#: Scenario keys of the paper's two examples and their figure titles.
+MAPS = {"simple": "Simple Map", "complex": "Complex Map"}
+#: Number of times :func:`run_all` calls ``progress`` (4 planners x 2 maps, figures, table, re-planning).
+NUM_STEPS = 11
+#: Files written (relative to ``out_dir``), in order.
+FIGURE_STEMS = ("fig1_nusmv_phi2", "fig2_simple_planners", "fig3_complex_planners",
+                "fig4_simple_robustness", "fig5_complex_robustness")
+TABLE_FILES = ("table1.csv", "table1.md", "table1.tex", "table1_notes.md", "replanning.csv")
+
+
+@dataclass(frozen=True)
+class ReproduceResult:
+    """What :func:`run_all` produced.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        Table 1 (:func:`tlnav_lib.metrics.table1`).
+    runs : dict
+        ``{map: {planner: PlannerRun}}``.
+    replanning : pandas.DataFrame
+        Several specs planned on one cached transition system of the Complex map.
+    files : tuple of Path
+        Every file written.
+    notes : str
+        The explanation of the differences from the paper (also in ``table1_notes.md``).
+    timings : dict
+        Seconds per map and in total.
+    """
+
+    table: object
+    runs: dict
+    replanning: object
+    files: tuple
+    notes: str
+    timings: dict = field(default_factory=dict)
+
+
+def expected_files(out_dir="figures") -> tuple[Path, ...]:
+    """Every path :func:`run_all` writes into ``out_dir``."""
+    out = Path(out_dir)
+    figs = tuple(out / f"{s}.{e}" for s in FIGURE_STEMS for e in ("png", "pdf"))
+    return figs + (out / "fig1_nusmv_phi2.smv",) + tuple(out / f for f in TABLE_FILES)
+
+
+def replanning_benchmark(scenario, specs: dict, ts=None):
+    """Plan several specs on one transition system built once (the paper's re-planning remark).
+
+    Returns a DataFrame with, per spec, the LTL time on the cached system and the path length,
+    plus the one-off build time.
+    """
+    import pandas as pd
+
+    from .product import plan_reference
+
+    if ts is None:
+        ts = build_transition_system(scenario)
+    build_s = ts.build_s
+    rows = []
+    for name, spec in specs.items():
+        t1 = time.perf_counter()
+        plan = plan_reference(ts, spec)
+        rows.append({"spec_name": name, "spec": plan.spec, "ltl_s_cached": time.perf_counter() - t1,
+                     "ltl_s_with_build": time.perf_counter() - t1 + build_s, "moves": plan.num_moves,
+                     "automaton_states": plan.automaton_states,
+                     "product_states_explored": plan.product_states_explored})
+    df = pd.DataFrame(rows)
+    df.attrs["build_s"] = build_s
+    df.attrs["states"] = ts.num_states
+    return df
+
+
+def table1_display(table):
+    """Table 1 in the paper's layout, ours beside the paper's (rounded, strings)."""
+    import pandas as pd
+
+    rows = []
+    for (m, planner), r in table.iterrows():
+        rows.append({
+            "map": m, "planner": planner,
+            "ρ (ours)": f"{r.rho:.2f}", "ρ (paper)": _fmt(r.rho_paper, 2),
+            "T s (ours)": f"{r.T_s:.2f}", "T s (paper)": _fmt(r.T_paper_s, 2),
+            "T plan s": f"{r.T_plan_s:.3f}", "T track s": f"{r.T_track_s:.2f}",
+            "J (ours)": _fmt(r.J, 1), "J (paper)": _fmt(r.J_paper, 1),
+            "length m": f"{r.length_m:.1f}", "heading changes": str(int(r.heading_changes)),
+        })
+    return pd.DataFrame(rows)
+
+
+def _fmt(v, nd):
+    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{nd}f}"
+
+
+def to_markdown(df) -> str:
+    """A pipe table of a DataFrame of strings (pandas' to_markdown needs tabulate)."""
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    for _, r in df.iterrows():
+        lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(df, caption: str = "Planner comparison (ours beside the paper's)") -> str:
+    """A ``tabular`` of a DataFrame of strings."""
+    def esc(s):
+        return (str(s).replace("\\", r"\textbackslash{}").replace("&", r"\&").replace("%", r"\%")
+                .replace("_", r"\_").replace("#", r"\#").replace("ρ", r"$\rho$").replace("*", r"$^*$")
+                .replace("–", "--"))
+
+    cols = list(df.columns)
+    out = [r"\begin{table}[htbp]", r"\centering", rf"\caption{{{esc(caption)}}}",
+           r"\begin{tabular}{" + "l" * 2 + "r" * (len(cols) - 2) + "}", r"\hline",
+           " & ".join(esc(c) for c in cols) + r" \\", r"\hline"]
+    for _, r in df.iterrows():
+        out.append(" & ".join(esc(r[c]) for c in cols) + r" \\")
+    out += [r"\hline", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(out) + "\n"
+
+
+def explain_differences(table, runs, replanning, scenarios) -> str:
+    """Markdown text that explains every difference between our Table 1 and the paper's."""
+    t = table
+    lines = ["# Table 1: ours beside the paper's, and why they differ", ""]
+    lines.append(f"Machine: {platform.machine()} {platform.processor() or ''}, Python {platform.python_version()}, "
+                 "2 shared cores; solver HiGHS (open source) through cvxpy. The paper: MATLAB 2023b, Gurobi 11, "
+                 "2.9 GHz, 8 threads, 16 GB; NuSMV for the symbolic planner.")
+    lines.append("")
+    lines.append("**Times (T).** Ours are wall-clock seconds of one run: T = planning (A* / RRT* search, or the "
+                 "LTL stage: transition system build + Büchi translation + product search) + tracking (the MILP, "
+                 "Algorithm 1 rounds and unicycle simulation included). Our LTL stage is an in-process product "
+                 "search in numpy, not a NuSMV process on a cropped grid, hence milliseconds instead of seconds. "
+                 "Our MILP has the safety constraints ON (binaries choose safe boxes), solved by HiGHS on 1 thread; "
+                 "the authors' published code had them commented out (an LP solved by Gurobi), so their tracking "
+                 "is faster per step but carries no guarantee. Our A* is a Python heap A*; RRT* is OMPL's C++ RRT* "
+                 "with a Python validity checker and a fixed iteration budget after the first solution.")
+    lines.append("")
+    lines.append("**ρ.** ρ = min over the samples of the distance (m) to the walls of the non-inflated map. "
+                 "The LTL row measures the reference path itself (cell centres); the other rows the MILP-tracked "
+                 "trajectories (for A* and RRT* the MILP + A* / MILP + RRT* runs, as the authors reported). Because "
+                 "our MILP enforces ρ ≥ ρ_min on every tracked path, A* and RRT* rows are ≥ ρ_min here, while the "
+                 "paper's A* rows (1.00, 0.96) sit at or below ρ_min: their tracking LP had no safety constraint and "
+                 "A* hugs the inflated walls. The LTL rows differ from the paper's (1.83/1.47) because our maps are "
+                 "re-sampled from the published pictures (box resampling, hand-fixed cells) and the inflation is a "
+                 "Euclidean disc measured from cell centres; the paper's value depends on their exact grid and "
+                 "distance transform (sampled at cell centres vs. our exact distance to wall squares).")
+    lines.append("")
+    lines.append("**J.** J = q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁ with q1 = 7, q2 = 0.4, dt = 1 s (the authors' code; the paper "
+                 "text says 0.1 s). Our J includes the cost of keeping ρ_min (corner cutting is limited by the safe "
+                 "boxes), and the horizon is the number of waypoints of each path: RRT* paths are longest, hence "
+                 "largest J, as in the paper. Different path lengths (our maps, 4-connected LTL path of "
+                 "the same optimal length but a different tie-breaking among equal-length paths) change J.")
+    lines.append("")
+    lines.append("**Specs.** Simple: F g1 & G !obstacle (φ1). Complex: the authors' code ran "
+                 f"`{scenarios['complex'].spec}` (all goals, any order); the paper prints F(g1 U (g2 U g3)) & G !obstacle, "
+                 "which under standard semantics is equivalent to F g3 & G !obstacle (see the re-planning table); "
+                 "the baselines visit the goals in the order of the LTL plan.")
+    lines.append("")
+    lines.append("Row by row (ours vs paper):")
+    lines.append("")
+    for (m, planner), r in t.iterrows():
+        lines.append(f"- {m} / {planner}: ρ {r.rho:.2f} vs {_fmt(r.rho_paper, 2)}; T {r.T_s:.2f} s vs "
+                     f"{_fmt(r.T_paper_s, 2)} s (plan {r.T_plan_s:.3f} s + track {r.T_track_s:.2f} s); "
+                     f"J {_fmt(r.J, 1)} vs {_fmt(r.J_paper, 1)}; length {r.length_m:.1f} m, "
+                     f"{int(r.heading_changes)} heading changes.")
+    lines.append("")
+    if replanning is not None:
+        lines.append(f"**Re-planning on one cached transition system** (Complex map, {replanning.attrs.get('states')} "
+                     f"states, built once in {replanning.attrs.get('build_s', 0):.3f} s):")
+        lines.append("")
+        for r in replanning.itertuples(index=False):
+            lines.append(f"- `{r.spec}`: {r.ltl_s_cached * 1e3:.1f} ms cached ({r.ltl_s_with_build * 1e3:.1f} ms "
+                         f"with the build), {r.moves} moves, {r.automaton_states} automaton states")
+    return "\n".join(lines) + "\n"
+
+
+def run_all(out_dir=None, progress=None, *, milp_settings=None, rrt_settings=None) -> ReproduceResult:
+    """Regenerate Figures 1-5 and Table 1 into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path, optional
+        Folder for the figures (PNG, PDF), the NuSMV file and the tables (created if missing);
+        default the project's ``figures/`` (:func:`tlnav_lib.scenario.figures_path`).
+    progress : callable, optional
+        Called :data:`NUM_STEPS` times with a short text, after each step.
+    milp_settings : MilpSettings, optional
+    rrt_settings : RRTStarSettings, optional
+
+    Returns
+    -------
+    ReproduceResult
+    """
+    from .nusmv import to_smv
+
+    t_all = time.perf_counter()
+    out = Path(out_dir) if out_dir is not None else figures_path()
+    out.mkdir(parents=True, exist_ok=True)
+    step = progress or (lambda _text: None)
+    scenarios = {k: paper_scenario(k) for k in MAPS}
+    runs, systems, timings = {}, {}, {}
+    for key in MAPS:
+        t0 = time.perf_counter()
+        sc = scenarios[key]
+        systems[key] = build_transition_system(sc)
+        names = iter(("LTL", "LTL + MILP", "A*", "RRT*"))
+        done = []
+
+        def note(_text, key=key, names=names, done=done):
+            # evaluate_planners calls this before each planner: report the previous one as done
+            if done:
+                step(f"{key}: {done[-1]} done")
+            done.append(next(names))
+
+        runs[key] = metrics.evaluate_planners(sc, key, ts=systems[key], milp_settings=milp_settings,
+                                              rrt_settings=rrt_settings, progress=note)
+        step(f"{key}: {done[-1]} done")
+        timings[f"{key}_s"] = time.perf_counter() - t0
+
+    files = []
+    t0 = time.perf_counter()
+    cx = scenarios["complex"]
+    smv = to_smv(systems["complex"], cx.spec)
+    smv_path = out / "fig1_nusmv_phi2.smv"
+    smv_path.write_text(smv)
+    files.append(smv_path)
+    figs = {
+        "fig1_nusmv_phi2": plotting.figure_smv(smv),
+        "fig2_simple_planners": plotting.figure_planners(scenarios["simple"], runs["simple"],
+                                                         "Path Planners comparison (Simple Map)"),
+        "fig3_complex_planners": plotting.figure_planners(cx, runs["complex"], "Path Planners comparison (Complex Map)"),
+        "fig4_simple_robustness": plotting.figure_robustness(runs["simple"], scenarios["simple"].controller.rho_min,
+                                                             "Safety Robustness (Simple)",
+                                                             scenarios["simple"].controller.dt),
+        "fig5_complex_robustness": plotting.figure_robustness(runs["complex"], cx.controller.rho_min,
+                                                              "Safety Robustness (Complex Map)", cx.controller.dt),
+    }
+    for stem, fig in figs.items():
+        files.extend(plotting.save_figure(fig, out, stem))
+    timings["figures_s"] = time.perf_counter() - t0
+    step("figures written")
+
+    table = metrics.table1(runs)
+    table.to_csv(out / "table1.csv")
+    disp = table1_display(table)
+    (out / "table1.md").write_text(to_markdown(disp))
+    (out / "table1.tex").write_text(to_latex(disp))
+    step("Table 1 written")
+
+    specs = {"authors (any order)": cx.spec, **dict(cx.alt_specs), "g1 only": "F g1 & G !obstacle",
+             "g3 then g1": "F(g3 & F g1) & G !obstacle"}
+    replanning = replanning_benchmark(cx, specs, ts=systems["complex"])
+    replanning.to_csv(out / "replanning.csv", index=False)
+    notes = explain_differences(table, runs, replanning, scenarios)
+    (out / "table1_notes.md").write_text(notes)
+    files += [out / f for f in TABLE_FILES]
+    step("re-planning measured")
+    timings["total_s"] = time.perf_counter() - t_all
+    return ReproduceResult(table=table, runs=runs, replanning=replanning, files=tuple(files), notes=notes,
+                           timings=timings)
