@@ -116,7 +116,7 @@ class MilpSettings:
     candidates_per_step: int = 2
     window_steps: int = 6
     goal_window_steps: int = 0
-    switch_steps: int = 3
+    switch_steps: int = 1
     safety: bool = True
     continuous_safety: bool = True
     tolerance_m: float = 1e-3
@@ -415,6 +415,9 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
         lo[:] = np.maximum(lo, 0.0)
         hi[:, 0] = np.minimum(hi[:, 0], width)
         hi[:, 1] = np.minimum(hi[:, 1], height)
+    # goals are shrunk by the tolerance so that the sample is strictly inside despite round-off
+    tol = settings.tolerance_m
+    goals = [_Goal(g.name, g.box.shrink(tol) or g.box, g.index) for g in goals]
     final = goals[-1] if goals else None
     if final is not None and not elastic:
         lo[H] = np.maximum(lo[H], [final.box.x_min, final.box.y_min])
@@ -871,5 +874,5 @@ def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_
     return (
         f"the vehicle cannot stay rho_min = {rho_min:g} m from the walls near {_fmt(p)} "
         f"(reference step {k} of {H}, waypoint {_fmt(ref[k])}) with {limits}: it would leave the safe "
-        f"corridor by {sv[k]:.2f} m there (the passage turns too sharply for these limits)"
+        f"corridor by {sv[k]:.2f} m there (the safe corridor there is too narrow, or turns too sharply, for rho_min and these limits)"
     )

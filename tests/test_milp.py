@@ -1,0 +1,235 @@
+"""Tests of the safe tracking MILP against independent checks.
+
+Every solution is verified without trusting the solver: the dynamics are recomputed with
+scipy.linalg.expm (exact ZOH of the continuous double integrator), distances to walls by brute
+force over every wall square (point-to-square distance), at the samples and along densely
+resampled segments and ZOH arcs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from tlnav_lib import build_transition_system, paper_scenario
+from tlnav_lib.corridor import free_boxes_along
+from tlnav_lib.errors import InfeasibleError, TlnavError
+from tlnav_lib.maps import Box, GridMap
+from tlnav_lib.milp import MilpSettings, goal_robustness, track
+from tlnav_lib.scenario import ControllerSettings
+
+
+# ---- independent oracles ---------------------------------------------------------------------
+def zoh_expm(dt):
+    """ZOH of x' = [[0, I], [0, 0]] x + [[0], [I]] u via the augmented matrix exponential."""
+    M = np.zeros((6, 6))
+    M[0:2, 2:4] = np.eye(2)
+    M[2:4, 4:6] = np.eye(2)
+    E = expm(M * dt)
+    return E[:4, :4], E[:4, 4:6]
+
+
+def brute_wall_distance(grid_map: GridMap, pts: np.ndarray) -> np.ndarray:
+    """Euclidean distance from each point to the union of wall squares (brute force)."""
+    s = grid_map.cell_size
+    walls = np.argwhere(grid_map.occupied).astype(float) * s  # lower-left corners
+    out = np.empty(len(pts))
+    for n, p in enumerate(pts):
+        dx = np.maximum(np.maximum(walls[:, 0] - p[0], p[0] - (walls[:, 0] + s)), 0.0)
+        dy = np.maximum(np.maximum(walls[:, 1] - p[1], p[1] - (walls[:, 1] + s)), 0.0)
+        out[n] = np.sqrt(dx * dx + dy * dy).min()
+    return out
+
+
+def bfs_reference(scenario, order):
+    """Shortest 4-connected path on the inflated map through the goal cells, in order."""
+    ts = build_transition_system(scenario)
+    cells = [ts.start_cell]
+    goals = []
+    for name in order:
+        path = nx.shortest_path(ts.graph, cells[-1], scenario.goal_cell(name))
+        cells += list(path[1:])
+        goals.append((name, scenario.regions[name].box, len(cells) - 1))
+    return scenario.grid_map.cell_centers(cells), goals
+
+
+def check_solution(res, grid_map, goals, start, ctrl, dense=20):
+    X = np.stack([res.x, res.y, res.vx, res.vy], axis=1)
+    U = np.stack([res.ax, res.ay], axis=1)
+    A, B = zoh_expm(ctrl.dt)
+    assert np.abs(X[1:] - (X[:-1] @ A.T + U @ B.T)).max() <= 1e-6
+    assert np.abs(U).max() <= ctrl.u_max + 1e-7
+    assert np.abs(X[:, 2:]).max() <= ctrl.v_max + 1e-7
+    assert np.allclose(X[0], [start[0], start[1], 0, 0], atol=1e-7)
+    assert np.abs(X[-1, 2:]).max() <= 1e-7  # at rest at the end
+    # safety at the samples, on the chords and on the true ZOH arcs, brute force
+    assert brute_wall_distance(grid_map, X[:, :2]).min() >= ctrl.rho_min
+    s = np.linspace(0, 1, dense)[1:-1]
+    chords = (X[:-1, None, :2] * (1 - s)[None, :, None] + X[1:, None, :2] * s[None, :, None]).reshape(-1, 2)
+    assert brute_wall_distance(grid_map, chords).min() >= ctrl.rho_min
+    tau = s * ctrl.dt
+    arcs = (X[:-1, None, :2] + X[:-1, None, 2:] * tau[None, :, None] + 0.5 * U[:, None, :] * tau[None, :, None] ** 2)
+    assert brute_wall_distance(grid_map, arcs.reshape(-1, 2)).min() >= ctrl.rho_min
+    # goals: last one holds the final sample, the others are visited in order
+    P = X[:, :2]
+    assert goals[-1][1].contains(P[-1])[0]
+    k = 0
+    for _, box, _ in goals[:-1]:
+        inside = np.flatnonzero(box.contains(P[k:]))
+        assert len(inside) > 0
+        k += int(inside[0])
+    # reported cost matches the trajectory
+    err = np.abs(P - res.reference).sum()
+    assert math.isclose(res.J, ctrl.q1 * np.abs(U).sum() + ctrl.q2 * err, rel_tol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def simple():
+    sc = paper_scenario("simple")
+    ref, goals = bfs_reference(sc, ["g1"])
+    return sc, ref, goals
+
+
+@pytest.fixture(scope="module")
+def complex_():
+    sc = paper_scenario("complex")
+    ref, goals = bfs_reference(sc, ["g1", "g2", "g3"])
+    return sc, ref, goals
+
+
+@pytest.fixture(scope="module")
+def simple_result(simple):
+    sc, ref, goals = simple
+    return track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
+                 settings=MilpSettings(lp_bound=True))
+
+
+def test_simple_solution_is_safe_and_feasible(simple, simple_result):
+    sc, ref, goals = simple
+    check_solution(simple_result, sc.grid_map, goals, sc.start, sc.controller)
+    assert simple_result.rho["margin"] >= 0
+    assert simple_result.rho["goal"] > 0
+
+
+def test_complex_solution_is_safe_and_feasible(complex_):
+    sc, ref, goals = complex_
+    res = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller)
+    check_solution(res, sc.grid_map, goals, sc.start, sc.controller)
+    assert res.sizes["horizon"] == len(ref) - 1
+
+
+def test_lp_bound_below_milp(simple_result):
+    assert simple_result.lp_bound is not None
+    assert simple_result.lp_bound <= simple_result.J + 1e-6
+
+
+def test_unsafe_lp_is_cheaper_but_the_milp_keeps_distance(simple, simple_result):
+    sc, ref, goals = simple
+    lp = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
+               settings=MilpSettings(safety=False, simulate=False))
+    assert lp.sizes["binaries"] == 0
+    assert lp.J <= simple_result.J + 1e-6
+    # brute-force distance of the authors' LP trajectory: it does touch the rho_min band
+    assert brute_wall_distance(sc.grid_map, lp.positions).min() < sc.controller.rho_min
+
+
+def test_rho_reported_matches_brute_force(simple, simple_result):
+    sc, _, _ = simple
+    d = brute_wall_distance(sc.grid_map, simple_result.positions)
+    assert math.isclose(simple_result.rho["safety"], d.min(), abs_tol=1e-9)
+    uni = simple_result.unicycle
+    assert uni is not None
+    du = brute_wall_distance(sc.grid_map, np.stack([uni.x, uni.y], axis=1)[::5])
+    assert simple_result.rho["unicycle_safety"] <= du.min() + 1e-9
+
+
+def test_boxes_are_free_and_chosen_boxes_hold_segments(simple, simple_result):
+    sc, _, _ = simple
+    occ = sc.grid_map.occupied
+    margin = simple_result.margin_m
+    for b in simple_result.boxes:
+        # grow back by the margin: the raw box covers whole free cells only
+        i0, i1 = round(b.x_min - margin), round(b.x_max + margin)
+        j0, j1 = round(b.y_min - margin), round(b.y_max + margin)
+        assert not occ[i0:i1, j0:j1].any()
+    P = simple_result.positions
+    for k, bi in enumerate(simple_result.box_of_segment):
+        box = simple_result.boxes[bi]
+        assert Box(box.x_min - 1e-6, box.x_max + 1e-6, box.y_min - 1e-6, box.y_max + 1e-6).contains(P[k : k + 2]).all()
+
+
+def test_free_boxes_are_maximal_and_free():
+    rng = np.random.default_rng(3)
+    occ = rng.random((30, 25)) < 0.15
+    g = GridMap(occ)
+    free = np.argwhere(~occ)[:40]
+    fb = free_boxes_along(g, g.cell_centers(free))
+    assert len(fb) > 0
+    for i0, i1, j0, j1 in fb.cells:
+        assert not occ[i0 : i1 + 1, j0 : j1 + 1].any()
+        assert i0 == 0 or occ[i0 - 1, j0 : j1 + 1].any()
+        assert i1 == 29 or occ[i1 + 1, j0 : j1 + 1].any()
+        assert j0 == 0 or occ[i0 : i1 + 1, j0 - 1].any()
+        assert j1 == 24 or occ[i0 : i1 + 1, j1 + 1].any()
+
+
+def test_rho_min_too_large_names_the_place(complex_):
+    sc, ref, goals = complex_
+    ctrl = ControllerSettings(**{**sc.controller.__dict__, "rho_min": 3.0})
+    with pytest.raises(InfeasibleError, match=r"rho_min = 3 m .*near \(\d+\.\d, \d+\.\d\)"):
+        track(sc.grid_map, ref, goals=goals, start=sc.start, controller=ctrl)
+
+
+def test_narrow_passage_is_named_before_solving():
+    # a 3-cell-wide corridor cannot hold rho_min = 2 m: the geometric check names the place
+    occ = np.ones((20, 9), bool)
+    occ[1:19, 3:6] = False
+    occ[1:6, 1:8] = False  # a room around the start
+    g = GridMap(occ)
+    ref = g.cell_centers([(i, 4) for i in range(3, 18)])
+    ctrl = ControllerSettings(rho_min=2.0)
+    with pytest.raises(InfeasibleError, match=r"rho_min = 2 m leaves no free corridor near \(1?\d\.5, 4\.5\).*3 m across"):
+        track(g, ref, goals=[("g", Box(16, 18, 3, 6), len(ref) - 1)], start=tuple(ref[0]), controller=ctrl)
+
+
+def test_start_next_to_a_wall_is_named(simple):
+    sc, ref, goals = simple
+    occ = sc.grid_map.occupied
+    # a free cell touching a wall: its centre is 0.5 m from the wall < rho_min = 1 m
+    i, j = next((i, j) for i, j in np.argwhere(~occ) if occ[i - 1, j] and 3 < j < sc.grid_map.ny - 3)
+    start = sc.grid_map.cell_center(i, j)
+    with pytest.raises(InfeasibleError, match=r"the start \(.*\) is 0\.50 m from the nearest wall"):
+        track(sc.grid_map, np.vstack([start, ref]), goals=[(n, b, k + 1) for n, b, k in goals],
+              start=start, controller=sc.controller)
+
+
+def test_too_short_horizon_is_diagnosed():
+    # an empty 20 x 20 room; the reference jumps 15 m in 3 steps: the dynamics cannot follow
+    g = GridMap(np.pad(np.zeros((18, 18), bool), 1, constant_values=True))
+    ref = np.array([[2.5, 2.5], [7.5, 2.5], [12.5, 2.5], [17.5, 2.5]])
+    goal = Box(16.0, 18.0, 2.0, 4.0)
+    with pytest.raises(InfeasibleError, match=r"goal 'g' .* cannot be reached|cannot stay rho_min"):
+        track(g, ref, goals=[("g", goal, 3)], start=(2.5, 2.5), controller=ControllerSettings())
+
+
+def test_goal_robustness_order():
+    a, b = Box(0, 2, 0, 2), Box(4, 6, 0, 2)
+    goals = [("a", a, 1), ("b", b, 2)]
+    good = np.array([[1.0, 1.0], [1.0, 1.0], [5.0, 1.0]])
+    assert goal_robustness(goals, good) == pytest.approx(1.0)
+    wrong_order = np.array([[5.0, 1.0], [5.0, 1.0], [1.0, 1.0]])
+    assert goal_robustness(goals, wrong_order) < 0
+
+
+def test_bad_inputs_raise_our_errors(simple):
+    sc, ref, goals = simple
+    with pytest.raises(TlnavError, match="reference must be"):
+        track(sc.grid_map, ref[:1], goals=goals, controller=sc.controller)
+    with pytest.raises(TlnavError, match="path index"):
+        track(sc.grid_map, ref, goals=[("g1", sc.regions["g1"].box, 10_000)], controller=sc.controller)
+    with pytest.raises(TlnavError, match="candidates_per_step"):
+        MilpSettings(candidates_per_step=0)
