@@ -232,10 +232,14 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
     tables = []
     edges = []
     deterministic = True
+    guards: dict[int, Formula] = {}
+    masks = _var_masks(n_local)
     for q in range(n):
         row: list[list[tuple[int, int]]] = [[] for _ in range(letters)]
         for (dst, acc), letterset in groups[q].items():
-            edges.append(Edge(q, dst, _guard(letterset, local, n_local),
+            if letterset not in guards:
+                guards[letterset] = _guard(letterset, local, masks)
+            edges.append(Edge(q, dst, guards[letterset],
                               frozenset(i for i in range(num_acc) if acc >> i & 1)))
             s = letterset
             while s:
@@ -282,14 +286,14 @@ def _var_masks(n: int) -> list[int]:
     return masks
 
 
-def _guard(letterset: int, local: tuple[str, ...], n: int) -> Formula:
+def _guard(letterset: int, local: tuple[str, ...], masks: list[int]) -> Formula:
     """A compact sum-of-products formula for a set of letters (Minato-Morreale ISOP)."""
+    n = len(local)
     full = (1 << (1 << n)) - 1
     if letterset == full:
         return TRUE
     if letterset == 0:
         return FALSE
-    masks = _var_masks(n)
 
     def cof(fn: int, x: int) -> tuple[int, int]:
         m, s = masks[x], 1 << x
@@ -395,41 +399,70 @@ def _dnf(f: Formula) -> frozenset:
 
 def _progression(nnf: Formula, local: tuple[str, ...]):
     """Deterministic automaton of a co-safe NNF formula; returns the raw graph for _finish."""
-    bit = {p: 1 << i for i, p in enumerate(local)}
+    # Progression is computed symbolically: prog(e) is a partition {residual: letter set}
+    # of all letters, so the cost grows with the number of distinct residuals, not 2^|AP|.
+    masks = dict(zip(local, _var_masks(len(local))))
     letters = 1 << len(local)
-    memo: dict[tuple[Formula, int], frozenset] = {}
+    full = (1 << letters) - 1
+    memo: dict[Formula, dict[frozenset, int]] = {}
 
-    def prog(e: Formula, letter: int) -> frozenset:
-        key = (e, letter)
-        r = memo.get(key)
+    def p_and(p1: dict, p2: dict) -> dict:
+        out: dict[frozenset, int] = {}
+        for d1, l1 in p1.items():
+            if not d1:
+                out[d1] = out.get(d1, 0) | l1
+                continue
+            for d2, l2 in p2.items():
+                ls = l1 & l2
+                if ls:
+                    d = _dnf_and(d1, d2)
+                    out[d] = out.get(d, 0) | ls
+        return out
+
+    def p_or(p1: dict, p2: dict) -> dict:
+        out: dict[frozenset, int] = {}
+        for d1, l1 in p1.items():
+            if d1 == _DNF_TRUE:
+                out[d1] = out.get(d1, 0) | l1
+                continue
+            for d2, l2 in p2.items():
+                ls = l1 & l2
+                if ls:
+                    d = _dnf_or(d1, d2)
+                    out[d] = out.get(d, 0) | ls
+        return out
+
+    def const(d: frozenset) -> dict:
+        return {d: full}
+
+    def prog(e: Formula) -> dict[frozenset, int]:
+        r = memo.get(e)
         if r is not None:
             return r
         op, ch = e.op, e.children
         if op == "true":
-            r = _DNF_TRUE
+            r = const(_DNF_TRUE)
         elif op == "false":
-            r = _DNF_FALSE
-        elif op == "ap":
-            r = _DNF_TRUE if letter & bit[e.name] else _DNF_FALSE
-        elif op == "!":
-            r = _DNF_FALSE if letter & bit[ch[0].name] else _DNF_TRUE
+            r = const(_DNF_FALSE)
+        elif op in ("ap", "!"):
+            m = masks[e.name if op == "ap" else ch[0].name]
+            yes, no = (m, full & ~m) if op == "ap" else (full & ~m, m)
+            r = {d: ls for d, ls in ((_DNF_TRUE, yes), (_DNF_FALSE, no)) if ls}
         elif op == "&":
-            r = _dnf_and(prog(ch[0], letter), prog(ch[1], letter))
+            r = p_and(prog(ch[0]), prog(ch[1]))
         elif op == "|":
-            r = _dnf_or(prog(ch[0], letter), prog(ch[1], letter))
+            r = p_or(prog(ch[0]), prog(ch[1]))
         elif op == "X":
-            r = _dnf(ch[0])
+            r = const(_dnf(ch[0]))
         elif op == "F":
-            r = _dnf_or(prog(ch[0], letter), frozenset({frozenset({e})}))
+            r = p_or(prog(ch[0]), const(frozenset({frozenset({e})})))
         elif op == "U":
-            r = _dnf_or(prog(ch[1], letter),
-                        _dnf_and(prog(ch[0], letter), frozenset({frozenset({e})})))
+            r = p_or(prog(ch[1]), p_and(prog(ch[0]), const(frozenset({frozenset({e})}))))
         elif op == "M":
-            r = _dnf_and(prog(ch[1], letter),
-                         _dnf_or(prog(ch[0], letter), frozenset({frozenset({e})})))
+            r = p_and(prog(ch[1]), p_or(prog(ch[0]), const(frozenset({frozenset({e})}))))
         else:
             raise ValueError(f"operator {op!r} in a co-safe formula")
-        memo[key] = r
+        memo[e] = r
         return r
 
     index: dict[frozenset, int] = {}
@@ -452,20 +485,16 @@ def _progression(nnf: Formula, local: tuple[str, ...]):
         if d == _DNF_TRUE:
             g[(q, 1)] = (1 << letters) - 1  # the final self-loop carries acceptance set 0
         elif d:
-            for letter in range(letters):
-                succ = _DNF_FALSE
-                for cube in d:
-                    c = _DNF_TRUE
-                    for e in cube:
-                        c = _dnf_and(c, prog(e, letter))
-                        if not c:
-                            break
-                    succ = _dnf_or(succ, c)
-                    if succ == _DNF_TRUE:
-                        break
-                if succ:
-                    r = state_id(succ)
-                    g[(r, 0)] = g.get((r, 0), 0) | (1 << letter)
+            succ: dict[frozenset, int] = const(_DNF_FALSE)
+            for cube in d:
+                c = const(_DNF_TRUE)
+                for e in cube:
+                    c = p_and(c, prog(e))
+                succ = p_or(succ, c)
+            for r_dnf, ls in succ.items():
+                if r_dnf:
+                    r = state_id(r_dnf)
+                    g[(r, 0)] = g.get((r, 0), 0) | ls
                     if r not in seen:
                         seen.add(r)
                         todo.append(r)
