@@ -775,7 +775,8 @@ def _bisimulation_quotient(groups, initial, final):
             for (d, a), ls in groups[q].items():
                 key = (block[d], a)
                 sig[key] = sig.get(key, 0) | ls
-            new_block[q] = sigs.setdefault(frozenset(_dedupe(sig).items()), len(sigs))
+            key = (block[q], frozenset(_dedupe(sig).items()))  # always refines
+            new_block[q] = sigs.setdefault(key, len(sigs))
         block = new_block
         if len(sigs) == nblocks:
             break
