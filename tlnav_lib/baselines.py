@@ -296,7 +296,7 @@ class RRTStarSettings:
     """
 
     range_m: float = 0.5
-    iterations_after_solution: int = 4000
+    iterations_after_solution: int = 10000
     max_time_s: float = 10.0
     seed: int = 100
     goal_threshold_m: float = 0.25
