@@ -395,10 +395,15 @@ def _search_compiled(ts, aut, cosafe: bool) -> SearchResult:
                 return SearchResult(tuple(int(p % t.n) for p in nodes), None, explored)
         pos, dst, _ = t.expand(frontier)
         new = parent[dst] == -2
-        dst, first = np.unique(dst[new], return_index=True)
-        parent[dst] = frontier[pos[new][first]]
+        dst, pos = dst[new], pos[new]
+        # dedupe without sorting: write each edge's number, keep the edges whose write survived
+        edge = np.arange(dst.size, dtype=parent.dtype)
+        parent[dst] = edge
+        keep = parent[dst] == edge
+        dst = dst[keep]
+        parent[dst] = frontier[pos[keep]]
+        dist[dst] = depth + 1
         depth += 1
-        dist[dst] = depth
         explored += int(dst.size)
         frontier = dst
     if cosafe:
@@ -588,46 +593,52 @@ def _constant_propositions(ts, atoms) -> dict:
 
 
 def _ordered_suggestion(f):
-    """``a U b`` rewritten as ``a & F b`` everywhere (the ordered-visit reading), or ``None``."""
-    if not any(type(g).__name__ == "Until" for g in _subformulas(f)):
+    """``f`` with every ``a U b`` read as "a, then later b" (``a & F b``), or ``None`` if no ``U``.
+
+    ``F(g1 U (g2 U g3))`` -> ``F(g1 & F(g2 & F g3))``: the ordered visit the paper meant.
+    """
+    if not _has_until(f):
         return None
-    text = str(f)
-    try:
-        return ltl.parse_ltl(_rewrite_until(f))
-    except Exception:  # the suggestion is only a hint; never fail the plan because of it
-        return None if text else None
+
+    def rw(g):
+        if g.op == "U":
+            a, b = (rw(c) for c in g.children)
+            return ltl.Formula("&", (a, ltl.Formula("F", (b,))))
+        if not g.children:
+            return g
+        return ltl.Formula(g.op, tuple(rw(c) for c in g.children))
+
+    return rw(f)
 
 
-def _subformulas(f):
-    yield f
-    for child in _children(f):
-        yield from _subformulas(child)
+def _has_until(f) -> bool:
+    return f.op == "U" or any(_has_until(c) for c in f.children)
 
 
-def _children(f):
-    for name in ("left", "right", "arg", "operand", "child", "lhs", "rhs", "args", "operands"):
-        v = getattr(f, name, None)
-        if v is None:
-            continue
-        if isinstance(v, (tuple, list)):
-            yield from v
-        else:
-            yield v
-
-
-def _rewrite_until(f) -> str:
-    raise NotImplementedError
+def _tidy(f):
+    """Fold ``F F a`` -> ``F a`` and ``G G a`` -> ``G a`` (substitution can leave them)."""
+    if not f.children:
+        return f
+    kids = tuple(_tidy(c) for c in f.children)
+    if f.op in ("F", "G") and kids[0].op == f.op:
+        return kids[0]
+    return ltl.Formula(f.op, kids, f.name)
 
 
 def _vacuity_warnings(f) -> list[str]:
+    """Warn about propositions the spec's language does not depend on (``vacuous_propositions``)."""
     vac = ltl.vacuous_propositions(f)
     if not vac:
         return []
-    names = [name for name, _ in vac]
-    g = f.substitute({name: value == "true" for name, value in vac})
+    values: dict[str, list[str]] = {}
+    for name, value in vac:
+        values.setdefault(name, []).append(value)
+    names = sorted(values)
+    # a constant that leaves the language unchanged may replace the proposition
+    g = _tidy(f.substitute({name: values[name][0] == "true" for name in names}))
     msg = f"the plan does not depend on {', '.join(names)}: {f} is equivalent to {g}"
     hint = _ordered_suggestion(f)
-    if hint is not None and not ltl.vacuous_propositions(hint) and not ltl.equivalent(hint, f):
+    if hint is not None and hint != f and not ltl.vacuous_propositions(hint):
         msg += f"; did you mean {hint}?"
     return [msg]
 
@@ -711,26 +722,24 @@ def plan_reference(ts, spec, *, engine: str = "compiled") -> ReferencePlan:
                 f"spec {f} names undefined proposition(s) {', '.join(unknown)} "
                 f"(defined: {', '.join(ts.propositions)})"
             )
-    if not ltl.is_satisfiable(f):
-        raise NoPlanError(f"the specification {f} is unsatisfiable: no path can satisfy it")
     notes = _vacuity_warnings(f)
     constants = _constant_propositions(ts, f.atoms())
     g = f.substitute(constants) if constants else f
     if constants:
         parts = [
-            f"{name} holds at {'no' if not v else 'every'} state of the transition system, so it "
-            f"was replaced by {'false' if not v else 'true'}"
+            f"{name} holds at {'every' if v else 'no'} state of the transition system, so it "
+            f"was replaced by {'true' if v else 'false'} (sound: it has that value on every run)"
             for name, v in constants.items()
         ]
         notes.append("; ".join(parts) + f": planning for {g}")
-    if not ltl.is_satisfiable(g):
-        raise NoPlanError(_no_plan_reason(ts, f, g, constants))
     t1 = time.perf_counter()
     aut = ltl.translate(g)
     t2 = time.perf_counter()
-    res = search_product(ts, aut, cosafe=bool(aut.cosafe), engine=engine)
+    res = search_product(ts, aut, cosafe=bool(aut.cosafe), engine=engine) if not aut.is_empty() else None
     t3 = time.perf_counter()
-    if not res.nodes:
+    if res is None or not res.nodes:
+        if not ltl.is_satisfiable(f):
+            raise NoPlanError(f"the specification {f} is unsatisfiable: no path can satisfy it")
         raise NoPlanError(_no_plan_reason(ts, f, g, constants))
     nodes = list(res.nodes)
     cells = tuple(tuple(int(v) for v in ts.cells[k]) for k in nodes)
