@@ -294,11 +294,20 @@ def _candidates(fb: FreeBoxes, ref: np.ndarray, margin: float, settings: MilpSet
         near = near[np.isfinite(dseg[near, k])]
         mine = order[:C, k]
         mine = mine[np.isfinite(dseg[mine, k])]
-        pool = np.unique(near) if settings.switch_steps >= 0 else mine
+        pool = np.unique(np.concatenate([near, mine[:1]])) if settings.switch_steps >= 0 else mine
         pool = pool[np.argsort(key[pool, k], kind="stable")][:C]
         if len(pool) == 0:
             pool = mine[:1]
         cands.append(pool)
+    # Repair: where no offered box overlaps one offered to the previous segment (the chain jumped
+    # past a short connector), add the best nearby boxes that do.
+    for k in range(1, H):
+        prev = shr[cands[k - 1]]
+        if len(prev) == 0 or _overlap(shr[cands[k]], prev).any():
+            continue
+        near = order[:, k][np.isfinite(dseg[order[:, k], k])]
+        link = near[_overlap(shr[near], prev).any(axis=1)][:C]
+        cands[k] = np.unique(np.concatenate([cands[k], link]))
     return shr, valid, cands
 
 
@@ -321,7 +330,7 @@ def _in_box(boxes: np.ndarray, p) -> np.ndarray:
     return (boxes[:, 0] <= p[0]) & (p[0] <= boxes[:, 1]) & (boxes[:, 2] <= p[1]) & (p[1] <= boxes[:, 3])
 
 
-def _check_geometry(grid_map, fb, shr, valid, cands, ref, start, goals, margin, rho_min):
+def _check_geometry(grid_map, fb, shr, valid, cands, ref, start, goals, margin, rho_min, settings):
     """Raise InfeasibleError naming where the shrunk corridor breaks (ignores the dynamics)."""
     H = len(ref) - 1
 
@@ -330,10 +339,11 @@ def _check_geometry(grid_map, fb, shr, valid, cands, ref, start, goals, margin, 
         raw = fb.bounds
         held = _in_box(raw, ref[k])
         width = float(np.min([raw[held, 1] - raw[held, 0], raw[held, 3] - raw[held, 2]], axis=0).max()) if held.any() else 0.0
-        return (
-            f"rho_min = {rho_min:g} m leaves no free corridor near {_fmt(ref[k])} (reference step {k} of {H}): "
-            f"the widest obstacle-free box there is {width:g} m across, less than 2 x {margin:.3g} m"
-        )
+        if width < 2 * margin:
+            why = f"the widest obstacle-free box there is {width:g} m across, less than 2 x {margin:.3g} m"
+        else:
+            why = f"no chain of overlapping safe boxes within {settings.window_steps} steps of it connects it to the start"
+        return f"rho_min = {rho_min:g} m leaves no free corridor near {_fmt(ref[k])} (reference step {k} of {H}): {why}"
 
     d_start = float(grid_map.signed_distance(np.asarray(start, float)[None])[0])
     if d_start < margin:
@@ -718,7 +728,7 @@ def track(
         if settings.safety:
             t0 = time.perf_counter()
             shr, valid, cands = _candidates(fb, ref, margin, settings)
-            _check_geometry(grid_map, fb, shr, valid, cands, ref, start, gs, margin, rho_min)
+            _check_geometry(grid_map, fb, shr, valid, cands, ref, start, gs, margin, rho_min, settings)
             timings["boxes_s"] += time.perf_counter() - t0
         built = _build(ref, start, gs, controller, settings, shr, cands, width=grid_map.width, height=grid_map.height)
         status, c_s, s_s = _solve(built, settings)

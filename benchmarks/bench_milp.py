@@ -1,0 +1,109 @@
+"""Benchmark of the safe tracking MILP: both paper scenarios, and growth with the horizon.
+
+Run: /work/venv/bin/python benchmarks/bench_milp.py [--max-horizon 1600]
+Prints sizes (variables, binaries, constraints), compile and solve seconds, J and rho, and the
+fitted growth exponent (log-log slope of time against horizon) on a synthetic snake corridor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import networkx as nx
+import numpy as np
+
+from tlnav_lib import build_transition_system, paper_scenario
+from tlnav_lib.maps import Box, GridMap
+from tlnav_lib.milp import MilpSettings, track
+from tlnav_lib.scenario import ControllerSettings
+
+
+def reference_for(sc, order):
+    """The product planner's reference if available, else a BFS path through the goal cells."""
+    ts = build_transition_system(sc)
+    t0 = time.perf_counter()
+    try:
+        from tlnav_lib.product import plan_reference
+
+        plan = plan_reference(ts, sc.alt_specs.get("ordered", sc.spec) if len(order) > 1 else sc.spec)
+        goals = [(n, sc.regions[n].box, i) for n, i in plan.region_visits]
+        return plan.path, goals, "product", time.perf_counter() - t0
+    except Exception:  # planner not available: BFS fallback keeps the benchmark running
+        cells = [ts.start_cell]
+        goals = []
+        for n in order:
+            cells += list(nx.shortest_path(ts.graph, cells[-1], sc.goal_cell(n))[1:])
+            goals.append((n, sc.regions[n].box, len(cells) - 1))
+        return sc.grid_map.cell_centers(cells), goals, "bfs", time.perf_counter() - t0
+
+
+def snake(horizon: int, lane: int = 40, width: int = 4):
+    """A snake corridor map and a centre-line reference with about ``horizon`` steps."""
+    pitch = width + 1
+    lanes = max(1, int(np.ceil(horizon / (lane + pitch))))
+    nx_, ny_ = lane + 2 * width + 2, lanes * pitch + 1
+    occ = np.ones((nx_, ny_), bool)
+    pts = []
+    for r in range(lanes):
+        y0 = 1 + r * pitch
+        occ[1 : nx_ - 1, y0 : y0 + width] = False
+        yc = y0 + width // 2
+        xs = range(1 + width // 2, nx_ - 1 - width // 2) if r % 2 == 0 else range(nx_ - 2 - width // 2, width // 2, -1)
+        if r:
+            # the turn between lanes
+            xt = pts[-1][0]
+            for y in range(pts[-1][1] + 1, yc):
+                pts.append((xt, y))
+            x_lo, x_hi = (1, 1 + width) if r % 2 == 0 else (nx_ - 1 - width, nx_ - 1)
+            occ[x_lo:x_hi, y0 - 1] = False
+        pts += [(x, yc) for x in xs]
+    pts = pts[: horizon + 1]
+    g = GridMap(occ)
+    ref = g.cell_centers(pts)
+    c = ref[-1]
+    goal = Box(c[0] - 1.0, c[0] + 1.0, c[1] - 1.0, c[1] + 1.0)
+    return g, ref, [("goal", goal, len(ref) - 1)]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--max-horizon", type=int, default=1600)
+    args = ap.parse_args()
+    head = f"{'case':<22}{'H':>6}{'vars':>8}{'bins':>6}{'cons':>8}{'compile':>9}{'solve':>8}{'milp':>8}{'J':>9}{'rho':>7}{'rho_uni':>8}{'it':>4}"
+    print(head)
+    print("-" * len(head))
+    for name, order in (("simple", ["g1"]), ("complex", ["g1", "g2", "g3"])):
+        sc = paper_scenario(name)
+        ref, goals, how, ltl_s = reference_for(sc, order)
+        r = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
+                  settings=MilpSettings(lp_bound=True))
+        s, t = r.sizes, r.timings
+        print(f"{name + ' (' + how + ')':<22}{s['horizon']:>6}{s['variables']:>8}{s['binaries']:>6}{s['constraints']:>8}"
+              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s'] - t['lp_bound_s']:>8.3f}{r.J:>9.2f}"
+              f"{r.rho['safety']:>7.2f}{r.rho['unicycle_safety']:>8.2f}{r.iterations:>4}")
+        print(f"{'':<22}reference {ltl_s:.3f} s; LP bound {r.lp_bound:.2f}; end to end {ltl_s + t['milp_s'] - t['lp_bound_s']:.3f} s")
+    hs, times = [], []
+    ctrl = ControllerSettings()
+    h = 100
+    while h <= args.max_horizon:
+        g, ref, goals = snake(h)
+        try:
+            r = track(g, ref, goals=goals, start=tuple(ref[0]), controller=ctrl, settings=MilpSettings(simulate=False))
+        except Exception as exc:  # report and go on: a benchmark prints, it does not stop
+            print(f"{'snake':<22}{h:>6}  failed: {exc}")
+            h *= 2
+            continue
+        s, t = r.sizes, r.timings
+        print(f"{'snake':<22}{s['horizon']:>6}{s['variables']:>8}{s['binaries']:>6}{s['constraints']:>8}"
+              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s']:>8.3f}{r.J:>9.2f}{r.rho['safety']:>7.2f}{'':>8}{r.iterations:>4}")
+        hs.append(s["horizon"])
+        times.append(t["milp_s"])
+        h *= 2
+    if len(hs) >= 2:
+        slope = np.polyfit(np.log(hs), np.log(times), 1)[0]
+        print(f"growth exponent of MILP time vs horizon (log-log slope): {slope:.2f}")
+
+
+if __name__ == "__main__":
+    main()
