@@ -1,0 +1,184 @@
+"""The ``tlnav`` command line.
+
+Subcommands::
+
+    tlnav plan SCENARIO.toml [--stage ltl|full] [--spec LTL] [--out result.json]
+    tlnav smv SCENARIO.toml [--spec LTL] [--chunk]      # the authors' NuSMV model (Figure 1)
+    tlnav hoa "FORMULA"                                 # the spec's Büchi automaton, HOA v1
+
+Exit status: 0 success, 1 no plan (NoPlanError, InfeasibleError), 2 bad input (any other
+TlnavError, a missing file). Errors are printed to stderr as one readable line, no traceback.
+
+Each subcommand is one ``_add_<name>(subparsers)`` function that registers its parser and sets
+``func``; adding a subcommand means writing one such function and listing it in
+:data:`SUBCOMMANDS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InfeasibleError, NoPlanError, TlnavError
+
+EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def plan_to_json(scenario, plan) -> dict:
+    """JSON-serialisable dictionary of an LTL-stage result (``tlnav plan --stage ltl``)."""
+    return {
+        "scenario": scenario.name,
+        "stage": "ltl",
+        "spec": plan.spec,
+        "reference_path": np.asarray(plan.path, dtype=float).tolist(),
+        "reference_cells": [[int(i), int(j)] for i, j in plan.cells],
+        "loop_start": plan.loop_start,
+        "cosafe": bool(plan.cosafe),
+        "automaton_states": int(plan.automaton_states),
+        "product_states_explored": int(plan.product_states_explored),
+        "region_visits": [[name, int(k)] for name, k in plan.region_visits],
+        "warnings": list(plan.warnings),
+        "timings": {k: float(v) for k, v in plan.timings.items()},
+    }
+
+
+def _load(path: str):
+    from .scenario import load_scenario
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"scenario file {path} does not exist")
+    return load_scenario(p)
+
+
+def _write(text: str, out: str | None) -> None:
+    if out is None or out == "-":
+        sys.stdout.write(text)
+    else:
+        Path(out).write_text(text)
+
+
+def _json_safe(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+# ---------------------------------------------------------------------------------- plan
+def _cmd_plan(args) -> int:
+    scenario = _load(args.scenario)
+    spec = args.spec if args.spec is not None else scenario.spec
+    if args.stage == "ltl":
+        from .product import plan_reference
+        from .transition_system import build_transition_system
+
+        ts = build_transition_system(scenario)
+        plan = plan_reference(ts, spec)
+        result = plan_to_json(scenario, plan)
+        result["timings"]["transition_system_s"] = float(ts.build_s)
+    else:
+        try:
+            from .pipeline import run
+        except ImportError as e:
+            raise TlnavError(f"--stage full needs tlnav_lib.pipeline.run, which is not available ({e})") from None
+        result = run(scenario, stage="full", spec=args.spec).to_json()
+    _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
+    return EXIT_OK
+
+
+def _add_plan(sub) -> None:
+    p = sub.add_parser("plan", help="plan a reference path (LTL) and track it (MILP)")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--stage", choices=("ltl", "full"), default="full",
+                   help="ltl: reference path only; full (default): also the tracking MILP")
+    p.add_argument("--spec", default=None, help="LTL spec instead of the scenario's")
+    p.add_argument("--out", default=None, help="JSON output file (default: stdout)")
+    p.set_defaults(func=_cmd_plan)
+
+
+# ---------------------------------------------------------------------------------- smv
+def _cmd_smv(args) -> int:
+    from .nusmv import to_smv
+
+    scenario = _load(args.scenario)
+    spec = args.spec if args.spec is not None else scenario.spec
+    _write(to_smv(scenario, spec, chunk=True if args.chunk else None, margin=args.margin), args.out)
+    return EXIT_OK
+
+
+def _add_smv(sub) -> None:
+    p = sub.add_parser("smv", help="print the NuSMV model of a scenario (the authors' format)")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--spec", default=None, help="LTL spec instead of the scenario's")
+    p.add_argument("--chunk", action="store_true",
+                   help="model only the bounding box of the start and the spec's regions")
+    p.add_argument("--margin", type=int, default=1, help="cells around the chunk (default 1)")
+    p.add_argument("--out", default=None, help="output file (default: stdout)")
+    p.set_defaults(func=_cmd_smv)
+
+
+# ---------------------------------------------------------------------------------- hoa
+def _cmd_hoa(args) -> int:
+    from .ltl import parse_ltl, translate
+
+    f = parse_ltl(args.formula)
+    _write(translate(f).to_hoa().rstrip("\n") + "\n", args.out)
+    return EXIT_OK
+
+
+def _add_hoa(sub) -> None:
+    p = sub.add_parser("hoa", help="print the Büchi automaton of an LTL formula (HOA v1)")
+    p.add_argument("formula", help='LTL formula, e.g. "F g1 & F g2"')
+    p.add_argument("--out", default=None, help="output file (default: stdout)")
+    p.set_defaults(func=_cmd_hoa)
+
+
+#: Functions registering one subcommand each (``tlnav reproduce`` is added the same way).
+SUBCOMMANDS = [_add_plan, _add_smv, _add_hoa]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser with every subcommand of :data:`SUBCOMMANDS`."""
+    parser = argparse.ArgumentParser(
+        prog="tlnav", description="Temporal-logic guided safe navigation (LTL planning + STL-safe MILP tracking)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+def _one_line(err: BaseException) -> str:
+    """The error message on one line (a spec error's caret picture becomes ``in "text"``)."""
+    lines = [part for part in (str(err) or type(err).__name__).splitlines() if part.strip()]
+    text = getattr(err, "text", None)
+    if len(lines) > 1 and text:
+        return f"{lines[0].strip()} in \"{text}\""
+    return " ".join(part.strip() for part in lines)
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``tlnav`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (NoPlanError, InfeasibleError) as e:
+        print(f"tlnav {args.command}: no plan: {_one_line(e)}", file=sys.stderr)
+        return EXIT_NO_PLAN
+    except (TlnavError, OSError) as e:
+        print(f"tlnav {args.command}: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
