@@ -17,6 +17,11 @@ SPECS = [
     "G F a & G F b",
     "G F g1 & G F g2 & G !obstacle",
     "F g1 & F g2 & F g3 & F g4 & F g5",
+    "F g1 & F g2 & F g3 & F g4 & F g5 & G !obstacle",
+    "F g1 & F g2 & F g3 & G !obstacle",
+    "F(g1 U (g2 U g3)) & G !obstacle",
+    "F(g1 & F(g2 & F g3)) & G !obstacle",
+    "G(g1 -> F g2) & G F g3 & G !obstacle",
     "F(g1 & F(g2 & F(g3 & F(g4 & F g5)))) & G !obstacle",
 ]
 
@@ -31,11 +36,11 @@ def best_of(fn, repeat=7):
 
 
 def main():
-    print(f"{'spec':55s} {'states':>6s} {'edges':>6s} {'acc':>4s} {'cosafe':>6s} {'ms':>7s}")
+    print(f"{'spec':55s} {'states':>6s} {'edges':>6s} {'acc':>4s} {'cosafe':>6s} {'det':>5s} {'ms':>7s}")
     for spec in SPECS:
         t, aut = best_of(lambda: translate(spec))
         print(f"{spec:55s} {aut.num_states:6d} {aut.num_edges:6d} {aut.num_acceptance_sets:4d} "
-              f"{str(aut.cosafe):>6s} {1000 * t:7.2f}")
+              f"{str(aut.cosafe):>6s} {str(aut.deterministic):>5s} {1000 * t:7.2f}")
     props = ("obstacle", "g1", "g2", "g3", "g4", "g5", "x1", "x2", "x3", "x4", "x5", "x6")
     t, aut = best_of(lambda: translate("F g1 & F g2 & F g3 & F g4 & F g5", props))
     print(f"5 goals over {len(props)} propositions: {aut.num_states} states, {1000 * t:.2f} ms")

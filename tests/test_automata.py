@@ -136,6 +136,34 @@ def test_cosafe_samples_cover_both_outcomes():
     assert max(a.num_states for a in auts) >= 4
 
 
+def _with_invariant(f: Formula, rng: random.Random) -> Formula:
+    """f & G psi with psi a small random propositional formula (like 'G !obstacle')."""
+    psi = Formula("ap", (), rng.choice(["a", "b", "c"]))
+    for _ in range(rng.randint(0, 2)):
+        other = Formula("ap", (), rng.choice(["a", "b", "c"]))
+        psi = Formula(rng.choice(["&", "|"]), (psi, Formula("!", (other,)) if rng.random() < .5 else other))
+    return Formula("&", (f, Formula("G", (Formula("!", (psi,)) if rng.random() < .5 else psi,))))
+
+
+_rng = random.Random(13)
+# (Formulas whose co-safe part folds to false are themselves co-safe: left out.)
+INVARIANT = [g for g in (_with_invariant(f, _rng) for f in COSAFE[:90])
+             if not is_syntactically_cosafe(g)]
+
+
+@pytest.mark.parametrize("f", INVARIANT, ids=str)
+def test_cosafe_with_invariant_gives_minimal_deterministic_buchi(f):
+    aut = translate(f)
+    check_against_spot(aut, f)
+    assert aut.deterministic and not aut.cosafe and aut.final == frozenset()
+    assert aut.num_states == spot.minimize_wdba(spot.translate(spot_of(f))).num_states()
+
+
+def test_invariant_sample_is_large_enough():
+    assert len(INVARIANT) >= 60
+    assert sum(not translate(f).is_empty() for f in INVARIANT) >= 20
+
+
 @pytest.mark.parametrize("f", RANDOM[:60], ids=str)
 def test_final_states_of_full_ltl_automata_are_universal(f):
     aut = translate(f)
@@ -175,9 +203,9 @@ def test_hoa_header_for_generalized_buchi():
 
 
 def test_hoa_for_all_accepting_and_empty_automata():
-    safe = translate("G !obstacle")
+    safe = translate("G(a | X b)")
     assert safe.num_acceptance_sets == 0 and "Acceptance: 0 t" in safe.to_hoa()
-    check_against_spot(safe, "G !obstacle")
+    check_against_spot(safe, "G(a | X b)")
     empty = translate("F g1 & G !g1")
     assert empty.is_empty() and empty.num_states == 1
     assert spot.automaton(empty.to_hoa()).is_empty()

@@ -8,6 +8,10 @@ acceptance marks that cannot matter, bisimulation merging):
   positive DNF over subformulas; reading a letter progresses it. The residual ``true`` is the
   ``final`` state (every continuation accepted), states from which every path reaches it are
   merged into it, and the result is Moore-minimal. ``F g1 & ... & F gn`` gives 2^n states.
+  The same construction, restricted to letters meeting a propositional invariant, handles
+  ``co-safe & G psi`` (the paper's ``... & G !obstacle``): a minimal deterministic Büchi
+  automaton whose accepting self-loop requires psi (``final`` is then empty: no state accepts
+  every continuation).
 * **Full LTL**: a tableau in the style of Gerth-Peled-Vardi-Wolper / Couvreur on NNF. A state
   is a set of obligations; expanding it yields transitions (literals now, obligations next).
   There is one acceptance set per ``U``/``F``/``M`` subformula; a transition belongs to it
@@ -221,8 +225,16 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
     if cosafe:
         raw = _progression(nnf, local)
     else:
-        raw = _tableau(nnf, local)
-    groups, initial, num_acc, final = _finish(*raw, keep_acceptance=cosafe)
+        # "co-safe & G invariant" (e.g. F g1 & F g2 & G !obstacle): progression restricted to
+        # letters meeting the invariant gives a small deterministic Büchi automaton.
+        parts = _conjuncts(nnf)
+        inv = [g for g in parts if g.op == "G" and _is_propositional(g.children[0])]
+        rest = _conjunction(g for g in parts if g not in inv)
+        if inv and is_syntactically_cosafe(rest):
+            raw = _progression(rest, local, invariant=_conjunction(g.children[0] for g in inv))
+        else:
+            raw = _tableau(nnf, local)
+    groups, initial, num_acc, final = _finish(*raw, keep_acceptance=_is_progression(raw))
 
     n_local = len(local)
     letters = 1 << n_local
@@ -397,8 +409,28 @@ def _dnf(f: Formula) -> frozenset:
     return frozenset({frozenset({f})})
 
 
-def _progression(nnf: Formula, local: tuple[str, ...]):
-    """Deterministic automaton of a co-safe NNF formula; returns the raw graph for _finish."""
+def _is_propositional(f: Formula) -> bool:
+    return f.op in ("true", "false", "ap") or (
+        f.op in ("!", "&", "|") and all(_is_propositional(c) for c in f.children))
+
+
+def _conjunction(fs: Iterable[Formula]) -> Formula:
+    out = TRUE
+    for g in fs:
+        out = g if out == TRUE else Formula("&", (out, g))
+    return out
+
+
+def _is_progression(raw) -> bool:
+    return raw[-1] == "progression"
+
+
+def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE):
+    """Deterministic automaton of a co-safe NNF formula, on letters meeting ``invariant``.
+
+    Returns the raw graph for _finish. With an invariant psi the language is that of
+    ``nnf & G psi``: no state is then universal, so ``final`` is empty.
+    """
     # Progression is computed symbolically: prog(e) is a partition {residual: letter set}
     # of all letters, so the cost grows with the number of distinct residuals, not 2^|AP|.
     masks = dict(zip(local, _var_masks(len(local))))
@@ -465,6 +497,8 @@ def _progression(nnf: Formula, local: tuple[str, ...]):
         memo[e] = r
         return r
 
+    allowed = prog(invariant).get(_DNF_TRUE, 0)  # letters meeting the invariant
+
     index: dict[frozenset, int] = {}
     states: list[frozenset] = []
     groups: list[dict[tuple[int, int], int]] = []
@@ -483,7 +517,8 @@ def _progression(nnf: Formula, local: tuple[str, ...]):
         d = states[q]
         g: dict[tuple[int, int], int] = {}
         if d == _DNF_TRUE:
-            g[(q, 1)] = (1 << letters) - 1  # the final self-loop carries acceptance set 0
+            if allowed:
+                g[(q, 1)] = allowed  # the final self-loop carries acceptance set 0
         elif d:
             succ: dict[frozenset, int] = const(_DNF_FALSE)
             for cube in d:
@@ -492,7 +527,8 @@ def _progression(nnf: Formula, local: tuple[str, ...]):
                     c = p_and(c, prog(e))
                 succ = p_or(succ, c)
             for r_dnf, ls in succ.items():
-                if r_dnf:
+                ls &= allowed
+                if r_dnf and ls:
                     r = state_id(r_dnf)
                     g[(r, 0)] = g.get((r, 0), 0) | ls
                     if r not in seen:
@@ -500,9 +536,10 @@ def _progression(nnf: Formula, local: tuple[str, ...]):
                         todo.append(r)
         groups.append(g)
 
-    # Universal states: every letter leads (only) to universal states; merge them into true.
-    full = (1 << letters) - 1
-    if _DNF_TRUE in index:
+    # Universal states: every (allowed) letter leads only to universal states; merge them
+    # into true.
+    full = allowed
+    if _DNF_TRUE in index and allowed:
         t = index[_DNF_TRUE]
         universal = {t}
         changed = True
@@ -530,10 +567,10 @@ def _progression(nnf: Formula, local: tuple[str, ...]):
                     key = (t, 0) if dst in universal else (dst, acc)
                     new[key] = new.get(key, 0) | ls
                 groups[q] = new
-        final = {t}
+        final = {t} if invariant == TRUE else set()
     else:
         final = set()
-    return groups, initial, 1, final, letters
+    return groups, initial, 1, final, letters, "progression"
 
 
 # ----------------------------------------------------------------------------------------
@@ -668,7 +705,7 @@ def _tableau(nnf: Formula, local: tuple[str, ...]):
                 todo.append(r)
         groups.append(g)
     final = {index[frozenset()]} if frozenset() in index else set()
-    return groups, initial, num_acc, final, letters
+    return groups, initial, num_acc, final, letters, "tableau"
 
 
 # ----------------------------------------------------------------------------------------
@@ -805,7 +842,7 @@ def _bisimulation_quotient(groups, initial, final):
     return out, 0, new_final
 
 
-def _finish(groups, initial, num_acc, final, letters, keep_acceptance):
+def _finish(groups, initial, num_acc, final, letters, construction, keep_acceptance):
     """Prune useless states, merge bisimilar ones, strip marks that cannot matter, merge again.
 
     Returns (groups, initial, num_acc, final) with initial == 0; an empty language gives a
