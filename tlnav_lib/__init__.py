@@ -2,8 +2,14 @@
 
 The pipeline, one module per stage::
 
-    maps -> transition_system -> ltl/automata -> product -> milp (dynamics, stl) -> metrics/plotting
+    maps -> transition_system -> ltl / automata -> product -> milp (dynamics, stl)
+         -> metrics / plotting -> reproduce
+
+``pipeline.run(scenario)`` runs both stages; ``tlnav`` (``cli.py``) is the command line. Heavy
+modules (cvxpy, OMPL, matplotlib) are imported only when one of their names is first used.
 """
+
+from importlib import import_module
 
 from .errors import (
     InfeasibleError,
@@ -30,5 +36,38 @@ from .scenario import (
     scenario_to_toml,
 )
 from .transition_system import TransitionSystem, build_transition_system
+from .ltl import (
+    Formula,
+    atom,
+    equivalent,
+    is_satisfiable,
+    is_syntactically_cosafe,
+    parse_ltl,
+    to_nnf,
+    translate,
+    vacuous_propositions,
+)
+from .automata import Automaton, Edge
+
+#: name -> module, for names imported on first use (keeps ``import tlnav_lib`` fast).
+_LAZY = {
+    "plan_reference": "product", "ReferencePlan": "product",
+    "to_smv": "nusmv", "parse_trace": "nusmv", "run_nusmv": "nusmv",
+    "zoh_double_integrator": "dynamics", "continuous_double_integrator": "dynamics",
+    "feedback_linearize": "dynamics", "accelerations_from_unicycle": "dynamics",
+    "linear_rollout": "dynamics", "simulate_unicycle": "dynamics", "UnicycleTrajectory": "dynamics",
+    "parse_stl": "stl", "robustness": "stl", "robustness_signal": "stl", "safety_robustness": "stl",
+    "SafetyRobustness": "stl", "goal_robustness": "stl", "phi_robustness": "stl",
+    "track": "milp", "MilpSettings": "milp", "TrackingResult": "milp",
+    "run": "pipeline", "PipelineResult": "pipeline",
+}
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'tlnav_lib' has no attribute {name!r}")

@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from .errors import MapError
@@ -475,4 +474,6 @@ def distance_field_edt(grid_map: GridMap) -> np.ndarray:
     A cheaper approximation (centre-to-centre) kept for comparison; :meth:`GridMap.signed_distance`
     is the exact point-to-square distance that ρ is measured on.
     """
+    from scipy import ndimage
+
     return ndimage.distance_transform_edt(~grid_map.occupied) * grid_map.cell_size
