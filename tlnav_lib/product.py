@@ -27,6 +27,10 @@ Results:
   cell's first occurrence, so ``cells[loop_start] == cells[-1]``. Among lassos of equal total
   length the compiled engine returns the first one found in order of (lower bound, prefix length,
   product-state index), i.e. it prefers short prefixes; the tie-break is deterministic.
+  "Shortest" is over lassos of the product with the automaton used: a grid cycle that needs
+  several turns to close a cycle of the automaton counts all those turns, so another automaton of
+  the same formula may give a different length (the good prefixes of co-safe specs do not have
+  this issue: the co-safe automata are deterministic and ``final`` is exact).
 
 Two engines give the same lengths: ``"networkx"`` builds the explicit product graph
 (:func:`build_product_graph`, readable reference) and ``"compiled"`` runs breadth-first searches
