@@ -5,6 +5,7 @@ Subcommands::
     tlnav plan SCENARIO.toml [--stage ltl|full] [--spec LTL] [--out result.json]
     tlnav smv SCENARIO.toml [--spec LTL] [--chunk]      # the authors' NuSMV model (Figure 1)
     tlnav hoa "FORMULA"                                 # the spec's Büchi automaton, HOA v1
+    tlnav reproduce [--out figures]                     # the paper's Figures 1-5 and Table 1
 
 Exit status: 0 success, 1 no plan (NoPlanError, InfeasibleError), 2 bad input (any other
 TlnavError, a missing file). Errors are printed to stderr as one readable line, no traceback.
@@ -142,8 +143,31 @@ def _add_hoa(sub) -> None:
     p.set_defaults(func=_cmd_hoa)
 
 
+def _cmd_reproduce(args) -> int:
+    from tqdm import tqdm
+
+    from . import reproduce
+
+    with tqdm(total=reproduce.NUM_STEPS, desc="reproduce", unit="step", file=sys.stderr) as bar:
+        def progress(text: str) -> None:
+            bar.set_postfix_str(text)
+            bar.update(1)
+
+        res = reproduce.run_all(args.out, progress=progress)
+    print(reproduce.to_markdown(reproduce.table1_display(res.table)), end="")
+    print(f"\nwrote {len(res.files)} files to {Path(args.out) if args.out else res.files[0].parent} "
+          f"in {res.timings['total_s']:.1f} s (notes: table1_notes.md)")
+    return EXIT_OK
+
+
+def _add_reproduce(sub) -> None:
+    p = sub.add_parser("reproduce", help="regenerate the paper's Figures 1-5 and Table 1")
+    p.add_argument("--out", default=None, help="output folder (default: the project's figures/)")
+    p.set_defaults(func=_cmd_reproduce)
+
+
 #: Functions registering one subcommand each (``tlnav reproduce`` is added the same way).
-SUBCOMMANDS = [_add_plan, _add_smv, _add_hoa]
+SUBCOMMANDS = [_add_plan, _add_smv, _add_hoa, _add_reproduce]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -124,25 +124,26 @@ def plot_robustness(ax, runs: dict, rho_min: float, title: str | None = None, dt
     return ax
 
 
-def smv_snapshot(smv_text: str, head: int = 28, tail: int = 6) -> str:
-    """The first ``head`` and last ``tail`` lines of a NuSMV file with a note of what was cut."""
+def smv_snapshot(smv_text: str, head: int = 28, tail: int = 6, width: int = 96) -> str:
+    """The first ``head`` and last ``tail`` lines of a NuSMV file, each cut to ``width`` characters,
+    with a note of how many lines were left out."""
     lines = smv_text.rstrip("\n").splitlines()
-    if len(lines) <= head + tail + 1:
-        return "\n".join(lines)
-    cut = len(lines) - head - tail
-    return "\n".join(lines[:head] + [f"    -- ... {cut} more lines ..."] + lines[-tail:])
+    if len(lines) > head + tail + 1:
+        cut = len(lines) - head - tail
+        lines = lines[:head] + [f"    -- ... {cut} more lines ..."] + lines[-tail:]
+    return "\n".join(ln if len(ln) <= width else ln[: width - 4] + " ..." for ln in lines)
 
 
 def figure_smv(smv_text: str, title: str = r"NuSMV file for $\phi_2$", head: int = 28, tail: int = 6) -> Figure:
     """Figure 1: a snapshot of the NuSMV model rendered as monospaced text."""
     text = smv_snapshot(smv_text, head, tail)
     n = text.count("\n") + 1
-    width = min(max(len(s) for s in text.splitlines()), 110)
-    fig = Figure(figsize=(max(6.0, 0.075 * width), 0.17 * n + 0.8))
-    ax = fig.add_subplot(111)
+    width = max(len(s) for s in text.splitlines())
+    fig = Figure(figsize=(0.072 * width + 0.4, 0.15 * n + 0.6))
+    ax = fig.add_axes((0.01, 0.01, 0.98, 0.98 - 0.35 / (0.15 * n + 0.6)))
     ax.axis("off")
     ax.text(0.0, 1.0, text, family="monospace", fontsize=8, va="top", ha="left", transform=ax.transAxes)
-    ax.set_title(title)
+    fig.suptitle(title, y=0.995, va="top")
     return fig
 
 

@@ -165,10 +165,15 @@ def explain_differences(table, runs, replanning, scenarios) -> str:
                  "distance transform (sampled at cell centres vs. our exact distance to wall squares).")
     lines.append("")
     lines.append("**J.** J = q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁ with q1 = 7, q2 = 0.4, dt = 1 s (the authors' code; the paper "
-                 "text says 0.1 s). Our J includes the cost of keeping ρ_min (corner cutting is limited by the safe "
-                 "boxes), and the horizon is the number of waypoints of each path: RRT* paths are longest, hence "
-                 "largest J, as in the paper. Different path lengths (our maps, 4-connected LTL path of "
-                 "the same optimal length but a different tie-breaking among equal-length paths) change J.")
+                 "text says 0.1 s), one waypoint per time step, so the horizon is each path's number of waypoints. "
+                 "Our J also pays for keeping ρ_min (corner cutting is limited to the safe boxes), and our paths "
+                 "differ in length from the paper's (re-sampled maps; a shortest LTL path with other tie-breaking "
+                 "than NuSMV's counterexample; OMPL's RRT* stream instead of MATLAB's).")
+    for m in t.index.get_level_values(0).unique():
+        sub = t.loc[m]
+        ours = " < ".join(sub["J"].dropna().sort_values().index)
+        theirs = " < ".join(sub["J_paper"].dropna().sort_values().index)
+        lines.append(f"  {m}: J order ours {ours}; paper {theirs}.")
     lines.append("")
     lines.append("**Specs.** Simple: F g1 & G !obstacle (φ1). Complex: the authors' code ran "
                  f"`{scenarios['complex'].spec}` (all goals, any order); the paper prints F(g1 U (g2 U g3)) & G !obstacle, "
@@ -239,7 +244,7 @@ def run_all(out_dir=None, progress=None, *, milp_settings=None, rrt_settings=Non
     files = []
     t0 = time.perf_counter()
     cx = scenarios["complex"]
-    smv = to_smv(systems["complex"], cx.spec)
+    smv = to_smv(systems["complex"], cx.spec, chunk="auto")  # the authors' cropped model
     smv_path = out / "fig1_nusmv_phi2.smv"
     smv_path.write_text(smv)
     files.append(smv_path)
