@@ -649,7 +649,6 @@ def _vacuity_warnings(f) -> list[str]:
 
 def _no_plan_reason(ts, f, g, constants) -> str:
     """Explain why no run satisfies ``f`` (``g`` = ``f`` simplified on the map)."""
-    n = ts.csr.shape[0]
     _, comp = csgraph.connected_components(ts.csr, directed=True, connection="weak")
     reach = comp == comp[ts.start_index]
     reasons = []
@@ -668,7 +667,6 @@ def _no_plan_reason(ts, f, g, constants) -> str:
             )
     if reasons:
         return f"no path satisfies {f}: " + "; ".join(reasons)
-    del n
     return f"no path of the transition system from the start cell [{si}, {sj}] satisfies {f}"
 
 
