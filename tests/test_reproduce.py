@@ -102,3 +102,10 @@ def test_notes_and_replanning(result):
         assert f"/ {planner}:" in res.notes
     assert len(res.replanning) >= 4
     assert (res.replanning["ltl_s_cached"] > 0).all()
+
+
+def test_cli_registers_reproduce():
+    from tlnav_lib import cli
+
+    args = cli.build_parser().parse_args(["reproduce", "--out", "somewhere"])
+    assert args.func is cli._cmd_reproduce and args.out == "somewhere"
