@@ -63,11 +63,23 @@ def _fmt(v) -> str:
     return html.escape(str(v))
 
 
-def metrics_html(metrics: dict) -> str:
-    """A small HTML table of ``metrics`` (name -> value)."""
-    rows = "".join(f"<tr><td style='padding:0 8px 0 0'>{html.escape(k)}</td>"
-                   f"<td style='text-align:right'><b>{_fmt(v)}</b></td></tr>" for k, v in metrics.items())
-    return f"<table class='tlnav-metrics-table' style='font-size:12px'>{rows}</table>"
+def metrics_html(metrics: dict, columns: int = 3) -> str:
+    """A compact HTML table of ``metrics`` (name -> value), laid out in ``columns`` column pairs."""
+    items = list(metrics.items())
+    n = -(-len(items) // columns) if items else 0
+    cells = "padding:1px 6px;line-height:1.35"
+    rows = []
+    for r in range(n):
+        tds = []
+        for c in range(columns):
+            k = c * n + r
+            if k < len(items):
+                name, v = items[k]
+                tds.append(f"<td style='{cells}'>{html.escape(name)}</td>"
+                           f"<td style='{cells};text-align:right;padding-right:18px'><b>{_fmt(v)}</b></td>")
+        rows.append("<tr>" + "".join(tds) + "</tr>")
+    return (f"<table class='tlnav-metrics-table' style='font-size:12px;border-collapse:collapse'>"
+            f"{''.join(rows)}</table>")
 
 
 class PlaygroundApp:
@@ -103,10 +115,11 @@ class PlaygroundApp:
         # -- map choice and upload ------------------------------------------------------------
         self.map_choice = W.Dropdown(options=MAP_CHOICES, value="simple", description="Map",
                                      layout=W.Layout(width="260px"))
-        self.empty_nx = W.BoundedIntText(value=30, min=4, max=500, description="nx",
-                                         layout=W.Layout(width="120px"))
-        self.empty_ny = W.BoundedIntText(value=20, min=4, max=500, description="ny",
-                                         layout=W.Layout(width="120px"))
+        small = {"description_width": "24px"}
+        self.empty_nx = W.BoundedIntText(value=30, min=4, max=500, description="nx", style=small,
+                                         layout=W.Layout(width="110px"))
+        self.empty_ny = W.BoundedIntText(value=20, min=4, max=500, description="ny", style=small,
+                                         layout=W.Layout(width="110px"))
         self.load_button = W.Button(description="Load map", icon="folder-open")
         self.upload = W.FileUpload(accept=".png,.jpg,.jpeg,.bmp,.txt,.map,.grid", multiple=False,
                                    description="Upload map")
@@ -164,7 +177,7 @@ class PlaygroundApp:
             import matplotlib.pyplot as plt
 
             with plt.ioff():
-                self.figure = plt.figure(figsize=(10, 4.6))
+                self.figure = plt.figure(figsize=(8.6, 4.0))
             self.canvas = self.figure.canvas
             self.canvas.header_visible = False
             self.canvas.toolbar_visible = False
@@ -178,14 +191,14 @@ class PlaygroundApp:
         else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-            self.figure = Figure(figsize=(10, 4.6))
+            self.figure = Figure(figsize=(8.6, 4.0))
             self.canvas = FigureCanvasAgg(self.figure)
             self.figure_widget = W.Image(format="png")
         self.figure_widget.add_class("tlnav-figure")
         gs = self.figure.add_gridspec(1, 2, width_ratios=(1.35, 1.0), wspace=0.25)
         self.ax_map = self.figure.add_subplot(gs[0])
         self.ax_rho = self.figure.add_subplot(gs[1])
-        self.figure.subplots_adjust(left=0.06, right=0.98, bottom=0.11, top=0.92)
+        self.figure.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.92)
 
         for w, cls in ((self.plan_button, "plan"), (self.status, "status"), (self.metrics, "metrics"),
                        (self.spec_text, "spec"), (self.spec_feedback, "spec-feedback"), (self.mode, "mode")):
@@ -475,8 +488,8 @@ class PlaygroundApp:
             r.annotate(f"ρ = {res.rho:.2f} m", (t[k], res.distances[k]), textcoords="offset points",
                        xytext=(6, -12), fontsize=9)
             r.set_ylim(bottom=0)
-            r.legend(fontsize=7, loc="upper right")
-            ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
+            r.legend(fontsize=7, loc="best")
+            ax.legend(fontsize=7, loc="best", framealpha=0.8)
         else:
             r.text(0.5, 0.5, "press Plan", ha="center", va="center", transform=r.transAxes,
                    color="gray")

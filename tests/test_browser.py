@@ -1,0 +1,209 @@
+"""The playground notebook in a real JupyterLab, driven by headless Chromium (marker ``browser``).
+
+A fixture starts JupyterLab on 127.0.0.1 (free port, random token, root = the repository, autosave
+off so the committed notebook stays without outputs), the test runs every cell through the Run
+menu, moves the ρ_min slider with the keyboard, clicks Plan and checks that the displayed metrics
+and the plot change. Screenshots go to ``test-artifacts/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+import uuid
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+REPO = Path(__file__).resolve().parent.parent
+NOTEBOOK = "notebooks/07_playground.ipynb"
+ARTIFACTS = REPO / "test-artifacts"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.slow,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason=f"{CHROMIUM} not found: Debian's chromium is needed"),
+]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def jupyterlab():
+    """A JupyterLab server on the repository; yields ``(base_url, token)`` and stops it afterwards."""
+    port, token = _free_port(), uuid.uuid4().hex
+    nb_path = REPO / NOTEBOOK
+    original = nb_path.read_bytes()
+    with tempfile.TemporaryDirectory(prefix="tlnav-lab-") as tmp:
+        settings = Path(tmp) / "settings" / "@jupyterlab" / "docmanager-extension"
+        settings.mkdir(parents=True)
+        (settings / "plugin.jupyterlab-settings").write_text(json.dumps({"autosave": False}))
+        news = Path(tmp) / "settings" / "@jupyterlab" / "apputils-extension"
+        news.mkdir(parents=True)
+        (news / "notification.jupyterlab-settings").write_text(json.dumps({"fetchNews": "false"}))
+        (Path(tmp) / "workspaces").mkdir()
+        log = open(Path(tmp) / "jupyter.log", "wb")
+        cmd = [sys.executable, "-m", "jupyter", "lab", "--no-browser", "--ServerApp.ip=127.0.0.1",
+               f"--ServerApp.port={port}", "--ServerApp.port_retries=0",
+               f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={REPO}",
+               f"--LabApp.user_settings_dir={Path(tmp) / 'settings'}",
+               f"--LabApp.workspaces_dir={Path(tmp) / 'workspaces'}",
+               "--LabApp.news_url=", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
+               "--LabApp.extension_manager=readonly", "--ServerApp.terminals_enabled=False"]
+        if hasattr(os, "geteuid") and os.geteuid() == 0:  # containers often run as root
+            cmd.append("--allow-root")
+        env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True)
+        base = f"http://127.0.0.1:{port}"
+        try:
+            deadline = time.monotonic() + 90
+            while True:
+                if proc.poll() is not None:
+                    log.flush()
+                    pytest.fail("JupyterLab exited early:\n" + (Path(tmp) / "jupyter.log").read_text()[-3000:])
+                try:
+                    with urllib.request.urlopen(f"{base}/api/status?token={token}", timeout=2) as r:
+                        if r.status == 200:
+                            break
+                except OSError:
+                    pass
+                if time.monotonic() > deadline:
+                    pytest.fail("JupyterLab did not answer within 90 s")
+                time.sleep(0.5)
+            yield base, token
+        finally:
+            # SIGTERM lets the server shut its kernels down; then make sure the whole group is gone
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=10)
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)  # kernels left in the session, if any
+            except ProcessLookupError:
+                pass
+            log.close()
+            if nb_path.read_bytes() != original:  # never leave outputs in the committed notebook
+                nb_path.write_bytes(original)
+
+
+def _wait_kernel_idle(base: str, token: str, timeout: float = 90.0) -> None:
+    """Poll the server's REST API until a kernel runs and is idle."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with urllib.request.urlopen(f"{base}/api/kernels?token={token}", timeout=5) as r:
+            kernels = json.load(r)
+        if kernels and all(k.get("execution_state") == "idle" for k in kernels):
+            return
+        time.sleep(0.5)
+    pytest.fail(f"no idle kernel after {timeout:.0f} s: {kernels}")
+
+
+def _metrics(page) -> str:
+    return page.locator(".tlnav-metrics").inner_text()
+
+
+def _row(text: str, name: str) -> str:
+    """Value next to ``name`` in the metrics table's text (name/value cells separated by tabs)."""
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.split("\t") if c.strip()]
+        for k in range(0, len(cells) - 1, 2):
+            if cells[k] == name:
+                return cells[k + 1]
+    raise AssertionError(f"no {name!r} entry in the metrics:\n{text}")
+
+
+def test_playground_in_jupyterlab(jupyterlab):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    from PIL import Image, ImageChops
+
+    base, token = jupyterlab
+    ARTIFACTS.mkdir(exist_ok=True)
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1700})
+            page.set_default_timeout(60_000)
+            page.goto(f"{base}/lab/tree/{NOTEBOOK}?token={token}&reset")
+            page.wait_for_selector(".jp-Notebook .jp-Cell", timeout=90_000)
+            # JupyterLab may ask which kernel to start: take the proposed one (the venv's python3)
+            try:
+                page.wait_for_selector(".jp-Dialog .jp-mod-accept", timeout=15_000)
+                page.click(".jp-Dialog .jp-mod-accept")
+            except sync_api.TimeoutError:
+                pass
+            _wait_kernel_idle(base, token)
+            page.click(".lm-MenuBar-itemLabel:text-is('Run')")
+            page.click(".lm-Menu-itemLabel:text-is('Run All Cells')")
+            page.wait_for_selector(".tlnav-plan", timeout=90_000)
+            # the notebook plans once by itself; wait for that and for the last cell
+            page.wait_for_function(
+                "() => { const s = document.querySelector('.tlnav-status');"
+                " return s && /done in|error/.test(s.innerText); }", timeout=120_000)
+            page.wait_for_function(
+                "() => [...document.querySelectorAll('.jp-OutputArea-output')]"
+                ".some(e => e.innerText.includes('spec OK: F g1 & G !obstacle'))", timeout=60_000)
+            status = page.locator(".tlnav-status").inner_text()
+            assert "done in" in status, status
+            figure = page.locator(".tlnav-figure")
+            figure.scroll_into_view_if_needed()
+            page.wait_for_timeout(1500)  # let the canvas repaint
+            before_text = _metrics(page)
+            figure.screenshot(path=str(ARTIFACTS / "browser_plot_before.png"))
+            page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_before.png"))
+            assert _row(before_text, "ρ_min [m]") == "1"
+
+            # ρ_min 1.0 -> 1.5 with the keyboard on the slider handle (step 0.1)
+            handle = page.locator(".tlnav-rho_min .noUi-handle")
+            handle.scroll_into_view_if_needed()
+            handle.focus()
+            for _ in range(5):
+                page.keyboard.press("ArrowRight")
+            readout = page.locator(".tlnav-rho_min .widget-readout")
+            page.wait_for_function(
+                "() => document.querySelector('.tlnav-rho_min .widget-readout').innerText.trim() === '1.50'",
+                timeout=10_000)
+            assert readout.inner_text().strip() == "1.50"
+            page.click(".tlnav-plan")
+            page.wait_for_function(
+                "(before) => { const m = document.querySelector('.tlnav-metrics');"
+                " const s = document.querySelector('.tlnav-status');"
+                " return m.innerText !== before && /done in|error/.test(s.innerText); }",
+                arg=before_text, timeout=120_000)
+            status = page.locator(".tlnav-status").inner_text()
+            assert "done in" in status, status
+            page.wait_for_timeout(1500)
+            after_text = _metrics(page)
+            figure.screenshot(path=str(ARTIFACTS / "browser_plot_after.png"))
+            page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_after.png"))
+        except Exception:
+            page.screenshot(path=str(ARTIFACTS / "browser_failure.png"), full_page=True)
+            raise
+        finally:
+            browser.close()
+
+    assert _row(after_text, "ρ_min [m]") == "1.5"
+    rho_before, rho_after = float(_row(before_text, "ρ [m]")), float(_row(after_text, "ρ [m]"))
+    assert rho_after >= 1.5 - 1e-3 and rho_after != rho_before
+    assert _row(after_text, "J") != _row(before_text, "J")
+    a = Image.open(ARTIFACTS / "browser_plot_before.png").convert("RGB")
+    b = Image.open(ARTIFACTS / "browser_plot_after.png").convert("RGB")
+    assert a.size == b.size and a.size[0] > 400 and a.size[1] > 200
+    diff = ImageChops.difference(a, b).convert("L").point(lambda v: 255 if v > 40 else 0)
+    assert sum(diff.histogram()[255:]) > 200  # the trajectory and the robustness curve moved
