@@ -129,7 +129,7 @@ def test_printing_is_ascii_and_minimal():
     assert str(parse_ltl("◇ g1 ∧ □ ¬obstacle")) == "F g1 & G !obstacle"
     assert str(parse_ltl("((F (g1)) & ((g2)))")) == "F g1 & g2"
     assert str(parse_ltl("(a U b) U c")) == "(a U b) U c"
-    assert str(parse_ltl("a U (b U c)")) == "a U b U c"
+    assert str(parse_ltl("a U b U c")) == "a U (b U c)"  # nested U always bracketed, as the paper writes it
     assert str(parse_ltl("(a -> b) <-> c")) == "(a -> b) <-> c"
     assert str(parse_ltl("!(a & b)")) == "!(a & b)"
     assert str(parse_ltl("X !a")) == "X !a"

@@ -262,6 +262,9 @@ def _format(f: Formula, full_parens: bool) -> str:
         # Same level: the associativity side needs no parentheses; '->'/'<->' mixes always do.
         pa = qa < p or (qa == p and (right or a.op != op))
         pb = qb < p or (qb == p and (not right or (p == 1 and b.op != op)))
+        if p == _PREC["U"]:
+            # nested U/R/W/M are right-associative, but "a U (b U c)" reads better (and as the paper)
+            pa, pb = qa <= p, qb <= p
     if pa:
         sa = f"({sa})"
     if pb:
