@@ -1,13 +1,18 @@
 """Benchmark of the safe tracking MILP: both paper scenarios, and growth with the horizon.
 
-Run: /work/venv/bin/python benchmarks/bench_milp.py [--max-horizon 1600]
-Prints sizes (variables, binaries, constraints), compile and solve seconds, J and rho, and the
-fitted growth exponent (log-log slope of time against horizon) on a synthetic snake corridor.
+Run: /work/venv/bin/python benchmarks/bench_milp.py [--max-horizon 1600] [--repeat 3]
+Prints sizes (variables, binaries, constraints), compile and solve seconds, J, the LP-relaxation
+bound and HiGHS's MIP bound, rho, the end-to-end time (reference + MILP, the unicycle simulation of
+Algorithm 1 included), and the fitted growth exponent (log-log slope of time against horizon) on a
+synthetic snake corridor (horizons above MilpSettings.max_horizon_steps are solved in windows).
+The machine's 2 cores are shared: the load average is printed, and the paper cases are repeated
+(best and median of --repeat runs).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import networkx as nx
@@ -69,36 +74,49 @@ def snake(horizon: int, lane: int = 40, width: int = 4):
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--max-horizon", type=int, default=1600)
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
+    print("load average:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
     head = f"{'case':<22}{'H':>6}{'vars':>8}{'bins':>6}{'cons':>8}{'compile':>9}{'solve':>8}{'milp':>8}{'J':>9}{'rho':>7}{'rho_uni':>8}{'it':>4}"
     print(head)
     print("-" * len(head))
     for name, order in (("simple", ["g1"]), ("complex", ["g1", "g2", "g3"])):
         sc = paper_scenario(name)
         ref, goals, how, ltl_s = reference_for(sc, order)
-        r = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
-                  settings=MilpSettings(lp_bound=True))
+        runs = []
+        for _ in range(max(1, args.repeat)):
+            ref, goals, how, ltl_s = reference_for(sc, order)
+            r = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller)
+            runs.append((ltl_s + r.timings["milp_s"], r))
+        e2e = sorted(t for t, _ in runs)
+        r = min(runs, key=lambda tr: tr[0])[1]
         s, t = r.sizes, r.timings
         print(f"{name + ' (' + how + ')':<22}{s['horizon']:>6}{s['variables']:>8}{s['binaries']:>6}{s['constraints']:>8}"
-              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s'] - t['lp_bound_s']:>8.3f}{r.J:>9.2f}"
+              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s']:>8.3f}{r.J:>9.2f}"
               f"{r.rho['safety']:>7.2f}{r.rho['unicycle_safety']:>8.2f}{r.iterations:>4}")
-        print(f"{'':<22}reference {ltl_s:.3f} s; LP bound {r.lp_bound:.2f}; end to end {ltl_s + t['milp_s'] - t['lp_bound_s']:.3f} s")
+        gap = (r.J - r.lp_bound) / r.J if r.lp_bound else float("nan")
+        mb = f"{r.mip_bound:.2f}" if r.mip_bound is not None else "-"
+        print(f"{'':<22}reference {ltl_s:.3f} s; LP relaxation {t['lp_relaxation_s']:.3f} s, LP bound {r.lp_bound:.2f} "
+              f"(J within {100 * gap:.2f} %), MIP bound {mb}; end to end best {e2e[0]:.3f} s, "
+              f"median {e2e[len(e2e) // 2]:.3f} s over {len(e2e)} runs")
     hs, times = [], []
     ctrl = ControllerSettings()
     h = 100
     while h <= args.max_horizon:
         g, ref, goals = snake(h)
         try:
-            r = track(g, ref, goals=goals, start=tuple(ref[0]), controller=ctrl, settings=MilpSettings(simulate=False))
+            r = track(g, ref, goals=goals, start=tuple(ref[0]), controller=ctrl,
+                      settings=MilpSettings(simulate=False, lp_bound=True))
         except Exception as exc:  # report and go on: a benchmark prints, it does not stop
             print(f"{'snake':<22}{h:>6}  failed: {exc}")
             h *= 2
             continue
         s, t = r.sizes, r.timings
         print(f"{'snake':<22}{s['horizon']:>6}{s['variables']:>8}{s['binaries']:>6}{s['constraints']:>8}"
-              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s']:>8.3f}{r.J:>9.2f}{r.rho['safety']:>7.2f}{'':>8}{r.iterations:>4}")
+              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s'] - t['lp_bound_s']:>8.3f}{r.J:>9.2f}{r.rho['safety']:>7.2f}{'':>8}{r.iterations:>4}"
+              f"  windows {s['windows']}, LP bound {r.lp_bound:.2f} ({100 * (r.J - r.lp_bound) / r.J:.2f} % below J)")
         hs.append(s["horizon"])
-        times.append(t["milp_s"])
+        times.append(t["milp_s"] - t["lp_bound_s"])
         h *= 2
     if len(hs) >= 2:
         slope = np.polyfit(np.log(hs), np.log(times), 1)[0]

@@ -177,11 +177,16 @@ def test_free_boxes_are_maximal_and_free():
         assert j1 == 24 or occ[i0 : i1 + 1, j1 + 1].any()
 
 
-def test_rho_min_too_large_names_the_place(complex_):
+def test_large_rho_min_is_kept_or_the_place_is_named(complex_):
     sc, ref, goals = complex_
-    ctrl = ControllerSettings(**{**sc.controller.__dict__, "rho_min": 3.0})
-    with pytest.raises(InfeasibleError, match=r"rho_min = 3 m .*near \(\d+\.\d, \d+\.\d\)"):
-        track(sc.grid_map, ref, goals=goals, start=sc.start, controller=ctrl)
+    # rho_min = 3 m still fits the Complex map's corridors (8 m wide): a verified safe trajectory
+    ctrl3 = ControllerSettings(**{**sc.controller.__dict__, "rho_min": 3.0})
+    res = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=ctrl3, settings=MilpSettings(simulate=False))
+    check_solution(res, sc.grid_map, goals, sc.start, ctrl3)
+    # rho_min = 4 m does not: named by the geometric check before any solve
+    ctrl4 = ControllerSettings(**{**sc.controller.__dict__, "rho_min": 4.0})
+    with pytest.raises(InfeasibleError, match=r"rho_min = 4 m leaves no free corridor near \(\d+\.\d, \d+\.\d\)"):
+        track(sc.grid_map, ref, goals=goals, start=sc.start, controller=ctrl4)
 
 
 def test_narrow_passage_is_named_before_solving():
@@ -233,3 +238,48 @@ def test_bad_inputs_raise_our_errors(simple):
         track(sc.grid_map, ref, goals=[("g1", sc.regions["g1"].box, 10_000)], controller=sc.controller)
     with pytest.raises(TlnavError, match="candidates_per_step"):
         MilpSettings(candidates_per_step=0)
+
+
+# ---- corridors with connectors (regression: the connector box must be offered) -------------
+def snake_map(lanes=3, lane=14, width=4):
+    """Horizontal lanes joined by short vertical connectors at alternating ends; (map, ref, goals)."""
+    pitch = width + 1
+    nx_, ny_ = lane + 2, lanes * pitch + 1
+    occ = np.ones((nx_, ny_), bool)
+    for r in range(lanes):
+        y0 = 1 + r * pitch
+        occ[1 : nx_ - 1, y0 : y0 + width] = False
+        if r:
+            xs = slice(nx_ - 1 - width, nx_ - 1) if r % 2 else slice(1, 1 + width)
+            occ[xs, y0 - 1] = False  # the connector row through the wall between the lanes
+    g = GridMap(occ)
+    free = nx.grid_2d_graph(nx_, ny_)
+    free.remove_nodes_from([tuple(c) for c in np.argwhere(occ)])
+    a = (1 + width // 2, 1 + width // 2)
+    b = (1 + width // 2 if lanes % 2 else nx_ - 2 - width // 2, 1 + (lanes - 1) * pitch + width // 2)
+    cells = nx.shortest_path(free, a, b)  # BFS on the free grid: an independent reference
+    ref = g.cell_centers(cells)
+    c = ref[-1]
+    return g, ref, [("goal", Box(c[0] - 1.0, c[0] + 1.0, c[1] - 1.0, c[1] + 1.0), len(ref) - 1)]
+
+
+def test_snake_corridor_through_connectors_is_tracked_safely():
+    g, ref, goals = snake_map()
+    ctrl = ControllerSettings()
+    res = track(g, ref, goals=goals, start=tuple(ref[0]), controller=ctrl, settings=MilpSettings(simulate=False))
+    check_solution(res, g, goals, tuple(ref[0]), ctrl)
+    # the wall rows between lanes are only crossed through the connectors
+    wall_rows = [5.5, 10.5]
+    for yw in wall_rows:
+        assert ((res.y > yw - 0.5) & (res.y < yw + 0.5)).any()
+
+
+def test_long_horizon_in_windows_is_continuous_and_safe():
+    g, ref, goals = snake_map(lanes=3, lane=14)
+    ctrl = ControllerSettings()
+    st = MilpSettings(simulate=False, max_horizon_steps=10, window_steps_commit=6, lookahead_steps=4, lp_bound=True)
+    res = track(g, ref, goals=goals, start=tuple(ref[0]), controller=ctrl, settings=st)
+    assert res.sizes["windows"] >= 3
+    check_solution(res, g, goals, tuple(ref[0]), ctrl)  # dynamics hold across window seams
+    assert res.lp_bound <= res.J + 1e-6
+    assert len(res.box_of_segment) == len(ref) - 1

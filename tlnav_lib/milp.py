@@ -20,9 +20,12 @@ Safety (what the authors' code commented out)
 ---------------------------------------------
 :mod:`tlnav_lib.corridor` grows maximal obstacle-free boxes of cells of the *raw* map along the
 reference path and shrinks them by ``rho_min`` (+ a small solver tolerance + the extra margin of
-Algorithm 1's later rounds). For every segment ``k`` a few candidate boxes are kept: those whose
-cells hold reference waypoints within ``window_steps`` of ``k``, nearest first
-(``candidates_per_step`` of them). A binary per (segment, candidate) picks the box; big-M
+Algorithm 1's later rounds). A dynamic programme picks the box sequence along the reference with
+the fewest box changes (consecutive boxes overlap after shrinking, so a connector box between two
+corridors is always in it). Segment ``k`` is offered every box of that sequence within
+``switch_steps`` of ``k`` (optionally topped up with other nearby boxes, ``candidates_per_step``);
+deep inside one box a segment has a single candidate and needs no binary. A binary per
+(segment, candidate) picks the box where there is a choice; big-M
 constraints with tight per-box constants (the distance of the box to the hull of that step's
 candidates) put three points in the chosen box:
 
@@ -69,6 +72,12 @@ from .errors import InfeasibleError, SolverError, TlnavError
 from .maps import Box, GridMap
 
 
+#: HiGHS options used unless :attr:`MilpSettings.highs_options` overrides them. The sub-MIP
+#: heuristics (RINS, RENS) took most of the solve time on the paper maps (they look for an
+#: incumbent the MIP start already provides).
+HIGHS_DEFAULTS: dict = {"mip_heuristic_run_rins": False, "mip_heuristic_run_rens": False}
+
+
 @dataclass(frozen=True)
 class MilpSettings:
     """Options of :func:`track`.
@@ -78,18 +87,31 @@ class MilpSettings:
     time_limit_s : float
         HiGHS time limit per solve, seconds.
     mip_gap : float
-        Relative MIP gap at which HiGHS stops.
+        Relative MIP gap at which HiGHS stops: the returned J is within this fraction of the optimum
+        (1 % by default, plenty for a tracking controller; ``TrackingResult.mip_bound`` is HiGHS's
+        proven lower bound).
     threads : int
-        HiGHS threads.
+        HiGHS threads (1: the cores are usually shared).
+    mip_start : bool
+        Give HiGHS a start: the binaries of the fewest-change box sequence, switching where the
+        reference does. HiGHS completes it (an LP with those binaries fixed) into its first
+        incumbent, which is usually within the gap of the optimum already.
+    highs_options : mapping or sequence of (name, value)
+        Extra HiGHS options (names as HiGHS spells them, e.g. ``mip_heuristic_effort``), applied
+        after :data:`HIGHS_DEFAULTS` (which switch off HiGHS's RINS/RENS sub-MIP heuristics: with the
+        start they only cost time here).
     max_rounds : int
         Rounds of Algorithm 1 (solve, simulate the unicycle, tighten).
     candidates_per_step : int
-        Safe boxes offered to each segment (binaries per segment).
+        Segments offered fewer boxes than this by the box sequence are topped up with other nearby
+        boxes (more corner cutting, more binaries); 1 (default) adds none.
     window_steps : int
-        A box is a candidate for segment ``k`` if it holds a waypoint ``τ_j`` with ``|j − k| <= window_steps``.
+        A top-up box is a candidate for segment ``k`` if it holds a waypoint ``τ_j`` with
+        ``|j − k| <= window_steps``.
     switch_steps : int
-        Segment ``k`` is offered the best box of every segment within this many steps (at most
-        ``candidates_per_step`` of them); -1 offers each segment its own best boxes instead.
+        Segment ``k`` is offered every box that the fewest-change box sequence along the reference
+        uses within this many steps of ``k``: the vehicle may change box up to this many steps
+        before or after the reference does. Binaries appear only there.
     goal_window_steps : int
         An intermediate goal must hold a sample in ``[c − w, c + w]``, where ``c`` is the step at which
         the reference is deepest inside it during the planned visit (binaries choose the sample).
@@ -107,37 +129,55 @@ class MilpSettings:
         Also solve the LP relaxation and report its optimal J (``TrackingResult.lp_bound``).
     simulate : bool
         Simulate the unicycle after each solve (needed for the loop of Algorithm 1).
+    max_horizon_steps : int
+        Longer references are tracked in windows (receding horizon): each window optimises
+        ``window_steps_commit + lookahead_steps`` steps from where the previous one stopped and keeps
+        the first ``window_steps_commit``. Same safety constraints; the run time grows linearly
+        with the horizon instead of with the branch-and-bound over every corner at once.
+    window_steps_commit, lookahead_steps : int
+        Window sizes (steps) for long horizons.
     """
 
     time_limit_s: float = 30.0
-    mip_gap: float = 1e-3
+    mip_gap: float = 1e-2
     threads: int = 1
+    mip_start: bool = True
+    highs_options: Any = ()
     max_rounds: int = 3
-    candidates_per_step: int = 2
+    candidates_per_step: int = 1
     window_steps: int = 6
     goal_window_steps: int = 0
-    switch_steps: int = 1
+    switch_steps: int = 2
     safety: bool = True
     continuous_safety: bool = True
     tolerance_m: float = 1e-3
     formulation: str = "bigm"
     lp_bound: bool = False
     simulate: bool = True
+    max_horizon_steps: int = 300
+    window_steps_commit: int = 100
+    lookahead_steps: int = 50
 
     def __post_init__(self):
+        opts = self.highs_options
+        try:
+            pairs = tuple(sorted(dict(opts.items() if hasattr(opts, "items") else opts).items()))
+        except (TypeError, ValueError):
+            raise TlnavError(f"MilpSettings.highs_options must be a mapping of HiGHS option names to values, got {opts!r}") from None
+        if not all(isinstance(k, str) for k, _ in pairs):
+            raise TlnavError(f"MilpSettings.highs_options: option names must be strings, got {opts!r}")
+        object.__setattr__(self, "highs_options", pairs)
         for name in ("time_limit_s", "mip_gap", "tolerance_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise TlnavError(f"MilpSettings.{name} must be a non-negative number, got {v!r}")
-        for name in ("threads", "max_rounds", "candidates_per_step"):
+        for name in ("threads", "max_rounds", "candidates_per_step", "max_horizon_steps", "window_steps_commit"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise TlnavError(f"MilpSettings.{name} must be a positive integer, got {v!r}")
         if self.formulation not in ("hull", "bigm"):
             raise TlnavError(f"MilpSettings.formulation must be 'hull' or 'bigm', got {self.formulation!r}")
-        if not (isinstance(self.switch_steps, int) and self.switch_steps >= -1):
-            raise TlnavError(f"MilpSettings.switch_steps must be an integer >= -1, got {self.switch_steps!r}")
-        for name in ("window_steps", "goal_window_steps"):
+        for name in ("window_steps", "goal_window_steps", "switch_steps", "lookahead_steps"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise TlnavError(f"MilpSettings.{name} must be a non-negative integer, got {v!r}")
@@ -178,7 +218,8 @@ class TrackingResult:
         Rounds of Algorithm 1 performed.
     timings : dict
         Seconds: ``boxes_s``, ``compile_s``, ``solve_s`` (summed over rounds), ``simulate_s``,
-        ``lp_bound_s``, ``milp_s`` (wall clock of the whole call).
+        ``lp_relaxation_s`` (LP relaxation for the bound and the MIP start), ``milp_s`` (wall clock
+        of the whole call; ``lp_bound_s`` is kept at 0 for old callers).
     unicycle : object or None
         The :class:`~tlnav_lib.dynamics.UnicycleTrajectory` of the last round.
     boxes : tuple of Box
@@ -188,7 +229,11 @@ class TrackingResult:
     margin_m : float
         How far the boxes were shrunk in the last round (rho_min + tolerance + extra).
     lp_bound : float or None
-        Optimal J of the LP relaxation (when ``MilpSettings.lp_bound``).
+        Optimal J of the LP relaxation of the last round (a lower bound on the optimal J; computed
+        with the MIP start or when ``MilpSettings.lp_bound``).
+    mip_bound : float or None
+        HiGHS's proven lower bound on the optimal J (MILP dual bound; None without binaries):
+        ``(J − mip_bound) / J <= MilpSettings.mip_gap``.
     warnings : tuple of str
     """
 
@@ -214,6 +259,7 @@ class TrackingResult:
     box_of_segment: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     margin_m: float = 0.0
     lp_bound: float | None = None
+    mip_bound: float | None = None
     warnings: tuple = ()
 
     @property
@@ -246,71 +292,6 @@ def _fmt(p) -> str:
     return f"({p[0]:.1f}, {p[1]:.1f})"
 
 
-def _candidates(fb: FreeBoxes, ref: np.ndarray, margin: float, settings: MilpSettings) -> tuple:
-    """Per-segment candidate boxes: returns (shrunk bounds (B,4), list of index arrays per segment)."""
-    H = len(ref) - 1
-    shr = fb.shrunk(margin)
-    valid = (shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])
-    raw = fb.bounds
-    inside = (
-        (ref[None, :, 0] >= raw[:, None, 0])
-        & (ref[None, :, 0] <= raw[:, None, 1])
-        & (ref[None, :, 1] >= raw[:, None, 2])
-        & (ref[None, :, 1] <= raw[:, None, 3])
-    )  # (B, N)
-    n = len(ref)
-    big = 10 * (n + 1)
-    j = np.arange(n)
-    last = np.maximum.accumulate(np.where(inside, j, -big), axis=1)
-    nxt = np.minimum.accumulate(np.where(inside, j, big)[:, ::-1], axis=1)[:, ::-1]
-    dpt = np.minimum(j - last, nxt - j)  # steps from waypoint j to the nearest waypoint in the box
-    dseg = np.minimum(dpt[:, :-1], dpt[:, 1:]).astype(float)  # (B, H)
-    dseg[~valid] = np.inf
-    dseg[dseg > settings.window_steps] = np.inf
-    # Nearest first; among equals, the box holding the most waypoints near k (long corridor
-    # boxes that let the vehicle cut across), then the larger box.
-    w = settings.window_steps
-    held = (
-        (ref[None, :, 0] >= shr[:, None, 0])
-        & (ref[None, :, 0] <= shr[:, None, 1])
-        & (ref[None, :, 1] >= shr[:, None, 2])
-        & (ref[None, :, 1] <= shr[:, None, 3])
-    ).astype(np.int64)
-    cum = np.concatenate([np.zeros((len(shr), 1), np.int64), held.cumsum(axis=1)], axis=1)
-    k = np.arange(H)
-    cover = cum[:, np.minimum(k + w + 2, n)] - cum[:, np.maximum(k - w, 0)]  # (B, H)
-    area = (shr[:, 1] - shr[:, 0]) * (shr[:, 3] - shr[:, 2])
-    key = dseg - cover / (2.0 * w + 3.0) - 1e-6 * area[:, None] / (np.abs(area).max() + 1.0)
-    C = min(settings.candidates_per_step, len(fb))
-    order = np.argsort(key, axis=0, kind="stable")  # (B, H)
-    # The best box of every segment forms a chain along the path; a segment is offered the best
-    # boxes of the segments within `switch_steps` of it (so binaries appear only where the chain
-    # changes box, i.e. at corners and doorways), topped up with its own next-best boxes.
-    best = order[0]
-    s_w = settings.switch_steps
-    cands = []
-    for k in range(H):
-        near = best[max(0, k - s_w) : k + s_w + 1]
-        near = near[np.isfinite(dseg[near, k])]
-        mine = order[:C, k]
-        mine = mine[np.isfinite(dseg[mine, k])]
-        pool = np.unique(np.concatenate([near, mine[:1]])) if settings.switch_steps >= 0 else mine
-        pool = pool[np.argsort(key[pool, k], kind="stable")][:C]
-        if len(pool) == 0:
-            pool = mine[:1]
-        cands.append(pool)
-    # Repair: where no offered box overlaps one offered to the previous segment (the chain jumped
-    # past a short connector), add the best nearby boxes that do.
-    for k in range(1, H):
-        prev = shr[cands[k - 1]]
-        if len(prev) == 0 or _overlap(shr[cands[k]], prev).any():
-            continue
-        near = order[:, k][np.isfinite(dseg[order[:, k], k])]
-        link = near[_overlap(shr[near], prev).any(axis=1)][:C]
-        cands[k] = np.unique(np.concatenate([cands[k], link]))
-    return shr, valid, cands
-
-
 def _overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Whether boxes a (n,4) and b (m,4) intersect: (n, m) bool."""
     return (
@@ -330,52 +311,168 @@ def _in_box(boxes: np.ndarray, p) -> np.ndarray:
     return (boxes[:, 0] <= p[0]) & (p[0] <= boxes[:, 1]) & (boxes[:, 2] <= p[1]) & (p[1] <= boxes[:, 3])
 
 
-def _check_geometry(grid_map, fb, shr, valid, cands, ref, start, goals, margin, rho_min, settings):
-    """Raise InfeasibleError naming where the shrunk corridor breaks (ignores the dynamics)."""
+def _points_in(boxes: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Whether points p (N,2) lie in the closed boxes (B,4): (B, N) bool."""
+    return (
+        (p[None, :, 0] >= boxes[:, None, 0])
+        & (p[None, :, 0] <= boxes[:, None, 1])
+        & (p[None, :, 1] >= boxes[:, None, 2])
+        & (p[None, :, 1] <= boxes[:, None, 3])
+    )
+
+
+def _narrow(fb, ref, k, margin, rho_min, settings, why=None) -> str:
+    """Message: the corridor breaks at reference step ``k`` (says how wide the widest free box there is)."""
     H = len(ref) - 1
-
-    def narrow(k):
-        # widest free box holding waypoint k, to say how narrow the passage is
-        raw = fb.bounds
-        held = _in_box(raw, ref[k])
-        width = float(np.min([raw[held, 1] - raw[held, 0], raw[held, 3] - raw[held, 2]], axis=0).max()) if held.any() else 0.0
+    raw = fb.bounds
+    held = _in_box(raw, ref[k])
+    width = float(np.min([raw[held, 1] - raw[held, 0], raw[held, 3] - raw[held, 2]], axis=0).max()) if held.any() else 0.0
+    if why is None:
         if width < 2 * margin:
-            why = f"the widest obstacle-free box there is {width:g} m across, less than 2 x {margin:.3g} m"
+            why = f"the widest obstacle-free box there is {width:g} m across, less than 2 x {margin:.4g} m (rho_min + solver tolerance)"
         else:
-            why = f"no chain of overlapping safe boxes within {settings.window_steps} steps of it connects it to the start"
-        return f"rho_min = {rho_min:g} m leaves no free corridor near {_fmt(ref[k])} (reference step {k} of {H}): {why}"
+            why = "no chain of overlapping safe boxes connects it to the start"
+    return f"rho_min = {rho_min:g} m leaves no free corridor near {_fmt(ref[k])} (reference step {k} of {H}): {why}"
 
-    d_start = float(grid_map.signed_distance(np.asarray(start, float)[None])[0])
-    if d_start < margin:
-        raise InfeasibleError(
-            f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall of the map, "
-            f"less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
-        )
-    reach = cands[0][_in_box(shr[cands[0]], start)] if H > 0 else np.zeros(0, int)
-    if len(cands[0]) == 0:
-        raise InfeasibleError(narrow(0))
-    if len(reach) == 0:
+
+def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings) -> np.ndarray:
+    """The box sequence along the reference with the fewest box changes: (H,) box index per segment.
+
+    Segment ``k`` may use a free box holding both waypoints ``τ_k, τ_{k+1}`` (either one, where no
+    box holds both, e.g. a resampled A*/RRT* segment clipping a wall corner) whose shrunk version is
+    not empty; consecutive boxes of the sequence must overlap after shrinking, so a safe path
+    through the sequence exists (ignoring the dynamics). A dynamic programme over (segment, box)
+    counts box changes. Raises InfeasibleError naming the first step where no such sequence can
+    continue (too-large rho_min, narrow passage) or the goal whose box it cannot meet.
+    """
+    H = len(ref) - 1
+    inside = _points_in(fb.bounds, ref)  # (B, N) waypoint in the raw free box
+    cover = inside[:, :-1] & inside[:, 1:] & valid[:, None]
+    weak = ~cover.any(axis=0)
+    cover[:, weak] = ((inside[:, :-1] | inside[:, 1:]) & valid[:, None])[:, weak]
+    need = {}  # segment -> (goal, boxes meeting it)
+    for g in goals[:-1]:
+        c = min(_visit_step(g, ref), H - 1)
+        need[c] = (g, _box_meets(shr, g.box))
+    if goals:
+        need[H - 1] = (goals[-1], _box_meets(shr, goals[-1].box))
+    ovl = _overlap(shr, shr) & valid[:, None] & valid[None, :]
+    big = np.iinfo(np.int64).max // 4
+    B = len(shr)
+    cost = np.full((H, B), big, dtype=np.int64)
+    c0 = cover[:, 0] & _in_box(shr, start)
+    if not cover[:, 0].any():
+        raise InfeasibleError(_narrow(fb, ref, 0, margin, rho_min, settings))
+    if not c0.any():
         raise InfeasibleError(
             f"the start {_fmt(start)} is not inside any safe box around the first reference "
             f"waypoint {_fmt(ref[0])}: the reference path should begin at the start's cell"
         )
-    reach_sets = [reach]
-    for k in range(1, H):
-        c = cands[k]
-        if len(c) == 0:
-            raise InfeasibleError(narrow(k))
-        ok = _overlap(shr[c], shr[reach]).any(axis=1)
-        reach = c[ok]
-        if len(reach) == 0:
-            raise InfeasibleError(narrow(k))
-        reach_sets.append(reach)
-    if goals:
-        last = goals[-1]
-        if not _box_meets(shr[reach_sets[-1]], last.box).any():
-            raise InfeasibleError(
-                f"goal '{last.name}' {_box_str(last.box)} has no point {rho_min:g} m (rho_min) away from the walls "
-                f"inside the corridor at the end of the reference path {_fmt(ref[-1])}"
+    for k in range(H):
+        if k == 0:
+            row = np.where(c0, 0, big)
+        else:
+            prev = cost[k - 1]
+            live = np.flatnonzero(prev < big)
+            switch = np.where(ovl[live], prev[live, None], big).min(axis=0) + 1 if len(live) else np.full(B, big)
+            row = np.where(cover[:, k], np.minimum(prev, switch), big)
+        if not cover[:, k].any():
+            raise InfeasibleError(_narrow(fb, ref, k, margin, rho_min, settings))
+        if not (row < big).any():
+            # the corridor breaks between steps k-1 and k: how wide is the widest doorway there?
+            a = fb.bounds[np.flatnonzero(cost[k - 1] < big)]
+            b = fb.bounds[np.flatnonzero(cover[:, k])]
+            wx = np.minimum(a[:, None, 1], b[None, :, 1]) - np.maximum(a[:, None, 0], b[None, :, 0])
+            wy = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 2], b[None, :, 2])
+            door = float(np.clip(np.minimum(wx, wy), 0.0, None).max())
+            why = (
+                f"the free passage from the corridor before it is {door:g} m wide, less than 2 x {margin:.4g} m (rho_min + solver tolerance)"
+                if door < 2 * margin
+                else None
             )
+            raise InfeasibleError(_narrow(fb, ref, k, margin, rho_min, settings, why))
+        if k in need:
+            g, meets = need[k]
+            row = np.where(meets, row, big)
+            if not (row < big).any():
+                where = "at the end of the reference path" if k == H - 1 else f"at reference step {k + 1}"
+                raise InfeasibleError(
+                    f"goal '{g.name}' {_box_str(g.box)} has no point {rho_min:g} m (rho_min) away from the walls "
+                    f"inside the corridor {where} {_fmt(ref[k + 1])}"
+                )
+        cost[k] = np.minimum(row, big)
+    # Backtrack: stay in a box as long as possible (switch as early as the reference allows).
+    area = (shr[:, 1] - shr[:, 0]) * (shr[:, 3] - shr[:, 2])
+    chain = np.empty(H, dtype=np.int64)
+    last = cost[H - 1]
+    b = int(np.flatnonzero(last == last.min())[np.argmax(area[last == last.min()])])
+    chain[H - 1] = b
+    for k in range(H - 1, 0, -1):
+        prev = cost[k - 1]
+        if prev[b] == cost[k, b]:
+            chain[k - 1] = b
+            continue
+        opts = np.flatnonzero(ovl[:, b] & (prev == cost[k, b] - 1))
+        b = int(opts[np.argmax(area[opts])])
+        chain[k - 1] = b
+    return chain
+
+
+def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: MilpSettings) -> tuple:
+    """Per-segment candidate boxes: (shrunk bounds (B,4), valid (B,), list of index arrays, chain (H,)).
+
+    Segment ``k`` is offered every box the fewest-change sequence (:func:`_chain`) uses within
+    ``switch_steps`` of ``k`` (so the vehicle may change box a little earlier or later than the
+    reference does, and a connector box between two corridors is always there), then, up to
+    ``candidates_per_step`` boxes in all, other nearby boxes ranked by how close to ``k`` they hold
+    reference waypoints (more corner cutting, more binaries).
+    """
+    H = len(ref) - 1
+    shr = fb.shrunk(margin)
+    valid = (shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])
+    chain = _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings)
+    s = settings.switch_steps
+    cands = []
+    for k in range(H):
+        js = np.arange(max(0, k - s), min(H, k + s + 1))
+        js = js[np.argsort(np.abs(js - k), kind="stable")]
+        seq = chain[js]
+        _, first = np.unique(seq, return_index=True)
+        cands.append(seq[np.sort(first)])
+    C = settings.candidates_per_step
+    if C > max(len(c) for c in cands):
+        raw = fb.bounds
+        inside = _points_in(raw, ref)
+        n = len(ref)
+        big = 10 * (n + 1)
+        j = np.arange(n)
+        last = np.maximum.accumulate(np.where(inside, j, -big), axis=1)
+        nxt = np.minimum.accumulate(np.where(inside, j, big)[:, ::-1], axis=1)[:, ::-1]
+        dpt = np.minimum(j - last, nxt - j)  # steps from waypoint j to the nearest waypoint in the box
+        dseg = np.minimum(dpt[:, :-1], dpt[:, 1:]).astype(float)  # (B, H)
+        dseg[~valid] = np.inf
+        dseg[dseg > settings.window_steps] = np.inf
+        area = (shr[:, 1] - shr[:, 0]) * (shr[:, 3] - shr[:, 2])
+        key = dseg - 1e-6 * area[:, None] / (np.abs(area).max() + 1.0)  # nearest first, then larger
+        order = np.argsort(key, axis=0, kind="stable")
+        for k in range(H):
+            if len(cands[k]) >= C:
+                continue
+            more = order[:, k][np.isfinite(dseg[order[:, k], k])]
+            more = more[~np.isin(more, cands[k])][: C - len(cands[k])]
+            cands[k] = np.concatenate([cands[k], more])
+    return shr, valid, cands, chain
+
+
+def _check_geometry(shr, cands, start) -> list:
+    """Safety net after :func:`_chain`: the candidate boxes reachable from the start, step by step."""
+    reach = cands[0][_in_box(shr[cands[0]], start)]
+    reach_sets = [reach]
+    for k in range(1, len(cands)):
+        reach = cands[k][_overlap(shr[cands[k]], shr[reach]).any(axis=1)]
+        if len(reach) == 0:  # cannot happen: the chain itself is connected
+            raise TlnavError(f"internal error: candidate boxes of step {k} do not connect to the start")
+        reach_sets.append(reach)
     return reach_sets
 
 
@@ -400,10 +497,16 @@ class _Built:
     goal_slack: cp.Variable | None
     num_binaries: int
     goal_windows: list
+    goal_centres: list
 
 
-def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=False, width=0.0, height=0.0):
-    """Assemble the cvxpy problem (vectorised over the horizon)."""
+def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=False, width=0.0, height=0.0,
+           v0=(0.0, 0.0), terminal=True):
+    """Assemble the cvxpy problem (vectorised over the horizon).
+
+    ``v0`` is the initial velocity (m/s); ``terminal=False`` builds a window of a longer horizon:
+    no rest at the end and every goal in ``goals`` is an intermediate one.
+    """
     H = len(ref) - 1
     dt, u_max, v_max = float(ctrl.dt), float(ctrl.u_max), float(ctrl.v_max)
     A_d, B_d = zoh_double_integrator(dt)
@@ -428,7 +531,7 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
     # goals are shrunk by the tolerance so that the sample is strictly inside despite round-off
     tol = settings.tolerance_m
     goals = [_Goal(g.name, g.box.shrink(tol) or g.box, g.index) for g in goals]
-    final = goals[-1] if goals else None
+    final = goals[-1] if (goals and terminal) else None
     if final is not None and not elastic:
         lo[H] = np.maximum(lo[H], [final.box.x_min, final.box.y_min])
         hi[H] = np.minimum(hi[H], [final.box.x_max, final.box.y_max])
@@ -437,8 +540,9 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
 
     xlb = np.concatenate([lo, np.full((H + 1, 2), -v_max)], axis=1)
     xub = np.concatenate([hi, np.full((H + 1, 2), v_max)], axis=1)
-    xlb[0, 2:] = xub[0, 2:] = 0.0  # start at rest
-    xlb[H, 2:] = xub[H, 2:] = 0.0  # end at rest
+    xlb[0, 2:] = xub[0, 2:] = v0  # start at rest (or the state where the previous window stopped)
+    if terminal:
+        xlb[H, 2:] = xub[H, 2:] = 0.0  # end at rest
     x = cp.Variable((H + 1, 4), name="x", bounds=[xlb, xub])
     u = cp.Variable((H, 2), name="u", bounds=[np.full((H, 2), -u_max), np.full((H, 2), u_max)])
     pos = x[:, 0:2]
@@ -532,8 +636,8 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
                 cons += [e >= lo_rhs, e <= hi_rhs]
 
     # intermediate goals: one binary per sample of the window, in the plan's order
-    windows = []
-    inter = goals[:-1] if goals else []
+    windows, centres = [], []
+    inter = (goals[:-1] if terminal else list(goals)) if goals else []
     if inter:
         w = settings.goal_window_steps
         rows_g, cols_k = [], []
@@ -543,6 +647,7 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
             if len(ks) == 0:
                 ks = np.array([min(max(c, 1), H)])
             windows.append(ks)
+            centres.append(int(ks[np.argmin(np.abs(ks - c))]))
         ng = sum(len(ks) for ks in windows)
         nbin += ng
         zg = cp.Variable(ng, name="zg", boolean=not relax, bounds=None if not relax else [0, 1])
@@ -585,21 +690,103 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
     else:
         objective = float(ctrl.q1) * cp.sum(cp.abs(u)) + float(ctrl.q2) * cp.sum(cp.abs(pos - ref))
     problem = cp.Problem(cp.Minimize(objective), cons)
-    return _Built(problem, x, u, z, zg, pair_seg, pair_box, choice_of_pair, slack, goal_slack, nbin, windows)
+    return _Built(problem, x, u, z, zg, pair_seg, pair_box, choice_of_pair, slack, goal_slack, nbin, windows, centres)
 
 
-def _solve(built: _Built, settings: MilpSettings) -> tuple[str, float, float]:
-    """Solve with HiGHS; returns (status, compile seconds, solve seconds)."""
+def _rounded_boxes(relaxed: _Built, shr: np.ndarray, chain: np.ndarray, dt: float) -> np.ndarray:
+    """Box per segment (H,) for the MIP start: the candidate the LP relaxation's points leave least.
+
+    For each (segment, candidate box) pair, how far (L∞, m) the relaxed solution's ``y_k``,
+    ``y_{k+1}`` and Bézier control point lie outside the box; each segment takes its best box
+    (the box sequence's own box on ties).
+    """
+    X = np.asarray(relaxed.x.value, float)
+    H = len(X) - 1
+    ps, pb = relaxed.pair_seg, relaxed.pair_box
+    pts = [X[ps, :2], X[ps + 1, :2], X[ps, :2] + 0.5 * dt * X[ps, 2:]]
+    b = shr[pb]
+    out = np.zeros(len(ps))
+    for p in pts:
+        out = np.maximum(out, np.maximum.reduce([b[:, 0] - p[:, 0], p[:, 0] - b[:, 1], b[:, 2] - p[:, 1], p[:, 1] - b[:, 3]]))
+    out = out - 1e-9 * (pb == chain[ps])  # ties: the sequence's box
+    best = np.full(H, np.inf)
+    np.minimum.at(best, ps, out)
+    choose = chain.copy()
+    hit = out <= best[ps]
+    choose[ps[hit]] = pb[hit]
+    return choose
+
+
+def _start_binaries(built: _Built, chain) -> dict:
+    """MIP start: {variable: values} choosing each segment's box of ``chain`` and each goal's centre sample."""
+    out = {}
+    if built.z is not None and chain is not None:
+        choice = built.choice_of_pair >= 0
+        val = np.zeros(int(choice.sum()))
+        val[built.choice_of_pair[choice]] = (built.pair_box[choice] == chain[built.pair_seg[choice]]).astype(float)
+        out[built.z] = val
+    if built.zg is not None:
+        val = np.concatenate([(ks == c).astype(float) for ks, c in zip(built.goal_windows, built.goal_centres)])
+        out[built.zg] = val
+    return out
+
+
+def _solve(built: _Built, settings: MilpSettings, chain=None) -> tuple[str, float, float]:
+    """Solve with HiGHS; returns (status, compile seconds, solve seconds).
+
+    With a MIP start (``settings.mip_start`` and a ``chain``), the problem is compiled with
+    ``get_problem_data`` and handed to cvxpy's HiGHS interface together with the start values of
+    the binaries (cvxpy's own warm-start path; HiGHS completes the continuous part itself); any
+    surprise in that path falls back to a plain ``problem.solve``.
+    """
     opts = dict(time_limit=float(settings.time_limit_s), threads=int(settings.threads))
     if built.num_binaries:
         opts["mip_rel_gap"] = float(settings.mip_gap)
+        opts.update(HIGHS_DEFAULTS)
+    opts.update(dict(settings.highs_options))
+    problem = built.problem
+    start = _start_binaries(built, chain) if (settings.mip_start and built.num_binaries) else {}
+    if start:
+        try:
+            return _solve_with_start(problem, opts, start)
+        except cp.error.SolverError as exc:
+            raise SolverError(f"HiGHS failed on the tracking MILP: {exc}") from None
+        except ValueError as exc:
+            raise TlnavError(f"bad HiGHS option in MilpSettings.highs_options: {exc}") from None
+        except (KeyError, AttributeError, TypeError, ImportError):  # cvxpy internals changed
+            pass
     try:
-        built.problem.solve(solver=cp.HIGHS, **opts)
+        problem.solve(solver=cp.HIGHS, **opts)
     except cp.error.SolverError as exc:
         raise SolverError(f"HiGHS failed on the tracking MILP: {exc}") from None
-    compile_s = float(built.problem.compilation_time or 0.0)
-    solve_s = float(built.problem.solver_stats.solve_time or 0.0)
-    return built.problem.status, compile_s, solve_s
+    except ValueError as exc:
+        raise TlnavError(f"bad HiGHS option in MilpSettings.highs_options: {exc}") from None
+    compile_s = float(problem.compilation_time or 0.0)
+    solve_s = float(problem.solver_stats.solve_time or 0.0)
+    return problem.status, compile_s, solve_s
+
+
+def _solve_with_start(problem: cp.Problem, opts: dict, start: dict) -> tuple[str, float, float]:
+    import highspy
+
+    t0 = time.perf_counter()
+    data, chain, inverse = problem.get_problem_data(cp.HIGHS)
+    compile_s = time.perf_counter() - t0
+    solver = chain.solver
+    col = data[cps.PARAM_PROB].var_id_to_col
+    n = data["c"].shape[0]
+    values = np.zeros(n)
+    for var, val in start.items():
+        values[col[var.id] : col[var.id] + var.size] = np.ravel(val, order="F")
+    sol = highspy.HighsSolution()
+    sol.col_value = values.tolist()
+    sol.value_valid = True
+    cache = {solver.name(): (None, None, {"model_status": "kOptimal", "solution": sol})}
+    t0 = time.perf_counter()
+    raw = solver.solve_via_data(data, True, False, dict(opts), solver_cache=cache)
+    solve_s = time.perf_counter() - t0
+    problem.unpack_results(raw, chain, inverse)
+    return problem.status, compile_s, solve_s
 
 
 # ---------------------------------------------------------------------------------------------
@@ -659,6 +846,117 @@ def goal_robustness(goals: Sequence, positions: np.ndarray) -> float:
     return min(worst, float(_goal_depth(gs[-1].box, p[-1:])[0]))
 
 
+@dataclass
+class _Context:
+    grid_map: GridMap
+    controller: Any
+    settings: MilpSettings
+    shr: np.ndarray | None
+    cands: list | None
+    chain: np.ndarray | None
+    margin: float
+    rho_min: float
+    timings: dict
+
+
+@dataclass
+class _Part:
+    built: _Built
+    box_of_segment: np.ndarray  # (segments,) index into the shrunk boxes, -1 without safety
+
+
+def _solve_window(ctx: _Context, ref, start, v0, goals, terminal, offset):
+    """One MILP over ``ref`` (steps ``offset .. offset + len(ref) - 1`` of the whole horizon).
+
+    Returns (X (n,4), U (n-1,2), _Part, LP-relaxation value or None).
+    """
+    settings, ctrl, gm = ctx.settings, ctx.controller, ctx.grid_map
+    n_seg = len(ref) - 1
+    sl = slice(offset, offset + n_seg)
+    cands = ctx.cands[sl] if ctx.cands is not None else None
+    chain = ctx.chain[sl] if ctx.chain is not None else None
+    kw = dict(width=gm.width, height=gm.height, v0=v0, terminal=terminal)
+    built = _build(ref, start, goals, ctrl, settings, ctx.shr, cands, **kw)
+    start_boxes, lp = None, None
+
+    def infeasible():
+        msg = _diagnose(ref, start, goals, ctrl, settings, ctx.shr, cands, gm, ctx.margin, ctx.rho_min, v0=v0, terminal=terminal)
+        if offset:
+            msg += f" (in the window of steps {offset}..{offset + n_seg} of a windowed long horizon)"
+        return InfeasibleError(msg)
+
+    if built.num_binaries and (settings.mip_start or settings.lp_bound):
+        # The LP relaxation: its optimum is a lower bound on J, and rounding its box weights
+        # geometrically gives the MIP start.
+        t0 = time.perf_counter()
+        relaxed = _build(ref, start, goals, ctrl, settings, ctx.shr, cands, relax=True, **kw)
+        st, _, _ = _solve(relaxed, settings)
+        ctx.timings["lp_relaxation_s"] += time.perf_counter() - t0
+        if st in (cp.INFEASIBLE, cps.INFEASIBLE_OR_UNBOUNDED):
+            raise infeasible()
+        if st in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            lp = float(relaxed.problem.value)
+            if settings.mip_start and chain is not None:
+                start_boxes = _rounded_boxes(relaxed, ctx.shr, chain, float(ctrl.dt))
+    status, c_s, s_s = _solve(built, settings, start_boxes)
+    ctx.timings["compile_s"] += c_s
+    ctx.timings["solve_s"] += s_s
+    if status in (cp.INFEASIBLE, cps.INFEASIBLE_OR_UNBOUNDED):
+        raise infeasible()
+    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        raise SolverError(
+            f"HiGHS stopped with status '{status}' without a usable solution of the tracking MILP "
+            f"(horizon {n_seg}, {built.num_binaries} binaries, time limit {settings.time_limit_s:g} s): "
+            "raise MilpSettings.time_limit_s or lower switch_steps / candidates_per_step"
+        )
+    X = np.asarray(built.x.value, float)
+    U = np.asarray(built.u.value, float)
+    box = np.full(n_seg, -1)
+    if settings.safety and ctx.shr is not None:
+        pb, ps = built.pair_box, built.pair_seg
+        forced = built.choice_of_pair < 0
+        box[ps[forced]] = pb[forced]
+        if built.z is not None:
+            zv = np.asarray(built.z.value)
+            chosen = (~forced) & (zv[np.maximum(built.choice_of_pair, 0)] > 0.5)
+            box[ps[chosen]] = pb[chosen]
+    return X, U, _Part(built, box), lp
+
+
+def _track_windows(ctx: _Context, ref, start, goals):
+    """Long horizons: consecutive MILP windows (receding horizon with look-ahead).
+
+    Window ``w`` solves steps ``s .. s + chunk + lookahead`` from the state where the previous
+    window's committed part ended, keeps the first ``chunk`` steps and moves on; the last window
+    ends at rest in the final goal. Every window keeps the same safe-box constraints, so the
+    stitched trajectory is exactly as safe; its J is within the windows' gaps of a full-horizon
+    optimum only in practice, not provably (compare with ``lp_bound``). Cost grows linearly with H.
+    """
+    settings = ctx.settings
+    H = len(ref) - 1
+    W, L = settings.window_steps_commit, settings.lookahead_steps
+    centre = {id(g): (_visit_step(g, ref) if n < len(goals) - 1 else H) for n, g in enumerate(goals)}
+    Xs, Us, parts = [np.asarray([[start[0], start[1], 0.0, 0.0]])], [], []
+    s, v0, pos0 = 0, (0.0, 0.0), np.asarray(start, float)
+    while s < H:
+        e = H if H - s <= W + L else s + W + L
+        terminal = e == H
+        gw = [
+            _Goal(g.name, g.box, centre[id(g)] - s)
+            for n, g in enumerate(goals)
+            if s < centre[id(g)] <= e and (terminal or n < len(goals) - 1)
+        ]
+        X, U, part, _ = _solve_window(ctx, ref[s : e + 1], pos0, v0, gw, terminal, s)
+        keep = (e - s) if terminal else W
+        Xs.append(X[1 : keep + 1])
+        Us.append(U[:keep])
+        part.box_of_segment = part.box_of_segment[:keep]
+        parts.append(part)
+        s += keep
+        pos0, v0 = X[keep, :2].copy(), (float(X[keep, 2]), float(X[keep, 3]))
+    return np.concatenate(Xs), np.concatenate(Us), parts, None
+
+
 def track(
     grid_map: GridMap,
     reference,
@@ -712,7 +1010,7 @@ def track(
         if not (math.isfinite(v) and v > 0):
             raise TlnavError(f"ControllerSettings.{name} must be positive, got {v!r}")
 
-    timings = dict(boxes_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0, lp_bound_s=0.0)
+    timings = dict(boxes_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0, lp_relaxation_s=0.0, lp_bound_s=0.0)
     t0 = time.perf_counter()
     fb = free_boxes_along(grid_map, np.vstack([start[None], ref])) if settings.safety else None
     timings["boxes_s"] += time.perf_counter() - t0
@@ -724,28 +1022,24 @@ def track(
     while True:
         rounds += 1
         margin = rho_min + settings.tolerance_m + extra
-        shr = cands = None
+        shr = cands = chain = None
         if settings.safety:
             t0 = time.perf_counter()
-            shr, valid, cands = _candidates(fb, ref, margin, settings)
-            _check_geometry(grid_map, fb, shr, valid, cands, ref, start, gs, margin, rho_min, settings)
+            d_start = float(grid_map.signed_distance(start[None])[0])
+            if d_start < margin:
+                raise InfeasibleError(
+                    f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall of the map, "
+                    f"less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
+                )
+            shr, valid, cands, chain = _candidates(fb, ref, start, gs, margin, rho_min, settings)
+            _check_geometry(shr, cands, start)
             timings["boxes_s"] += time.perf_counter() - t0
-        built = _build(ref, start, gs, controller, settings, shr, cands, width=grid_map.width, height=grid_map.height)
-        status, c_s, s_s = _solve(built, settings)
-        timings["compile_s"] += c_s
-        timings["solve_s"] += s_s
-        if status in (cp.INFEASIBLE, cps.INFEASIBLE_OR_UNBOUNDED):
-            raise InfeasibleError(
-                _diagnose(ref, start, gs, controller, settings, shr, cands, grid_map, margin, rho_min)
-            )
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-            raise SolverError(
-                f"HiGHS stopped with status '{status}' without a usable solution of the tracking MILP "
-                f"(horizon {H}, {built.num_binaries} binaries, time limit {settings.time_limit_s:g} s): "
-                "raise MilpSettings.time_limit_s or lower candidates_per_step"
-            )
-        X = np.asarray(built.x.value)
-        U = np.asarray(built.u.value)
+        ctx = _Context(grid_map, controller, settings, shr, cands, chain, margin, rho_min, timings)
+        if settings.safety and H > settings.max_horizon_steps:
+            X, U, parts, lp_bound = _track_windows(ctx, ref, start, gs)
+        else:
+            X, U, part, lp_bound = _solve_window(ctx, ref, start, (0.0, 0.0), gs, True, 0)
+            parts = [part]
         uni, uni_d = None, math.nan
         if settings.simulate:
             t0 = time.perf_counter()
@@ -762,12 +1056,17 @@ def track(
             break
         extra += (rho_min - uni_d) + settings.tolerance_m  # Algorithm 1: tighten by the violation
 
-    if settings.lp_bound:
+    if settings.lp_bound and len(parts) > 1:
+        # windows: the bound of the whole horizon comes from its own LP relaxation (an LP scales)
         t0 = time.perf_counter()
-        relaxed = _build(ref, start, gs, controller, settings, shr, cands, relax=True, width=grid_map.width, height=grid_map.height)
+        relaxed = _build(ref, start, gs, controller, settings, shr, cands, relax=True,
+                         width=grid_map.width, height=grid_map.height)
         st, _, _ = _solve(relaxed, settings)
         lp_bound = float(relaxed.problem.value) if st in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) else None
         timings["lp_bound_s"] = time.perf_counter() - t0
+    elif lp_bound is None and settings.lp_bound:
+        # no binaries: the problem solved is an LP, its optimum is its own bound
+        lp_bound = float(parts[0].built.problem.value)
 
     # ---- metrics -----------------------------------------------------------------------------
     pos = X[:, :2]
@@ -782,31 +1081,26 @@ def track(
         unicycle_safety=uni_d,
         unicycle_margin=uni_d - rho_min,
     )
-    size = built.problem.size_metrics
     if settings.safety:
-        box_of_segment = np.full(H, -1)
-        pb, ps = built.pair_box, built.pair_seg
-        forced = built.choice_of_pair < 0
-        box_of_segment[ps[forced]] = pb[forced]
-        if built.z is not None:
-            zv = np.asarray(built.z.value)
-            chosen = (~forced) & (zv[np.maximum(built.choice_of_pair, 0)] > 0.5)
-            box_of_segment[ps[chosen]] = pb[chosen]
-        used = np.unique(built.pair_box)
+        box_of_segment = np.concatenate([p.box_of_segment for p in parts])
+        used = np.unique(np.concatenate([p.built.pair_box for p in parts]))
         remap = np.full(len(shr), -1)
         remap[used] = np.arange(len(used))
         boxes = tuple(Box(*b) for b in shr[used])
         box_of_segment = np.where(box_of_segment >= 0, remap[np.maximum(box_of_segment, 0)], -1)
     else:
         boxes, box_of_segment = (), np.full(H, -1)
+    size = [p.built.problem.size_metrics for p in parts]
     sizes = dict(
-        variables=int(size.num_scalar_variables),
-        binaries=int(built.num_binaries),
-        constraints=int(size.num_scalar_eq_constr + size.num_scalar_leq_constr),
+        variables=max(int(s.num_scalar_variables) for s in size),
+        binaries=max(int(p.built.num_binaries) for p in parts),
+        constraints=max(int(s.num_scalar_eq_constr + s.num_scalar_leq_constr) for s in size),
         horizon=H,
         boxes=len(boxes),
-        pairs=int(len(built.pair_seg)),
+        pairs=sum(int(len(p.built.pair_seg)) for p in parts),
+        windows=len(parts),
     )
+    built = parts[-1].built
     status = built.problem.status + ("" if not warnings else " (rho below rho_min)")
     timings["milp_s"] = time.perf_counter() - t_all
     dt = float(controller.dt)
@@ -833,8 +1127,17 @@ def track(
         box_of_segment=box_of_segment,
         margin_m=margin,
         lp_bound=lp_bound,
+        mip_bound=_mip_bound(built) if len(parts) == 1 else None,
         warnings=tuple(warnings),
     )
+
+
+def _mip_bound(built: _Built) -> float | None:
+    if not built.num_binaries:
+        return None
+    info = built.problem.solver_stats.extra_stats if built.problem.solver_stats is not None else None
+    b = getattr(info, "mip_dual_bound", None)
+    return float(b) if b is not None and math.isfinite(b) else None
 
 
 def ctrl_attr(controller, name):
@@ -853,7 +1156,7 @@ def _simulate(X, U, controller):
     return simulate_unicycle(a[:, 0], a[:, 1], float(controller.dt), float(X[0, 0]), float(X[0, 1]))
 
 
-def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_min) -> str:
+def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_min, v0=(0.0, 0.0), terminal=True) -> str:
     """Name the constraint the dynamics cannot meet, from an elastic re-solve."""
     H = len(ref) - 1
     limits = (
@@ -861,7 +1164,8 @@ def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_
         f"horizon {H} steps"
     )
     try:
-        el = _build(ref, start, gs, ctrl, settings, shr, cands, elastic=True, width=grid_map.width, height=grid_map.height)
+        el = _build(ref, start, gs, ctrl, settings, shr, cands, elastic=True, width=grid_map.width, height=grid_map.height,
+                    v0=v0, terminal=terminal)
         st, _, _ = _solve(el, settings)
     except (SolverError, TlnavError):
         st = "error"
