@@ -19,7 +19,7 @@ from tlnav_lib import build_transition_system, paper_scenario
 from tlnav_lib.corridor import free_boxes_along
 from tlnav_lib.errors import InfeasibleError, TlnavError
 from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.milp import MilpSettings, goal_robustness, track
+from tlnav_lib.milp import MilpSettings, track
 from tlnav_lib.scenario import ControllerSettings
 
 
@@ -113,6 +113,10 @@ def test_simple_solution_is_safe_and_feasible(simple, simple_result):
     check_solution(simple_result, sc.grid_map, goals, sc.start, sc.controller)
     assert simple_result.rho["margin"] >= 0
     assert simple_result.rho["goal"] > 0
+    b = goals[0][1]
+    P = simple_result.positions
+    depth = np.min([P[:, 0] - b.x_min, b.x_max - P[:, 0], P[:, 1] - b.y_min, b.y_max - P[:, 1]], axis=0)
+    assert math.isclose(simple_result.rho["goal"], depth.max(), abs_tol=1e-9)  # F g1: deepest sample
 
 
 def test_complex_solution_is_safe_and_feasible(complex_):
@@ -120,6 +124,13 @@ def test_complex_solution_is_safe_and_feasible(complex_):
     res = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller)
     check_solution(res, sc.grid_map, goals, sc.start, sc.controller)
     assert res.sizes["horizon"] == len(ref) - 1
+    # rho["goal"] = robustness of F(g1 & F(g2 & F g3)) with box-depth predicates, by brute force:
+    # the best split i <= j <= l of the samples, depth = distance to the nearest box edge
+    P = res.positions
+    d = [np.min([P[:, 0] - b.x_min, b.x_max - P[:, 0], P[:, 1] - b.y_min, b.y_max - P[:, 1]], axis=0) for _, b, _ in goals]
+    best = max(min(d[0][: j + 1].max(), d[1][j], d[2][j:].max()) for j in range(len(P)))
+    assert best > 0
+    assert math.isclose(res.rho["goal"], best, abs_tol=1e-9)
 
 
 def test_lp_bound_below_milp(simple_result):
@@ -219,15 +230,6 @@ def test_too_short_horizon_is_diagnosed():
     goal = Box(16.0, 18.0, 2.0, 4.0)
     with pytest.raises(InfeasibleError, match=r"goal 'g' .* cannot be reached|cannot stay rho_min"):
         track(g, ref, goals=[("g", goal, 3)], start=(2.5, 2.5), controller=ControllerSettings())
-
-
-def test_goal_robustness_order():
-    a, b = Box(0, 2, 0, 2), Box(4, 6, 0, 2)
-    goals = [("a", a, 1), ("b", b, 2)]
-    good = np.array([[1.0, 1.0], [1.0, 1.0], [5.0, 1.0]])
-    assert goal_robustness(goals, good) == pytest.approx(1.0)
-    wrong_order = np.array([[5.0, 1.0], [5.0, 1.0], [1.0, 1.0]])
-    assert goal_robustness(goals, wrong_order) < 0
 
 
 def test_bad_inputs_raise_our_errors(simple):

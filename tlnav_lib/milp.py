@@ -59,7 +59,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable
 
 import cvxpy as cp
 from cvxpy import settings as cps
@@ -70,6 +70,7 @@ from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import zoh_double_integrator
 from .errors import InfeasibleError, SolverError, TlnavError
 from .maps import Box, GridMap
+from .stl import goal_robustness
 
 
 #: HiGHS options used unless :attr:`MilpSettings.highs_options` overrides them. The sub-MIP
@@ -207,9 +208,10 @@ class TrackingResult:
         ``max_k ‖y_k − τ_k‖₂`` (m).
     rho : dict
         ``safety``: min distance (m) of the samples to the raw map's walls; ``margin``: safety − rho_min;
-        ``goal``: min over goals of how deep (L∞, m) the trajectory gets into each goal in order
-        (the last one at the final sample); ``unicycle_safety`` / ``unicycle_margin``: the same for
-        the simulated unicycle (NaN when not simulated).
+        ``goal``: :func:`tlnav_lib.stl.goal_robustness` of the samples, the robustness of the
+        sequenced reach ``F(g1 ∧ F(g2 ∧ …))`` with box-depth predicates (m; +inf without goals);
+        ``unicycle_safety`` / ``unicycle_margin``: the same for the simulated unicycle (NaN when not
+        simulated).
     sizes : dict
         ``variables``, ``binaries``, ``constraints`` (scalar rows), ``horizon``, ``boxes``, ``pairs``.
     status : str
@@ -826,26 +828,6 @@ def _goal_depth(box: Box, p: np.ndarray) -> np.ndarray:
     return np.minimum.reduce([p[:, 0] - box.x_min, box.x_max - p[:, 0], p[:, 1] - box.y_min, box.y_max - p[:, 1]])
 
 
-def goal_robustness(goals: Sequence, positions: np.ndarray) -> float:
-    """How deep (L∞, m) a trajectory gets into each goal, visiting them in order; the last at the end.
-
-    Each intermediate goal's best depth is taken over the samples after the previous goal was first
-    entered; the last goal's depth is that of the final sample. Returns the minimum over goals
-    (``+inf`` without goals); positive means every goal is reached in order.
-    """
-    gs = _normalize_goals(goals, len(positions) - 1)
-    if not gs:
-        return math.inf
-    p = np.asarray(positions, float)
-    start, worst = 0, math.inf
-    for g in gs[:-1]:
-        d = _goal_depth(g.box, p[start:])
-        worst = min(worst, float(d.max()))
-        entered = np.flatnonzero(d >= 0)
-        start = start + (int(entered[0]) if len(entered) else int(np.argmax(d)))
-    return min(worst, float(_goal_depth(gs[-1].box, p[-1:])[0]))
-
-
 @dataclass
 class _Context:
     grid_map: GridMap
@@ -1077,7 +1059,7 @@ def track(
     rho = dict(
         safety=float(d.min()),
         margin=float(d.min()) - rho_min,
-        goal=goal_robustness([(g.name, g.box, g.index) for g in gs], pos) if gs else math.inf,
+        goal=goal_robustness(pos, [g.box for g in gs]) if gs else math.inf,
         unicycle_safety=uni_d,
         unicycle_margin=uni_d - rho_min,
     )

@@ -167,7 +167,8 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     """
     if stage not in STAGES:
         raise TlnavError(f"unknown pipeline stage {stage!r}; use one of {', '.join(STAGES)}")
-    from .milp import goal_robustness, track
+    from .milp import track
+    from .stl import goal_robustness
     from .product import plan_reference
 
     t0 = time.perf_counter()
@@ -193,7 +194,7 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
         pos = ref
     d = scenario.grid_map.signed_distance(pos)
     rho = {"safety": float(d.min()), "margin": float(d.min()) - rho_min,
-           "goal": float(goal_robustness(goals, pos)) if goals else math.inf}
+           "goal": float(goal_robustness(pos, [b for _, b, _ in goals])) if goals else math.inf}
     timings = {"ltl_s": t_ltl, "milp_s": t_milp, "total_s": time.perf_counter() - t0}
     return PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=goals,
                           rho=rho, rho_min=rho_min, timings=timings,
