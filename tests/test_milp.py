@@ -285,3 +285,23 @@ def test_long_horizon_in_windows_is_continuous_and_safe():
     check_solution(res, g, goals, tuple(ref[0]), ctrl)  # dynamics hold across window seams
     assert res.lp_bound <= res.J + 1e-6
     assert len(res.box_of_segment) == len(ref) - 1
+
+
+def test_narrow_doorway_between_two_rooms_is_named():
+    # two 6 x 6 rooms meeting along a 2-cell doorway: each room fits rho_min = 1.5 m, the door does not
+    occ = np.ones((14, 12), bool)
+    occ[1:7, 1:7] = False
+    occ[7:13, 5:11] = False
+    g = GridMap(occ)
+    free = nx.grid_2d_graph(14, 12)
+    free.remove_nodes_from([tuple(c) for c in np.argwhere(occ)])
+    cells = nx.shortest_path(free, (3, 3), (10, 8))
+    ref = g.cell_centers(cells)
+    ctrl = ControllerSettings(rho_min=1.5)
+    goal = [("g", Box(9.0, 12.0, 7.0, 10.0), len(ref) - 1)]
+    with pytest.raises(InfeasibleError, match=r"rho_min = 1\.5 m leaves no free corridor near \(\d+\.5, [56]\.5\).*passage there is 2 m wide"):
+        track(g, ref, goals=goal, start=tuple(ref[0]), controller=ctrl)
+    # with rho_min = 0.9 m the doorway (2 m) is wide enough: solved, verified by brute force
+    ctrl = ControllerSettings(rho_min=0.9)
+    res = track(g, ref, goals=goal, start=tuple(ref[0]), controller=ctrl, settings=MilpSettings(simulate=False))
+    check_solution(res, g, goal, tuple(ref[0]), ctrl)

@@ -381,14 +381,14 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings) -> np.n
         if not cover[:, k].any():
             raise InfeasibleError(_narrow(fb, ref, k, margin, rho_min, settings))
         if not (row < big).any():
-            # the corridor breaks between steps k-1 and k: how wide is the widest doorway there?
-            a = fb.bounds[np.flatnonzero(cost[k - 1] < big)]
-            b = fb.bounds[np.flatnonzero(cover[:, k])]
-            wx = np.minimum(a[:, None, 1], b[None, :, 1]) - np.maximum(a[:, None, 0], b[None, :, 0])
-            wy = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 2], b[None, :, 2])
-            door = float(np.clip(np.minimum(wx, wy), 0.0, None).max())
+            # the safe boxes before and after step k do not overlap: the doorway between them is
+            # the widest free box holding the waypoints on both sides of the break
+            # (a segment no valid box holds whole, just before the break, is the doorway)
+            js = [j for j in range(max(0, k - 2), k + 1) if weak[j]]
+            r = fb.bounds[inside[:, js[-1]] & inside[:, js[-1] + 1]] if js else fb.bounds[:0]
+            door = float(np.minimum(r[:, 1] - r[:, 0], r[:, 3] - r[:, 2]).max()) if len(r) else math.nan
             why = (
-                f"the free passage from the corridor before it is {door:g} m wide, less than 2 x {margin:.4g} m (rho_min + solver tolerance)"
+                f"the free passage there is {door:g} m wide, less than 2 x {margin:.4g} m (rho_min + solver tolerance)"
                 if door < 2 * margin
                 else None
             )
