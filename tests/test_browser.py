@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from tlnav_lib.playground import PlaygroundController
+
 CHROMIUM = Path("/usr/bin/chromium")
 REPO = Path(__file__).resolve().parent.parent
 NOTEBOOK = "notebooks/07_playground.ipynb"
@@ -129,12 +131,47 @@ def _row(text: str, name: str) -> str:
     raise AssertionError(f"no {name!r} entry in the metrics:\n{text}")
 
 
+def _plan_and_wait(page) -> int:
+    """Click Plan, wait until the status line reports the outcome, return the path moves shown."""
+    before = page.locator(".tlnav-status").inner_text()
+    page.click(".tlnav-plan")
+    page.wait_for_function(
+        "(before) => { const s = document.querySelector('.tlnav-status').innerText;"
+        " return s !== before && !s.startsWith('planning'); }", arg=before, timeout=120_000)
+    status = page.locator(".tlnav-status").inner_text()
+    assert "done in" in status, status
+    return int(_row(_metrics(page), "path moves"))
+
+
+def _canvas_px(point) -> tuple[float, float]:
+    """CSS pixel of a map point (metres) on the playground's canvas, from the same layout drawn with Agg."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl")
+    app.ctl.new_empty_map(30, 20)
+    app.redraw()
+    app.canvas.draw()
+    x, y = app.ax_map.transData.transform(point)
+    return float(x), float(app.figure.bbox.height - y)
+
+
 def test_playground_in_jupyterlab(jupyterlab):
     sync_api = pytest.importorskip("playwright.sync_api")
     from PIL import Image, ImageChops
 
     base, token = jupyterlab
     ARTIFACTS.mkdir(exist_ok=True)
+    # the same edit done through the controller: the oracle for the mouse-painted wall
+    stroke_start, stroke_end = (15.5, 0.5), (15.5, 15.5)  # cell centres: column 15, rows 0..15
+    room = PlaygroundController()
+    room.new_empty_map(30, 20)
+    moves_open_expected = room.plan(stage="ltl").reference.num_moves
+    room.paint_segment(stroke_start, stroke_end)
+    moves_wall_expected = room.plan(stage="ltl").reference.num_moves
+    assert moves_wall_expected > moves_open_expected
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         try:
@@ -192,6 +229,27 @@ def test_playground_in_jupyterlab(jupyterlab):
             after_text = _metrics(page)
             figure.screenshot(path=str(ARTIFACTS / "browser_plot_after.png"))
             page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_after.png"))
+
+            # paint a wall with the mouse on an empty room and re-plan around it
+            page.select_option(".tlnav-map select", label="Empty grid")
+            page.click(".tlnav-load")
+            page.wait_for_function(
+                "() => document.querySelector('.tlnav-status').innerText.includes('loaded Empty 30 x 20')")
+            page.click(".tlnav-stage button:text-is('LTL path')")
+            moves_open = _plan_and_wait(page)
+            page.click(".tlnav-mode button:text-is('paint')")
+            box = figure.bounding_box()
+            (x0, y0), (x1, y1) = _canvas_px(stroke_start), _canvas_px(stroke_end)
+            page.mouse.move(box["x"] + x0, box["y"] + y0)
+            page.mouse.down()
+            page.mouse.move(box["x"] + x1, box["y"] + y1, steps=12)
+            page.mouse.up()
+            page.wait_for_function(
+                "() => document.querySelector('.tlnav-metrics').innerText.includes('no plan yet')",
+                timeout=20_000)
+            moves_wall = _plan_and_wait(page)
+            page.wait_for_timeout(1000)
+            page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_painted.png"))
         except Exception:
             page.screenshot(path=str(ARTIFACTS / "browser_failure.png"), full_page=True)
             raise
@@ -202,6 +260,7 @@ def test_playground_in_jupyterlab(jupyterlab):
     rho_before, rho_after = float(_row(before_text, "ρ [m]")), float(_row(after_text, "ρ [m]"))
     assert rho_after >= 1.5 - 1e-3 and rho_after != rho_before
     assert _row(after_text, "J") != _row(before_text, "J")
+    assert (moves_open, moves_wall) == (moves_open_expected, moves_wall_expected)
     a = Image.open(ARTIFACTS / "browser_plot_before.png").convert("RGB")
     b = Image.open(ARTIFACTS / "browser_plot_after.png").convert("RGB")
     assert a.size == b.size and a.size[0] > 400 and a.size[1] > 200

@@ -309,3 +309,25 @@ def test_widgets_mouse_editing_and_errors(tmp_path):
     app.mode.value = "start"
     app.on_press(_Event(ax, 8.5, 3.5))  # a wall
     assert "inside a wall" in app.status.value and app.ctl.start == (14.5, 3.5)
+
+
+def test_widgets_auto_replan_and_upload(tmp_path):
+    import datetime
+
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    app.auto_replan.value = True
+    app.sliders["inflate_radius"].value = 1.0  # re-plans by itself
+    first = app.ctl.last_result
+    assert first is not None and first.scenario.inflate_radius == 1.0
+    app.sliders["inflate_radius"].value = 2.5
+    second = app.ctl.last_result
+    assert second is not first and second.rho > first.rho and "2.5" not in first.metrics
+    # a text grid through the FileUpload widget (ipywidgets 8 value format)
+    grid = "##########\n#........#\n#........#\n#........#\n##########\n"
+    app.upload.value = ({"name": "room.txt", "type": "text/plain", "size": len(grid),
+                         "content": memoryview(grid.encode()),
+                         "last_modified": datetime.datetime.now(datetime.timezone.utc)},)
+    assert app.ctl.grid_map.shape == (10, 5) and app.ctl.name == "room.txt"
+    assert "loaded room.txt" in app.status.value

@@ -111,6 +111,7 @@ class PlaygroundApp:
         self._drag = None  # (mode, first point, last point) while the mouse button is down
         self._result_artists: list = []
         self.busy = False
+        self.plans_done = 0
 
         # -- map choice and upload ------------------------------------------------------------
         self.map_choice = W.Dropdown(options=MAP_CHOICES, value="simple", description="Map",
@@ -201,7 +202,9 @@ class PlaygroundApp:
         self.figure.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.92)
 
         for w, cls in ((self.plan_button, "plan"), (self.status, "status"), (self.metrics, "metrics"),
-                       (self.spec_text, "spec"), (self.spec_feedback, "spec-feedback"), (self.mode, "mode")):
+                       (self.spec_text, "spec"), (self.spec_feedback, "spec-feedback"), (self.mode, "mode"),
+                       (self.map_choice, "map"), (self.load_button, "load"), (self.stage, "stage"),
+                       (self.auto_replan, "auto-replan"), (self.region_name, "region-name")):
             w.add_class(f"tlnav-{cls}")
 
         row = W.HBox
@@ -331,8 +334,10 @@ class PlaygroundApp:
         finally:
             self.busy = False
             self.plan_button.disabled = False
+        self.plans_done += 1
         self.metrics.value = metrics_html(res.metrics)
-        self._set_status(f"done in {res.metrics['total time [s]']:.2f} s: ρ = {res.rho:.3f} m"
+        self._set_status(f"plan #{self.plans_done} done in {res.metrics['total time [s]']:.2f} s: "
+                         f"ρ = {res.rho:.3f} m"
                          + (f", J = {res.tracking.J:.2f}" if res.tracking is not None else ""), "ok")
         self.redraw()
         return res
