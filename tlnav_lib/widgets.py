@@ -424,16 +424,7 @@ class PlaygroundApp:
         self.metrics.value = "<i>no plan yet: press Plan</i>"
 
     def _update_map_image(self) -> None:
-        self._map_image.set_data(self._map_rgb())
-        self._show()
-
-    def _map_rgb(self) -> np.ndarray:
-        raw = self.ctl.grid_map.occupied.T
-        inf = self.ctl.inflated_map.occupied.T if self.ctl.inflate_radius > 0 else raw
-        rgb = np.ones(raw.shape + (3,))
-        rgb[inf & ~raw] = (0.82, 0.82, 0.86)
-        rgb[raw] = (0.1, 0.1, 0.1)
-        return rgb
+        self.redraw()
 
     def _draw_rubber_band(self, p0, p1) -> None:
         if getattr(self, "_band", None) is not None:
@@ -445,23 +436,18 @@ class PlaygroundApp:
 
     def redraw(self) -> None:
         """Redraw the map, regions, start, the last result and the robustness plot."""
+        from .plotting import plot_map
+
         ax, gm = self.ax_map, self.ctl.grid_map
         ax.clear()
         self._band = None
-        self._map_image = ax.imshow(self._map_rgb(), origin="lower", extent=gm.extent,
-                                    interpolation="nearest")
-        for reg in self.ctl.regions.values():
-            b = reg.box
-            ax.add_patch(Rectangle((b.x_min, b.y_min), b.x_max - b.x_min, b.y_max - b.y_min,
-                                   fc=(0.2, 0.7, 0.2, 0.35), ec="green", lw=1.2))
-            ax.text(*b.center, reg.name, ha="center", va="center", fontsize=9, color="darkgreen",
-                    weight="bold")
-        ax.plot(*self.ctl.start, marker="o", ms=7, color="tab:blue", mec="white", zorder=5)
+        inflated = self.ctl.inflated_map if self.ctl.inflate_radius > 0 else None
+        plot_map(ax, gm, inflated, regions=self.ctl.regions, start=self.ctl.start,
+                 region_color=(0.2, 0.7, 0.2, 0.45))
         res = self.ctl.last_result
         ax.set_title(self.ctl.name, fontsize=10)
-        ax.set_xlim(0, gm.width)
-        ax.set_ylim(0, gm.height)
         ax.set_xlabel("x [m]", fontsize=9)
+        ax.set_ylabel("y [m]", fontsize=9)
         ax.tick_params(labelsize=8)
         r = self.ax_rho
         r.clear()
@@ -490,8 +476,9 @@ class PlaygroundApp:
             r.axhline(rho_min, color="k", ls=":", lw=1, label=f"ρ_min = {rho_min:g} m")
             k = int(np.argmin(res.distances))
             r.plot(t[k], res.distances[k], "v", color="k")
+            right = t[k] > 0.6 * t[-1]  # keep the label inside the axes
             r.annotate(f"ρ = {res.rho:.2f} m", (t[k], res.distances[k]), textcoords="offset points",
-                       xytext=(6, -12), fontsize=9)
+                       xytext=(-6 if right else 6, -12), ha="right" if right else "left", fontsize=9)
             r.set_ylim(bottom=0)
             r.legend(fontsize=7, loc="best")
             ax.legend(fontsize=7, loc="best", framealpha=0.8)
