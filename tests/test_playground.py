@@ -269,7 +269,10 @@ def test_widgets_plan_button_and_sliders(tmp_path):
     # save buttons write files
     app.save_toml_button.click()
     app.save_fig_button.click()
+    app.save_smv_button.click()
     assert (tmp_path / "my_scenario.toml").exists() and (tmp_path / "my_scenario.png").exists()
+    assert (tmp_path / "my_scenario.smv").read_text().startswith("MODULE main")
+    assert load_scenario(tmp_path / "my_scenario.toml").controller.rho_min == 1.3
 
 
 def test_widgets_mouse_editing_and_errors(tmp_path):
@@ -331,3 +334,20 @@ def test_widgets_auto_replan_and_upload(tmp_path):
                          "last_modified": datetime.datetime.now(datetime.timezone.utc)},)
     assert app.ctl.grid_map.shape == (10, 5) and app.ctl.name == "room.txt"
     assert "loaded room.txt" in app.status.value
+
+
+def test_export_smv_follows_edits(corridor):
+    import re
+
+    c = corridor
+    c.paint((6, 4))
+    model = c.export_smv()
+    nx = c.grid_map.nx
+    states = {int(v) for v in re.search(r"state : \{([^}]*)\}", model).group(1).split(",")}
+    free = {j * nx + i + 1 for i, j in np.argwhere(~c.inflated_map.occupied)}
+    assert states == free and 4 * nx + 6 + 1 not in states
+    assert f"init(state) := {2 * nx + 2 + 1};" in model
+    assert "LTLSPEC ! (" in model
+    goal = {j * nx + i + 1 for i, j in c.grid_map.cells_in_box(c.regions["g1"].box)}
+    spec_line = next(line for line in model.splitlines() if line.startswith("LTLSPEC"))
+    assert {int(v) for v in re.findall(r"x\.state = (\d+)", spec_line)} == goal
