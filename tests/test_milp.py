@@ -305,3 +305,15 @@ def test_narrow_doorway_between_two_rooms_is_named():
     ctrl = ControllerSettings(rho_min=0.9)
     res = track(g, ref, goals=goal, start=tuple(ref[0]), controller=ctrl, settings=MilpSettings(simulate=False))
     check_solution(res, g, goal, tuple(ref[0]), ctrl)
+
+
+def test_solves_print_nothing_and_thread_count_can_change(simple, capfd):
+    """Regression: HiGHS printed its banner to fd 1, and a second solve with another thread count
+    failed ('Solver HIGHS failed') because HiGHS keeps the first solve's thread pool."""
+    sc, ref, goals = simple
+    results = [track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
+                     settings=MilpSettings(threads=n, simulate=False)) for n in (2, 1)]
+    out, _ = capfd.readouterr()
+    assert out == ""
+    assert all(r.status == "optimal" for r in results), [r.status for r in results]
+    assert math.isclose(results[0].J, results[1].J, rel_tol=2e-2)

@@ -56,7 +56,10 @@ limit without a solution raises :class:`~tlnav_lib.errors.SolverError`.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any, Iterable
@@ -748,6 +751,37 @@ def _solve(built: _Built, settings: MilpSettings, chain=None) -> tuple[str, floa
     opts.update(dict(settings.highs_options))
     problem = built.problem
     start = _start_binaries(built, chain) if (settings.mip_start and built.num_binaries) else {}
+    with _highs_session():
+        return _solve_quietly(problem, opts, start)
+
+
+@contextlib.contextmanager
+def _highs_session():
+    """Run HiGHS with its native banner silenced and a thread pool sized for this solve.
+
+    HiGHS prints a copyright banner from C++ straight to file descriptor 1 (the library must not
+    print), and its global thread pool keeps the ``threads`` value of the process's first solve
+    (a later solve asking for another count fails), so the pool is reset first.
+    """
+    import highspy
+
+    highspy.Highs.resetGlobalScheduler(True)
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no usable fd 1 (embedded interpreters)
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _solve_quietly(problem: cp.Problem, opts: dict, start: dict) -> tuple[str, float, float]:
     if start:
         try:
             return _solve_with_start(problem, opts, start)
