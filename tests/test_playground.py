@@ -351,3 +351,22 @@ def test_export_smv_follows_edits(corridor):
     goal = {j * nx + i + 1 for i, j in c.grid_map.cells_in_box(c.regions["g1"].box)}
     spec_line = next(line for line in model.splitlines() if line.startswith("LTLSPEC"))
     assert {int(v) for v in re.findall(r"x\.state = (\d+)", spec_line)} == goal
+
+
+def test_plan_button_disabled_and_status_while_planning(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    seen = []
+    real_plan = app.ctl.plan
+
+    def spy(**kw):
+        seen.append((app.plan_button.disabled, app.status.value))
+        return real_plan(**kw)
+
+    app.ctl.plan = spy
+    app.plan_button.click()
+    assert seen and seen[0][0] is True and "planning" in seen[0][1]
+    assert not app.plan_button.disabled and "plan #1 done" in app.status.value
+    app.plan_button.click()
+    assert "plan #2 done" in app.status.value
