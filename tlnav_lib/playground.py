@@ -130,11 +130,41 @@ class PlaygroundController:
     ----------
     scenario : Scenario, optional
         Initial scenario (default: the paper's Simple map, Example A).
+
+    Attributes
+    ----------
+    name : str
+        Scenario name (the map's, or the uploaded file's).
+    cell_size : float
+        Metres per cell.
+    inflate_radius : float
+        Metres the walls are grown by for the symbolic planner.
+    start : (float, float)
+        Start position in metres.
+    regions : dict of str -> Region
+        Goal regions (boxes in metres), in the order they were added.
+    spec : str
+        The LTL spec as last set (possibly invalid: :meth:`set_spec` reports why).
+    controller : ControllerSettings
+        dt, u_max, rho_min, q1, q2, v_max of the tracking MILP.
+    last_result : PlaygroundResult or None
+        The last successful :meth:`plan`.
+
+    Examples
+    --------
+    >>> c = PlaygroundController()          # the paper's Simple map
+    >>> c.set_param("rho_min", 1.5)
+    >>> c.paint((30, 27))                   # a wall cell
+    True
+    >>> c.set_spec("F g1 & G !obstacle").ok
+    True
+    >>> r = c.plan(stage="ltl")             # doctest: +SKIP
     """
 
     def __init__(self, scenario: Scenario | None = None):
         self._ts_cache: dict = {}
         self._inflated_cache: dict = {}
+        self._map_cache: dict = {}
         self.last_result: PlaygroundResult | None = None
         self.load_scenario(scenario if scenario is not None else paper_scenario("simple"))
 
@@ -153,8 +183,14 @@ class PlaygroundController:
 
     @property
     def grid_map(self) -> GridMap:
-        """The raw (non-inflated) map as edited so far."""
-        return GridMap(self._occupied, self.cell_size)
+        """The raw (non-inflated) map as edited so far (the same object until the next edit).
+
+        Keeping the object lets its distance-field caches serve every re-plan on the same map.
+        """
+        key = (self._occupied.tobytes(), self._occupied.shape, self.cell_size)
+        if self._map_cache.get("key") != key:
+            self._map_cache.update(key=key, map=GridMap(self._occupied, self.cell_size))
+        return self._map_cache["map"]
 
     @property
     def inflated_map(self) -> GridMap:
