@@ -160,6 +160,7 @@ class PlaygroundApp:
         self.plan_button = W.Button(description="Plan", button_style="primary", icon="play")
         self.plan_button.on_click(lambda _: self.plan())
         self.status = W.HTML(value="ready")
+        self.status_message = "ready"  # the status line as plain text
         self.metrics = W.HTML(value="<i>no plan yet: press Plan</i>")
 
         # -- export -------------------------------------------------------------------------
@@ -226,6 +227,7 @@ class PlaygroundApp:
 
     # -- helpers --------------------------------------------------------------------------------
     def _set_status(self, text: str, kind: str = "info") -> None:
+        self.status_message = text
         color = {"info": "#333", "busy": "#a60", "ok": "#070", "error": "#b00"}[kind]
         body = html.escape(text)
         if "\n" in text:
