@@ -139,7 +139,10 @@ def to_smv(ts_or_scenario, spec, *, chunk=None, margin: int = 1) -> str:
             return "FALSE"
         return "(" + " | ".join(f"x.state = {int(numbers[k])}" for k in ks) + ")"
 
-    body = _smv_formula(f, prop)
+    # Propositions true at no modelled cell (obstacle: walls are not states) are FALSE on every
+    # run; substituting them first keeps the spec as short as the authors' (G !obstacle vanishes).
+    empty = {p: False for p in f.atoms() if prop(p) == "FALSE"}
+    body = _smv_formula(f.substitute(empty) if empty else f, prop)
     csr = ts.csr.tocsr()
     lines = ["MODULE main", "VAR", "x : grid;", f"LTLSPEC ! ({body})", "MODULE grid", "VAR"]
     lines.append("state : {" + ", ".join(str(int(numbers[k])) for k in keep) + "};")
