@@ -126,7 +126,8 @@ def test_to_smv_round_trip_simple():
         assert set(nb) == expect
     g1 = {cell_number(ts.cells[k], nx) for k in ts.states_with("g1")}
     assert {int(v) for v in re.findall(r"x\.state = (\d+)", spec)} == g1
-    assert "FALSE" in spec  # obstacle holds at no cell
+    # obstacle holds at no cell: G !obstacle is true on every run and drops out, as in the authors' files
+    assert "obstacle" not in spec and "FALSE" not in spec and " G " not in spec
     # a NuSMV-style trace of our own plan, parsed back, gives the plan's cells
     plan = plan_reference(ts, sc.spec)
     fake = "Trace Type: Counterexample\n" + "".join(
