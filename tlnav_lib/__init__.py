@@ -60,6 +60,10 @@ _LAZY = {
     "SafetyRobustness": "stl", "goal_robustness": "stl", "phi_robustness": "stl",
     "track": "milp", "MilpSettings": "milp", "TrackingResult": "milp",
     "run": "pipeline", "PipelineResult": "pipeline",
+    "run_all": "reproduce", "plot_map": "plotting",
+    "plan_astar": "baselines", "rrt_star": "baselines", "RRTStarSettings": "baselines",
+    "evaluate_planners": "metrics", "table1": "metrics",
+    "PlaygroundController": "playground", "SpecFeedback": "playground",
 }
 
 __version__ = "0.1.0"

@@ -170,6 +170,8 @@ def save_figure(fig: Figure, out_dir, stem: str, formats=("png", "pdf"), dpi: in
     paths = []
     for ext in formats:
         p = out / f"{stem}.{ext}"
-        fig.savefig(p, dpi=dpi)
+        # no creation date in PDFs: regenerating an unchanged figure leaves git clean
+        meta = {"CreationDate": None} if ext == "pdf" else None
+        fig.savefig(p, dpi=dpi, metadata=meta)
         paths.append(p)
     return tuple(paths)
