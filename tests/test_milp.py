@@ -317,3 +317,18 @@ def test_solves_print_nothing_and_thread_count_can_change(simple, capfd):
     assert out == ""
     assert all(r.status == "optimal" for r in results), [r.status for r in results]
     assert math.isclose(results[0].J, results[1].J, rel_tol=2e-2)
+
+
+def test_goals_are_entered_by_the_goal_margin(simple, simple_result):
+    """Every goal is held by a sample at least goal_margin_m deep (not grazing the box edge), so
+    the goal part of phi has robustness >= that margin (box depth computed here by hand)."""
+    sc, _, goals = simple
+    margin = MilpSettings().goal_margin_m
+    P = simple_result.positions
+    for _, box, _ in goals:
+        depth = np.minimum.reduce([P[:, 0] - box.x_min, box.x_max - P[:, 0], P[:, 1] - box.y_min, box.y_max - P[:, 1]])
+        assert depth.max() >= margin - 1e-6
+    last = goals[-1][1]
+    x, y = P[-1]
+    assert min(x - last.x_min, last.x_max - x, y - last.y_min, last.y_max - y) >= margin - 1e-6
+    assert simple_result.rho["goal"] >= margin - 1e-6

@@ -126,9 +126,14 @@ class MilpSettings:
         Also keep the ZOH arc between samples in the box (Bézier control point), not only the chord.
     tolerance_m : float
         Extra shrink (metres) absorbing the solver's feasibility tolerance.
-    formulation : {"hull", "bigm"}
-        How "the segment is in one of its candidate boxes" is written: the disaggregated
-        convex-hull form (tight LP relaxation, default) or big-M with tight per-box constants.
+    goal_margin_m : float
+        The samples that visit a goal (and the final sample) must lie at least this deep inside
+        the goal box (metres; less for goal boxes too small for it), so the goal robustness of the
+        trajectory is at least this margin.
+    formulation : {"bigm", "hull"}
+        How "the segment is in one of its candidate boxes" is written: big-M with tight per-box
+        constants (default, faster here) or the disaggregated convex-hull form (tighter LP
+        relaxation).
     lp_bound : bool
         Also solve the LP relaxation and report its optimal J (``TrackingResult.lp_bound``).
     simulate : bool
@@ -155,6 +160,7 @@ class MilpSettings:
     safety: bool = True
     continuous_safety: bool = True
     tolerance_m: float = 1e-3
+    goal_margin_m: float = 0.5
     formulation: str = "bigm"
     lp_bound: bool = False
     simulate: bool = True
@@ -171,7 +177,7 @@ class MilpSettings:
         if not all(isinstance(k, str) for k, _ in pairs):
             raise TlnavError(f"MilpSettings.highs_options: option names must be strings, got {opts!r}")
         object.__setattr__(self, "highs_options", pairs)
-        for name in ("time_limit_s", "mip_gap", "tolerance_m"):
+        for name in ("time_limit_s", "mip_gap", "tolerance_m", "goal_margin_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise TlnavError(f"MilpSettings.{name} must be a non-negative number, got {v!r}")
@@ -533,9 +539,11 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
         lo[:] = np.maximum(lo, 0.0)
         hi[:, 0] = np.minimum(hi[:, 0], width)
         hi[:, 1] = np.minimum(hi[:, 1], height)
-    # goals are shrunk by the tolerance so that the sample is strictly inside despite round-off
+    # Goals are entered at least goal_margin_m deep (so the goal part of phi has robustness >=
+    # that margin, not a sample grazing the edge), and at least by the solver tolerance.
     tol = settings.tolerance_m
-    goals = [_Goal(g.name, g.box.shrink(tol) or g.box, g.index) for g in goals]
+    deep = max(tol, settings.goal_margin_m)
+    goals = [_Goal(g.name, g.box.shrink(deep) or g.box.shrink(tol) or g.box, g.index) for g in goals]
     final = goals[-1] if (goals and terminal) else None
     if final is not None and not elastic:
         lo[H] = np.maximum(lo[H], [final.box.x_min, final.box.y_min])
