@@ -329,6 +329,24 @@ def _from_rows(rows: list[list[bool]], cell_size: float) -> GridMap:
     return GridMap(arr[::-1, :].T, cell_size)
 
 
+def _parse_rows(lines, first_line, source, wall_chars, free_chars, width_msg, width, char_msg):
+    """Rows of booleans (True = wall) from character lines, errors naming the file line/column."""
+    rows = []
+    for n, line in enumerate(lines, start=first_line):
+        if len(line) != width:
+            raise MapError(f"{source}: {width_msg(n, len(line))}")
+        row = []
+        for c, ch in enumerate(line, start=1):
+            if ch in wall_chars:
+                row.append(True)
+            elif ch in free_chars:
+                row.append(False)
+            else:
+                raise MapError(f"{source}: line {n}, column {c}: " + char_msg.format(ch=ch))
+        rows.append(row)
+    return rows
+
+
 def parse_text_map(text: str, cell_size: float = 1.0, source: str = "<text>") -> GridMap:
     """Parse the text grid format (``#``/``@`` wall, ``.`` free, first line = top row)."""
     lines = [ln.rstrip("\r") for ln in text.splitlines()]
@@ -337,25 +355,10 @@ def parse_text_map(text: str, cell_size: float = 1.0, source: str = "<text>") ->
     if not lines:
         raise MapError(f"{source}: the text grid is empty")
     width = len(lines[0])
-    rows = []
-    for n, line in enumerate(lines, start=1):
-        if len(line) != width:
-            raise MapError(
-                f"{source}: line {n} has {len(line)} characters but line 1 has {width}: "
-                "all lines of a text grid must have the same length"
-            )
-        row = []
-        for c, ch in enumerate(line, start=1):
-            if ch in WALL_CHARS:
-                row.append(True)
-            elif ch in FREE_CHARS:
-                row.append(False)
-            else:
-                raise MapError(
-                    f"{source}: line {n}, column {c}: unknown character {ch!r} "
-                    "(use '#' or '@' for walls, '.' for free cells)"
-                )
-        rows.append(row)
+    rows = _parse_rows(lines, 1, source, WALL_CHARS, FREE_CHARS,
+                       lambda n, k: f"line {n} has {k} characters but line 1 has {width}: "
+                       "all lines of a text grid must have the same length",
+                       width, "unknown character {ch!r} (use '#' or '@' for walls, '.' for free cells)")
     return _from_rows(rows, cell_size)
 
 
@@ -402,23 +405,9 @@ def load_movingai_map(path, cell_size: float = 1.0) -> GridMap:
         body.pop()
     if len(body) != h:
         raise MapError(f"{path}: header says height {h} but the map has {len(body)} lines")
-    rows = []
-    for n, line in enumerate(body, start=k + 2):
-        line = line.rstrip("\r")
-        if len(line) != w:
-            raise MapError(f"{path}: line {n} has {len(line)} characters, header says width {w}")
-        row = []
-        for c, ch in enumerate(line, start=1):
-            if ch in MOVINGAI_FREE:
-                row.append(False)
-            elif ch in MOVINGAI_BLOCKED:
-                row.append(True)
-            else:
-                raise MapError(
-                    f"{path}: line {n}, column {c}: unknown MovingAI character {ch!r} "
-                    "(free: . G S; blocked: @ O T W)"
-                )
-        rows.append(row)
+    rows = _parse_rows([ln.rstrip("\r") for ln in body], k + 2, str(path), MOVINGAI_BLOCKED, MOVINGAI_FREE,
+                       lambda n, m: f"line {n} has {m} characters, header says width {w}",
+                       w, "unknown MovingAI character {ch!r} (free: . G S; blocked: @ O T W)")
     return _from_rows(rows, cell_size)
 
 
