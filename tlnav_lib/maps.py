@@ -67,6 +67,7 @@ class Box:
         return Box(*b)
 
     def as_list(self) -> list[float]:
+        """``[x_min, x_max, y_min, y_max]`` in metres (the scenario file's order)."""
         return [self.x_min, self.x_max, self.y_min, self.y_max]
 
 
@@ -135,6 +136,7 @@ class GridMap:
         return int((~self.occupied).sum())
 
     def in_bounds(self, i: int, j: int) -> bool:
+        """Whether cell ``(i, j)`` lies on the grid."""
         return 0 <= i < self.nx and 0 <= j < self.ny
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
@@ -163,6 +165,7 @@ class GridMap:
         return (np.asarray(cells, dtype=float).reshape(-1, 2) + 0.5) * self.cell_size
 
     def is_free(self, i: int, j: int) -> bool:
+        """Whether cell ``(i, j)`` lies on the grid and is not a wall."""
         return self.in_bounds(i, j) and not self.occupied[i, j]
 
     def cells_in_box(self, box: Box) -> np.ndarray:

@@ -1165,6 +1165,7 @@ def _mip_bound(built: _Built) -> float | None:
 
 
 def ctrl_attr(controller, name):
+    """Attribute ``name`` of the controller settings, or a TlnavError naming the missing setting."""
     try:
         return getattr(controller, name)
     except AttributeError:

@@ -345,11 +345,13 @@ class PlaygroundApp:
         return res
 
     def save_toml(self) -> tuple[Path, Path]:
+        """Save the edited scenario as TOML (and its map as a text grid) in ``out_dir``."""
         p, m = self.ctl.save_toml(self.out_dir / f"{self.save_name.value or 'scenario'}.toml")
         self._set_status(f"saved {p} and {m.name}", "ok")
         return p, m
 
     def save_smv(self) -> Path:
+        """Write the scenario's NuSMV model (the paper's Figure 1 format) to ``out_dir``."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         p = self.out_dir / f"{self.save_name.value or 'scenario'}.smv"
         p.write_text(self.ctl.export_smv(), encoding="utf-8")
@@ -369,6 +371,7 @@ class PlaygroundApp:
 
     # -- mouse ----------------------------------------------------------------------------------
     def on_press(self, event) -> None:
+        """Mouse press on the map: start painting, erasing, placing the start or drawing a region."""
         if event.inaxes is not self.ax_map or event.xdata is None or getattr(event, "button", 1) not in (1, None):
             return
         p = (float(event.xdata), float(event.ydata))
@@ -385,6 +388,7 @@ class PlaygroundApp:
             self._drag = (mode, p, p)
 
     def on_motion(self, event) -> None:
+        """Mouse drag on the map: continue the current stroke or region box."""
         if self._drag is None or event.inaxes is not self.ax_map or event.xdata is None:
             return
         mode, p0, last = self._drag
@@ -398,6 +402,7 @@ class PlaygroundApp:
             self._draw_rubber_band(p0, p)
 
     def on_release(self, event) -> None:
+        """Mouse release: finish the stroke (region: add the dragged box) and re-plan if automatic."""
         if self._drag is None:
             return
         mode, p0, last = self._drag
