@@ -165,3 +165,33 @@ def test_run_nusmv_missing(monkeypatch):
     monkeypatch.delenv("TLNAV_NUSMV", raising=False)
     with pytest.raises(NuSMVError, match=r"NuSMV is not installed \(put NuSMV on PATH or set TLNAV_NUSMV\)"):
         run_nusmv("MODULE main\n")
+
+
+def _stand_in_nusmv(tmp_path, body):
+    """An executable named by TLNAV_NUSMV that behaves like NuSMV for the plumbing under test."""
+    exe = tmp_path / "NuSMV"
+    exe.write_text("#!/bin/sh\n" + body)
+    exe.chmod(0o755)
+    return exe
+
+
+def test_run_nusmv_runs_the_executable_on_the_model(tmp_path, monkeypatch):
+    """run_nusmv writes the model to a file, runs $TLNAV_NUSMV on it and returns what it printed:
+    the stand-in replays real NuSMV output only if it was given the small_test model."""
+    recorded = tmp_path / "small_test.out"
+    recorded.write_text(_data("small_test.out"))
+    exe = _stand_in_nusmv(tmp_path, f'grep -q "init(state) := 1" "$1" && cat "{recorded}"\n')
+    monkeypatch.setenv("TLNAV_NUSMV", str(exe))
+    out = run_nusmv(_data("small_test.smv"))
+    assert parse_trace(out, 3).states == SAMPLES["small_test"][1]
+    with pytest.raises(NuSMVError, match="exit code 1"):
+        run_nusmv("MODULE main\n")  # the stand-in's grep fails on another model
+
+
+def test_run_nusmv_reports_failure_and_timeout(tmp_path, monkeypatch):
+    monkeypatch.setenv("TLNAV_NUSMV", str(_stand_in_nusmv(tmp_path, 'echo "file model.smv: line 3: syntax error" >&2; exit 2\n')))
+    with pytest.raises(NuSMVError, match=r"NuSMV failed with exit code 2: file model.smv: line 3: syntax error"):
+        run_nusmv("MODULE main\n")
+    monkeypatch.setenv("TLNAV_NUSMV", str(_stand_in_nusmv(tmp_path, "sleep 5\n")))
+    with pytest.raises(NuSMVError, match=r"did not finish within 0.5 s"):
+        run_nusmv("MODULE main\n", timeout=0.5)
