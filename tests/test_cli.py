@@ -74,3 +74,32 @@ def test_parser_extensible():
     assert {"plan", "smv", "hoa"} <= set(sub.choices)
     args = parser.parse_args(["plan", SIMPLE])
     assert args.stage == "full"
+
+
+def test_plan_full_with_overrides_keeps_the_new_rho_min(tmp_path):
+    """`tlnav plan --rho-min 1.5 --q2 1`: the full pipeline's JSON, its trajectory checked here by
+    brute force against every wall cell of the raw map."""
+    import numpy as np
+
+    from tlnav_lib import paper_scenario
+
+    out = tmp_path / "full.json"
+    r = run_cli("plan", SIMPLE, "--rho-min", "1.5", "--q2", "1", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    for key in ("trajectory", "unicycle", "rho", "J", "timings", "milp"):
+        assert key in res
+    assert set(res["timings"]) >= {"ltl_s", "milp_s", "total_s"}
+    assert set(res["milp"]) >= {"variables", "binaries", "constraints", "status", "iterations"}
+    assert res["rho_min"] == 1.5
+    walls = np.argwhere(paper_scenario("simple").grid_map.occupied) + 0.5
+    p = np.column_stack([res["trajectory"]["x"], res["trajectory"]["y"]])
+    d = np.linalg.norm(np.maximum(np.abs(p[:, None, :] - walls[None]) - 0.5, 0.0), axis=2).min(axis=1)
+    assert d.min() >= 1.5 - 1e-6
+    assert abs(res["rho"]["safety"] - d.min()) < 1e-9
+
+
+def test_bad_override_is_one_line_exit_2():
+    r = run_cli("plan", SIMPLE, "--dt", "-1")
+    assert r.returncode == 2
+    assert r.stderr.strip() == "tlnav plan: error: controller setting dt must be positive, got -1"

@@ -75,8 +75,19 @@ def _json_safe(obj):
 
 
 # ---------------------------------------------------------------------------------- plan
+#: ``tlnav plan`` options that override the scenario's [controller] settings.
+_CONTROLLER_OPTIONS = (("rho_min", "m, minimum distance to the walls"), ("q1", "weight of sum |u|_1"),
+                       ("q2", "weight of sum |y - ref|_1"), ("dt", "s, sampling period"),
+                       ("u_max", "m/s^2, acceleration bound per axis"), ("v_max", "m/s, speed bound per axis"))
+
+
 def _cmd_plan(args) -> int:
     scenario = _load(args.scenario)
+    changes = {k: getattr(args, k) for k, _ in _CONTROLLER_OPTIONS if getattr(args, k) is not None}
+    if changes or args.inflate is not None:
+        scenario = scenario.with_changes(
+            **({"controller": changes} if changes else {}),
+            **({"inflate_radius": args.inflate} if args.inflate is not None else {}))
     spec = args.spec if args.spec is not None else scenario.spec
     if args.stage == "ltl":
         from .product import plan_reference
@@ -103,6 +114,11 @@ def _add_plan(sub) -> None:
                    help="ltl: reference path only; full (default): also the tracking MILP")
     p.add_argument("--spec", default=None, help="LTL spec instead of the scenario's")
     p.add_argument("--out", default=None, help="JSON output file (default: stdout)")
+    for name, what in _CONTROLLER_OPTIONS:
+        p.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+                       help=f"override the scenario's {name} ({what})")
+    p.add_argument("--inflate", type=float, default=None,
+                   help="override the scenario's wall inflation for the symbolic planner (m)")
     p.set_defaults(func=_cmd_plan)
 
 

@@ -98,6 +98,16 @@ class ControllerSettings:
     q2: float = 0.4
     v_max: float = 2.0
 
+    def __post_init__(self):
+        for name in ("dt", "u_max", "v_max", "rho_min", "q1", "q2"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ScenarioError(f"controller setting {name} must be a number, got {v!r}")
+            if name in ("dt", "u_max", "v_max") and v <= 0:
+                raise ScenarioError(f"controller setting {name} must be positive, got {v:g}")
+            if v < 0:
+                raise ScenarioError(f"controller setting {name} must not be negative, got {v:g}")
+
 
 @dataclass(frozen=True)
 class Scenario:
