@@ -39,25 +39,24 @@ def heading_changes(path, tol_deg: float = HEADING_TOL_DEG) -> int:
     path : array_like, shape (N, 2)
         Positions in metres.
     """
-    p = np.asarray(path, dtype=float).reshape(-1, 2)
-    d = np.diff(p, axis=0)
-    d = d[np.linalg.norm(d, axis=1) > 1e-9]
-    if len(d) < 2:
-        return 0
-    h = np.arctan2(d[:, 1], d[:, 0])
-    turn = np.abs((np.diff(h) + math.pi) % (2 * math.pi) - math.pi)
-    return int((turn > math.radians(tol_deg)).sum())
+    return int((_turns(path) > math.radians(tol_deg)).sum())
 
 
 def total_turning(path) -> float:
     """Sum of the absolute heading changes along the polyline, radians."""
+    return float(_turns(path).sum())
+
+
+def _turns(path) -> np.ndarray:
+    """Absolute heading change (radians, in [0, pi]) at each vertex of the polyline, repeated
+    points skipped."""
     p = np.asarray(path, dtype=float).reshape(-1, 2)
     d = np.diff(p, axis=0)
     d = d[np.linalg.norm(d, axis=1) > 1e-9]
     if len(d) < 2:
-        return 0.0
+        return np.zeros(0)
     h = np.arctan2(d[:, 1], d[:, 0])
-    return float(np.abs((np.diff(h) + math.pi) % (2 * math.pi) - math.pi).sum())
+    return np.abs((np.diff(h) + math.pi) % (2 * math.pi) - math.pi)
 
 
 @dataclass(frozen=True)
