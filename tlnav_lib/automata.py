@@ -190,6 +190,20 @@ def _hoa_label(g: Formula, index: dict[str, int]) -> str:
 # Public entry point
 # ----------------------------------------------------------------------------------------
 
+class _Interner:
+    """Numbers distinct hashable keys 0, 1, 2, ... in order of first appearance (automaton states)."""
+
+    def __init__(self):
+        self.index: dict = {}
+        self.items: list = []
+
+    def __call__(self, key) -> int:
+        if key not in self.index:
+            self.index[key] = len(self.items)
+            self.items.append(key)
+        return self.index[key]
+
+
 def translate(spec: str | Formula, propositions: Iterable[str] | None = None) -> Automaton:
     """Translate an LTL formula into a transition-based generalized Büchi automaton.
 
@@ -499,15 +513,9 @@ def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE
 
     allowed = prog(invariant).get(_DNF_TRUE, 0)  # letters meeting the invariant
 
-    index: dict[frozenset, int] = {}
-    states: list[frozenset] = []
+    state_id = _Interner()
+    index, states = state_id.index, state_id.items
     groups: list[dict[tuple[int, int], int]] = []
-
-    def state_id(d: frozenset) -> int:
-        if d not in index:
-            index[d] = len(states)
-            states.append(d)
-        return index[d]
 
     initial = state_id(_dnf(nnf))
     todo = deque([initial])
@@ -671,15 +679,9 @@ def _tableau(nnf: Formula, local: tuple[str, ...]):
                 kept.append(e)
         return kept
 
-    index: dict[frozenset, int] = {}
-    states: list[frozenset] = []
+    state_id = _Interner()
+    index, states = state_id.index, state_id.items
     groups: list[dict[tuple[int, int], int]] = []
-
-    def state_id(s: frozenset) -> int:
-        if s not in index:
-            index[s] = len(states)
-            states.append(s)
-        return index[s]
 
     init = _conjuncts(nnf)
     initial = state_id(init)

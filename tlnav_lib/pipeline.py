@@ -167,8 +167,6 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     """
     if stage not in STAGES:
         raise TlnavError(f"unknown pipeline stage {stage!r}; use one of {', '.join(STAGES)}")
-    from .milp import track
-    from .stl import goal_robustness
     from .product import plan_reference
 
     t0 = time.perf_counter()
@@ -184,17 +182,21 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     tracking = None
     t_milp = 0.0
     if stage == "full":
+        from .milp import track  # cvxpy is imported only when the MILP runs
+
         t1 = time.perf_counter()
         tracking = track(scenario.grid_map, ref, goals=goals, start=scenario.start,
                          controller=scenario.controller, settings=milp_settings)
         t_milp = time.perf_counter() - t1
-        pos = tracking.positions
         notes += tuple(tracking.warnings)
+        # the MILP already measured these on its samples, with the same definitions
+        rho = {k: float(tracking.rho[k]) for k in ("safety", "margin", "goal")}
     else:
-        pos = ref
-    d = scenario.grid_map.signed_distance(pos)
-    rho = {"safety": float(d.min()), "margin": float(d.min()) - rho_min,
-           "goal": float(goal_robustness(pos, [b for _, b, _ in goals])) if goals else math.inf}
+        from .stl import goal_robustness
+
+        d = scenario.grid_map.signed_distance(ref)
+        rho = {"safety": float(d.min()), "margin": float(d.min()) - rho_min,
+               "goal": float(goal_robustness(ref, [b for _, b, _ in goals])) if goals else math.inf}
     timings = {"ltl_s": t_ltl, "milp_s": t_milp, "total_s": time.perf_counter() - t0}
     return PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=goals,
                           rho=rho, rho_min=rho_min, timings=timings,

@@ -29,7 +29,7 @@ from .errors import (
 )
 from .maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map, save_text_map
 from .scenario import (
-    _RESERVED,
+    RESERVED_NAMES,
     OBSTACLE,
     ControllerSettings,
     Region,
@@ -356,7 +356,7 @@ class PlaygroundController:
         name = str(name).strip()
         if not name.isidentifier():
             raise ScenarioError(f"region name {name!r} must be an identifier (letters, digits, _)")
-        if name in _RESERVED:
+        if name in RESERVED_NAMES:
             raise ScenarioError(f"region name {name!r} is reserved; choose another name")
         if not isinstance(box, Box):
             x0, x1, y0, y1 = (float(v) for v in box)

@@ -43,7 +43,8 @@ from .maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map
 
 #: Name of the proposition that holds on the inflated walls.
 OBSTACLE = "obstacle"
-_RESERVED = {OBSTACLE, "true", "false", "X", "F", "G", "U", "R", "W", "M"}
+#: Names a region may not take (the obstacle proposition and LTL keywords).
+RESERVED_NAMES = frozenset({OBSTACLE, "true", "false", "X", "F", "G", "U", "R", "W", "M"})
 
 
 def data_path(*parts: str) -> Path:
@@ -271,7 +272,7 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
 
     regions: dict[str, Region] = {}
     for rname, value in r.table(doc, "regions").items():
-        if rname in _RESERVED:
+        if rname in RESERVED_NAMES:
             r.fail(f"regions.{rname}", f"'{rname}' is reserved; choose another region name")
         if not rname.isidentifier():
             r.fail(f"regions.{rname}", "region names must be identifiers (letters, digits, _)")
