@@ -235,7 +235,9 @@ def test_too_short_horizon_is_diagnosed():
 def test_bad_inputs_raise_our_errors(simple):
     sc, ref, goals = simple
     with pytest.raises(TlnavError, match="reference must be"):
-        track(sc.grid_map, ref[:1], goals=goals, controller=sc.controller)
+        track(sc.grid_map, ref[:0], goals=goals, controller=sc.controller)
+    with pytest.raises(TlnavError, match="reference must be"):
+        track(sc.grid_map, np.full((3, 2), np.nan), controller=sc.controller)
     with pytest.raises(TlnavError, match="path index"):
         track(sc.grid_map, ref, goals=[("g1", sc.regions["g1"].box, 10_000)], controller=sc.controller)
     with pytest.raises(TlnavError, match="candidates_per_step"):

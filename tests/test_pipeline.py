@@ -63,7 +63,8 @@ def test_to_json_keys_and_serialisable(full):
     assert set(out["trajectory"]) == {"t", "x", "y", "vx", "vy", "ax", "ay"}
     assert set(out["unicycle"]) == {"t", "x", "y", "theta", "v", "omega"}
     assert set(out["rho"]) == {"safety", "margin", "goal"} == set(out["rho_definitions"])
-    assert set(out["timings"]) == {"ltl_s", "milp_s", "total_s"}
+    assert set(out["timings"]) == {"ltl_s", "milp_s", "check_s", "total_s"}
+    assert out["spec_satisfied"] is True and out["verdict"]["satisfied"] is True
     assert set(out["milp"]) == {"variables", "binaries", "constraints", "status", "iterations"}
     assert out["rho_definitions"] == RHO_DEFINITIONS
     text = json.dumps(out)  # plain JSON, no numpy types

@@ -20,6 +20,8 @@ from .errors import (
     SolverError,
     SpecError,
     SpecSyntaxError,
+    SpecViolationError,
+    TimeLimitError,
     TlnavError,
     UnknownPropositionError,
 )
@@ -60,6 +62,8 @@ _LAZY = {
     "SafetyRobustness": "stl", "goal_robustness": "stl", "phi_robustness": "stl",
     "track": "milp", "MilpSettings": "milp", "TrackingResult": "milp",
     "run": "pipeline", "PipelineResult": "pipeline",
+    "check_spec": "spec_check", "verify_trajectory": "spec_check", "label_word": "spec_check", "holds": "spec_check",
+    "SpecVerdict": "spec_check", "LabelWord": "spec_check", "label_bounds": "labels", "LabelBounds": "labels",
     "run_all": "reproduce", "plot_map": "plotting",
     "plan_astar": "baselines", "rrt_star": "baselines", "RRTStarSettings": "baselines",
     "evaluate_planners": "metrics", "table1": "metrics",

@@ -7,8 +7,11 @@ Subcommands::
     tlnav hoa "FORMULA"                                 # the spec's Büchi automaton, HOA v1
     tlnav reproduce [--out figures]                     # the paper's Figures 1-5 and Table 1
 
-Exit status: 0 success, 1 no plan (NoPlanError, InfeasibleError), 2 bad input (any other
-TlnavError, a missing file). Errors are printed to stderr as one readable line, no traceback.
+Exit status: 0 success (the result passed its independent spec check), 1 no plan (NoPlanError,
+InfeasibleError, a solver time limit without a solution), 2 bad input (any other TlnavError, a
+missing file), 3 a result that failed its own spec check (a bug in tlnav: SpecViolationError; the
+JSON is still written, with ``spec_satisfied: false``). Errors are printed to stderr as one
+readable line, no traceback.
 
 Each subcommand is one ``_add_<name>(subparsers)`` function that registers its parser and sets
 ``func``; adding a subcommand means writing one such function and listing it in
@@ -25,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InfeasibleError, NoPlanError, TlnavError
+from .errors import InfeasibleError, NoPlanError, SpecViolationError, TimeLimitError, TlnavError
 
-EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT, EXIT_SPEC_VIOLATED = 0, 1, 2, 3
 
 
 def plan_to_json(scenario, plan) -> dict:
@@ -46,6 +49,17 @@ def plan_to_json(scenario, plan) -> dict:
         "warnings": list(plan.warnings),
         "timings": {k: float(v) for k, v in plan.timings.items()},
     }
+
+
+def _milp_settings(args):
+    from .milp import MilpSettings
+
+    kw = {}
+    if args.goal_margin is not None:
+        kw["goal_margin_m"] = args.goal_margin
+    if args.time_limit is not None:
+        kw["time_limit_s"] = args.time_limit
+    return MilpSettings(**kw) if kw else None
 
 
 def _load(path: str):
@@ -89,6 +103,8 @@ def _cmd_plan(args) -> int:
             **({"controller": changes} if changes else {}),
             **({"inflate_radius": args.inflate} if args.inflate is not None else {}))
     spec = args.spec if args.spec is not None else scenario.spec
+    from .pipeline import run, verify_result
+
     if args.stage == "ltl":
         from .product import plan_reference
         from .transition_system import build_transition_system
@@ -97,12 +113,20 @@ def _cmd_plan(args) -> int:
         plan = plan_reference(ts, spec)
         result = plan_to_json(scenario, plan)
         result["timings"]["transition_system_s"] = float(ts.build_s)
+        verdict = verify_result(scenario, plan.spec, np.asarray(plan.path, float), None, plan.loop_start)
+        result["spec_satisfied"] = bool(verdict.satisfied)
+        result["verdict"] = verdict.to_json()
+        if not verdict.satisfied:
+            _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
+            raise SpecViolationError(f"internal error (please report): the reference path does not satisfy "
+                                     f"the spec '{plan.spec}': {verdict.describe()}")
     else:
         try:
-            from .pipeline import run
-        except ImportError as e:
-            raise TlnavError(f"--stage full needs tlnav_lib.pipeline.run, which is not available ({e})") from None
-        result = run(scenario, stage="full", spec=args.spec).to_json()
+            result = run(scenario, stage="full", spec=args.spec, milp_settings=_milp_settings(args)).to_json()
+        except SpecViolationError as e:
+            if e.result is not None:
+                _write(json.dumps(_json_safe(e.result.to_json()), indent=1) + "\n", args.out)
+            raise
     _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
     return EXIT_OK
 
@@ -119,6 +143,11 @@ def _add_plan(sub) -> None:
                        help=f"override the scenario's {name} ({what})")
     p.add_argument("--inflate", type=float, default=None,
                    help="override the scenario's wall inflation for the symbolic planner (m)")
+    p.add_argument("--goal-margin", dest="goal_margin", type=float, default=None,
+                   help="how deep (m) every goal visit must be entered (default 0.5; less where the region is "
+                        "smaller, relaxed to the solver tolerance when infeasible)")
+    p.add_argument("--time-limit", dest="time_limit", type=float, default=None,
+                   help="HiGHS time limit per MILP solve, seconds (default 30)")
     p.set_defaults(func=_cmd_plan)
 
 
@@ -212,7 +241,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (NoPlanError, InfeasibleError) as e:
+    except SpecViolationError as e:
+        print(f"tlnav {args.command}: SPEC VIOLATED: {_one_line(e)}", file=sys.stderr)
+        return EXIT_SPEC_VIOLATED
+    except (NoPlanError, InfeasibleError, TimeLimitError) as e:
         print(f"tlnav {args.command}: no plan: {_one_line(e)}", file=sys.stderr)
         return EXIT_NO_PLAN
     except (TlnavError, OSError) as e:

@@ -51,6 +51,22 @@ class SolverError(TlnavError):
     """The MILP solver failed for a reason other than infeasibility (time limit, numerical trouble)."""
 
 
+class TimeLimitError(SolverError):
+    """The MILP solver reached its time limit without any solution (raise the limit: ``--time-limit``)."""
+
+
+class SpecViolationError(TlnavError):
+    """A result failed its own independent check: the trajectory does not satisfy the spec.
+
+    This is a bug in tlnav, never an answer: ``result`` holds the offending result (its
+    ``verdict`` says which part of the spec fails and where) so it can be reported.
+    """
+
+    def __init__(self, message: str, result=None):
+        super().__init__(message)
+        self.result = result
+
+
 class NuSMVError(TlnavError):
     """NuSMV is not installed, failed, or printed something that is not a counterexample."""
 

@@ -71,7 +71,7 @@ import scipy.sparse as sp
 
 from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import zoh_double_integrator
-from .errors import InfeasibleError, SolverError, TlnavError
+from .errors import InfeasibleError, SolverError, TimeLimitError, TlnavError
 from .maps import Box, GridMap
 from .stl import goal_robustness
 
@@ -284,6 +284,12 @@ class _Goal:
     name: str
     box: Box
     index: int
+    margin: float | None = None  # how deep (m) the visit must go; None: MilpSettings.goal_margin_m
+
+
+def _ends_in(goals, ref) -> bool:
+    """Whether the last goal holds the reference's end (it must then hold the trajectory's end)."""
+    return bool(goals) and bool(goals[-1].box.contains(ref[-1])[0])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -346,7 +352,7 @@ def _narrow(fb, ref, k, margin, rho_min, settings, why=None) -> str:
     return f"rho_min = {rho_min:g} m leaves no free corridor near {_fmt(ref[k])} (reference step {k} of {H}): {why}"
 
 
-def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings) -> np.ndarray:
+def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=None) -> np.ndarray:
     """The box sequence along the reference with the fewest box changes: (H,) box index per segment.
 
     Segment ``k`` may use a free box holding both waypoints ``τ_k, τ_{k+1}`` (either one, where no
@@ -361,11 +367,27 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings) -> np.n
     cover = inside[:, :-1] & inside[:, 1:] & valid[:, None]
     weak = ~cover.any(axis=0)
     cover[:, weak] = ((inside[:, :-1] | inside[:, 1:]) & valid[:, None])[:, weak]
+    if labels is not None:
+        # a segment's box must meet the label bounds of both of its samples
+        lab = labels.sample
+        meets = _overlap(shr, np.where(np.isfinite(lab), lab, np.array([-1e18, 1e18, -1e18, 1e18])))  # (B, N)
+        lab_cover = cover & meets[:, :-1] & meets[:, 1:]
+        lost = np.flatnonzero(cover.any(axis=0) & ~lab_cover.any(axis=0))
+        if len(lost):
+            k = int(lost[0])
+            names = sorted(labels.label(k) | labels.label(k + 1))
+            raise InfeasibleError(
+                f"near reference step {k} {_fmt(ref[k])} the safe corridor (rho_min = {rho_min:g} m from the walls) "
+                f"does not reach the part of the map with the reference's label there (regions {names or 'none'}): "
+                "a region's edge runs closer than rho_min to a wall; move the region or lower rho_min"
+            )
+        cover = lab_cover
     need = {}  # segment -> (goal, boxes meeting it)
-    for g in goals[:-1]:
+    ends = _ends_in(goals, ref)
+    for g in goals[:-1] if ends else goals:
         c = min(_visit_step(g, ref), H - 1)
         need[c] = (g, _box_meets(shr, g.box))
-    if goals:
+    if ends:
         need[H - 1] = (goals[-1], _box_meets(shr, goals[-1].box))
     ovl = _overlap(shr, shr) & valid[:, None] & valid[None, :]
     big = np.iinfo(np.int64).max // 4
@@ -429,7 +451,7 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings) -> np.n
     return chain
 
 
-def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: MilpSettings) -> tuple:
+def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: MilpSettings, labels=None) -> tuple:
     """Per-segment candidate boxes: (shrunk bounds (B,4), valid (B,), list of index arrays, chain (H,)).
 
     Segment ``k`` is offered every box the fewest-change sequence (:func:`_chain`) uses within
@@ -441,7 +463,7 @@ def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: Mil
     H = len(ref) - 1
     shr = fb.shrunk(margin)
     valid = (shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])
-    chain = _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings)
+    chain = _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels)
     s = settings.switch_steps
     cands = []
     for k in range(H):
@@ -494,6 +516,14 @@ def _box_str(b: Box) -> str:
 # ---------------------------------------------------------------------------------------------
 # Problem construction
 # ---------------------------------------------------------------------------------------------
+class _EmptyStep(Exception):
+    """Internal: the bounds of sample ``step`` (of the window being built) leave no point."""
+
+    def __init__(self, step: int):
+        super().__init__(step)
+        self.step = step
+
+
 @dataclass
 class _Built:
     problem: cp.Problem
@@ -512,11 +542,15 @@ class _Built:
 
 
 def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=False, width=0.0, height=0.0,
-           v0=(0.0, 0.0), terminal=True):
+           v0=(0.0, 0.0), terminal=True, labels=None, loop=None):
     """Assemble the cvxpy problem (vectorised over the horizon).
 
     ``v0`` is the initial velocity (m/s); ``terminal=False`` builds a window of a longer horizon:
-    no rest at the end and every goal in ``goals`` is an intermediate one.
+    no rest at the end and every goal in ``goals`` is an intermediate one. ``labels`` is the
+    window's :class:`~tlnav_lib.labels.LabelBounds` (label-preserving bounds on the samples and the
+    Bézier control points, hard in every mode). ``loop = (m, point)``: the lasso's cycle starts at
+    sample ``m`` of the window (the vehicle rests there, and the last sample comes back to it), or
+    before the window at ``point`` (the last sample comes back to that point).
     """
     H = len(ref) - 1
     dt, u_max, v_max = float(ctrl.dt), float(ctrl.u_max), float(ctrl.v_max)
@@ -542,24 +576,52 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
     # Goals are entered at least goal_margin_m deep (so the goal part of phi has robustness >=
     # that margin, not a sample grazing the edge), and at least by the solver tolerance.
     tol = settings.tolerance_m
-    deep = max(tol, settings.goal_margin_m)
-    goals = [_Goal(g.name, g.box.shrink(deep) or g.box.shrink(tol) or g.box, g.index) for g in goals]
-    final = goals[-1] if (goals and terminal) else None
+    ends = _ends_in(goals, ref)
+    goals = [
+        _Goal(g.name, g.box.shrink(max(tol, settings.goal_margin_m) if g.margin is None else g.margin)
+              or g.box.shrink(tol) or g.box, g.index)
+        for g in goals
+    ]
+    final = goals[-1] if (goals and terminal and ends) else None
     if final is not None and not elastic:
         lo[H] = np.maximum(lo[H], [final.box.x_min, final.box.y_min])
         hi[H] = np.minimum(hi[H], [final.box.x_max, final.box.y_max])
+    if labels is not None:
+        lo = np.maximum(lo, labels.sample[:, [0, 2]])
+        hi = np.minimum(hi, labels.sample[:, [1, 3]])
+    if loop is not None and loop[0] is None and terminal:
+        lo[H] = np.maximum(lo[H], loop[1])
+        hi[H] = np.minimum(hi[H], loop[1])
+    empty = np.flatnonzero((lo[1:] > hi[1:] + 1e-9).any(axis=1))
+    if len(empty):
+        raise _EmptyStep(int(empty[0]) + 1)
     lo[0] = hi[0] = start
-    lo = np.minimum(lo, hi)  # guard against round-off; emptiness was checked before
+    lo = np.minimum(lo, hi)  # guard against round-off; emptiness was checked above
 
     xlb = np.concatenate([lo, np.full((H + 1, 2), -v_max)], axis=1)
     xub = np.concatenate([hi, np.full((H + 1, 2), v_max)], axis=1)
     xlb[0, 2:] = xub[0, 2:] = v0  # start at rest (or the state where the previous window stopped)
     if terminal:
         xlb[H, 2:] = xub[H, 2:] = 0.0  # end at rest
+    if loop is not None and loop[0] is not None:
+        xlb[loop[0], 2:] = xub[loop[0], 2:] = 0.0  # the cycle starts at rest, as it ends
     x = cp.Variable((H + 1, 4), name="x", bounds=[xlb, xub])
     u = cp.Variable((H, 2), name="u", bounds=[np.full((H, 2), -u_max), np.full((H, 2), u_max)])
     pos = x[:, 0:2]
     cons = [x[1:] == x[:-1] @ A_d.T + u @ B_d.T]
+    # the Bézier control point y_k + v_k dt/2 of every ZOH arc
+    C = np.array([[1.0, 0.0], [0.0, 1.0], [dt / 2, 0.0], [0.0, dt / 2]])
+    if loop is not None and loop[0] is not None and terminal:
+        cons.append(pos[loop[0]] == pos[H])
+    if labels is not None and H > 0:
+        q = x[:-1] @ C
+        for dim, (clo, chi) in enumerate(((0, 1), (2, 3))):
+            for col, sense in ((clo, 1), (chi, -1)):
+                bound = labels.control[:, col]
+                rows = np.flatnonzero(np.isfinite(bound))
+                if len(rows):
+                    e = q[rows, dim]
+                    cons.append(e >= bound[rows] if sense > 0 else e <= bound[rows])
     slack = goal_slack = None
     if elastic:
         slack = cp.Variable(H + 1, name="slack", nonneg=True)
@@ -595,7 +657,6 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
         S1 = sp.csr_matrix((np.ones(P), (rows, pair_seg + 1)), shape=(P, H + 1))
         pts = [S0 @ pos, S1 @ pos]
         if settings.continuous_safety:
-            C = np.array([[1.0, 0.0], [0.0, 1.0], [dt / 2, 0.0], [0.0, dt / 2]])
             pts.append(S0 @ (x @ C))
             # the control point lies in its segment's hull: valid, and it bounds the big-M
             if not elastic:
@@ -650,7 +711,7 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
 
     # intermediate goals: one binary per sample of the window, in the plan's order
     windows, centres = [], []
-    inter = (goals[:-1] if terminal else list(goals)) if goals else []
+    inter = (goals[:-1] if final is not None else list(goals)) if goals else []
     if inter:
         w = settings.goal_window_steps
         rows_g, cols_k = [], []
@@ -686,7 +747,7 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
         cons.append(Gw @ zg == 1)
         if relax:
             cons += [zg >= 0, zg <= 1]
-        if len(inter) > 1:
+        if len(inter) > 1 and w > 0:
             Kw = sp.csr_matrix((gk.astype(float), (gid, np.arange(ng))), shape=(len(inter), ng))
             visit = Kw @ zg
             cons.append(visit[1:] >= visit[:-1] + 1)
@@ -881,6 +942,10 @@ class _Context:
     margin: float
     rho_min: float
     timings: dict
+    labels: Any = None  # LabelBounds of the whole horizon, or None
+    loop_start: int | None = None
+    notes: list = field(default_factory=list)
+    loop_point: Any = None
 
 
 @dataclass
@@ -892,22 +957,75 @@ class _Part:
 def _solve_window(ctx: _Context, ref, start, v0, goals, terminal, offset):
     """One MILP over ``ref`` (steps ``offset .. offset + len(ref) - 1`` of the whole horizon).
 
+    Goals that must be entered deeper than the solver tolerance are relaxed to the tolerance (and a
+    warning says so) before the window is declared infeasible.
+
     Returns (X (n,4), U (n-1,2), _Part, LP-relaxation value or None).
     """
+    try:
+        return _solve_window_once(ctx, ref, start, v0, goals, terminal, offset)
+    except InfeasibleError:
+        tol = ctx.settings.tolerance_m
+        deep = [g for g in goals if (ctx.settings.goal_margin_m if g.margin is None else g.margin) > tol]
+        if not deep:
+            raise
+        shallow = [_Goal(g.name, g.box, g.index, tol) for g in goals]
+        try:
+            out = _solve_window_once(ctx, ref, start, v0, shallow, terminal, offset)
+        except InfeasibleError:
+            raise
+        names = ", ".join(sorted({g.name for g in deep}))
+        ctx.notes.append(
+            f"the goal margin was relaxed to {tol:g} m for {names} (steps {offset}..{offset + len(ref) - 1}): "
+            "entering them deeper is infeasible with these limits"
+        )
+        return out
+
+
+def _window_loop(ctx: _Context, offset: int, n_seg: int):
+    """The ``loop`` argument of :func:`_build` for the window starting at ``offset``."""
+    if ctx.loop_start is None:
+        return None
+    m = ctx.loop_start - offset
+    if 0 <= m <= n_seg:
+        return (m, None)
+    if m < 0:
+        return (None, ctx.loop_point)
+    return None
+
+
+def _solve_window_once(ctx: _Context, ref, start, v0, goals, terminal, offset):
     settings, ctrl, gm = ctx.settings, ctx.controller, ctx.grid_map
     n_seg = len(ref) - 1
     sl = slice(offset, offset + n_seg)
     cands = ctx.cands[sl] if ctx.cands is not None else None
     chain = ctx.chain[sl] if ctx.chain is not None else None
-    kw = dict(width=gm.width, height=gm.height, v0=v0, terminal=terminal)
-    built = _build(ref, start, goals, ctrl, settings, ctx.shr, cands, **kw)
+    labels = ctx.labels.window(offset, n_seg) if ctx.labels is not None else None
+    kw = dict(width=gm.width, height=gm.height, v0=v0, terminal=terminal, labels=labels,
+              loop=_window_loop(ctx, offset, n_seg))
+    try:
+        built = _build(ref, start, goals, ctrl, settings, ctx.shr, cands, **kw)
+    except _EmptyStep as e:
+        k = offset + e.step
+        lab = sorted(ctx.labels.label(k)) if ctx.labels is not None else []
+        raise InfeasibleError(
+            f"at reference step {k} {_fmt(ref[e.step])} no point keeps rho_min = {ctx.rho_min:g} m from the walls "
+            f"and the reference's label there ({'{' + ', '.join(lab) + '}'}: inside exactly those regions"
+            + (", and deep enough in the goal" if goals else "")
+            + "): a region's edge runs closer than rho_min to a wall, or crosses the corridor where the reference turns"
+        ) from None
     start_boxes, lp = None, None
 
     def infeasible():
-        msg = _diagnose(ref, start, goals, ctrl, settings, ctx.shr, cands, gm, ctx.margin, ctx.rho_min, v0=v0, terminal=terminal)
+        try:
+            msg = _diagnose(ref, start, goals, ctrl, settings, ctx.shr, cands, gm, ctx.margin, ctx.rho_min, **kw)
+        except _EmptyStep:
+            msg = "the tracking MILP is infeasible"
         if offset:
             msg += f" (in the window of steps {offset}..{offset + n_seg} of a windowed long horizon)"
-        return InfeasibleError(msg)
+        err = InfeasibleError(msg)
+        err.kind = "dynamics"  # the geometry passed its checks: more time steps may help
+        return err
 
     if built.num_binaries and (settings.mip_start or settings.lp_bound):
         # The LP relaxation: its optimum is a lower bound on J, and rounding its box weights
@@ -927,11 +1045,21 @@ def _solve_window(ctx: _Context, ref, start, v0, goals, terminal, offset):
     ctx.timings["solve_s"] += s_s
     if status in (cp.INFEASIBLE, cps.INFEASIBLE_OR_UNBOUNDED):
         raise infeasible()
-    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        raise SolverError(
+    if status == cp.USER_LIMIT and built.x.value is not None:
+        bound = _mip_bound(built)
+        val = float(built.problem.value)
+        gap = (val - bound) / max(abs(val), 1e-9) if bound is not None else math.nan
+        ctx.notes.append(
+            f"HiGHS reached its time limit ({settings.time_limit_s:g} s) with a solution"
+            + (f" within {100 * gap:.1f} % of the optimum" if math.isfinite(gap) else "")
+            + f" (steps {offset}..{offset + n_seg}); it is as safe as an optimal one"
+        )
+    elif status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or built.x.value is None:
+        err = TimeLimitError if status == cp.USER_LIMIT else SolverError
+        raise err(
             f"HiGHS stopped with status '{status}' without a usable solution of the tracking MILP "
             f"(horizon {n_seg}, {built.num_binaries} binaries, time limit {settings.time_limit_s:g} s): "
-            "raise MilpSettings.time_limit_s or lower switch_steps / candidates_per_step"
+            "raise the time limit (tlnav plan --time-limit, MilpSettings.time_limit_s) or lower switch_steps / candidates_per_step"
         )
     X = np.asarray(built.x.value, float)
     U = np.asarray(built.u.value, float)
@@ -959,16 +1087,17 @@ def _track_windows(ctx: _Context, ref, start, goals):
     settings = ctx.settings
     H = len(ref) - 1
     W, L = settings.window_steps_commit, settings.lookahead_steps
-    centre = {id(g): (_visit_step(g, ref) if n < len(goals) - 1 else H) for n, g in enumerate(goals)}
+    last = len(goals) - 1 if _ends_in(goals, ref) else -1
+    centre = {id(g): (_visit_step(g, ref) if n != last else H) for n, g in enumerate(goals)}
     Xs, Us, parts = [np.asarray([[start[0], start[1], 0.0, 0.0]])], [], []
     s, v0, pos0 = 0, (0.0, 0.0), np.asarray(start, float)
     while s < H:
         e = H if H - s <= W + L else s + W + L
         terminal = e == H
         gw = [
-            _Goal(g.name, g.box, centre[id(g)] - s)
+            _Goal(g.name, g.box, centre[id(g)] - s, g.margin)
             for n, g in enumerate(goals)
-            if s < centre[id(g)] <= e and (terminal or n < len(goals) - 1)
+            if s < centre[id(g)] <= e and (terminal or n != last)
         ]
         X, U, part, _ = _solve_window(ctx, ref[s : e + 1], pos0, v0, gw, terminal, s)
         keep = (e - s) if terminal else W
@@ -976,6 +1105,8 @@ def _track_windows(ctx: _Context, ref, start, goals):
         Us.append(U[:keep])
         part.box_of_segment = part.box_of_segment[:keep]
         parts.append(part)
+        if ctx.loop_start is not None and s <= ctx.loop_start <= s + keep:
+            ctx.loop_point = X[ctx.loop_start - s, :2].copy()
         s += keep
         pos0, v0 = X[keep, :2].copy(), (float(X[keep, 2]), float(X[keep, 3]))
     return np.concatenate(Xs), np.concatenate(Us), parts, None
@@ -989,6 +1120,8 @@ def track(
     start=None,
     controller,
     settings: MilpSettings | None = None,
+    regions=None,
+    loop_start: int | None = None,
 ) -> TrackingResult:
     """Track a reference path with the safe MILP and Algorithm 1's loop.
 
@@ -997,16 +1130,28 @@ def track(
     grid_map : GridMap
         The raw (non-inflated) map; distances to its walls define ρ.
     reference : array_like, shape (N, 2)
-        Reference waypoints ``τ_k`` in metres, one per time step (``N >= 2``).
+        Reference waypoints ``τ_k`` in metres, one per time step (``N >= 1``; a single waypoint
+        is a task already done at the start: the vehicle stays at rest).
     goals : iterable of (name, Box, index)
-        Goal regions in the plan's order with the path index where the plan visits them; the last
-        one must hold the end of the trajectory, the others are visited within
-        ``goal_window_steps`` of their index, in order.
+        Goal region visits in the plan's order with the path index where each visit begins. The
+        sample where the reference is deepest in the visit is held ``goal_margin_m`` deep (less
+        where the safe part of the region is smaller, and relaxed to the solver tolerance with a
+        warning when that is infeasible); if the last goal holds the end of the reference it must
+        hold the end of the trajectory.
     start : (float, float), optional
         Start position (m); default the first waypoint. The vehicle starts at rest.
     controller : ControllerSettings
         ``dt`` (s), ``u_max`` (m/s²), ``v_max`` (m/s), ``rho_min`` (m), ``q1``, ``q2``.
     settings : MilpSettings, optional
+    regions : mapping of str to Box, optional
+        The scenario's named regions: the motion is made *label-preserving* (see
+        :mod:`tlnav_lib.labels`): samples, segments and ZOH arcs pass through the same sequence of
+        region labels as the reference, with repeats allowed, so the trajectory satisfies every
+        ``X``-free spec the reference satisfies.
+    loop_start : int, optional
+        The reference is a lasso whose cycle starts at waypoint ``loop_start`` (``reference[loop_start]
+        == reference[-1]``): the vehicle rests there and comes back to the same point at rest, so the
+        motion of the cycle can be repeated forever.
 
     Returns
     -------
@@ -1015,16 +1160,16 @@ def track(
     Raises
     ------
     InfeasibleError
-        No safe trajectory: the message names the place (narrow passage, start, goal or the step
-        where the dynamics cannot follow the corridor).
+        No safe trajectory: the message names the place (narrow passage, start, goal, a region edge
+        too close to a wall, or the step where the dynamics cannot follow the corridor).
     SolverError
         HiGHS stopped (time limit) without a solution, or failed.
     """
     t_all = time.perf_counter()
     settings = settings or MilpSettings()
     ref = np.asarray(reference, dtype=float)
-    if ref.ndim != 2 or ref.shape[1] != 2 or len(ref) < 2 or not np.isfinite(ref).all():
-        raise TlnavError(f"reference must be a finite (N, 2) array with N >= 2 waypoints, got shape {ref.shape}")
+    if ref.ndim != 2 or ref.shape[1] != 2 or len(ref) < 1 or not np.isfinite(ref).all():
+        raise TlnavError(f"reference must be a finite (N, 2) array with N >= 1 waypoints, got shape {ref.shape}")
     H = len(ref) - 1
     start = ref[0].copy() if start is None else np.asarray(start, dtype=float).reshape(2)
     gs = _normalize_goals(goals, H)
@@ -1033,6 +1178,26 @@ def track(
         v = float(ctrl_attr(controller, name))
         if not (math.isfinite(v) and v > 0):
             raise TlnavError(f"ControllerSettings.{name} must be positive, got {v!r}")
+    if loop_start is not None:
+        loop_start = int(loop_start)
+        if not (0 <= loop_start < H and np.allclose(ref[loop_start], ref[-1])):
+            raise TlnavError(f"loop_start = {loop_start} must index a waypoint equal to the last one (0..{H - 1})")
+    labels = None
+    if regions:
+        from .labels import label_bounds, labels_of
+
+        labels = label_bounds(ref, regions, tol=settings.tolerance_m * 1e-3)
+        here = labels_of(start, regions)[0]
+        if (here != labels.labels[0]).any():
+            got = sorted(n for n, b in zip(labels.names, here) if b)
+            want = sorted(labels.label(0))
+            raise InfeasibleError(
+                f"the start {_fmt(start)} is in regions {got or 'none'} but the reference's first waypoint "
+                f"{_fmt(ref[0])} (its cell's centre, which the LTL stage labelled) is in {want or 'none'}: "
+                "move the start or the region edge so the start's cell is wholly in or out of each region"
+            )
+    if H == 0:
+        return _at_rest(grid_map, ref, start, gs, controller, rho_min, t_all)
 
     timings = dict(boxes_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0, lp_relaxation_s=0.0, lp_bound_s=0.0)
     t0 = time.perf_counter()
@@ -1055,10 +1220,12 @@ def track(
                     f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall of the map, "
                     f"less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
                 )
-            shr, valid, cands, chain = _candidates(fb, ref, start, gs, margin, rho_min, settings)
+            shr, valid, cands, chain = _candidates(fb, ref, start, gs, margin, rho_min, settings, labels)
             _check_geometry(shr, cands, start)
+            gs = _goal_margins(gs, ref, shr, cands, labels, settings)
             timings["boxes_s"] += time.perf_counter() - t0
-        ctx = _Context(grid_map, controller, settings, shr, cands, chain, margin, rho_min, timings)
+        ctx = _Context(grid_map, controller, settings, shr, cands, chain, margin, rho_min, timings,
+                       labels=labels, loop_start=loop_start)
         if settings.safety and H > settings.max_horizon_steps:
             X, U, parts, lp_bound = _track_windows(ctx, ref, start, gs)
         else:
@@ -1079,12 +1246,14 @@ def track(
                 )
             break
         extra += (rho_min - uni_d) + settings.tolerance_m  # Algorithm 1: tighten by the violation
+    warnings += [n for n in ctx.notes if n not in warnings]
 
     if settings.lp_bound and len(parts) > 1:
         # windows: the bound of the whole horizon comes from its own LP relaxation (an LP scales)
         t0 = time.perf_counter()
         relaxed = _build(ref, start, gs, controller, settings, shr, cands, relax=True,
-                         width=grid_map.width, height=grid_map.height)
+                         width=grid_map.width, height=grid_map.height, labels=labels,
+                         loop=None if loop_start is None else (loop_start, None))
         st, _, _ = _solve(relaxed, settings)
         lp_bound = float(relaxed.problem.value) if st in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) else None
         timings["lp_bound_s"] = time.perf_counter() - t0
@@ -1156,6 +1325,64 @@ def track(
     )
 
 
+def _goal_margins(goals, ref, shr, cands, labels, settings) -> list:
+    """Each goal visit's depth (m): ``goal_margin_m``, or less where the safe part of the region is smaller.
+
+    The visit's sample (the step where the reference is deepest in the region) must lie in a
+    candidate box of an adjacent segment and in the label bounds of its step; the deepest point of
+    the goal box over those is the most that can be asked.
+    """
+    tol = settings.tolerance_m
+    H = len(ref) - 1
+    out = []
+    ends = _ends_in(goals, ref)
+    for n, g in enumerate(goals):
+        c = H if (ends and n == len(goals) - 1) else min(_visit_step(g, ref), H)
+        segs = sorted({min(max(c - 1, 0), H - 1), min(c, H - 1)})
+        cand = np.unique(np.concatenate([cands[k] for k in segs]))
+        X = shr[cand].copy()
+        if labels is not None:
+            lab = labels.sample[c]
+            X[:, [0, 2]] = np.maximum(X[:, [0, 2]], lab[[0, 2]])
+            X[:, [1, 3]] = np.minimum(X[:, [1, 3]], lab[[1, 3]])
+        b = g.box
+        best = -math.inf
+        for x0, x1, y0, y1 in X:
+            if x0 > x1 or y0 > y1:
+                continue
+            x = min(max(0.5 * (b.x_min + b.x_max), x0), x1)
+            y = min(max(0.5 * (b.y_min + b.y_max), y0), y1)
+            best = max(best, min(x - b.x_min, b.x_max - x, y - b.y_min, b.y_max - y))
+        out.append(_Goal(g.name, g.box, g.index, max(tol, min(settings.goal_margin_m, best - tol))))
+    return out
+
+
+def _at_rest(grid_map, ref, start, goals, controller, rho_min, t_all) -> TrackingResult:
+    """The trajectory of a task already done at the start: one sample, at rest (no solve)."""
+    pos = np.asarray(start, float).reshape(1, 2)
+    d = float(grid_map.signed_distance(pos)[0])
+    if d < rho_min:
+        raise InfeasibleError(
+            f"the start {_fmt(pos[0])} is {d:.2f} m from the nearest wall of the map, less than rho_min = "
+            f"{rho_min:g} m: the task holds at the start, but staying there is not safe"
+        )
+    z = np.zeros(1)
+    e = np.zeros((0,))
+    return TrackingResult(
+        t=z.copy(), x=pos[:, 0].copy(), y=pos[:, 1].copy(), vx=z.copy(), vy=z.copy(), ax=e, ay=e.copy(),
+        reference=np.asarray(ref, float).copy(), J=0.0, sum_u1=0.0,
+        tracking_error=float(np.abs(pos - ref).sum()), max_tracking_error=float(np.linalg.norm(pos - ref, axis=1).max()),
+        rho=dict(safety=d, margin=d - rho_min,
+                 goal=goal_robustness(pos, [g.box for g in goals]) if goals else math.inf,
+                 unicycle_safety=d, unicycle_margin=d - rho_min),
+        sizes=dict(variables=0, binaries=0, constraints=0, horizon=0, boxes=0, pairs=0, windows=0),
+        status="at rest (the task holds at the start)", iterations=0,
+        timings=dict(boxes_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0, lp_relaxation_s=0.0, lp_bound_s=0.0,
+                     milp_s=time.perf_counter() - t_all),
+        warnings=("the spec already holds at the start: the vehicle stays at rest",),
+    )
+
+
 def _mip_bound(built: _Built) -> float | None:
     if not built.num_binaries:
         return None
@@ -1181,7 +1408,8 @@ def _simulate(X, U, controller):
     return simulate_unicycle(a[:, 0], a[:, 1], float(controller.dt), float(X[0, 0]), float(X[0, 1]))
 
 
-def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_min, v0=(0.0, 0.0), terminal=True) -> str:
+def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_min, v0=(0.0, 0.0), terminal=True,
+              labels=None, loop=None, **_) -> str:
     """Name the constraint the dynamics cannot meet, from an elastic re-solve."""
     H = len(ref) - 1
     limits = (
@@ -1190,7 +1418,7 @@ def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_
     )
     try:
         el = _build(ref, start, gs, ctrl, settings, shr, cands, elastic=True, width=grid_map.width, height=grid_map.height,
-                    v0=v0, terminal=terminal)
+                    v0=v0, terminal=terminal, labels=labels, loop=loop)
         st, _, _ = _solve(el, settings)
     except (SolverError, TlnavError):
         st = "error"

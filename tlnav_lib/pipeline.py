@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import TlnavError
+from .errors import InfeasibleError, SpecViolationError, TlnavError
 from .scenario import OBSTACLE, Scenario
 from .transition_system import TransitionSystem, build_transition_system
 
@@ -54,8 +54,15 @@ class PipelineResult:
     rho_min : float
         Required clearance (m).
     timings : dict
-        Seconds: ``ltl_s`` (transition system build if done here + LTL stage), ``milp_s``, ``total_s``.
+        Seconds: ``ltl_s`` (transition system build if done here + LTL stage), ``milp_s``,
+        ``check_s`` (the independent spec check), ``total_s``.
     warnings : tuple of str
+    verdict : SpecVerdict or None
+        The independent check of the result against the spec (:mod:`tlnav_lib.spec_check`): the
+        flown label word, whether it satisfies the spec, and a witness for each eventuality.
+    loop_start : int or None
+        Sample index where the tracked (or reference) motion's repeated cycle starts; None when
+        the vehicle rests at the end for ever.
     """
 
     scenario: str
@@ -67,6 +74,13 @@ class PipelineResult:
     rho_min: float
     timings: dict = field(default_factory=dict)
     warnings: tuple = ()
+    verdict: object = None
+    loop_start: int | None = None
+
+    @property
+    def spec_satisfied(self) -> bool | None:
+        """The independent check's answer (None when not checked)."""
+        return None if self.verdict is None else bool(self.verdict.satisfied)
 
     def to_json(self) -> dict:
         """Plain JSON-serialisable dictionary (the ``tlnav plan --json`` output)."""
@@ -98,6 +112,9 @@ class PipelineResult:
             "J": None if tr is None else _num(tr.J),
             "timings": {k: _num(v) for k, v in self.timings.items()},
             "milp": milp,
+            "spec_satisfied": self.spec_satisfied,
+            "verdict": None if self.verdict is None else self.verdict.to_json(),
+            "tracked_loop_start": self.loop_start,
         }
 
 
@@ -110,12 +127,22 @@ def _list(a):
     return np.asarray(a, dtype=float).tolist()
 
 
-def milp_goals(scenario: Scenario, plan) -> tuple[np.ndarray, tuple, tuple]:
-    """Reference waypoints and ``(name, Box, index)`` goals for the MILP from a reference plan.
+def spec_regions(scenario: Scenario, spec: str) -> dict:
+    """The scenario's regions that ``spec`` names (``{name: Box}``, scenario order; no ``obstacle``)."""
+    from .ltl import parse_ltl
 
-    The goals are the plan's region visits (first entries, in order). The MILP requires the last
-    goal to hold the end of the path: when a lasso plan ends elsewhere (its cycle runs on after the
-    last first visit), the reference is cut at that visit and a warning says so.
+    names = parse_ltl(spec).atoms()
+    return {n: r.box for n, r in scenario.regions.items() if n in names and n != OBSTACLE}
+
+
+def milp_goals(scenario: Scenario, plan, regions: dict | None = None) -> tuple[np.ndarray, tuple, tuple]:
+    """Reference waypoints and ``(name, Box, index)`` goal visits for the MILP from a reference plan.
+
+    Every visit counts, not only the first: each maximal run of waypoints inside a region the spec
+    names (``regions``, default :func:`spec_regions`) is one visit, with the index where it begins,
+    in path order. The MILP enters each visit ``goal_margin_m`` deep; the label-preserving bounds
+    (:mod:`tlnav_lib.labels`) keep the whole motion in the reference's sequence of labels. The whole
+    reference is tracked, a lasso's cycle included.
 
     Returns
     -------
@@ -123,22 +150,97 @@ def milp_goals(scenario: Scenario, plan) -> tuple[np.ndarray, tuple, tuple]:
     goals : tuple of (str, Box, int)
     warnings : tuple of str
     """
-    ref = np.asarray(plan.path, dtype=float)
-    visits = [(n, i) for n, i in plan.region_visits if n in scenario.regions and n != OBSTACLE]
-    notes = []
-    if visits:
-        name, last = visits[-1]
-        if not scenario.regions[name].box.contains(ref[-1])[0]:
-            ref = ref[: last + 1]
-            notes.append(f"the reference path was cut after entering {name} (index {last}): the MILP "
-                         "must end in the last goal, and the lasso's cycle runs on beyond it")
-    goals = tuple((n, scenario.regions[n].box, int(i)) for n, i in visits)
-    return ref, goals, tuple(notes)
+    from .labels import labels_of
+
+    ref = np.asarray(plan.path, dtype=float).reshape(-1, 2)
+    regions = spec_regions(scenario, plan.spec) if regions is None else regions
+    goals = []
+    if regions and len(ref):
+        inside = labels_of(ref, regions)  # (N, R)
+        starts = inside & ~np.vstack([np.zeros((1, inside.shape[1]), bool), inside[:-1]])
+        for k, r in zip(*np.nonzero(starts)):
+            name = list(regions)[r]
+            goals.append((name, regions[name], int(k)))
+    return ref, tuple(goals), ()
+
+
+def _letters(ref: np.ndarray, regions: dict) -> list:
+    from .labels import labels_of
+
+    names = list(regions)
+    inside = labels_of(ref, regions) if names else np.zeros((len(ref), 0), bool)
+    return [frozenset(n for n, b in zip(names, row) if b) for row in inside]
+
+
+def reference_word(ref: np.ndarray, regions: dict, loop_start: int | None):
+    """The reference's label word (a :class:`~tlnav_lib.spec_check.LabelWord`); it rests at its end if not a lasso."""
+    from .spec_check import LabelWord
+
+    letters = _letters(ref, regions)
+    if loop_start is None:
+        return LabelWord(prefix=tuple(letters[:-1]), loop=(letters[-1],))
+    return LabelWord(prefix=tuple(letters[:loop_start]), loop=tuple(letters[loop_start:-1]) or (letters[-1],))
+
+
+def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict, loop_start: int | None) -> bool:
+    """Whether stopping at the lasso's loop point for ever satisfies ``spec`` as well as its cycle does.
+
+    The grid has no self-loops, so a reach-avoid lasso closes with a 2-cycle; a vehicle can stay.
+    Checked with the independent evaluator of :mod:`tlnav_lib.spec_check` on the reference's labels.
+    """
+    from .spec_check import LabelWord, holds
+
+    if loop_start is None:
+        return False
+    letters = _letters(ref, regions)
+    return holds(spec, LabelWord(prefix=tuple(letters[:loop_start]), loop=(letters[loop_start],)))
+
+
+def retime(ref: np.ndarray, steps_per_move: int) -> np.ndarray:
+    """The reference with every move split into ``steps_per_move`` equal steps (m, one per MILP step)."""
+    n = int(steps_per_move)
+    if n <= 1 or len(ref) < 2:
+        return ref
+    j = np.arange(n) / n
+    seg = ref[:-1, None, :] + j[None, :, None] * (ref[1:] - ref[:-1])[:, None, :]
+    return np.vstack([seg.reshape(-1, 2), ref[-1:]])
+
+
+def steps_per_move(ref: np.ndarray, controller) -> int:
+    """MILP steps per reference move so that the reference asks for at most half of ``v_max``.
+
+    One waypoint per step (the paper's setting) moves one cell per ``dt``: 1 m/s on a 1 m grid
+    at dt = 1 s. A shorter ``dt`` or a coarser grid would ask for more than the vehicle can do,
+    so each move is split into equal steps.
+    """
+    if len(ref) < 2:
+        return 1
+    move = float(np.max(np.abs(np.diff(ref, axis=0))))
+    speed = 0.5 * float(controller.v_max)
+    return max(1, int(math.ceil(move / (speed * float(controller.dt)) - 1e-9)))
+
+
+def _has_next(f) -> bool:
+    from .ltl import parse_ltl
+
+    stack = [parse_ltl(f) if isinstance(f, str) else f]
+    while stack:
+        g = stack.pop()
+        if g.op == "X":
+            return True
+        stack.extend(g.children)
+    return False
 
 
 def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None = None,
-        milp_settings=None, reference=None, spec: str | None = None) -> PipelineResult:
+        milp_settings=None, reference=None, spec: str | None = None, verify: bool = True) -> PipelineResult:
     """Plan with the LTL stage, then (``stage="full"``) track the path with the safe MILP.
+
+    The tracking is label-preserving (:mod:`tlnav_lib.labels`): the motion passes through the
+    reference's sequence of region labels, revisits, avoided regions and lassos included. Every
+    result is then checked independently (:mod:`tlnav_lib.spec_check`): the label word of the
+    flown ZOH arcs (or of the reference, for ``stage="ltl"``) must satisfy the spec, and
+    :attr:`PipelineResult.verdict` says so, with a witness for each eventuality.
 
     Parameters
     ----------
@@ -153,6 +255,8 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
         A reference plan computed earlier: skip the LTL stage.
     spec : str, optional
         LTL spec instead of ``scenario.spec``.
+    verify : bool
+        Check the result against the spec (default); a violation raises SpecViolationError.
 
     Returns
     -------
@@ -164,6 +268,8 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
         From the LTL stage.
     InfeasibleError, SolverError
         From the MILP stage.
+    SpecViolationError
+        The independent check rejects the result: a bug in tlnav (the error carries the result).
     """
     if stage not in STAGES:
         raise TlnavError(f"unknown pipeline stage {stage!r}; use one of {', '.join(STAGES)}")
@@ -177,16 +283,48 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     else:
         plan = reference
     t_ltl = time.perf_counter() - t0
-    ref, goals, notes = milp_goals(scenario, plan)
+    regions = spec_regions(scenario, plan.spec)
+    ref, goals, notes = milp_goals(scenario, plan, regions)
+    loop_start = plan.loop_start
+    if _has_next(plan.spec):
+        notes += ("the spec uses X (next): the trajectory is checked on its label word with repeats removed, "
+                  "so X reads as 'at the next change of label', not 'one time step later'",)
     rho_min = float(scenario.controller.rho_min)
     tracking = None
     t_milp = 0.0
     if stage == "full":
         from .milp import track  # cvxpy is imported only when the MILP runs
 
+        if rest_instead_of_cycle(plan.spec, ref, regions, loop_start):
+            ref = ref[: loop_start + 1]
+            goals = tuple(g for g in goals if g[2] <= loop_start)
+            notes += (f"the lasso's cycle is not flown: staying at rest at {tuple(np.round(ref[-1], 3).tolist())} "
+                      "after the prefix satisfies the spec as well",)
+            loop_start = None
+        if loop_start is None and len(ref) > 1:
+            # time to brake: the last move may end at rest in the goal, goal_margin deep, without
+            # having to enter and stop within one step
+            c = scenario.controller
+            settle = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
+            ref = np.vstack([ref, np.repeat(ref[-1:], settle, axis=0)])
+        n = steps_per_move(ref, scenario.controller)
         t1 = time.perf_counter()
-        tracking = track(scenario.grid_map, ref, goals=goals, start=scenario.start,
-                         controller=scenario.controller, settings=milp_settings)
+        for attempt in range(2):
+            try:
+                tracking = track(scenario.grid_map, retime(ref, n), goals=tuple((a, b, k * n) for a, b, k in goals),
+                                 start=scenario.start, controller=scenario.controller, settings=milp_settings,
+                                 regions=regions, loop_start=None if loop_start is None else loop_start * n)
+                break
+            except InfeasibleError as e:
+                if getattr(e, "kind", "") != "dynamics" or attempt:
+                    raise
+                n *= 2
+        if n > 1:
+            notes += (f"the reference was re-timed to {n} MILP steps per grid move (dt = {scenario.controller.dt:g} s, "
+                      f"v_max = {scenario.controller.v_max:g} m/s)",)
+            ref = retime(ref, n)
+            goals = tuple((a, b, k * n) for a, b, k in goals)
+            loop_start = None if loop_start is None else loop_start * n
         t_milp = time.perf_counter() - t1
         notes += tuple(tracking.warnings)
         # the MILP already measured these on its samples, with the same definitions
@@ -197,7 +335,36 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
         d = scenario.grid_map.signed_distance(ref)
         rho = {"safety": float(d.min()), "margin": float(d.min()) - rho_min,
                "goal": float(goal_robustness(ref, [b for _, b, _ in goals])) if goals else math.inf}
-    timings = {"ltl_s": t_ltl, "milp_s": t_milp, "total_s": time.perf_counter() - t0}
-    return PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=goals,
-                          rho=rho, rho_min=rho_min, timings=timings,
-                          warnings=tuple(plan.warnings) + notes)
+    timings = {"ltl_s": t_ltl, "milp_s": t_milp}
+    verdict = None
+    if verify:
+        t2 = time.perf_counter()
+        verdict = verify_result(scenario, plan.spec, ref, tracking, loop_start)
+        timings["check_s"] = time.perf_counter() - t2
+    timings["total_s"] = time.perf_counter() - t0
+    result = PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=goals,
+                            rho=rho, rho_min=rho_min, timings=timings,
+                            warnings=tuple(plan.warnings) + notes, verdict=verdict, loop_start=loop_start)
+    if verdict is not None and not verdict.satisfied:
+        what = "tracked trajectory" if tracking is not None else "reference path"
+        raise SpecViolationError(
+            f"internal error (please report): the {what} does not satisfy the spec '{plan.spec}': {verdict.describe()}",
+            result)
+    return result
+
+
+def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking, loop_start: int | None):
+    """The independent verdict on a result: the spec evaluated on the flown label word.
+
+    With a tracking result, the word of its exact ZOH arcs (``obstacle`` where the motion comes
+    closer than ``rho_min`` to a wall, on the raw map); for the LTL stage, the reference path's
+    own word (it never meets the inflated walls by construction).
+    """
+    from .spec_check import check_spec, verify_trajectory
+
+    regions = {n: r.box for n, r in scenario.regions.items()}
+    if tracking is not None:
+        return verify_trajectory(spec, tracking, regions, grid_map=scenario.grid_map,
+                                 rho_min=float(scenario.controller.rho_min), dt=float(scenario.controller.dt),
+                                 loop_start=loop_start)
+    return check_spec(spec, reference_word(ref, regions, loop_start))

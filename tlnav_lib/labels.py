@@ -1,0 +1,202 @@
+"""Label-preserving tracking: the bounds that make the tracked motion pass the reference's labels.
+
+The LTL stage returns a reference path ``τ_0..τ_H`` whose label word (the set of regions each
+waypoint is in) satisfies the spec. An LTL formula without ``X`` cannot tell a word from a
+stuttered copy of it, so the tracked motion satisfies every ``X``-free spec the reference satisfies
+if the labels it passes through, in order, are the reference's labels with repeats allowed. This
+module turns that into linear bounds on the tracking MILP's samples ``y_k`` and on the Bézier
+control points ``c_k = y_k + v_k dt/2`` of the exact zero-order-hold arcs (over one step the
+double integrator's position is the quadratic Bézier curve ``y_k, c_k, y_{k+1}``). Regions are
+closed axis-aligned boxes: a point is in region ``r`` when it lies in ``r``'s closed box, as for the
+transition system's cell centres.
+
+With ``L_k`` the label of ``τ_k`` and ``D_k = L_k Δ L_{k+1}`` the regions that change on step ``k``:
+
+* **samples**: ``y_k`` lies in every region of ``L_k`` (by ``tol``); for a region of ``D_{k-1}`` or
+  ``D_k`` not in ``L_k`` it lies outside, beyond the side of the box that ``τ_k`` is furthest
+  outside of. So ``y_k`` has exactly the label ``L_k`` (the regions not named here are kept out by
+  the segment bounds below).
+* **segments**: ``y_k``, ``y_{k+1}`` and ``c_k`` lie in every region of ``L_k ∩ L_{k+1}``, and
+  beyond one common side of every region in neither label (the side both waypoints are furthest
+  outside of). The arc lies in the convex hull of its three control points, so along the whole
+  step those regions keep their membership.
+* **crossings**: for a region ``r`` of ``D_k`` the control point ``c_k`` lies inside ``r`` on the
+  three sides other than the crossing side ``σ`` (the side ``τ`` is outside of). Along the arc the
+  signed distance to each side line of ``r`` is a quadratic in Bernstein form with coefficients
+  at ``y_k, c_k, y_{k+1}``; by the variation-diminishing property it changes sign at most as often as
+  its coefficients. Entering ``r``: every side's coefficients are ``(·, ≥0, ≥0)`` or ``(<0, ·, ≥0)``,
+  so the arc's time inside each side's half-plane is one interval ending at the step's end, and so
+  is their intersection: the arc enters ``r`` once and stays. Leaving is the mirror image.
+
+With one region changing per step the tracked label word is then a stuttered copy of the
+reference's. When several regions change on one step (regions sharing an edge), each still changes
+once, but their order inside the step is not fixed: an intermediate label (e.g. on the shared
+edge of two closed boxes, in both) may appear; the independent check of the result
+(:mod:`tlnav_lib.spec_check`) judges the word actually flown.
+
+Everything is vectorised over waypoints and regions; the bounds are plain arrays, added to the
+MILP as variable bounds (samples) and one block of inequalities (control points).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from .errors import InfeasibleError
+from .maps import Box
+
+__all__ = ["LabelBounds", "label_bounds", "labels_of"]
+
+
+@dataclass(frozen=True)
+class LabelBounds:
+    """Per-step bounds that keep the tracked motion in the reference's labels.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Region names, the columns of ``labels``.
+    labels : bool ndarray, shape (N, R)
+        ``labels[k, r]``: waypoint ``τ_k`` is in region ``names[r]``.
+    sample : ndarray, shape (N, 4)
+        ``[x_lo, x_hi, y_lo, y_hi]`` (m, ±inf where free) for each sample ``y_k``: sample and both
+        adjacent segment bounds intersected.
+    control : ndarray, shape (N - 1, 4)
+        The same for the Bézier control point ``c_k`` of step ``k``.
+    changes : int ndarray, shape (N - 1,)
+        Number of regions that change membership on each step.
+    """
+
+    names: tuple
+    labels: np.ndarray
+    sample: np.ndarray
+    control: np.ndarray
+    changes: np.ndarray
+
+    def label(self, k: int) -> frozenset:
+        """Region names of waypoint ``k``."""
+        return frozenset(n for n, b in zip(self.names, self.labels[k]) if b)
+
+    def window(self, offset: int, steps: int) -> "LabelBounds":
+        """The bounds of samples ``offset .. offset + steps`` (a window of a long horizon)."""
+        sl = slice(offset, offset + steps + 1)
+        return LabelBounds(self.names, self.labels[sl], self.sample[sl], self.control[offset : offset + steps],
+                           self.changes[offset : offset + steps])
+
+
+def _boxes(regions: Mapping[str, Box]) -> tuple[tuple, np.ndarray]:
+    names = tuple(regions)
+    arr = np.array([[b.x_min, b.x_max, b.y_min, b.y_max] for b in regions.values()], dtype=float).reshape(-1, 4)
+    return names, arr
+
+
+def labels_of(points, regions: Mapping[str, Box]) -> np.ndarray:
+    """``(N, R)`` bool: which closed region boxes hold each point ``(N, 2)`` (m)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    _, r = _boxes(regions)
+    return (
+        (p[:, None, 0] >= r[None, :, 0]) & (p[:, None, 0] <= r[None, :, 1])
+        & (p[:, None, 1] >= r[None, :, 2]) & (p[:, None, 1] <= r[None, :, 3])
+    )
+
+
+def _outside(p: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``(N, R, 4)`` how far (m) each point lies beyond each side of each box: left, right, below, above."""
+    return np.stack([r[None, :, 0] - p[:, None, 0], p[:, None, 0] - r[None, :, 1],
+                     r[None, :, 2] - p[:, None, 1], p[:, None, 1] - r[None, :, 3]], axis=-1)
+
+
+def _apply_inside(b: np.ndarray, mask: np.ndarray, r: np.ndarray, tol: float, open_side=None) -> None:
+    """Intersect bounds ``b`` (N, 4) with every box ``r`` (R, 4) where ``mask`` (N, R), shrunk by tol.
+
+    ``open_side`` (N, R) int: that side of the box is not enforced (-1: none).
+    """
+    lo = r + np.array([tol, -tol, tol, -tol])  # (R, 4) shrunk box
+    for s, (fn, col) in enumerate(((np.maximum, 0), (np.minimum, 1), (np.maximum, 2), (np.minimum, 3))):
+        m = mask if open_side is None else mask & (open_side != s)
+        val = np.where(m, lo[None, :, col], -np.inf if fn is np.maximum else np.inf)
+        red = val.max(axis=1) if fn is np.maximum else val.min(axis=1)
+        b[:, col] = fn(b[:, col], red)
+
+
+def _apply_outside(b: np.ndarray, mask: np.ndarray, side: np.ndarray, r: np.ndarray, tol: float) -> None:
+    """Keep bounds ``b`` (N, 4) beyond side ``side`` (N, R) of box ``r`` where ``mask`` (N, R)."""
+    # side 0 (left of r): x <= r.x_min - tol; 1: x >= r.x_max + tol; 2: y <= r.y_min - tol; 3: y >= r.y_max + tol
+    for s, col, fn, val in ((0, 1, np.minimum, r[:, 0] - tol), (1, 0, np.maximum, r[:, 1] + tol),
+                            (2, 3, np.minimum, r[:, 2] - tol), (3, 2, np.maximum, r[:, 3] + tol)):
+        m = mask & (side == s)
+        v = np.where(m, val[None, :], np.inf if fn is np.minimum else -np.inf)
+        red = v.min(axis=1) if fn is np.minimum else v.max(axis=1)
+        b[:, col] = fn(b[:, col], red)
+
+
+def label_bounds(reference, regions: Mapping[str, Box], *, tol: float = 1e-6) -> LabelBounds:
+    """The label-preserving bounds of a reference path (see the module docstring).
+
+    Parameters
+    ----------
+    reference : array_like, shape (N, 2)
+        Reference waypoints ``τ_k`` (m).
+    regions : mapping of str to Box
+        The scenario's named regions.
+    tol : float
+        How far (m) inside or outside a region a bounded point must be (the solver's tolerance).
+
+    Returns
+    -------
+    LabelBounds
+
+    Raises
+    ------
+    InfeasibleError
+        A region thinner than the grid lies between two consecutive waypoints that are both outside
+        it (the grid never saw it, so no label-preserving motion follows that step).
+    """
+    ref = np.asarray(reference, dtype=float).reshape(-1, 2)
+    n = len(ref)
+    names, r = _boxes(regions)
+    inside = labels_of(ref, regions)
+    free = np.tile([-np.inf, np.inf, -np.inf, np.inf], (n, 1)).astype(float)
+    sample = free.copy()
+    control = free[:-1].copy()
+    if len(names) == 0 or n == 0:
+        return LabelBounds(names, inside, sample, control, np.zeros(max(n - 1, 0), dtype=np.int64))
+    out = _outside(ref, r)  # (N, R, 4)
+    far_side = np.argmax(out, axis=-1)  # (N, R) the side each waypoint is furthest outside of
+    a, b = inside[:-1], inside[1:]
+    both, neither, change = a & b, ~a & ~b, a != b
+    # segments: regions held at both ends, and one common side of regions held at neither end
+    seg = free[:-1].copy()
+    _apply_inside(seg, both, r, tol)
+    common = np.minimum(out[:-1], out[1:])  # (H, R, 4)
+    side = np.argmax(common, axis=-1)
+    gap = np.take_along_axis(common, side[..., None], axis=-1)[..., 0]
+    thin = neither & (gap <= 0)
+    if thin.any():
+        k, q = np.argwhere(thin)[0]
+        raise InfeasibleError(
+            f"region '{names[q]}' {list(map(float, r[q]))} lies between reference waypoints {k} "
+            f"({ref[k, 0]:g}, {ref[k, 1]:g}) and {k + 1} ({ref[k + 1, 0]:g}, {ref[k + 1, 1]:g}) although neither "
+            "is in it: it is thinner than a grid cell, so the planner's labels miss it; make it at least one "
+            "cell wide and aligned with the cells"
+        )
+    _apply_outside(seg, neither, side, r, tol)
+    # control points: the segment's bounds, and inside every changing region but on its crossing side
+    control = seg.copy()
+    enter = ~a & b
+    cross = np.where(enter, far_side[:-1], far_side[1:])
+    _apply_inside(control, change, r, tol, open_side=cross)
+    # samples: inside their own regions, outside the changing regions they are not in, and in both
+    # adjacent segments' bounds
+    _apply_inside(sample, inside, r, tol)
+    near = np.zeros_like(inside)
+    near[:-1] |= change
+    near[1:] |= change
+    _apply_outside(sample, near & ~inside, far_side, r, tol)
+    for rows in (slice(None, -1), slice(1, None)):  # y_k ends segment k - 1 and starts segment k
+        sample[rows, [0, 2]] = np.maximum(sample[rows, [0, 2]], seg[:, [0, 2]])
+        sample[rows, [1, 3]] = np.minimum(sample[rows, [1, 3]], seg[:, [1, 3]])
+    return LabelBounds(names, inside, sample, control, change.sum(axis=1).astype(np.int64))
