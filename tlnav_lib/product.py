@@ -39,13 +39,14 @@ with numpy frontier expansion on the CSR adjacency and per-(state, letter) succe
 
 from __future__ import annotations
 
+import heapq
 import time
 from collections import deque
 from dataclasses import dataclass, field
 
 import networkx as nx
 import numpy as np
-from scipy.sparse import csgraph
+from scipy.sparse import csgraph, csr_matrix
 
 from . import ltl
 from .errors import NoPlanError, UnknownPropositionError
@@ -121,6 +122,7 @@ class SearchResult:
     nodes: tuple
     loop_start: int | None
     explored: int
+    optimality_gap: int = 0  # moves the lasso may exceed the shortest by (0: exact)
 
 
 # --------------------------------------------------------------------------------------------
@@ -166,11 +168,14 @@ def _adjacency(ts):
     if np.all(deg > 0):
         return indptr, indices
     # NuSMV's `TRUE : state`: an isolated cell keeps its state.
-    lists = np.split(indices, indptr[1:-1])
-    lists = [lst if len(lst) else np.array([k]) for k, lst in enumerate(lists)]
-    new_deg = np.array([len(lst) for lst in lists], dtype=np.int64)
-    indptr = np.concatenate([[0], np.cumsum(new_deg)])
-    return indptr, np.concatenate(lists).astype(np.int64) if n else indices
+    new_deg = np.where(deg > 0, deg, 1)
+    new_indptr = np.concatenate([[0], np.cumsum(new_deg)]).astype(np.int64)
+    new_indices = np.empty(int(new_indptr[-1]), dtype=np.int64)
+    src = np.repeat(np.arange(n, dtype=np.int64), deg)
+    new_indices[new_indptr[src] + np.arange(indices.size) - indptr[src]] = indices
+    isolated = np.flatnonzero(deg == 0)
+    new_indices[new_indptr[isolated]] = isolated
+    return new_indptr, new_indices
 
 
 class _Tables:
@@ -200,6 +205,7 @@ class _Tables:
                     self.succ_q[q, c, m] = q2
                     self.succ_acc[q, c, m] = acc
         self.indptr, self.indices = _adjacency(ts)
+        self.cells = ts.cells
         s0 = int(ts.start_index)
         c0 = int(self.cls[s0])
         self.initial = np.unique(
@@ -423,130 +429,341 @@ def _trace(parent, p):
     return out[::-1]
 
 
-class _CycleBounds:
-    """Grid-distance lower bounds for accepting cycles (automaton states ignored, so valid).
+def _csr_expand(indptr, indices, states):
+    """Edges out of ``states`` in a CSR graph: (position in ``states`` of the source, edge slot)."""
+    starts = indptr[states]
+    deg = indptr[states + 1] - starts
+    total = int(deg.sum())
+    if total == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    first = np.repeat(np.cumsum(deg) - deg, deg)
+    slot = np.arange(total, dtype=np.int64) - first + np.repeat(starts, deg)
+    return np.repeat(np.arange(states.size, dtype=np.int64), deg), slot
 
-    ``T_i`` = cells where an automaton edge with acceptance mark ``i`` can be taken (the letter
-    read is the entered cell's). A cycle through cell ``v`` carrying marks ``i`` and ``j`` visits
-    some ``x`` in ``T_i`` and ``y`` in ``T_j``, so it has at least
-    ``d(v, T_i) + d(T_i, T_j) + d(T_j, v)`` moves (either order); ``d`` = grid distance.
+
+def _bfs_distances(indptr, indices, sources, m) -> np.ndarray:
+    """Multi-source breadth-first distances on a CSR graph of ``m`` nodes (unreached: a large int)."""
+    dist = np.full(m, _FAR, dtype=np.int64)
+    dist[np.asarray(sources, dtype=np.int64)] = 0
+    frontier = np.flatnonzero(dist == 0)
+    depth = 0
+    while frontier.size:
+        depth += 1
+        _, slot = _csr_expand(indptr, indices, frontier)
+        nxt = indices[slot]
+        nxt = nxt[dist[nxt] == _FAR]
+        dist[nxt] = depth  # duplicates write the same value
+        frontier = np.flatnonzero(np.bincount(nxt, minlength=m)) if nxt.size > m // 8 else np.unique(nxt)
+    return dist
+
+
+_FAR = 1 << 40  # "unreachable" in integer distance arrays (sums of a few stay far below int64 limits)
+
+
+class _AcceptingPart:
+    """The accepting strongly connected components of the reachable product, for the lasso search.
+
+    A lasso's cycle lies inside one strongly connected component (SCC) of the product, and it is
+    accepting only if that SCC's inner edges carry every acceptance mark. The states of those
+    SCCs are renumbered ``0 .. m-1`` (``states[p]`` = product index) and their inner edges kept
+    as CSR arrays (``indptr``, ``indices``, ``acc``): every cycle search runs on them only.
+
+    Lower bounds on the shortest accepting cycle through each state, all from breadth-first
+    searches of this graph (linear time): for every set ``i``, with ``S_i``/``T_i`` the sources
+    and targets of its edges, a cycle through ``p`` has at least
+    ``to_src[i][p] + 1 + from_dst[i][p]`` moves (``p -> S_i``, the marked edge, ``T_i -> p``),
+    and for two sets the same with the shortest ``T_i -> S_j`` link in between, in the better
+    order. On a grid (every move changes one coordinate by one) every cycle that is not a
+    self-loop of an isolated cell has an even number of moves, so bounds are rounded up to even,
+    and the Manhattan distance to ``p`` bounds the way back during a search.
     """
 
-    def __init__(self, t: _Tables):
-        from scipy.sparse import csr_matrix
-
-        n, k = t.n, t.num_sets
-        self.adj = csr_matrix((np.ones(t.indices.size), t.indices, t.indptr), shape=(n, n))
-        self.radj = self.adj.T.tocsr()
-        self.to_set = np.zeros((k, n))  # d(u -> T_i)
-        self.from_set = np.zeros((k, n))  # d(T_i -> u)
-        self.empty = False
+    def __init__(self, t, dist):
+        size = t.nq * t.n
+        reach = np.flatnonzero(dist >= 0)
+        pos, dst, acc = t.expand(reach)
+        loc = np.full(size, -1, dtype=np.int64)
+        loc[reach] = np.arange(reach.size)
+        src, dst = pos, loc[dst]
+        del loc
+        adj = csr_matrix((np.ones(src.size, dtype=np.int32), (src, dst)), shape=(reach.size,) * 2)
+        ncomp, comp = csgraph.connected_components(adj, directed=True, connection="strong")
+        del adj
+        inner = comp[src] == comp[dst]
+        good = np.zeros(ncomp, dtype=bool)
+        good[comp[src[inner]]] = True  # non-trivial
+        for i in range(t.num_sets):
+            has = np.zeros(ncomp, dtype=bool)
+            hit = inner & ((acc >> i) & 1).astype(bool)
+            has[comp[src[hit]]] = True
+            good &= has
+        keep = inner & good[comp[src]]
+        member = good[comp]
+        self.states = reach[member]
+        self.comp = comp[member]
+        m = self.m = int(self.states.size)
+        renum = np.full(reach.size, -1, dtype=np.int64)
+        renum[member] = np.arange(m)
+        s, d, a = renum[src[keep]], renum[dst[keep]], acc[keep]
+        del src, dst, acc, pos, renum
+        order = np.argsort(s, kind="stable")
+        s, self.indices, self.acc = s[order], d[order], a[order]
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(s, minlength=m))]).astype(np.int64)
+        self.inner_edges = int(s.size)
+        # the same edges as a padded neighbour table (padding: the extra state m)
+        deg = np.diff(self.indptr)
+        width = int(deg.max()) if m else 1
+        col = np.arange(s.size, dtype=np.int64) - np.repeat(self.indptr[:-1], deg)
+        self.table = np.full((m + 1, width), m, dtype=np.int64)
+        self.acc_table = np.zeros((m + 1, width), dtype=np.int64)
+        self.table[s, col] = self.indices
+        self.acc_table[s, col] = self.acc
+        del col
+        # the reverse graph, for distances *to* a set
+        rorder = np.argsort(self.indices, kind="stable")
+        rindices = s[rorder]
+        rindptr = np.concatenate([[0], np.cumsum(np.bincount(self.indices, minlength=m))]).astype(np.int64)
+        del s
+        k = t.num_sets
+        self.to_src = np.zeros((k, m), dtype=np.int64)  # p -> S_i
+        self.from_dst = np.zeros((k, m), dtype=np.int64)  # T_i -> p
+        src_of = np.repeat(np.arange(m, dtype=np.int64), np.diff(self.indptr))
+        marked = [((self.acc >> i) & 1).astype(bool) for i in range(k)]
         for i in range(k):
-            has = ((t.succ_acc >> i) & 1).astype(bool) & (t.succ_q >= 0)  # (nq, C, M)
-            targets = np.flatnonzero(has.any(axis=(0, 2))[t.cls])
-            if targets.size == 0:
-                self.empty = True
-                return
-            self.from_set[i] = csgraph.dijkstra(self.adj, unweighted=True, indices=targets, min_only=True)
-            self.to_set[i] = csgraph.dijkstra(self.radj, unweighted=True, indices=targets, min_only=True)
-        lb = np.ones(n)
+            if marked[i].all():  # every inner edge carries set i (reach-avoid): 0 everywhere
+                continue
+            self.to_src[i] = _bfs_distances(rindptr, rindices, src_of[marked[i]], m)
+            self.from_dst[i] = _bfs_distances(self.indptr, self.indices, self.indices[marked[i]], m)
+        lb = np.ones(m, dtype=np.int64)
         for i in range(k):
-            lb = np.maximum(lb, self.to_set[i] + self.from_set[i])
-            for j in range(i + 1, k):
-                ij = np.min(np.where(self.from_set[i] == 0, self.to_set[j], np.inf))  # d(T_i -> T_j)
-                ji = np.min(np.where(self.from_set[j] == 0, self.to_set[i], np.inf))
-                both = np.minimum(
-                    self.to_set[i] + ij + self.from_set[j], self.to_set[j] + ji + self.from_set[i]
-                )
-                lb = np.maximum(lb, both)
-        self.cell_lb = lb
+            lb = np.maximum(lb, self.to_src[i] + 1 + self.from_dst[i])
+        for i in range(k):
+            for j in range(k):
+                if i >= j:
+                    continue
+                link = {}
+                for x, y in ((i, j), (j, i)):
+                    # shortest T_x -> S_y link per SCC (0 moves and no extra edge when one edge
+                    # carries both marks)
+                    best = np.full(ncomp, _FAR, dtype=np.int64)
+                    np.minimum.at(best, self.comp[self.indices[marked[x]]],
+                                  self.to_src[y][self.indices[marked[x]]] + 1)
+                    both = marked[x] & marked[y]
+                    best[self.comp[src_of[both]]] = np.minimum(best[self.comp[src_of[both]]], 0)
+                    link[x, y] = best[self.comp]
+                lb = np.maximum(lb, np.minimum(
+                    self.to_src[i] + 1 + link[i, j] + self.from_dst[j],
+                    self.to_src[j] + 1 + link[j, i] + self.from_dst[i]))
+        del src_of
+        cells = np.asarray(t.cells, dtype=np.int64)
+        self.grid = _is_unit_grid(t, cells)
+        if self.grid:
+            cell = cells[self.states % t.n]
+            self.ci, self.cj = cell[:, 0].copy(), cell[:, 1].copy()
+            isolated = (np.diff(t.indptr) == 1) & (t.indices[t.indptr[:-1]] == np.arange(t.n))
+            even = ~isolated[self.states % t.n]
+            lb[even] += lb[even] % 2
+        self.lb = lb
 
-    def back(self, cell: int) -> np.ndarray:
-        """Grid distance ``d(u -> cell)`` for every node ``u``."""
-        return csgraph.dijkstra(self.radj, unweighted=True, indices=[cell], min_only=True)
+
+def _is_unit_grid(t, cells) -> bool:
+    """Whether every move of the TS changes one cell coordinate by exactly one (or is the
+    self-loop of an isolated cell): then grid cycles are even and Manhattan distance bounds."""
+    if cells.ndim != 2 or cells.shape != (t.n, 2):
+        return False
+    src = np.repeat(np.arange(t.n), np.diff(t.indptr))
+    step = np.abs(cells[src] - cells[t.indices]).sum(axis=1)
+    loop = src == t.indices
+    return bool(np.all((step == 1) | (loop & (np.diff(t.indptr)[src] == 1))))
+
+
+#: Augmented states (product state x acceptance marks seen) that the lasso search may touch,
+#: as a multiple of the augmented accepting part; past it the best lasso found is returned with
+#: its proven gap to the shortest (see :func:`_lasso_compiled`).
+LASSO_WORK_FACTOR = 40
+#: Bytes for the per-search arrays of one batch of anchors searched together.
+_BATCH_BYTES = 256 * 2**20
+_BATCH_MAX = 16
 
 
 def _lasso_compiled(t: _Tables, parent, dist, explored) -> SearchResult:
-    n, size = t.n, t.nq * t.n
-    bounds = _CycleBounds(t)
-    if bounds.empty:
+    """Shortest accepting lasso ``prefix + cycle`` (fewest total moves), by best-first search
+    over anchors.
+
+    1. The reachable product is split into strongly connected components (SCCs, scipy, linear
+       time); a cycle can only be accepting inside an SCC whose inner edges carry every mark,
+       so only the states of those SCCs are anchors (:class:`_AcceptingPart`).
+    2. Each anchor ``p`` has the key ``dist[p] + lb[p]`` (prefix length from the forward
+       breadth-first search plus a lower bound on its cycle). Anchors are taken from a heap in
+       key order, a batch at a time; the cycle through each is searched breadth-first on
+       (state, marks) inside its SCC, pruned by ``depth + bound(rest) <= limit``. A search that
+       fails within ``limit < best - dist[p]`` raises ``lb[p]`` to ``limit + 1`` and puts ``p``
+       back (deepening: the bound first, then a quarter more per round), so long cycles never
+       cost an unbounded search. The loop stops when the smallest key reaches the best lasso
+       found: the result is then the shortest lasso (exact).
+    3. A cycle is searched only over states ranked no lower than its anchor (rank = (prefix
+       length, index)): a cycle through a lower-ranked state is a better lasso from there.
+
+    Reach-avoid and every "co-safe part & G safety part": the automaton's accepting SCC is the
+    state reached once the co-safe obligations are met, where every edge that keeps the safety
+    part is accepting. The lasso is then the shortest good prefix (obligations met, safety never
+    violated) followed by the shortest cycle that keeps the safety part; on a grid without
+    self-loops that is a 2-cycle to a neighbouring safe cell and back (any safe neighbour will
+    do, and grid cycles are even), so the bound 2 is met by the first anchor searched.
+
+    If the searches touch more than ``LASSO_WORK_FACTOR`` times the augmented accepting part
+    (``2^sets`` x its states), the loop stops with the best lasso found and
+    ``SearchResult.optimality_gap`` is the proven bound on how many moves longer it may be than
+    the shortest (0 = exact).
+    """
+    n = t.n
+    part = _AcceptingPart(t, dist)
+    m = part.m
+    if m == 0:
         return SearchResult((), None, explored)
-    reach = np.flatnonzero(dist >= 0)
-    d0 = dist[reach].astype(np.int64)
-    lb = bounds.cell_lb[reach % n]
-    keep = np.isfinite(lb)
-    reach, d0, lb = reach[keep], d0[keep], lb[keep].astype(np.int64)
-    # rank: order by (prefix length, index); a cycle is searched only from its lowest-ranked
-    # state, which is also its best anchor, so later searches may skip lower-ranked states.
-    rank = np.full(size, -1, dtype=np.int64)
-    rank[reach[np.lexsort((reach, d0))]] = np.arange(reach.size)
-    order = np.lexsort((reach, d0, d0 + lb))
+    d0 = dist[part.states].astype(np.int64)
+    lb = part.lb.copy()
+    rank = np.empty(m + 1, dtype=np.int64)
+    rank[np.lexsort((part.states, d0))] = np.arange(m)
+    rank[m] = -1  # the padding state of the neighbour table: never entered
     nsets = 1 << t.num_sets
-    seen = np.full(nsets * size, -1, dtype=np.int64)  # stamp = candidate number
-    aparent = np.zeros(nsets * size, dtype=np.int64)
-    best_total, best = None, None
-    for num, pos in enumerate(order):
-        v, dv = int(reach[pos]), int(d0[pos])
-        if best_total is not None and dv + int(lb[pos]) >= best_total:
+    width = max(1, min(_BATCH_MAX, _BATCH_BYTES // (12 * nsets * (m + 1))))
+    seen = np.full(width * nsets * (m + 1), -1, dtype=np.int32)  # stamp = batch number
+    aparent = np.zeros(width * nsets * (m + 1), dtype=np.int64)
+    budget = LASSO_WORK_FACTOR * nsets * m + 100_000
+    order = np.lexsort((part.states, d0, d0 + lb))  # anchors by initial key, pushed lazily
+    heap: list = []
+    best_total, best, batches, touched_all, gap = None, None, 0, 0, 0
+    tried: dict = {}  # anchor -> the last limit searched without success
+    nxt = 0
+    while heap or nxt < m:
+        if nxt < m and (len(heap) < width or d0[order[nxt]] + lb[order[nxt]] <= heap[0][0]):
+            for p in order[nxt : nxt + 4096].tolist():
+                heapq.heappush(heap, (int(d0[p] + lb[p]), int(d0[p]), int(part.states[p]), p))
+            nxt = min(m, nxt + 4096)
+            continue
+        if best_total is not None and heap[0][0] >= best_total:
             break
-        limit = None if best_total is None else best_total - dv - 1
-        cyc, touched = _cycle_compiled(t, bounds, v, rank, seen, aparent, num, limit)
-        explored += touched
-        if cyc is not None and (best_total is None or dv + len(cyc) - 1 < best_total):
-            best_total, best = dv + len(cyc) - 1, (v, cyc)
+        if touched_all > budget and best_total is not None:
+            gap = best_total - heap[0][0]
+            break
+        batch = []
+        while heap and len(batch) < width and (best_total is None or heap[0][0] < best_total):
+            batch.append(heapq.heappop(heap))
+        limits = []
+        for _, dv, _, p in batch:
+            cur = int(lb[p])
+            limit = cur if p not in tried else max(cur, tried[p] + max(2, tried[p] // 4))
+            if best_total is not None:
+                limit = min(limit, best_total - dv - 1)
+            limits.append(limit)
+        anchors = np.array([p for *_, p in batch], dtype=np.int64)
+        cycles, touched = _cycle_search(part, anchors, np.array(limits, dtype=np.int64), rank,
+                                        seen, aparent, batches)
+        batches += 1
+        touched_all += touched
+        for (key, dv, _, p), limit, cyc in zip(batch, limits, cycles):
+            if cyc is not None:
+                total = dv + len(cyc) - 1
+                if best_total is None or (total, key) < (best_total, best[2]):
+                    best_total, best = total, (p, cyc, key)
+            elif best_total is None or limit < best_total - dv - 1:
+                # no cycle within `limit` moves: that is a better lower bound
+                tried[p] = limit
+                lb[p] = limit + (2 if part.grid and limit % 2 == 0 else 1)
+                heapq.heappush(heap, (int(dv + lb[p]), dv, int(part.states[p]), p))
+    explored += touched_all
     if best is None:
         return SearchResult((), None, explored)
-    v, cyc = best
-    prefix = _trace(parent, v)
-    nodes = [p % n for p in prefix] + [p % n for p in cyc[1:]]
-    return SearchResult(tuple(int(k) for k in nodes), len(prefix) - 1, explored)
+    p, cyc, _ = best
+    prefix = _trace(parent, int(part.states[p]))
+    nodes = [q % n for q in prefix] + [int(part.states[c]) % n for c in cyc[1:]]
+    return SearchResult(tuple(int(k) for k in nodes), len(prefix) - 1, explored, gap)
 
 
-def _cycle_compiled(t: _Tables, bounds: _CycleBounds, v, rank, seen, aparent, stamp, limit):
-    """Shortest accepting cycle from product state ``v`` over states ranked >= ``v``'s.
+def _cycle_search(part: _AcceptingPart, anchors, limits, rank, seen, aparent, stamp):
+    """Shortest accepting cycle through each of ``anchors`` of at most ``limits`` moves.
 
-    Breadth-first search on augmented states ``marks * size + p`` (marks = acceptance sets seen
-    since leaving ``v``), at most ``limit`` moves; states that cannot still close an accepting
-    cycle within ``limit`` (grid-distance bound) are pruned, which keeps the search exact.
-    Returns (list of product states from ``v`` to ``v`` or ``None``, augmented states reached).
+    One breadth-first search for the whole batch, on augmented states
+    ``((b * 2^sets + marks) * (m + 1) + p)`` (``b`` = slot of the anchor, marks = acceptance
+    sets seen since leaving it) over the inner edges of the anchor's SCC and states ranked no
+    lower than the anchor. States that cannot close an accepting cycle within the anchor's limit
+    (lower bounds of :class:`_AcceptingPart`) are pruned, which keeps each search exact.
+
+    Returns
+    -------
+    cycles : list
+        Per anchor: the accepting-part states of its cycle from the anchor back to it, or None.
+    touched : int
+        Augmented states reached.
     """
-    size, n = t.nq * t.n, t.n
-    if limit is not None:
-        vcell = v % n
-        back = bounds.back(vcell)
-        via = bounds.to_set + bounds.from_set[:, vcell][:, None]  # (k, n): u -> T_i -> v
-    rv = rank[v]
-    target = t.full * size + v
-    front_p = np.array([v], dtype=np.int64)
-    front_m = np.zeros(1, dtype=np.int64)
-    front_id = np.array([-1], dtype=np.int64)  # the start is not stored: it may be reached again
+    m1 = part.m + 1
+    k = part.to_src.shape[0]
+    nsets = 1 << k
+    full = nsets - 1
+    nb_table, acc_table = part.table, part.acc_table
+    width = nb_table.shape[1]
+    cycles = [None] * anchors.size
+    done = np.zeros(anchors.size, dtype=bool)
+    targets = (np.arange(anchors.size) * nsets + full) * m1 + anchors
+    front_p = anchors.copy()
+    front_b = np.arange(anchors.size, dtype=np.int64)
+    front_m = np.zeros(anchors.size, dtype=np.int64)
+    front_id = np.full(anchors.size, -1, dtype=np.int64)  # starts are not stored: reached again
+    rank_a = rank[anchors]
+    back = part.from_dst[:, anchors] + 1 if k else None  # (k, B): marked edge + T_i -> anchor
     depth = 0
     touched = 0
-    while front_p.size and (limit is None or depth < limit):
+    top = int(limits.max()) if limits.size else 0
+    while front_p.size and depth < top:
         depth += 1
-        pos, dst, acc = t.expand(front_p)
-        ok = rank[dst] >= rv
-        aug = ((front_m[pos] | acc) * size + dst)[ok]
-        src = front_id[pos][ok]
+        dst = nb_table[front_p].ravel()
+        marks = (np.repeat(front_m, width) | acc_table[front_p].ravel())
+        b = np.repeat(front_b, width)
+        src = np.repeat(front_id, width)
+        v = anchors[b]
+        ok = rank[dst] >= rank_a[b]
+        dst, marks, b, src, v = dst[ok], marks[ok], b[ok], src[ok], v[ok]
+        aug = (b * nsets + marks) * m1 + dst
         new = seen[aug] != stamp
-        if limit is not None:
-            u = aug % n
-            marks = aug // size
-            h = back[u]
-            for i in range(t.num_sets):
-                h = np.maximum(h, np.where((marks >> i) & 1, 0.0, via[i, u]))
-            new &= depth + h <= limit
-        aug, first = np.unique(aug[new], return_index=True)
+        aug, marks, dst, b, src, v = aug[new], marks[new], dst[new], b[new], src[new], v[new]
+        # lower bound on the moves still needed from dst back to the anchor with every mark
+        if part.grid:
+            h = np.abs(part.ci[dst] - part.ci[v]) + np.abs(part.cj[dst] - part.cj[v])
+            manh = h
+        else:
+            h = np.zeros(dst.size, dtype=np.int64)
+        for i in range(k):
+            need = ((marks >> i) & 1) == 0
+            h = np.maximum(h, np.where(need, part.to_src[i][dst] + back[i][b], 0))
+        if part.grid:
+            h = h + ((h - manh) & 1)  # the way back has the parity of the Manhattan distance
+        fine = depth + h <= limits[b]
+        aug, src = aug[fine], src[fine]
+        # dedupe without sorting: the last write of each state wins
+        slot = np.arange(aug.size, dtype=np.int64)
+        aparent[aug] = slot
+        keep = aparent[aug] == slot
+        aug, src = aug[keep], src[keep]
         seen[aug] = stamp
-        aparent[aug] = src[new][first]
+        aparent[aug] = src
         touched += int(aug.size)
-        if aug.size and seen[target] == stamp:
-            out = [target]
-            while aparent[out[-1]] >= 0:
-                out.append(int(aparent[out[-1]]))
-            return [v] + [a % size for a in out[::-1]], touched
-        front_p, front_m, front_id = aug % size, aug // size, aug
-    return None, touched
+        if aug.size:
+            hit = np.flatnonzero(~done & (seen[targets] == stamp))
+            for bi in hit.tolist():
+                out = [int(targets[bi])]
+                while aparent[out[-1]] >= 0:
+                    out.append(int(aparent[out[-1]]))
+                cycles[bi] = [int(anchors[bi])] + [a % m1 for a in out[::-1]]
+                done[bi] = True
+            if hit.size:
+                live = ~done[(aug // m1) // nsets]
+                aug = aug[live]
+        front_p = aug % m1
+        rest = aug // m1
+        front_b, front_m, front_id = rest // nsets, rest % nsets, aug
+    return cycles, touched
 
 
 # --------------------------------------------------------------------------------------------
