@@ -338,6 +338,17 @@ def _points_in(boxes: np.ndarray, p: np.ndarray) -> np.ndarray:
     )
 
 
+def _passage(msg: str, k: int) -> InfeasibleError:
+    """An InfeasibleError for a passage too narrow for rho_min at reference step ``k``.
+
+    ``kind = "passage"`` and ``step = k`` let the pipeline block that place on the planning grid
+    and look for another route.
+    """
+    err = InfeasibleError(msg)
+    err.kind, err.step = "passage", int(k)
+    return err
+
+
 def _narrow(fb, ref, k, margin, rho_min, settings, why=None) -> str:
     """Message: the corridor breaks at reference step ``k`` (says how wide the widest free box there is)."""
     H = len(ref) - 1
@@ -395,7 +406,7 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
     cost = np.full((H, B), big, dtype=np.int64)
     c0 = cover[:, 0] & _in_box(shr, start)
     if not cover[:, 0].any():
-        raise InfeasibleError(_narrow(fb, ref, 0, margin, rho_min, settings))
+        raise _passage(_narrow(fb, ref, 0, margin, rho_min, settings), 0)
     if not c0.any():
         raise InfeasibleError(
             f"the start {_fmt(start)} is not inside any safe box around the first reference "
@@ -410,7 +421,7 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
             switch = np.where(ovl[live], prev[live, None], big).min(axis=0) + 1 if len(live) else np.full(B, big)
             row = np.where(cover[:, k], np.minimum(prev, switch), big)
         if not cover[:, k].any():
-            raise InfeasibleError(_narrow(fb, ref, k, margin, rho_min, settings))
+            raise _passage(_narrow(fb, ref, k, margin, rho_min, settings), k)
         if not (row < big).any():
             # the safe boxes before and after step k do not overlap: the doorway between them is
             # the widest free box holding the waypoints on both sides of the break
@@ -423,7 +434,7 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
                 if door < 2 * margin
                 else None
             )
-            raise InfeasibleError(_narrow(fb, ref, k, margin, rho_min, settings, why))
+            raise _passage(_narrow(fb, ref, k, margin, rho_min, settings, why), k)
         if k in need:
             g, meets = need[k]
             row = np.where(meets, row, big)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InfeasibleError, SpecViolationError, TlnavError
+from .errors import InfeasibleError, NoPlanError, SpecViolationError, TlnavError
 from .scenario import OBSTACLE, Scenario
 from .transition_system import TransitionSystem, build_transition_system
 
@@ -232,6 +232,58 @@ def _has_next(f) -> bool:
     return False
 
 
+#: How many too-narrow passages :func:`run` blocks on the planning grid before giving up.
+MAX_REROUTES = 5
+
+
+def _passage_cell(err, plan, scenario):
+    """The grid cell of the reference where a too-narrow passage stopped the MILP (or None)."""
+    if getattr(err, "kind", "") != "passage" or not len(plan.cells):
+        return None
+    n = max(1, int(getattr(err, "steps_per_move", 1)))
+    k = min(int(err.step) // n + 1, len(plan.cells) - 1)
+    cell = tuple(int(v) for v in plan.cells[k])
+    return None if cell == tuple(plan.cells[0]) else cell
+
+
+def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings):
+    """The MILP stage for one reference plan: returns (tracking, ref, goals, loop_start, notes)."""
+    from .milp import track  # cvxpy is imported only when the MILP runs
+
+    ref, goals, notes = milp_goals(scenario, plan, regions)
+    loop_start = plan.loop_start
+    if rest_instead_of_cycle(plan.spec, ref, regions, loop_start):
+        ref = ref[: loop_start + 1]
+        goals = tuple(g for g in goals if g[2] <= loop_start)
+        notes += (f"the lasso's cycle is not flown: staying at rest at {tuple(np.round(ref[-1], 3).tolist())} "
+                  "after the prefix satisfies the spec as well",)
+        loop_start = None
+    c = scenario.controller
+    # time to brake: the last move may end at rest in the goal, goal_margin deep, without having
+    # to enter and stop within one step
+    settle = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
+    n = steps_per_move(ref, c)
+    for attempt in range(2):
+        tref = retime(ref, n)
+        if loop_start is None and len(tref) > 1:
+            tref = np.vstack([tref, np.repeat(tref[-1:], settle, axis=0)])
+        tgoals = tuple((a, b, k * n) for a, b, k in goals)
+        tloop = None if loop_start is None else loop_start * n
+        try:
+            tracking = track(scenario.grid_map, tref, goals=tgoals, start=scenario.start, controller=c,
+                             settings=milp_settings, regions=regions, loop_start=tloop)
+            break
+        except InfeasibleError as e:
+            e.steps_per_move = n
+            if getattr(e, "kind", "") != "dynamics" or attempt:
+                raise
+            n *= 2
+    if n > 1:
+        notes += (f"the reference was re-timed to {n} MILP steps per grid move (dt = {c.dt:g} s, "
+                  f"v_max = {c.v_max:g} m/s)",)
+    return tracking, tref, tgoals, tloop, notes + tuple(tracking.warnings)
+
+
 def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None = None,
         milp_settings=None, reference=None, spec: str | None = None, verify: bool = True) -> PipelineResult:
     """Plan with the LTL stage, then (``stage="full"``) track the path with the safe MILP.
@@ -293,40 +345,38 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     tracking = None
     t_milp = 0.0
     if stage == "full":
-        from .milp import track  # cvxpy is imported only when the MILP runs
-
-        if rest_instead_of_cycle(plan.spec, ref, regions, loop_start):
-            ref = ref[: loop_start + 1]
-            goals = tuple(g for g in goals if g[2] <= loop_start)
-            notes += (f"the lasso's cycle is not flown: staying at rest at {tuple(np.round(ref[-1], 3).tolist())} "
-                      "after the prefix satisfies the spec as well",)
-            loop_start = None
-        if loop_start is None and len(ref) > 1:
-            # time to brake: the last move may end at rest in the goal, goal_margin deep, without
-            # having to enter and stop within one step
-            c = scenario.controller
-            settle = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
-            ref = np.vstack([ref, np.repeat(ref[-1:], settle, axis=0)])
-        n = steps_per_move(ref, scenario.controller)
         t1 = time.perf_counter()
-        for attempt in range(2):
+        blocked = []
+        while True:
             try:
-                tracking = track(scenario.grid_map, retime(ref, n), goals=tuple((a, b, k * n) for a, b, k in goals),
-                                 start=scenario.start, controller=scenario.controller, settings=milp_settings,
-                                 regions=regions, loop_start=None if loop_start is None else loop_start * n)
+                tracking, ref, goals, loop_start, more = _track_plan(scenario, plan, regions, milp_settings)
                 break
             except InfeasibleError as e:
-                if getattr(e, "kind", "") != "dynamics" or attempt:
+                cell = _passage_cell(e, plan, scenario)
+                if cell is None or reference is not None or len(blocked) >= MAX_REROUTES:
+                    if blocked:
+                        e.args = (f"{e.args[0]} (after blocking {len(blocked)} too-narrow passage(s) at cells "
+                                  f"{', '.join(map(str, blocked))} and re-planning)",)
                     raise
-                n *= 2
-        if n > 1:
-            notes += (f"the reference was re-timed to {n} MILP steps per grid move (dt = {scenario.controller.dt:g} s, "
-                      f"v_max = {scenario.controller.v_max:g} m/s)",)
-            ref = retime(ref, n)
-            goals = tuple((a, b, k * n) for a, b, k in goals)
-            loop_start = None if loop_start is None else loop_start * n
+                blocked.append(cell)
+                occ = np.array(scenario.inflated_map.occupied, copy=True)
+                for c in blocked:
+                    occ[c] = True
+                from .maps import GridMap
+                from .product import plan_reference as _plan
+
+                ts2 = build_transition_system(scenario, grid_map=GridMap(occ, scenario.inflated_map.cell_size))
+                try:
+                    plan = _plan(ts2, plan.spec)
+                except NoPlanError as no:
+                    raise InfeasibleError(f"{e.args[0]}; blocking that passage on the planning grid leaves no other "
+                                          f"route ({no})") from None
+                ref, goals, _ = milp_goals(scenario, plan, regions)
+        notes += more
+        if blocked:
+            notes += (f"re-planned {len(blocked)} time(s): the passage(s) at cells {', '.join(map(str, blocked))} are too "
+                      f"narrow for rho_min = {rho_min:g} m, so they were blocked on the planning grid",)
         t_milp = time.perf_counter() - t1
-        notes += tuple(tracking.warnings)
         # the MILP already measured these on its samples, with the same definitions
         rho = {k: float(tracking.rho[k]) for k in ("safety", "margin", "goal")}
     else:
