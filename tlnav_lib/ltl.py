@@ -611,11 +611,118 @@ def vacuous_propositions(f: Formula | str) -> tuple[tuple[str, str], ...]:
         name, ``"false"`` before ``"true"``. A proposition listed with both values does not
         influence the formula at all (e.g. ``g1`` and ``g2`` in ``F(g1 U (g2 U g3))``, which
         is equivalent to ``F g3``).
+
+    Notes
+    -----
+    Each replacement ``g := c`` is first tried on a few short lasso words where ``g`` is not
+    ``c`` (the others all on or off, all but one, only one, forever or after one step): a word
+    on which ``f`` and the replaced formula differ proves that the replacement matters, with
+    no automaton at all.
+    Only the replacements no probe word tells apart go through the exact automaton check
+    (:func:`equivalent`). So a spec without vacuous propositions, such as
+    ``F g1 & ... & F g10``, costs a few thousand formula evaluations instead of 20 tableau
+    translations of ``!(f <-> f[g := c])``.
     """
     f = _as_formula(f)
+    atoms = sorted(f.atoms())
+    memo: dict = {}
     out = []
-    for name in sorted(f.atoms()):
+    for name in atoms:
         for value in (False, True):
-            if equivalent(f, f.substitute({name: value})):
+            g = f.substitute({name: value})
+            words = _probe_words(atoms, name, not value)
+            if any(_lasso_holds(f, w, memo) != _lasso_holds(g, w, memo) for w in words):
+                continue  # a probe word tells them apart
+            if equivalent(f, g):
                 out.append((name, "true" if value else "false"))
     return tuple(out)
+
+
+def _probe_words(atoms: list[str], name: str, value: bool) -> list[tuple[tuple[frozenset, ...], int]]:
+    """Short lasso words ``(letters, loop)`` over ``atoms`` in which ``name`` is ``value`` at the
+    first position (forever, or only there): only such words can tell ``f`` from ``f`` with
+    ``name`` replaced by the other constant."""
+    every = frozenset(atoms)
+    none: frozenset = frozenset()
+    base = [none, every]
+    for other in atoms:
+        if other != name:
+            base += [frozenset({other}), every - {other}]
+
+    def force(letter):
+        return letter | {name} if value else letter - {name}
+
+    words = []
+    for a in base:
+        fa = force(a)
+        words.append(((fa,), 0))  # forever
+        words += [((fa, b), 1) for b in (none, every)]  # only at the first position
+        words.append(((force(none), a), 1))  # then a forever
+    return list(dict.fromkeys(words))
+
+
+def _lasso_holds(f: Formula, word, memo: dict) -> bool:
+    """Whether ``f`` holds at position 0 of the lasso word ``word = (letters, loop)``."""
+    key = (f, word)
+    if key not in memo:
+        memo[key] = bool(_lasso_positions(f, word, memo) & 1)
+    return memo[key]
+
+
+def _lasso_positions(f: Formula, word, memo: dict) -> int:
+    """Bitmask of the positions of the lasso word where ``f`` holds (fixpoints on positions)."""
+    key = ("pos", f, word)
+    if key in memo:
+        return memo[key]
+    letters, loop = word
+    m = len(letters)
+    allpos = (1 << m) - 1
+    nxt = [k + 1 if k + 1 < m else loop for k in range(m)]
+
+    def pre(s: int) -> int:  # positions whose successor is in s
+        return sum(1 << k for k in range(m) if s >> nxt[k] & 1)
+
+    def fix(step, start: int) -> int:
+        s = start
+        while True:
+            t = step(s)
+            if t == s:
+                return s
+            s = t
+
+    op, ch = f.op, f.children
+    sub = [_lasso_positions(c, word, memo) for c in ch]
+    if op == "true":
+        r = allpos
+    elif op == "false":
+        r = 0
+    elif op == "ap":
+        r = sum(1 << k for k in range(m) if f.name in letters[k])
+    elif op == "!":
+        r = allpos & ~sub[0]
+    elif op == "&":
+        r = sub[0] & sub[1]
+    elif op == "|":
+        r = sub[0] | sub[1]
+    elif op == "->":
+        r = (allpos & ~sub[0]) | sub[1]
+    elif op == "<->":
+        r = allpos & ~(sub[0] ^ sub[1])
+    elif op == "X":
+        r = pre(sub[0])
+    elif op == "F":
+        r = fix(lambda s: sub[0] | pre(s), 0)
+    elif op == "G":
+        r = fix(lambda s: sub[0] & pre(s), allpos)
+    elif op == "U":
+        r = fix(lambda s: sub[1] | (sub[0] & pre(s)), 0)
+    elif op == "W":
+        r = fix(lambda s: sub[1] | (sub[0] & pre(s)), allpos)
+    elif op == "R":
+        r = fix(lambda s: sub[1] & (sub[0] | pre(s)), allpos)
+    elif op == "M":
+        r = fix(lambda s: sub[1] & (sub[0] | pre(s)), 0)
+    else:
+        raise ValueError(f"unknown operator {op!r}")
+    memo[key] = r
+    return r

@@ -53,6 +53,10 @@ from .errors import NoPlanError, UnknownPropositionError
 
 ENGINES = ("compiled", "networkx")
 
+#: Memory budget of a product search, bytes: a product whose estimate
+#: (:func:`product_memory_estimate`) exceeds it is refused up front with a NoPlanError.
+MEMORY_LIMIT_BYTES = 4 * 2**30
+
 
 @dataclass(frozen=True)
 class ReferencePlan:
@@ -770,6 +774,36 @@ def _cycle_search(part: _AcceptingPart, anchors, limits, rank, seen, aparent, st
 # the planner
 
 
+def product_memory_estimate(num_cells: int, num_automaton_states: int, num_acceptance_sets: int,
+                            cosafe: bool, engine: str = "compiled") -> tuple[int, int]:
+    """Peak memory of a product search: ``(bytes, bytes per product state)``.
+
+    The compiled engine keeps two int32 arrays per product state (BFS parent and distance) plus
+    the widest frontier's edges; a lasso search also holds the reachable product's edge list,
+    its SCC labels, the accepting part's tables and one distance array per acceptance set. The
+    networkx engine stores Python objects (about 1 kB per product state with its edges).
+    """
+    if engine == "networkx":
+        per = 1024
+    elif cosafe:
+        per = 48
+    else:
+        per = 320 + 16 * int(num_acceptance_sets)
+    return int(num_cells) * int(num_automaton_states) * per, per
+
+
+def _check_memory(ts, aut, cosafe: bool, engine: str) -> None:
+    n, nq = int(ts.csr.shape[0]), int(aut.num_states)
+    need, per = product_memory_estimate(n, nq, aut.num_acceptance_sets, cosafe, engine)
+    if need > MEMORY_LIMIT_BYTES:
+        raise NoPlanError(
+            f"the product is too big to search: {n} cells x {nq} automaton states = {n * nq} "
+            f"product states x {per} bytes = {need / 2**30:.1f} GiB, over the limit of "
+            f"{MEMORY_LIMIT_BYTES / 2**30:.1f} GiB (tlnav_lib.product.MEMORY_LIMIT_BYTES); "
+            f"use fewer goals in one spec, a coarser map or a smaller region of it"
+        )
+
+
 def search_product(ts, aut, *, cosafe: bool | None = None, engine: str = "compiled") -> SearchResult:
     """Shortest run of ``ts`` accepted by ``aut`` (see the module docstring for the semantics).
 
@@ -787,10 +821,19 @@ def search_product(ts, aut, *, cosafe: bool | None = None, engine: str = "compil
     Returns
     -------
     SearchResult
-        ``nodes`` = TS node indices of the path (empty if there is none), ``loop_start``.
+        ``nodes`` = TS node indices of the path (empty if there is none), ``loop_start``,
+        ``optimality_gap`` (0 unless the lasso search hit its work limit).
+
+    Raises
+    ------
+    NoPlanError
+        The product's memory estimate exceeds :data:`MEMORY_LIMIT_BYTES` (checked before any
+        allocation; the message gives the estimate).
     """
     if cosafe is None:
         cosafe = bool(aut.cosafe)
+    if engine in ENGINES:
+        _check_memory(ts, aut, cosafe, engine)
     if engine == "compiled":
         return _search_compiled(ts, aut, cosafe)
     if engine == "networkx":
@@ -960,6 +1003,12 @@ def plan_reference(ts, spec, *, engine: str = "compiled") -> ReferencePlan:
         if not ltl.is_satisfiable(f):
             raise NoPlanError(f"the specification {f} is unsatisfiable: no path can satisfy it")
         raise NoPlanError(_no_plan_reason(ts, f, g, constants))
+    if res.optimality_gap:
+        notes.append(
+            f"the lasso search stopped at its work limit (tlnav_lib.product.LASSO_WORK_FACTOR): "
+            f"this lasso of {len(res.nodes) - 1} moves is at most {res.optimality_gap} moves "
+            f"longer than the shortest"
+        )
     nodes = list(res.nodes)
     cells = tuple(tuple(int(v) for v in ts.cells[k]) for k in nodes)
     path = np.asarray(ts.grid_map.cell_centers(np.asarray(ts.cells)[nodes]), dtype=float)
