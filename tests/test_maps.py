@@ -13,8 +13,15 @@ from tlnav_lib.maps import load_image_map
 
 
 def brute_signed_distance(occ: np.ndarray, s: float, p) -> float:
-    """Distance from point p to the union of wall squares (negative: to the free squares), by
-    checking every cell of the grid; beyond the map edge counts as free space."""
+    """Distance from point p to the walls, by checking every cell of the grid: the map's edge is a
+    wall too (the value is at most the distance to the edge, negative outside the map)."""
+    nx, ny = occ.shape
+    edge = min(p[0], p[1], nx * s - p[0], ny * s - p[1])
+    return min(_brute_squares(occ, s, p), edge)
+
+
+def _brute_squares(occ: np.ndarray, s: float, p) -> float:
+    """Distance from point p to the union of wall squares (negative: to the free squares)."""
     x, y = p
     nx, ny = occ.shape
 

@@ -202,14 +202,14 @@ class GridMap:
     def inflate(self, radius: float) -> "GridMap":
         """Walls grown by a Euclidean disc of ``radius`` metres.
 
-        A cell becomes a wall when its centre is closer than ``radius`` to a wall of this map
-        (``signed_distance(centre) < radius``). So every free cell of the result has its centre at
+        A cell becomes a wall when its centre is closer than ``radius`` to a wall of this map or
+        to the map's edge, which counts as a wall (``signed_distance(centre) < radius``). So every free cell of the result has its centre at
         least ``radius`` metres from every wall: that is what the symbolic planner relies on.
         ``radius = 0`` returns an equal copy.
         """
         if not (isinstance(radius, (int, float)) and math.isfinite(radius)) or radius < 0:
             raise MapError(f"inflation radius must be a non-negative number of metres, got {radius!r}")
-        if radius == 0 or not self.occupied.any():
+        if radius == 0:
             return GridMap(self.occupied, self.cell_size)
         d = self.distance_field()
         return GridMap(self.occupied | (d < radius), self.cell_size)
@@ -229,8 +229,9 @@ class GridMap:
 
         Walls are the union ``W`` of the occupied cell squares. For a point ``p`` outside ``W`` the
         value is ``dist(p, W) >= 0``; inside ``W`` it is ``-dist(p, free space)``. Points on a wall
-        edge give 0. Points outside the map are measured the same way (the map's border is not a
-        wall unless its cells are). A map without walls gives ``+inf``.
+        edge give 0. The map's edge is a wall too (the tracking MILP's safe boxes never leave the
+        map, and the vehicle must not either): the value is at most the distance to the edge, and
+        negative outside the map.
 
         Parameters
         ----------
@@ -254,7 +255,8 @@ class GridMap:
         inside &= ~outside_map
         out[~inside] = self._distance_to(p[~inside], wall=True)
         out[inside] = -self._distance_to(p[inside], wall=False)
-        return out
+        edge = np.minimum(np.minimum(p[:, 0], self.width - p[:, 0]), np.minimum(p[:, 1], self.height - p[:, 1]))
+        return np.minimum(out, edge)
 
     def _boundary_tree(self, wall: bool):
         """KD-tree over centres of the wall (or free) cells that touch the other kind.

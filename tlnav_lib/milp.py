@@ -349,6 +349,16 @@ def _passage(msg: str, k: int) -> InfeasibleError:
     return err
 
 
+def _narrowest(fb, ref, k, reach: int = 3) -> int:
+    """The waypoint within ``reach`` steps of ``k`` whose widest free box is the narrowest (the passage)."""
+    js = np.arange(max(0, k - reach), min(len(ref), k + reach + 2))
+    raw = fb.bounds
+    held = _points_in(raw, ref[js])  # (B, J)
+    side = np.minimum(raw[:, 1] - raw[:, 0], raw[:, 3] - raw[:, 2])[:, None]
+    width = np.where(held, side, -np.inf).max(axis=0)
+    return int(js[np.argmin(width)])
+
+
 def _narrow(fb, ref, k, margin, rho_min, settings, why=None) -> str:
     """Message: the corridor breaks at reference step ``k`` (says how wide the widest free box there is)."""
     H = len(ref) - 1
@@ -406,7 +416,7 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
     cost = np.full((H, B), big, dtype=np.int64)
     c0 = cover[:, 0] & _in_box(shr, start)
     if not cover[:, 0].any():
-        raise _passage(_narrow(fb, ref, 0, margin, rho_min, settings), 0)
+        raise _passage(_narrow(fb, ref, 0, margin, rho_min, settings), _narrowest(fb, ref, 0))
     if not c0.any():
         raise InfeasibleError(
             f"the start {_fmt(start)} is not inside any safe box around the first reference "
@@ -421,7 +431,7 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
             switch = np.where(ovl[live], prev[live, None], big).min(axis=0) + 1 if len(live) else np.full(B, big)
             row = np.where(cover[:, k], np.minimum(prev, switch), big)
         if not cover[:, k].any():
-            raise _passage(_narrow(fb, ref, k, margin, rho_min, settings), k)
+            raise _passage(_narrow(fb, ref, k, margin, rho_min, settings), _narrowest(fb, ref, k))
         if not (row < big).any():
             # the safe boxes before and after step k do not overlap: the doorway between them is
             # the widest free box holding the waypoints on both sides of the break
@@ -434,7 +444,7 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
                 if door < 2 * margin
                 else None
             )
-            raise _passage(_narrow(fb, ref, k, margin, rho_min, settings, why), k)
+            raise _passage(_narrow(fb, ref, k, margin, rho_min, settings, why), _narrowest(fb, ref, k))
         if k in need:
             g, meets = need[k]
             row = np.where(meets, row, big)
@@ -1228,8 +1238,8 @@ def track(
             d_start = float(grid_map.signed_distance(start[None])[0])
             if d_start < margin:
                 raise InfeasibleError(
-                    f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall of the map, "
-                    f"less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
+                    f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall or the map's edge (the edge "
+                    f"counts as a wall), less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
                 )
             shr, valid, cands, chain = _candidates(fb, ref, start, gs, margin, rho_min, settings, labels)
             _check_geometry(shr, cands, start)

@@ -241,7 +241,7 @@ def _passage_cell(err, plan, scenario):
     if getattr(err, "kind", "") != "passage" or not len(plan.cells):
         return None
     n = max(1, int(getattr(err, "steps_per_move", 1)))
-    k = min(int(err.step) // n + 1, len(plan.cells) - 1)
+    k = min(int(err.step) // n, len(plan.cells) - 1)
     cell = tuple(int(v) for v in plan.cells[k])
     return None if cell == tuple(plan.cells[0]) else cell
 
