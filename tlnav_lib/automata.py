@@ -260,20 +260,28 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
     deterministic = True
     guards: dict[int, Formula] = {}
     masks = _var_masks(n_local)
+    lit_cache: dict = {}  # shared literals and cube prefixes of the guards
+    acc_sets: dict[int, frozenset] = {}
     for q in range(n):
-        row: list[list[tuple[int, int]]] = [[] for _ in range(letters)]
+        row: list[tuple] = [()] * letters
         for (dst, acc), letterset in groups[q].items():
             if letterset not in guards:
-                guards[letterset] = _guard(letterset, local, masks)
-            edges.append(Edge(q, dst, guards[letterset],
-                              frozenset(i for i in range(num_acc) if acc >> i & 1)))
+                guards[letterset] = _guard(letterset, local, masks, lit_cache)
+            if acc not in acc_sets:
+                acc_sets[acc] = frozenset(i for i in range(num_acc) if acc >> i & 1)
+            edges.append(Edge(q, dst, guards[letterset], acc_sets[acc]))
+            single = ((dst, acc),)
             s = letterset
             while s:
                 low = s & -s
-                row[low.bit_length() - 1].append((dst, acc))
+                i = low.bit_length() - 1
+                if row[i]:
+                    row[i] = tuple(sorted(row[i] + single))
+                    deterministic = False
+                else:
+                    row[i] = single
                 s ^= low
-        deterministic &= all(len(r) <= 1 for r in row)
-        tables.append(tuple(tuple(sorted(r)) for r in row))
+        tables.append(tuple(row))
 
     proj = None
     identity = n_local == len(props)  # local == props (same order)
@@ -312,14 +320,44 @@ def _var_masks(n: int) -> list[int]:
     return masks
 
 
-def _guard(letterset: int, local: tuple[str, ...], masks: list[int]) -> Formula:
-    """A compact sum-of-products formula for a set of letters (Minato-Morreale ISOP)."""
+def _as_cube(letterset: int, n: int, masks: list[int], full: int):
+    """The literals ``[(variable, value), ...]`` if ``letterset`` is one cube, else None."""
+    lits = []
+    for x in range(n):
+        if letterset & masks[x] == letterset:
+            lits.append((x, True))
+        elif letterset & ~masks[x] & full == letterset:
+            lits.append((x, False))
+    free = n - len(lits)
+    return lits if lits and bin(letterset).count("1") == 1 << free else None
+
+
+def _guard(letterset: int, local: tuple[str, ...], masks: list[int],
+           cache: dict | None = None) -> Formula:
+    """A compact sum-of-products formula for a set of letters (Minato-Morreale ISOP).
+
+    ``cache`` (optional, shared between calls) keeps the literals and cube prefixes built so
+    far: ``F g1 & ... & F gn`` has 3^n guards, all cubes sharing their prefixes.
+    """
     n = len(local)
     full = (1 << (1 << n)) - 1
     if letterset == full:
         return TRUE
     if letterset == 0:
         return FALSE
+    cube = _as_cube(letterset, n, masks, full)
+    if cube is not None:  # one product term
+        cache = {} if cache is None else cache
+        term = None
+        for k in range(len(cube)):
+            key = tuple(cube[: k + 1])
+            if key not in cache:
+                x, val = cube[k]
+                lit = Formula("ap", (), local[x])
+                lit = lit if val else Formula("!", (lit,))
+                cache[key] = lit if term is None else Formula("&", (term, lit))
+            term = cache[key]
+        return term
 
     def cof(fn: int, x: int) -> tuple[int, int]:
         m, s = masks[x], 1 << x
@@ -762,12 +800,17 @@ def _sccs(n: int, succ: list[list[int]]) -> list[int]:
 
 def _dedupe(g: dict[tuple[int, int], int]) -> dict[tuple[int, int], int]:
     """Per letter, drop (dst, acc) when (dst, acc') with acc' a strict superset is there."""
+    by_dst: dict[int, list] = {}
+    for key in g:
+        by_dst.setdefault(key[0], []).append(key)
+    if all(len(keys) == 1 for keys in by_dst.values()):  # the common case: nothing to compare
+        return {k: v for k, v in g.items() if v}
     out = dict(g)
-    keys = list(out)
-    for k1 in keys:
-        for k2 in keys:
-            if k1 != k2 and k1[0] == k2[0] and (k1[1] & k2[1]) == k1[1] and k1 in out and k2 in out:
-                out[k1] &= ~out[k2]
+    for keys in by_dst.values():
+        for k1 in keys:
+            for k2 in keys:
+                if k1 != k2 and (k1[1] & k2[1]) == k1[1]:
+                    out[k1] &= ~out[k2]
     return {k: v for k, v in out.items() if v}
 
 
