@@ -35,6 +35,11 @@ __all__ = [
     "TRUE",
     "FALSE",
     "atom",
+    "KEYWORDS",
+    "IDENTIFIER_RULE",
+    "MAX_NESTING",
+    "identifier_problem",
+    "is_identifier",
     "parse_ltl",
     "to_nnf",
     "is_syntactically_cosafe",
@@ -82,6 +87,10 @@ class Formula:
         arity = 0 if op in _LEAVES else 1 if op in _UNARY else 2 if op in _BINARY else None
         if arity is None or len(children) != arity:
             raise ValueError(f"bad LTL node {op!r} with {len(children)} operands")
+        if op == "ap":
+            problem = identifier_problem(name)
+            if problem:
+                raise ValueError(f"{name!r} is not a valid proposition name: {problem}")
         object.__setattr__(self, "op", op)
         object.__setattr__(self, "children", tuple(children))
         object.__setattr__(self, "name", name)
@@ -99,8 +108,17 @@ class Formula:
             return True
         if not isinstance(other, Formula):
             return NotImplemented
-        return (self._hash == other._hash and self.op == other.op and self.name == other.name
-                and self.children == other.children)
+        # An explicit stack, not tuple comparison: formulas may be thousands of levels deep.
+        stack = [(self, other)]
+        while stack:
+            a, b = stack.pop()
+            if a is b:
+                continue
+            if (a._hash != b._hash or a.op != b.op or a.name != b.name
+                    or len(a.children) != len(b.children)):
+                return False
+            stack.extend(zip(a.children, b.children))
+        return True
 
     def __hash__(self):
         return self._hash
@@ -146,7 +164,12 @@ class Formula:
 
     def size(self) -> int:
         """Number of operators (nodes that are not leaves)."""
-        return (self.op not in _LEAVES) + sum(c.size() for c in self.children)
+        n, stack = 0, [self]
+        while stack:
+            f = stack.pop()
+            n += f.op not in _LEAVES
+            stack.extend(f.children)
+        return n
 
     def substitute(self, mapping: Mapping[str, "Formula | bool"]) -> "Formula":
         """Replace propositions by formulas or constants, then fold constants.
@@ -164,14 +187,14 @@ class Formula:
         repl = {k: (v if isinstance(v, Formula) else (TRUE if v else FALSE))
                 for k, v in mapping.items()}
 
-        def sub(f: Formula) -> Formula:
+        def sub(f: Formula, new_children: tuple) -> Formula:
             if f.op == "ap":
                 return repl.get(f.name, f)
             if not f.children:
                 return f
-            return _mk(f.op, *(sub(c) for c in f.children))
+            return _mk(f.op, *new_children)
 
-        return sub(self)
+        return _rebuild(self, sub)
 
 
 TRUE = Formula("true")
@@ -180,9 +203,28 @@ FALSE = Formula("false")
 
 def atom(name: str) -> Formula:
     """The atomic proposition ``name``."""
-    if not _IDENT_RE.fullmatch(name) or name in _KEYWORDS:
-        raise ValueError(f"{name!r} is not a valid proposition name")
-    return Formula("ap", (), name)
+    return Formula("ap", (), name)  # checks the name (ValueError)
+
+
+def _rebuild(root: Formula, fn) -> Formula:
+    """Bottom-up rewrite without recursion: ``fn(node, rewritten_children)`` for every node.
+
+    Each distinct node object is rewritten once (shared subformulas are not repeated).
+    """
+    done: dict[int, Formula] = {}
+    stack = [root]
+    while stack:
+        f = stack[-1]
+        if id(f) in done:
+            stack.pop()
+            continue
+        missing = [c for c in f.children if id(c) not in done]
+        if missing:
+            stack.extend(missing)
+            continue
+        stack.pop()
+        done[id(f)] = fn(f, tuple(done[id(c)] for c in f.children))
+    return done[id(root)]
 
 
 def _mk(op: str, *ch: Formula) -> Formula:
@@ -239,37 +281,46 @@ def _mk(op: str, *ch: Formula) -> Formula:
 # ----------------------------------------------------------------------------------------
 
 def _format(f: Formula, full_parens: bool) -> str:
-    op = f.op
-    if op == "ap":
-        return f.name
-    if op in ("true", "false"):
-        return op
-    if op in _UNARY:
-        (a,) = f.children
-        s = _format(a, full_parens)
-        if a.op not in _LEAVES and (full_parens or _PREC[a.op] < 5):
-            return f"{op}({s})"
-        return f"{op}{s}" if op == "!" else f"{op} {s}"
-    a, b = f.children
-    p = _PREC[op]
-    sa, sb = _format(a, full_parens), _format(b, full_parens)
-    if full_parens:
-        pa = a.op not in _LEAVES
-        pb = b.op not in _LEAVES
-    else:
-        qa, qb = _PREC[a.op], _PREC[b.op]
-        right = op in _RIGHT_ASSOC
-        # Same level: the associativity side needs no parentheses; '->'/'<->' mixes always do.
-        pa = qa < p or (qa == p and (right or a.op != op))
-        pb = qb < p or (qb == p and (not right or (p == 1 and b.op != op)))
-        if p == _PREC["U"]:
-            # nested U/R/W/M are right-associative, but "a U (b U c)" reads better (and as the paper)
-            pa, pb = qa <= p, qb <= p
-    if pa:
-        sa = f"({sa})"
-    if pb:
-        sb = f"({sb})"
-    return f"{sa} {op} {sb}"
+    # An explicit stack of pieces (text or subformulas), so depth is no limit.
+    out: list[str] = []
+    stack: list = [f]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            out.append(item)
+            continue
+        op = item.op
+        if op == "ap":
+            out.append(item.name)
+            continue
+        if op in ("true", "false"):
+            out.append(op)
+            continue
+        if op in _UNARY:
+            (a,) = item.children
+            if a.op not in _LEAVES and (full_parens or _PREC[a.op] < 5):
+                pieces = [op, "(", a, ")"]
+            else:
+                pieces = [op, a] if op == "!" else [op, " ", a]
+            stack.extend(reversed(pieces))
+            continue
+        a, b = item.children
+        p = _PREC[op]
+        if full_parens:
+            pa = a.op not in _LEAVES
+            pb = b.op not in _LEAVES
+        else:
+            qa, qb = _PREC[a.op], _PREC[b.op]
+            right = op in _RIGHT_ASSOC
+            # Same level: the associativity side needs no parentheses; '->'/'<->' mixes always do.
+            pa = qa < p or (qa == p and (right or a.op != op))
+            pb = qb < p or (qb == p and (not right or (p == 1 and b.op != op)))
+            if p == _PREC["U"]:
+                # nested U/R/W/M are right-associative, but "a U (b U c)" reads better (and as the paper)
+                pa, pb = qa <= p, qb <= p
+        pieces = (["(", a, ")"] if pa else [a]) + [f" {op} "] + (["(", b, ")"] if pb else [b])
+        stack.extend(reversed(pieces))
+    return "".join(out)
 
 
 # ----------------------------------------------------------------------------------------
@@ -281,6 +332,48 @@ _KEYWORDS = {
     "X": "X", "F": "F", "G": "G", "U": "U", "R": "R", "V": "R", "W": "W", "M": "M",
     "true": "true", "TRUE": "true", "false": "false", "FALSE": "false",
 }
+#: Words the spec language reads as operators or constants, so no proposition can take them.
+KEYWORDS = frozenset(_KEYWORDS)
+#: The one rule for proposition (and so region) names, in words.
+IDENTIFIER_RULE = ("an ASCII letter or '_' followed by ASCII letters, digits or '_', and not one of "
+                   "the LTL keywords " + " ".join(sorted(KEYWORDS, key=lambda w: (len(w), w))))
+#: Deepest nesting the parser accepts: open parentheses, prefix operators and operands waiting
+#: in ``U R W M -> <->`` chains together (``&``/``|`` chains of any length do not nest).
+MAX_NESTING = 300
+
+
+def identifier_problem(name) -> str | None:
+    """Why ``name`` cannot be a proposition name (see :data:`IDENTIFIER_RULE`), or None if it can.
+
+    Examples
+    --------
+    >>> identifier_problem("g1") is None
+    True
+    >>> identifier_problem("TRUE")
+    "is the LTL keyword 'TRUE' (the constant true)"
+    """
+    if not isinstance(name, str):
+        return f"must be a string, got {type(name).__name__}"
+    if not name:
+        return "is empty"
+    if not _IDENT_RE.fullmatch(name):
+        if name[0].isdigit():
+            return "starts with a digit"
+        k = len(_IDENT_RE.match(name).group()) if _IDENT_RE.match(name) else 0
+        return (f"contains {name[k]!r} at position {k + 1}, which is not an ASCII letter, "
+                "digit or '_'")
+    if name in KEYWORDS:
+        meaning = _KEYWORDS[name]
+        what = f"the constant {meaning}" if meaning in ("true", "false") else f"the operator {meaning}"
+        return f"is the LTL keyword {name!r} ({what})"
+    return None
+
+
+def is_identifier(name) -> bool:
+    """Whether ``name`` can be a proposition name: the spec parser reads it back as that name."""
+    return identifier_problem(name) is None
+
+
 # Longest symbols first so '<->' wins over '<' and '||' over '|'.
 _SYMBOLS = [
     ("<->", "<->"), ("<=>", "<->"), ("->", "->"), ("=>", "->"), ("&&", "&"), ("||", "|"),
@@ -290,7 +383,6 @@ _SYMBOLS = [
     ("⇔", "<->"), ("◇", "F"), ("◊", "F"), ("♢", "F"), ("□", "G"), ("◻", "G"), ("☐", "G"),
     ("◯", "X"), ("○", "X"), ("𝒰", "U"),
 ]
-_BINARY_TOKENS = {"&", "|", "->", "<->", "U", "R", "W", "M"}
 
 
 class _Token:
@@ -340,7 +432,17 @@ def _tokenize(text: str) -> list[_Token]:
     return tokens
 
 
+_INFIX_PREC = {"->": 1, "<->": 1, "|": 2, "&": 3, "U": 4, "R": 4, "W": 4, "M": 4}
+
+
 class _Parser:
+    """Operator-precedence parser with explicit stacks (no recursion, so depth is no limit).
+
+    Grammar, loosest first: implies := or ((-> | <->) or)* (right-assoc, no mixing);
+    or := and ('|' and)*; and := until ('&' until)*; until := unary ((U|R|W|M) until)?;
+    unary := (! | X | F | G)* primary; primary := name | constant | '(' implies ')'.
+    """
+
     def __init__(self, text: str):
         self.text = text
         self.tokens = _tokenize(text)
@@ -358,88 +460,99 @@ class _Parser:
     def parse(self) -> Formula:
         if self.tok.kind == "eof":
             self.error("empty specification: expected a formula")
-        f = self.implies_level()
-        tok = self.tok
-        if tok.kind == ")":
-            self.error("unexpected token ')': no matching '('")
-        if tok.kind != "eof":
-            self.error(f"unexpected token {tok.text!r}: expected an operator "
-                       "(&, |, ->, <->, U, R, W, M) or the end of the formula")
-        return f
+        operands: list[Formula] = []
+        ops: list[_Token] = []  # pending prefix operators, '(' and binary operators
+        # Per open parenthesis (and the top level): [kind of the first '->'/'<->', first other kind]
+        chains: list[list] = [[None, None]]
 
-    def implies_level(self) -> Formula:
-        operands = [self.or_level()]
-        ops: list[_Token] = []
-        while self.tok.kind in ("->", "<->"):
-            ops.append(self.tok)
-            self.pos += 1
-            operands.append(self.or_level())
-        kinds = {t.kind for t in ops}
-        if len(kinds) > 1:
-            second = next(t for t in ops if t.kind != ops[0].kind)
-            self.error("ambiguous mix of '->' and '<->' without parentheses (Spot and NuSMV "
-                       "read it differently); add parentheses", second)
-        f = operands[-1]
-        for t, left in zip(reversed(ops), reversed(operands[:-1])):  # right-associative
-            f = Formula(t.kind, (left, f))
-        return f
+        def reduce_one():
+            t = ops.pop()
+            if t.kind in _UNARY:
+                operands.append(Formula(t.kind, (operands.pop(),)))
+            else:
+                b = operands.pop()
+                operands.append(Formula(t.kind, (operands.pop(), b)))
 
-    def or_level(self) -> Formula:
-        f = self.and_level()
-        while self.tok.kind == "|":
-            self.pos += 1
-            f = Formula("|", (f, self.and_level()))
-        return f
+        def push(t: _Token):
+            ops.append(t)
+            if len(ops) > MAX_NESTING:
+                self.error(f"formula nested deeper than {MAX_NESTING} levels (parentheses, prefix "
+                           "operators and U/R/W/M/->/<-> chains); simplify or split it", t)
 
-    def and_level(self) -> Formula:
-        f = self.until_level()
-        while self.tok.kind == "&":
-            self.pos += 1
-            f = Formula("&", (f, self.until_level()))
-        return f
-
-    def until_level(self) -> Formula:
-        left = self.unary_level()
-        if self.tok.kind in ("U", "R", "W", "M"):
-            op = self.tok.kind
-            self.pos += 1
-            return Formula(op, (left, self.until_level()))
-        return left
-
-    def unary_level(self) -> Formula:
-        tok = self.tok
-        if tok.kind in _UNARY:
-            self.pos += 1
-            return Formula(tok.kind, (self.unary_level(),))
-        return self.primary()
-
-    def primary(self) -> Formula:
-        tok = self.tok
-        if tok.kind == "ap":
-            self.pos += 1
-            self.atom_positions.append((tok.text, tok.line, tok.column))
-            return Formula("ap", (), tok.text)
-        if tok.kind in ("true", "false"):
-            self.pos += 1
-            return TRUE if tok.kind == "true" else FALSE
-        if tok.kind == "(":
-            self.pos += 1
-            if self.tok.kind == ")":
-                self.error("expected a formula inside '()'")
-            f = self.implies_level()
-            if self.tok.kind == ")":
+        expect_operand = True
+        while True:
+            tok = self.tok
+            if expect_operand:
+                if tok.kind in _UNARY:
+                    push(tok)
+                    self.pos += 1
+                elif tok.kind == "ap":
+                    self.pos += 1
+                    self.atom_positions.append((tok.text, tok.line, tok.column))
+                    operands.append(Formula("ap", (), tok.text))
+                    expect_operand = False
+                elif tok.kind in ("true", "false"):
+                    self.pos += 1
+                    operands.append(TRUE if tok.kind == "true" else FALSE)
+                    expect_operand = False
+                elif tok.kind == "(":
+                    push(tok)
+                    chains.append([None, None])
+                    self.pos += 1
+                    if self.tok.kind == ")":
+                        self.error("expected a formula inside '()'")
+                else:  # a formula was expected here
+                    prev = self.tokens[self.pos - 1] if self.pos > 0 else None
+                    where = f"after {prev.text!r}" if prev is not None else "at the start"
+                    if tok.kind == "eof":
+                        self.error(f"expected a formula {where}, found the end of the formula")
+                    self.error(f"expected a formula {where}, found {tok.text!r}")
+                continue
+            if tok.kind in _INFIX_PREC:
+                p = _INFIX_PREC[tok.kind]
+                right = tok.kind in _RIGHT_ASSOC
+                while ops and ops[-1].kind != "(":
+                    top = ops[-1].kind
+                    q = 5 if top in _UNARY else _INFIX_PREC[top]
+                    if q > p or (q == p and not right):
+                        reduce_one()
+                    else:
+                        break
+                if p == 1:
+                    chain = chains[-1]
+                    if chain[0] is None:
+                        chain[0] = tok.kind
+                    elif chain[0] != tok.kind and chain[1] is None:
+                        chain[1] = tok
+                push(tok)
                 self.pos += 1
-                return f
-            if self.tok.kind == "eof":
-                self.error("unbalanced '(': no matching ')' before the end of the formula", tok)
-            self.error(f"expected ')' to close the '(' at line {tok.line}, column {tok.column}, "
-                       f"found {self.tok.text!r}")
-        # A formula was expected here.
-        prev = self.tokens[self.pos - 1] if self.pos > 0 else None
-        where = f"after {prev.text!r}" if prev is not None else "at the start"
-        if tok.kind == "eof":
-            self.error(f"expected a formula {where}, found the end of the formula")
-        self.error(f"expected a formula {where}, found {tok.text!r}")
+                expect_operand = True
+                continue
+            # The end of a parenthesised group or of the whole formula.
+            while ops and ops[-1].kind != "(":
+                reduce_one()
+            second = chains[-1][1]
+            if second is not None:
+                self.error("ambiguous mix of '->' and '<->' without parentheses (Spot and NuSMV "
+                           "read it differently); add parentheses", second)
+            if tok.kind == ")":
+                if not ops:
+                    self.error("unexpected token ')': no matching '('")
+                ops.pop()
+                chains.pop()
+                self.pos += 1
+                continue
+            if ops:  # an unclosed '('
+                opening = ops[-1]
+                if tok.kind == "eof":
+                    self.error("unbalanced '(': no matching ')' before the end of the formula", opening)
+                self.error(f"expected ')' to close the '(' at line {opening.line}, column "
+                           f"{opening.column}, found {tok.text!r}")
+            if tok.kind != "eof":
+                self.error(f"unexpected token {tok.text!r}: expected an operator "
+                           "(&, |, ->, <->, U, R, W, M) or the end of the formula")
+            (f,) = operands
+            return f
 
 
 def parse_ltl(text: str, propositions: Iterable[str] | None = None) -> Formula:
@@ -518,41 +631,64 @@ def to_nnf(f: Formula) -> Formula:
 
     The result uses only constants, literals, ``& | X F G U R W M``; constants are folded.
     """
-    cache: dict[tuple[Formula, bool], Formula] = {}
+    # Bottom-up over (subformula, negated?) pairs with an explicit stack: no depth limit.
+    cache: dict[tuple[int, bool], Formula] = {}
 
-    def nnf(g: Formula, neg: bool) -> Formula:
-        key = (g, neg)
-        if key in cache:
-            return cache[key]
+    def needs(g: Formula, neg: bool) -> list[tuple[Formula, bool]]:
         op, ch = g.op, g.children
-        if op == "true":
-            r = FALSE if neg else TRUE
-        elif op == "false":
-            r = TRUE if neg else FALSE
-        elif op == "ap":
-            r = Formula("!", (g,)) if neg else g
-        elif op == "!":
-            r = nnf(ch[0], not neg)
-        elif op in ("&", "|"):
-            r = _mk({"&": "|", "|": "&"}[op] if neg else op, nnf(ch[0], neg), nnf(ch[1], neg))
-        elif op == "->":
-            r = (_mk("&", nnf(ch[0], False), nnf(ch[1], True)) if neg
-                 else _mk("|", nnf(ch[0], True), nnf(ch[1], False)))
-        elif op == "<->":
-            a, na, b, nb = nnf(ch[0], False), nnf(ch[0], True), nnf(ch[1], False), nnf(ch[1], True)
-            r = (_mk("|", _mk("&", a, nb), _mk("&", na, b)) if neg
-                 else _mk("|", _mk("&", a, b), _mk("&", na, nb)))
-        elif op == "X":
-            r = _mk("X", nnf(ch[0], neg))
-        elif op in ("F", "G"):
-            r = _mk({"F": "G", "G": "F"}[op] if neg else op, nnf(ch[0], neg))
-        else:  # U R W M
-            dual = {"U": "R", "R": "U", "W": "M", "M": "W"}
-            r = _mk(dual[op] if neg else op, nnf(ch[0], neg), nnf(ch[1], neg))
-        cache[key] = r
-        return r
+        if op in _LEAVES:
+            return []
+        if op == "!":
+            return [(ch[0], not neg)]
+        if op == "->":
+            return [(ch[0], not neg), (ch[1], neg)]
+        if op == "<->":
+            return [(ch[0], False), (ch[0], True), (ch[1], False), (ch[1], True)]
+        return [(c, neg) for c in ch]
 
-    return nnf(f, False)
+    def build(g: Formula, neg: bool) -> Formula:
+        op, ch = g.op, g.children
+
+        def r(c: Formula, n: bool) -> Formula:
+            return cache[(id(c), n)]
+
+        if op == "true":
+            return FALSE if neg else TRUE
+        if op == "false":
+            return TRUE if neg else FALSE
+        if op == "ap":
+            return Formula("!", (g,)) if neg else g
+        if op == "!":
+            return r(ch[0], not neg)
+        if op in ("&", "|"):
+            return _mk({"&": "|", "|": "&"}[op] if neg else op, r(ch[0], neg), r(ch[1], neg))
+        if op == "->":
+            return (_mk("&", r(ch[0], False), r(ch[1], True)) if neg
+                    else _mk("|", r(ch[0], True), r(ch[1], False)))
+        if op == "<->":
+            a, na, b, nb = r(ch[0], False), r(ch[0], True), r(ch[1], False), r(ch[1], True)
+            return (_mk("|", _mk("&", a, nb), _mk("&", na, b)) if neg
+                    else _mk("|", _mk("&", a, b), _mk("&", na, nb)))
+        if op == "X":
+            return _mk("X", r(ch[0], neg))
+        if op in ("F", "G"):
+            return _mk({"F": "G", "G": "F"}[op] if neg else op, r(ch[0], neg))
+        dual = {"U": "R", "R": "U", "W": "M", "M": "W"}  # U R W M
+        return _mk(dual[op] if neg else op, r(ch[0], neg), r(ch[1], neg))
+
+    stack = [(f, False)]
+    while stack:
+        g, neg = stack[-1]
+        if (id(g), neg) in cache:
+            stack.pop()
+            continue
+        missing = [d for d in needs(g, neg) if (id(d[0]), d[1]) not in cache]
+        if missing:
+            stack.extend(missing)
+            continue
+        stack.pop()
+        cache[(id(g), neg)] = build(g, neg)
+    return cache[(id(f), False)]
 
 
 _COSAFE_OPS = frozenset({"true", "false", "ap", "!", "&", "|", "X", "F", "U", "M"})

@@ -39,12 +39,16 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import MapError, ScenarioError
+from .ltl import IDENTIFIER_RULE, KEYWORDS, identifier_problem
 from .maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map
 
 #: Name of the proposition that holds on the inflated walls.
 OBSTACLE = "obstacle"
-#: Names a region may not take (the obstacle proposition and LTL keywords).
-RESERVED_NAMES = frozenset({OBSTACLE, "true", "false", "X", "F", "G", "U", "R", "W", "M"})
+#: Most regions a scenario may have: the transition system labels each state with an int64
+#: bitmask over the regions and ``obstacle``, and bits 0..62 are what int64 holds without its sign.
+MAX_REGIONS = 62
+#: Names a region may not take (the obstacle proposition and every LTL keyword).
+RESERVED_NAMES = frozenset({OBSTACLE}) | KEYWORDS
 
 
 def data_path(*parts: str) -> Path:
@@ -272,10 +276,9 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
 
     regions: dict[str, Region] = {}
     for rname, value in r.table(doc, "regions").items():
-        if rname in RESERVED_NAMES:
-            r.fail(f"regions.{rname}", f"'{rname}' is reserved; choose another region name")
-        if not rname.isidentifier():
-            r.fail(f"regions.{rname}", "region names must be identifiers (letters, digits, _)")
+        problem = region_name_problem(rname)
+        if problem:
+            r.fail(f"regions.{rname}", problem)
         xmin, xmax, ymin, ymax = r.numbers({rname: value}, rname, "regions", 4,
                                            "[x_min, x_max, y_min, y_max] in metres")
         if not (xmin < xmax and ymin < ymax):
@@ -345,9 +348,35 @@ def _load_map(r: _Reader, m: Mapping, base_dir: Path, cell_size: float) -> GridM
         raise ScenarioError(f"{r.source}: [map] {exc}") from None
 
 
+def region_name_problem(name) -> str | None:
+    """Why ``name`` cannot name a region, or None if it can.
+
+    The rule is the spec parser's (:data:`tlnav_lib.ltl.IDENTIFIER_RULE`), so every region name
+    reads back as itself in a spec; ``obstacle`` is taken by the inflated walls.
+    """
+    if name == OBSTACLE:
+        return (f"region name '{OBSTACLE}' is reserved (it is the proposition of the inflated "
+                "walls); choose another region name")
+    problem = identifier_problem(name)
+    if problem:
+        return f"region name {name!r} {problem}; a region name must be {IDENTIFIER_RULE}"
+    return None
+
+
 def validate_scenario(s: Scenario, source: str | None = None) -> None:
-    """Check the start and regions against the maps; raise ScenarioError naming the problem."""
+    """Check the region names, start and regions against the maps; raise ScenarioError naming the problem."""
     src = source or (str(s.source) if s.source else f"scenario '{s.name}'")
+    if len(s.regions) > MAX_REGIONS:
+        raise ScenarioError(
+            f"{src}: {len(s.regions)} regions, but at most {MAX_REGIONS} are supported (each state's "
+            "propositions are bits of one 64-bit label); merge regions or split the task"
+        )
+    for key, reg in s.regions.items():
+        problem = region_name_problem(reg.name)
+        if problem:
+            raise ScenarioError(f"{src}: {problem}")
+        if key != reg.name:
+            raise ScenarioError(f"{src}: region '{reg.name}' is stored under the different key {key!r}")
     gm, inf = s.grid_map, s.inflated_map
     x, y = s.start
     if not (0 <= x < gm.width and 0 <= y < gm.height):

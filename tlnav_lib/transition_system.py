@@ -27,7 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .maps import GridMap
-from .scenario import OBSTACLE, Region, Scenario
+from .errors import ScenarioError
+from .scenario import MAX_REGIONS, OBSTACLE, Region, Scenario
 
 #: The four moves (di, dj): right, left, up, down.
 MOVES = ((1, 0), (-1, 0), (0, 1), (0, -1))
@@ -48,7 +49,8 @@ class TransitionSystem:
     csr : scipy.sparse.csr_array, shape (n, n)
         Adjacency: ``csr[a, b] = 1`` iff a move leads from state a to state b.
     labels : int64 ndarray, shape (n,)
-        Bitmask of the propositions true at each state.
+        Bitmask of the propositions true at each state (so at most
+        :data:`~tlnav_lib.scenario.MAX_REGIONS` regions).
     start_index : int
         State of the start cell.
     build_s : float
@@ -139,6 +141,11 @@ def build_transition_system(scenario: Scenario, grid_map: GridMap | None = None,
     gm = grid_map if grid_map is not None else scenario.inflated_map
     start = scenario.start if start is None else start
     regions = tuple(scenario.regions.values())
+    if len(regions) > MAX_REGIONS:
+        raise ScenarioError(
+            f"{len(regions)} regions, but at most {MAX_REGIONS} are supported (each state's "
+            "propositions are bits of one 64-bit label); merge regions or split the task"
+        )
     propositions = tuple(r.name for r in regions) + (OBSTACLE,)
     free = ~gm.occupied
     nx_, ny_ = gm.shape
@@ -166,8 +173,6 @@ def build_transition_system(scenario: Scenario, grid_map: GridMap | None = None,
     si, sj = gm.cell_of(*start)
     start_index = int(index[si, sj])
     if start_index < 0:
-        from .errors import ScenarioError
-
         near = gm.nearest_free_cell(si, sj)
         raise ScenarioError(
             f"start ({start[0]:g}, {start[1]:g}) m (cell [{si}, {sj}]) is a wall of the planning map"
