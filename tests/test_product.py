@@ -407,3 +407,84 @@ def test_no_plan_reasons():
         plan_reference(ts, "F obstacle")
     plan = plan_reference(ts, "F g2")
     assert plan.region_visits == (("g2", plan.num_moves),)
+
+
+# ------------------------------------------------------------------------------ reach-avoid (issue 17)
+REACH_AVOID_SPECS = [
+    "F g1 & G !g2",
+    "F g1 & G !g2 & G !g3",
+    "F g1 & F g3 & G !g2",
+    "F(g1 & F g3) & G !g2 & G !obstacle",
+    "(g3 U g1) & G !g2",
+]
+
+
+@pytest.mark.parametrize("seed", range(20, 32))
+@pytest.mark.parametrize("engine", ["compiled", "networkx"])
+def test_reach_avoid_lassos_match_brute_force(seed, engine):
+    # oracle: Spot's automaton in an explicit product built from the occupancy grid, BFS from
+    # the start and a cycle search from every reached state; the plan checked by the evaluator
+    sc = random_scenario(seed)
+    ts = build_transition_system(sc)
+    for text in REACH_AVOID_SPECS:
+        oracle_text = str(spot.formula(text.replace("obstacle", "0")))
+        want = oracle_length(sc, oracle_text, cosafe=False)
+        if want is None:
+            with pytest.raises(NoPlanError):
+                plan_reference(ts, text, engine=engine)
+            continue
+        plan = plan_reference(ts, text, engine=engine)
+        assert not plan.cosafe and plan.loop_start is not None
+        check_path(sc, plan, text)
+        # reach-avoid: shortest good prefix, then the shortest safe cycle; both automata are
+        # deterministic and exact here, so the length is the oracle's
+        assert plan.num_moves == want, (seed, text)
+        res = search_product(ts, SpotAutomaton(oracle_text, ts.propositions), cosafe=False,
+                             engine=engine)
+        assert len(res.nodes) - 1 == want, (seed, text)
+
+
+def test_reach_avoid_cycle_is_two_moves_to_a_safe_neighbour(complex_ts):
+    sc, ts = complex_ts
+    plan = plan_reference(ts, "F g1 & G !g2 & G !obstacle")
+    check_path(sc, plan, "F g1 & G !g2")
+    # the good prefix ends in g1's first cell; the cycle steps to a neighbour and back
+    assert len(plan.cycle) == 2
+    from scipy.sparse.csgraph import dijkstra
+
+    d = dijkstra(ts.csr, unweighted=True, indices=ts.start_index)
+    assert plan.num_moves == int(d[ts.states_with("g1")].min()) + 2
+
+
+def test_too_big_product_is_refused_with_the_estimate(complex_ts, monkeypatch):
+    from tlnav_lib import product
+
+    _, ts = complex_ts
+    monkeypatch.setattr(product, "MEMORY_LIMIT_BYTES", 10**6)
+    with pytest.raises(NoPlanError, match=r"too big.*4311 cells x 8 automaton states.*GiB"):
+        plan_reference(ts, "F g1 & F g2 & F g3")
+    with pytest.raises(NoPlanError, match="too big"):
+        plan_reference(ts, "G F g1 & G F g3")
+
+
+def test_lasso_work_limit_reports_its_gap(complex_ts, monkeypatch):
+    from tlnav_lib import product
+
+    sc, ts = complex_ts
+    exact = plan_reference(ts, "G F g1 & G F g3")
+    monkeypatch.setattr(product, "LASSO_WORK_FACTOR", 0)
+    plan = plan_reference(ts, "G F g1 & G F g3")
+    check_path(sc, plan, "G F g1 & G F g3")
+    gap = [w for w in plan.warnings if "longer than the shortest" in w]
+    if plan.num_moves > exact.num_moves:
+        assert gap, plan.warnings
+    if gap:
+        bound = int(gap[0].split("at most ")[1].split(" ")[0])
+        assert exact.num_moves <= plan.num_moves <= exact.num_moves + bound
+
+
+def test_many_goals_have_no_vacuous_proposition():
+    from tlnav_lib.ltl import vacuous_propositions
+
+    spec = " & ".join(f"F g{k}" for k in range(1, 9)) + " & G !obstacle"
+    assert vacuous_propositions(spec) == ()

@@ -446,20 +446,12 @@ def _csr_expand(indptr, indices, states):
     return np.repeat(np.arange(states.size, dtype=np.int64), deg), slot
 
 
-def _bfs_distances(indptr, indices, sources, m) -> np.ndarray:
-    """Multi-source breadth-first distances on a CSR graph of ``m`` nodes (unreached: a large int)."""
-    dist = np.full(m, _FAR, dtype=np.int64)
-    dist[np.asarray(sources, dtype=np.int64)] = 0
-    frontier = np.flatnonzero(dist == 0)
-    depth = 0
-    while frontier.size:
-        depth += 1
-        _, slot = _csr_expand(indptr, indices, frontier)
-        nxt = indices[slot]
-        nxt = nxt[dist[nxt] == _FAR]
-        dist[nxt] = depth  # duplicates write the same value
-        frontier = np.flatnonzero(np.bincount(nxt, minlength=m)) if nxt.size > m // 8 else np.unique(nxt)
-    return dist
+def _bfs_distances(graph, sources) -> np.ndarray:
+    """Multi-source breadth-first distances on a CSR graph (unreached: a large int)."""
+    if len(sources) == 0:
+        return np.full(graph.shape[0], _FAR, dtype=np.int64)
+    d = csgraph.dijkstra(graph, unweighted=True, indices=np.unique(sources), min_only=True)
+    return np.where(np.isfinite(d), d, _FAR).astype(np.int64)
 
 
 _FAR = 1 << 40  # "unreachable" in integer distance arrays (sums of a few stay far below int64 limits)
@@ -534,11 +526,15 @@ class _AcceptingPart:
         self.from_dst = np.zeros((k, m), dtype=np.int64)  # T_i -> p
         src_of = np.repeat(np.arange(m, dtype=np.int64), np.diff(self.indptr))
         marked = [((self.acc >> i) & 1).astype(bool) for i in range(k)]
+        if k and not all(mk.all() for mk in marked):
+            fwd = csr_matrix((np.ones(self.indices.size, dtype=np.int8), self.indices, self.indptr),
+                             shape=(m, m))
+            rev = csr_matrix((np.ones(rindices.size, dtype=np.int8), rindices, rindptr), shape=(m, m))
         for i in range(k):
             if marked[i].all():  # every inner edge carries set i (reach-avoid): 0 everywhere
                 continue
-            self.to_src[i] = _bfs_distances(rindptr, rindices, src_of[marked[i]], m)
-            self.from_dst[i] = _bfs_distances(self.indptr, self.indices, self.indices[marked[i]], m)
+            self.to_src[i] = _bfs_distances(rev, src_of[marked[i]])
+            self.from_dst[i] = _bfs_distances(fwd, self.indices[marked[i]])
         lb = np.ones(m, dtype=np.int64)
         for i in range(k):
             lb = np.maximum(lb, self.to_src[i] + 1 + self.from_dst[i])
@@ -577,7 +573,8 @@ def _is_unit_grid(t, cells) -> bool:
     if cells.ndim != 2 or cells.shape != (t.n, 2):
         return False
     src = np.repeat(np.arange(t.n), np.diff(t.indptr))
-    step = np.abs(cells[src] - cells[t.indices]).sum(axis=1)
+    ci, cj = cells[:, 0], cells[:, 1]
+    step = np.abs(ci[src] - ci[t.indices]) + np.abs(cj[src] - cj[t.indices])
     loop = src == t.indices
     return bool(np.all((step == 1) | (loop & (np.diff(t.indptr)[src] == 1))))
 
@@ -635,7 +632,7 @@ def _lasso_compiled(t: _Tables, parent, dist, explored) -> SearchResult:
     width = max(1, min(_BATCH_MAX, _BATCH_BYTES // (12 * nsets * (m + 1))))
     seen = np.full(width * nsets * (m + 1), -1, dtype=np.int32)  # stamp = batch number
     aparent = np.zeros(width * nsets * (m + 1), dtype=np.int64)
-    budget = LASSO_WORK_FACTOR * nsets * m + 100_000
+    budget = LASSO_WORK_FACTOR * nsets * max(m, 2500)
     order = np.lexsort((part.states, d0, d0 + lb))  # anchors by initial key, pushed lazily
     heap: list = []
     best_total, best, batches, touched_all, gap = None, None, 0, 0, 0
