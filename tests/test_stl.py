@@ -236,7 +236,9 @@ def _tiny_map():
 
 
 def _brute_wall_distance(occ, p):
-    best = np.inf
+    """Distance (unit cells) to the nearest wall square or to the map's edge, which is a wall too."""
+    nx, ny = occ.shape
+    best = min(p[0], p[1], nx - p[0], ny - p[1])
     for i, j in zip(*np.nonzero(occ)):
         dx = max(i - p[0], 0.0, p[0] - (i + 1))
         dy = max(j - p[1], 0.0, p[1] - (j + 1))
