@@ -195,3 +195,127 @@ def test_issue9_the_maximum_number_of_regions_plans():
     assert ts.labels.max() == 1 << (MAX_REGIONS - 1)
     assert list(ts.states_with(last)) == [ts.index((1, 6))]
     assert plan_reference(ts, f"F {last} & F r0").cells[-1] in ((1, 6), (0, 0))
+
+
+# ---- 4. map sizes and values ------------------------------------------------------------------
+GRID = "\n".join(["#" * 12] + ["#" + "." * 10 + "#"] * 8 + ["#" * 12]) + "\n"
+TOML = """name = "tiny"
+[map]
+{map}
+[start]
+position = [2.5, 2.5]
+[regions]
+g1 = {g1}
+[spec]
+ltl = "F g1"
+"""
+
+
+def _scenario_file(tmp_path, map_lines='grid = "m.txt"', g1="[7.0, 9.0, 6.0, 8.0]"):
+    (tmp_path / "m.txt").write_text(GRID)
+    p = tmp_path / "s.toml"
+    p.write_text(TOML.format(map=map_lines, g1=g1))
+    return p
+
+
+def _png_header(path, width, height):
+    """A PNG file that declares ``width x height`` pixels but holds no image data (a few bytes)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b""))
+                     + chunk(b"IEND", b""))
+    return path
+
+
+@pytest.mark.parametrize("g1", ["[inf, 9.0, 6.0, 8.0]", "[7.0, 9.0, nan, 8.0]", "[-inf, inf, 6.0, 8.0]"])
+def test_issue9_region_with_inf_or_nan_coordinates(tmp_path, g1):
+    from tlnav_lib import load_scenario
+
+    with pytest.raises(ScenarioError, match=r"key 'regions\.g1'.*finite"):
+        load_scenario(_scenario_file(tmp_path, g1=g1))
+
+
+def test_issue9_box_with_nan_is_a_map_error():
+    from tlnav_lib.errors import MapError
+    from tlnav_lib.maps import Box
+
+    with pytest.raises(MapError, match="finite"):
+        Box(0.0, float("nan"), 0.0, 1.0)
+
+
+@pytest.mark.parametrize("value, why", [("1e300", "between 0.001 and 1000 m"), ("1e-9", "between"),
+                                        ("0.0", "must be positive"), ("-2.0", "must be positive"),
+                                        ("inf", "expected a number")])
+def test_issue9_cell_size_out_of_range(tmp_path, value, why):
+    from tlnav_lib import load_scenario
+
+    with pytest.raises(ScenarioError, match=rf"key 'map\.cell_size'.*{why}"):
+        load_scenario(_scenario_file(tmp_path, map_lines=f'grid = "m.txt"\ncell_size = {value}'))
+
+
+def test_issue9_grid_map_with_huge_cell_size_is_refused():
+    from tlnav_lib.errors import MapError
+
+    with pytest.raises(MapError, match="between 0.001 and 1000 m, got 1e\\+300 m"):
+        GridMap(np.zeros((3, 3), bool), 1e300)
+
+
+@pytest.mark.parametrize("extra", ["shape = [100000, 100000]", "upsample = 2000", "shape = [10000, 10000]\nupsample = 3"])
+def test_issue9_huge_shape_or_upsample_refused_with_memory_estimate(tmp_path, extra):
+    from PIL import Image
+    from tlnav_lib import load_scenario
+    from tlnav_lib.maps import MAX_CELLS
+
+    Image.new("L", (12, 10), 255).save(tmp_path / "m.png")
+    with pytest.raises(ScenarioError, match=rf"more than the limit of {MAX_CELLS:,}.*about [\d,.]+ GB"):
+        load_scenario(_scenario_file(tmp_path, map_lines=f'image = "m.png"\n{extra}'))
+
+
+@pytest.mark.parametrize("size", [(20000, 20000), (10000, 10000), (8000, 8000)])
+def test_issue9_huge_png_refused_before_decoding(tmp_path, size):
+    # 20000 x 20000 raised PIL's DecompressionBombError; 10000 x 10000 made PIL warn; 8000 x 8000
+    # passes PIL's checks but needs gigabytes once planned on.
+    from tlnav_lib.errors import MapError
+    from tlnav_lib.maps import MAX_CELLS, load_image_map
+
+    path = _png_header(tmp_path / "big.png", *size)
+    pixels = size[0] * size[1]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # and nothing is printed or warned
+        with pytest.raises(MapError, match=rf"{pixels:,} pixels, more than the limit of {MAX_CELLS:,}.*GB"):
+            load_image_map(path)
+
+
+def test_issue9_oversized_occupancy_array_is_refused():
+    from tlnav_lib.errors import MapError
+    from tlnav_lib.maps import MAX_CELLS
+
+    with pytest.raises(MapError, match=f"more than the limit of {MAX_CELLS:,}"):
+        GridMap(np.zeros((MAX_CELLS // 1000 + 1, 1000), bool))
+
+
+MOVINGAI = "type octile\nheight {h}\nwidth {w}\nmap\n" + "....\n" * 3
+
+
+@pytest.mark.parametrize("text, where", [
+    ("type octile\nheight 3\nheight 3\nwidth 4\nmap\n" + "....\n" * 3, "line 3: a second 'height' line"),
+    (MOVINGAI.format(h="３", w=4), "line 2: header 'height ３' is not a positive integer"),
+    (MOVINGAI.format(h=3, w="４"), "line 3: header 'width ４' is not a positive integer"),
+    (MOVINGAI.format(h="²", w=4), "line 2: header 'height ²'"),
+    (MOVINGAI.format(h=100000, w=100000), "more than the limit"),
+])
+def test_issue9_movingai_header_duplicate_or_non_ascii_digits(tmp_path, text, where):
+    from tlnav_lib.errors import MapError
+    from tlnav_lib.maps import load_movingai_map
+
+    p = tmp_path / "m.map"
+    p.write_text(text, encoding="utf-8")
+    with pytest.raises(MapError, match=where):
+        load_movingai_map(p)

@@ -12,6 +12,8 @@ matplotlib use ``imshow(grid_map.occupied.T, origin="lower", extent=grid_map.ext
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +28,35 @@ FREE_CHARS = frozenset(".")
 #: MovingAI benchmark characters (https://movingai.com/benchmarks/formats.html).
 MOVINGAI_FREE = frozenset(".GS")
 MOVINGAI_BLOCKED = frozenset("@OTW")
+#: Most cells (or image pixels) a map may have: 50 million, e.g. 7000 x 7000.
+MAX_CELLS = 50_000_000
+#: Rough memory, bytes per cell, of planning on a map (occupancy, exact distance field, inflated
+#: map, transition system arrays): what the refusal message's estimate is based on.
+BYTES_PER_CELL = 120
+#: Allowed cell sizes, metres (1 mm to 1 km).
+MIN_CELL_SIZE, MAX_CELL_SIZE = 1e-3, 1e3
+
+
+def check_map_size(columns: int, rows: int, source: str = "map") -> None:
+    """Raise MapError when a ``columns x rows`` map exceeds :data:`MAX_CELLS` (with a memory estimate)."""
+    cells = int(columns) * int(rows)
+    if cells > MAX_CELLS:
+        raise MapError(
+            f"{source}: a {columns} x {rows} map has {cells:,} cells, more than the limit of "
+            f"{MAX_CELLS:,}; planning on it would need about {cells * BYTES_PER_CELL / 1e9:,.1f} GB "
+            "of memory. Use a coarser grid (larger cell size, smaller shape or upsample)"
+        )
+
+
+def check_cell_size(cell_size, source: str = "map") -> float:
+    """The cell size as a float, or MapError unless it is a number in [1 mm, 1 km]."""
+    if (isinstance(cell_size, bool) or not isinstance(cell_size, (int, float, np.integer, np.floating))
+            or not math.isfinite(cell_size)):
+        raise MapError(f"{source}: cell size must be a finite number of metres, got {cell_size!r}")
+    if not MIN_CELL_SIZE <= cell_size <= MAX_CELL_SIZE:
+        raise MapError(f"{source}: cell size must be between {MIN_CELL_SIZE:g} and {MAX_CELL_SIZE:g} m, "
+                       f"got {cell_size:g} m")
+    return float(cell_size)
 
 
 @dataclass(frozen=True)
@@ -38,6 +69,10 @@ class Box:
     y_max: float
 
     def __post_init__(self):
+        values = (self.x_min, self.x_max, self.y_min, self.y_max)
+        if not all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+                   and math.isfinite(v) for v in values):
+            raise MapError(f"box {list(values)} must have four finite coordinates in metres")
         if not (self.x_min <= self.x_max and self.y_min <= self.y_max):
             raise MapError(
                 f"box [{self.x_min}, {self.x_max}] x [{self.y_min}, {self.y_max}] is empty: "
@@ -95,6 +130,8 @@ class GridMap:
             raise MapError(f"cell size must be a finite number of metres, got {self.cell_size!r}")
         if self.cell_size <= 0:
             raise MapError(f"cell size must be positive, got {self.cell_size} m")
+        check_cell_size(self.cell_size, "occupancy grid")
+        check_map_size(occ.shape[0], occ.shape[1], "occupancy grid")
         occ = occ.astype(bool, copy=True)
         occ.setflags(write=False)
         object.__setattr__(self, "occupied", occ)
@@ -360,6 +397,7 @@ def parse_text_map(text: str, cell_size: float = 1.0, source: str = "<text>") ->
     if not lines:
         raise MapError(f"{source}: the text grid is empty")
     width = len(lines[0])
+    check_map_size(width, len(lines), source)
     rows = _parse_rows(lines, 1, source, WALL_CHARS, FREE_CHARS,
                        lambda n, k: f"line {n} has {k} characters but line 1 has {width}: "
                        "all lines of a text grid must have the same length",
@@ -385,7 +423,7 @@ def load_movingai_map(path, cell_size: float = 1.0) -> GridMap:
     """
     text = _read_text(path)
     lines = text.splitlines()
-    header: dict[str, str] = {}
+    header: dict[str, tuple[str, int]] = {}  # key -> (value, line number)
     k = 0
     while k < len(lines) and lines[k].strip().lower() != "map":
         parts = lines[k].split()
@@ -395,16 +433,25 @@ def load_movingai_map(path, cell_size: float = 1.0) -> GridMap:
                     f"{path}: line {k + 1}: expected a header line 'type|height|width VALUE' or 'map', "
                     f"got {lines[k]!r}"
                 )
-            header[parts[0].lower()] = parts[1]
+            key = parts[0].lower()
+            if key in header:
+                raise MapError(f"{path}: line {k + 1}: a second '{key}' line (the first is line "
+                               f"{header[key][1]}); the header must give each of type, height, width once")
+            header[key] = (parts[1], k + 1)
         k += 1
     if k == len(lines):
         raise MapError(f"{path}: no 'map' line: not a MovingAI .map file")
     for key in ("height", "width"):
         if key not in header:
             raise MapError(f"{path}: header has no '{key}' line")
-        if not header[key].isdigit() or int(header[key]) == 0:
-            raise MapError(f"{path}: header '{key} {header[key]}' is not a positive integer")
+        value, line = header[key]
+        # ASCII digits only: str.isdigit() also accepts '２５６' and '²'.
+        if not re.fullmatch(r"[0-9]+", value) or int(value) == 0:
+            raise MapError(f"{path}: line {line}: header '{key} {value}' is not a positive integer "
+                           "(ASCII digits 0-9)")
+    header = {key: v for key, (v, _) in header.items()}
     h, w = int(header["height"]), int(header["width"])
+    check_map_size(w, h, str(path))
     body = lines[k + 1 :]
     while body and not body[-1].strip():
         body.pop()
@@ -443,18 +490,42 @@ def load_image_map(
     path = Path(path)
     if not path.exists():
         raise MapError(f"{path}: map image not found")
-    try:
-        with Image.open(path) as im:
-            grey = im.convert("L")
-    except (UnidentifiedImageError, OSError) as exc:
-        raise MapError(f"{path}: cannot read the image ({exc})") from None
     if shape is not None:
         cols, rows = shape
         if not (isinstance(cols, int) and isinstance(rows, int) and cols > 0 and rows > 0):
             raise MapError(f"{path}: shape must be two positive integers [columns, rows], got {shape!r}")
-        grey = grey.resize((cols, rows), Image.BOX)
-    if not isinstance(upsample, int) or upsample < 1:
+    if isinstance(upsample, bool) or not isinstance(upsample, int) or upsample < 1:
         raise MapError(f"{path}: upsample must be a positive integer, got {upsample!r}")
+    check_cell_size(cell_size, str(path))
+    def too_big(size_text: str, pixels: int):
+        return MapError(
+            f"{path}: the image has {size_text} pixels, more than the limit of {MAX_CELLS:,} "
+            f"(decoding it needs about {pixels * 4 / 1e9:,.1f} GB); scale it down first"
+        )
+
+    try:
+        with warnings.catch_warnings():
+            # PIL warns past 89 M pixels and raises past 179 M: both are over our limit anyway.
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            im = Image.open(path)  # reads the header only
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        m = re.search(r"\((\d+) pixels\)", str(exc))
+        pixels = int(m.group(1)) if m else 2 * MAX_CELLS
+        raise too_big(f"{pixels:,}", pixels) from None
+    except (UnidentifiedImageError, OSError) as exc:
+        raise MapError(f"{path}: cannot read the image ({exc})") from None
+    try:
+        with im:
+            width_px, height_px = im.size
+            if width_px * height_px > MAX_CELLS:  # refused before decoding
+                raise too_big(f"{width_px} x {height_px} = {width_px * height_px:,}", width_px * height_px)
+            cols, rows = shape if shape is not None else (width_px, height_px)
+            check_map_size(cols * upsample, rows * upsample, f"{path} (shape [{cols}, {rows}], upsample {upsample})")
+            grey = im.convert("L")
+    except (UnidentifiedImageError, OSError) as exc:
+        raise MapError(f"{path}: cannot read the image ({exc})") from None
+    if shape is not None:
+        grey = grey.resize((cols, rows), Image.BOX)
     a = np.asarray(grey, dtype=float) / 255.0  # (rows, cols), top row first
     wall = a < threshold
     if upsample > 1:

@@ -40,7 +40,7 @@ from typing import Any, Mapping
 
 from .errors import MapError, ScenarioError
 from .ltl import IDENTIFIER_RULE, KEYWORDS, identifier_problem
-from .maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map
+from .maps import Box, GridMap, check_cell_size, load_image_map, load_movingai_map, load_text_map
 
 #: Name of the proposition that holds on the inflated walls.
 OBSTACLE = "obstacle"
@@ -198,6 +198,8 @@ class _Reader:
         if (not isinstance(v, list) or len(v) != n
                 or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in v)):
             self.fail(full, f"expected {what} (a list of {n} numbers), got {v!r}")
+        if not all(math.isfinite(a) for a in v):
+            self.fail(full, f"expected {what} (finite numbers), got {v!r}")
         return [float(a) for a in v]
 
     def string(self, t: Mapping, key: str, prefix: str) -> str:
@@ -257,6 +259,10 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
 
     m = r.table(doc, "map")
     cell_size = r.number(m, "cell_size", "map", default=1.0, positive=True)
+    try:
+        check_cell_size(cell_size)
+    except MapError as exc:
+        r.fail("map.cell_size", str(exc).removeprefix("map: "))
     inflate = r.number(m, "inflate", "map", default=0.0, nonneg=True)
     if grid_map is None:
         grid_map = _load_map(r, m, base_dir, cell_size)
