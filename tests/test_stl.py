@@ -300,3 +300,23 @@ def test_phi_robustness_and_map_signals():
     assert comps["margin"] == pytest.approx(comps["safety"] - 0.5)
     signals = map_signals(gm, xy, {"g1": goal})
     assert robustness("alw (d > 0.5) & ev g1", signals) == pytest.approx(min(comps["margin"], comps["goal"]))
+
+
+# ---------------------------------------------------------------------------- box margin (the MILP's box robustness)
+
+
+def test_box_margin_is_the_min_of_the_four_sides_and_box_depth_inside():
+    from tlnav_lib.stl import box_margin
+
+    rng = np.random.default_rng(5)
+    box = Box(1.0, 4.0, -2.0, 0.5)
+    p = rng.uniform(-3, 7, size=(500, 2))
+    brute = np.array([min(x - 1.0, 4.0 - x, y + 2.0, 0.5 - y) for x, y in p])
+    np.testing.assert_allclose(box_margin(box, p), brute, atol=1e-12)
+    inside = (brute >= 0)
+    np.testing.assert_allclose(box_margin(box, p)[inside], box_depth(box, p)[inside], atol=1e-12)
+    # outside: minus the larger axis distance (L-infinity), never less than minus the Euclidean one
+    out = ~inside
+    assert (box_margin(box, p)[out] >= box_depth(box, p)[out] - 1e-12).all()
+    theirs = _rtamt_robustness("always((g > 0))", {"g": box_margin(box, p[:20])})
+    assert robustness("G (g > 0)", {"g": box_margin(box, p[:20])}) == pytest.approx(theirs[0])

@@ -39,7 +39,8 @@ Text syntax (see :func:`parse_stl`)::
 
 A bare signal name used as a formula means ``name > 0``.  Map signals: :func:`wall_distance`
 (signed distance to the walls of the **non-inflated** map, metres) and :func:`box_depth` (signed
-depth inside a region box, metres); the paper's robustness numbers come from
+depth inside a region box, metres) and :func:`box_margin` (its L∞ form, the MILP-encodable box
+robustness of :mod:`tlnav_lib.stl_milp`); the paper's robustness numbers come from
 :func:`safety_robustness`, :func:`goal_robustness` and :func:`phi_robustness`.
 """
 
@@ -740,6 +741,29 @@ def box_depth(box, xy) -> np.ndarray:
     dx = np.maximum.reduce([box.x_min - x, np.zeros_like(x), x - box.x_max])
     dy = np.maximum.reduce([box.y_min - y, np.zeros_like(y), y - box.y_max])
     return np.where(inside_depth >= 0, inside_depth, -np.hypot(dx, dy))
+
+
+def box_margin(box, xy) -> np.ndarray:
+    """Signal ``r(t)``: the signed box margin ``min(x - x_min, x_max - x, y - y_min, y_max - y)``, metres.
+
+    The usual box robustness of STL synthesis (Raman et al. 2014, stlpy): the minimum of four
+    affine functions of the position, so an MILP can encode it exactly. Inside the box it equals
+    :func:`box_depth`; outside it is minus the larger axis distance to the box (the L∞ distance),
+    not the Euclidean one.
+
+    Parameters
+    ----------
+    box : Box
+        Has ``x_min, x_max, y_min, y_max`` in metres.
+    xy : array_like, shape (N, 2)
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    p = _points(xy)
+    x, y = p[:, 0], p[:, 1]
+    return np.minimum.reduce([x - box.x_min, box.x_max - x, y - box.y_min, box.y_max - y])
 
 
 def map_signals(grid_map, xy, regions: Mapping[str, object] | None = None, *, wall_signal: str = "d") -> dict[str, np.ndarray]:

@@ -1,0 +1,902 @@
+"""The monolithic approach the paper improves on: the whole task as one STL mixed-integer program.
+
+Instead of planning symbolically first and then tracking the reference (:mod:`tlnav_lib.pipeline`),
+the task (goals, their order, walls, the safety margin) is written in bounded-time STL over the
+position of the double integrator and solved as one MILP, the standard approach of Raman et al.
+(2014), Belta & Sadraddini (2019) and ``stlpy``. Same dynamics, same solver (cvxpy + HiGHS on one
+thread), so the two approaches can be measured side by side (``benchmarks/bench_stl_milp.py``).
+
+STL (the text syntax of :func:`tlnav_lib.stl.parse_stl`, bounds in seconds)
+-----------------------------------------------------------------------------
+Signals: ``x``, ``y`` (position, m) and one signal per named region, its signed box margin
+:func:`tlnav_lib.stl.box_margin` ``min(x − x_min, x_max − x, y − y_min, y_max − y)``. A bare region
+name ``g1`` means ``g1 > 0`` ("inside g1"). Predicates must be affine in ``x``, ``y`` plus at most one
+region signal; operators ``! & | -> F[a,b] G[a,b] U[a,b]`` (unbounded ones run to the horizon's end,
+rtamt's convention, as in :mod:`tlnav_lib.stl`). The robustness is rtamt's, so the MILP's
+robustness variable equals :func:`tlnav_lib.stl.robustness` of the returned trajectory at the optimum.
+
+Encoding (standard big-M, one binary per predicate instance and time step)
+--------------------------------------------------------------------------
+Negations are pushed to the predicates; a predicate is a conjunction of half-planes
+``a·p_t + b >= ρ`` (a region: its four sides) and gets one binary ``z``: ``a·p_t + b >= ρ − M (1 − z)``
+with a tight ``M`` from per-step position bounds (the box reachable from the start at rest within the
+world). Conjunctions and disjunctions are linear constraints on continuous ``w ∈ [0, 1]``
+(``w <= z_i``, ``w <= Σ z_i``), so only predicates carry binaries; parts of the formula that must hold
+(the top conjunction, ``G`` below it) are written as hard constraints with no binary at all;
+predicates that always or never hold within the bounds are folded away.
+
+The map as STL
+--------------
+The walls of a grid map become axis-aligned rectangles (:func:`wall_rectangles`: maximal merges of
+wall cells; rectangles no free cell touches are dropped, they cannot be reached without first
+passing a kept one), grown by ``rho_min`` (+ tolerance), and safety is ``G[0,T] ¬wall_k`` for each.
+Certified between samples as the tracking MILP does: per step ``k``, rectangle and side, one binary
+puts both samples ``p_k, p_{k+1}`` and the ZOH Bézier control point ``p_k + v_k dt/2`` on the same
+outer side, so the whole arc is at distance ``>= rho_min`` from the walls. The map's edge is a wall:
+positions (and control points) stay ``rho_min`` inside it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from .dynamics import zoh_double_integrator
+from .errors import InfeasibleError, SolverError, SpecError, TlnavError
+from .maps import Box, GridMap
+from .milp import HIGHS_DEFAULTS, _highs_session, _simulate
+from .stl import (Always, And, Arith, Const, Eventually, Implies, Negate, Not, Num, Or, Predicate, Until, Var,
+                  box_margin, parse_stl, robustness)
+
+__all__ = [
+    "StlMilpSettings", "StlMilpResult", "synthesize", "synthesize_scenario", "ltl_to_stl", "wall_rectangles",
+    "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
+]
+
+#: Signals of the position (metres).
+POSITION_SIGNALS = ("x", "y")
+OBJECTIVES = ("robustness", "input")
+DISCRETIZATIONS = ("zoh", "euler")
+
+
+@dataclass(frozen=True)
+class StlMilpSettings:
+    """Options of :func:`synthesize`.
+
+    Attributes
+    ----------
+    horizon : int
+        ``H``: number of steps; samples ``0..H`` at ``k · dt`` seconds.
+    objective : {"robustness", "input"}
+        ``"robustness"``: maximise the spec's robustness ρ (ties broken by a tiny input cost);
+        ``"input"``: minimise ``q1 Σ‖u_k‖₁`` subject to ρ >= ``min_robustness``.
+    min_robustness : float or None
+        Lower bound on ρ in metres (0: the spec holds; 0.5: goals entered 0.5 m deep, like the
+        tracking MILP's ``goal_margin_m``). None with ``"robustness"``: no bound (least violation).
+    end_at_rest : bool
+        ``v_H = 0``.
+    discretization : {"zoh", "euler"}
+        Exact zero-order hold (default) or forward Euler (``p⁺ = p + dt v``, ``v⁺ = v + dt u``,
+        stlpy's ``DoubleIntegrator``). With Euler the straight segment between samples is certified.
+    time_limit_s : float
+        HiGHS time limit, seconds (the incumbent is returned with status ``"time_limit"``).
+    mip_gap : float
+        Relative MIP gap at which HiGHS stops.
+    threads : int
+        HiGHS threads.
+    tolerance_m : float
+        Extra growth of the wall rectangles and shrink of the world (metres) absorbing the solver's
+        feasibility tolerance.
+    continuous_safety : bool
+        Also keep the ZOH Bézier control point on the safe side (the arc, not only the chord).
+    simulate : bool
+        Simulate the unicycle under the solution's accelerations.
+    highs_options : mapping
+        Extra HiGHS options.
+    """
+
+    horizon: int = 40
+    objective: str = "robustness"
+    min_robustness: float | None = 0.0
+    end_at_rest: bool = True
+    discretization: str = "zoh"
+    time_limit_s: float = 60.0
+    mip_gap: float = 1e-2
+    threads: int = 1
+    tolerance_m: float = 1e-3
+    continuous_safety: bool = True
+    simulate: bool = True
+    highs_options: Any = ()
+
+    def __post_init__(self):
+        if not (isinstance(self.horizon, (int, np.integer)) and not isinstance(self.horizon, bool) and self.horizon >= 1):
+            raise TlnavError(f"StlMilpSettings.horizon must be a positive whole number of steps, got {self.horizon!r}")
+        if self.objective not in OBJECTIVES:
+            raise TlnavError(f"StlMilpSettings.objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
+        if self.discretization not in DISCRETIZATIONS:
+            raise TlnavError(f"StlMilpSettings.discretization must be one of {', '.join(DISCRETIZATIONS)}, "
+                             f"got {self.discretization!r}")
+        if self.min_robustness is None and self.objective == "input":
+            raise TlnavError("StlMilpSettings.min_robustness must be a number with objective 'input'")
+        for name in ("time_limit_s", "mip_gap", "tolerance_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise TlnavError(f"StlMilpSettings.{name} must be a non-negative number, got {v!r}")
+        if not (isinstance(self.threads, int) and self.threads >= 1):
+            raise TlnavError(f"StlMilpSettings.threads must be a positive integer, got {self.threads!r}")
+        object.__setattr__(self, "highs_options", tuple(sorted(dict(self.highs_options).items())))
+
+
+@dataclass(frozen=True)
+class StlMilpResult:
+    """A solution of the monolithic STL MILP (or why there is none).
+
+    Attributes
+    ----------
+    status : str
+        ``"optimal"`` (within ``mip_gap``), ``"time_limit"`` (an incumbent, ``gap`` says how good),
+        ``"infeasible"`` or ``"no_solution"`` (time limit before any incumbent, or solver failure).
+    formula : str
+        The STL formula solved (bounds in samples), without the wall constraints.
+    robustness : float
+        The MILP's robustness variable ρ (m); NaN without a solution.
+    robustness_check : float
+        :func:`tlnav_lib.stl.robustness` of the returned samples (m); equals ``robustness`` at the
+        optimum with objective ``"robustness"``; ``>= robustness`` otherwise.
+    J : float
+        ``q1 Σ‖u_k‖₁`` of the solution (the input part of the tracking MILP's J).
+    sum_u1 : float
+        ``Σ‖u_k‖₁`` (m/s²).
+    t, x, y, vx, vy : ndarray, shape (H+1,)
+        Samples (s, m, m/s); empty without a solution.
+    ax, ay : ndarray, shape (H,)
+        Accelerations held over each step (m/s²).
+    rho : dict
+        ``safety``: min distance of the samples to the walls (m; NaN without a map), ``margin``:
+        safety − rho_min, ``unicycle_safety``: the same for the simulated unicycle.
+    sizes : dict
+        ``variables``, ``binaries``, ``constraints`` (scalar rows), ``horizon``, ``wall_rectangles``
+        (after dropping unreachable ones), ``wall_binaries``, ``spec_binaries``.
+    timings : dict
+        Seconds: ``build_s``, ``compile_s``, ``solve_s``, ``simulate_s``, ``total_s``.
+    gap : float or None
+        Relative MIP gap reached (HiGHS).
+    mip_bound : float or None
+        HiGHS's dual bound on the objective.
+    unicycle : object or None
+        :class:`~tlnav_lib.dynamics.UnicycleTrajectory` under the solution's accelerations.
+    walls : tuple of Box
+        The wall rectangles (not grown).
+    warnings : tuple of str
+    """
+
+    status: str
+    formula: str
+    robustness: float
+    robustness_check: float
+    J: float
+    sum_u1: float
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    rho: dict
+    sizes: dict
+    timings: dict
+    gap: float | None = None
+    mip_bound: float | None = None
+    unicycle: Any = None
+    walls: tuple = ()
+    warnings: tuple = ()
+
+    @property
+    def solved(self) -> bool:
+        """Whether a trajectory was found (optimal or at the time limit)."""
+        return self.status in ("optimal", "time_limit")
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Sample positions ``(H+1, 2)`` in metres."""
+        return np.stack([self.x, self.y], axis=1)
+
+    def to_json(self) -> dict:
+        """Plain JSON-serialisable dictionary in the shape of ``tlnav plan``'s output."""
+        num = lambda v: None if v is None or not math.isfinite(float(v)) else float(v)  # noqa: E731
+        traj = uni = None
+        if self.solved:
+            traj = {k: np.asarray(getattr(self, k), float).tolist() for k in ("t", "x", "y", "vx", "vy", "ax", "ay")}
+            if self.unicycle is not None:
+                uni = {k: np.asarray(getattr(self.unicycle, k), float).tolist()
+                       for k in ("t", "x", "y", "theta", "v", "omega")}
+        return {
+            "planner": "stl-milp", "status": self.status, "spec": self.formula,
+            "robustness": num(self.robustness), "robustness_check": num(self.robustness_check),
+            "trajectory": traj, "unicycle": uni, "rho": {k: num(v) for k, v in self.rho.items()},
+            "J": num(self.J), "timings": {k: num(v) for k, v in self.timings.items()},
+            "milp": {k: int(v) for k, v in self.sizes.items()} | {"status": self.status, "gap": num(self.gap)},
+            "warnings": list(self.warnings),
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# Walls as rectangles
+# ---------------------------------------------------------------------------------------------
+def wall_rectangles(grid_map: GridMap, *, reachable_only: bool = True) -> tuple[Box, ...]:
+    """The walls of a grid map as axis-aligned rectangles in metres.
+
+    Wall cells are merged greedily into maximal rectangles (runs along x, then grown along y while
+    the whole run is wall). With ``reachable_only`` the rectangles that no free cell touches (8
+    neighbours) are dropped: a path from free space reaches them only through a kept one. The
+    map's edge is not included (callers keep positions inside the map).
+
+    Parameters
+    ----------
+    grid_map : GridMap
+    reachable_only : bool
+
+    Returns
+    -------
+    tuple of Box
+    """
+    occ = np.asarray(grid_map.occupied, bool)
+    nx_, ny_ = occ.shape
+    used = np.zeros_like(occ)
+    free = np.pad(~occ, 1, constant_values=False)
+    near_free = np.zeros_like(occ)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            near_free |= free[1 + di: 1 + di + nx_, 1 + dj: 1 + dj + ny_]
+    s = grid_map.cell_size
+    out = []
+    for j in range(ny_):
+        for i in range(nx_):
+            if not occ[i, j] or used[i, j]:
+                continue
+            i1 = i
+            while i1 + 1 < nx_ and occ[i1 + 1, j] and not used[i1 + 1, j]:
+                i1 += 1
+            j1 = j
+            while j1 + 1 < ny_ and occ[i:i1 + 1, j1 + 1].all() and not used[i:i1 + 1, j1 + 1].any():
+                j1 += 1
+            used[i:i1 + 1, j:j1 + 1] = True
+            if reachable_only and not near_free[i:i1 + 1, j:j1 + 1].any():
+                continue
+            out.append(Box(i * s, (i1 + 1) * s, j * s, (j1 + 1) * s))
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Signals and the LTL task
+# ---------------------------------------------------------------------------------------------
+def _boxes(regions: Mapping) -> dict[str, Box]:
+    out = {}
+    for name, r in (regions or {}).items():
+        box = r if isinstance(r, Box) else getattr(r, "box", None)
+        if not isinstance(box, Box):
+            raise TlnavError(f"region {name!r} must be a Box or have a .box, got {r!r}")
+        if name in POSITION_SIGNALS:
+            raise SpecError(f"region name {name!r} clashes with the position signal {name!r} of the STL MILP")
+        out[name] = box
+    return out
+
+
+def stl_signals(xy, regions: Mapping) -> dict[str, np.ndarray]:
+    """The signals the STL MILP's formulas read: ``x``, ``y`` and each region's box margin (m).
+
+    Parameters
+    ----------
+    xy : array_like, shape (N, 2)
+        Positions in metres.
+    regions : mapping of str to Box (or objects with ``.box``)
+
+    Returns
+    -------
+    dict of str to ndarray (N,)
+    """
+    p = np.asarray(xy, float).reshape(-1, 2)
+    out = {"x": p[:, 0].copy(), "y": p[:, 1].copy()}
+    for name, box in _boxes(regions).items():
+        out[name] = box_margin(box, p)
+    return out
+
+
+def ltl_to_stl(spec, regions, *, obstacle: str = "obstacle"):
+    """The co-safe LTL task of a scenario as an STL formula over the horizon.
+
+    ``F φ`` and ``φ U ψ`` become their unbounded STL forms (satisfied within the horizon), a
+    region ``g`` becomes ``g > 0`` (inside, box margin). ``obstacle`` is the walls, which the MILP
+    avoids by construction: ``!obstacle`` becomes ``true`` (and ``obstacle`` ``false``).
+
+    Parameters
+    ----------
+    spec : str or tlnav_lib.ltl.Formula
+    regions : iterable of str
+        The scenario's region names.
+    obstacle : str
+
+    Returns
+    -------
+    Formula
+        A :mod:`tlnav_lib.stl` formula (bounds in samples).
+
+    Raises
+    ------
+    SpecError
+        For ``X``, ``R``, ``W``, ``M`` and for ``G`` over an eventuality (``G F``, a recurrence),
+        which have no bounded-horizon encoding here; the message names the operator.
+    """
+    from .ltl import parse_ltl, to_nnf
+
+    names = set(regions)
+    f = parse_ltl(spec, names | {obstacle}) if isinstance(spec, str) else spec
+    text = str(f)
+
+    def has_eventuality(g) -> bool:
+        return g.op in ("F", "U", "M") or any(has_eventuality(c) for c in g.children)
+
+    def conv(g):
+        op = g.op
+        if op in ("true", "false"):
+            return Const(op == "true")
+        if op == "ap":
+            return Const(False) if g.name == obstacle else Predicate(Var(g.name), ">", Num(0.0))
+        if op == "!":
+            a = g.children[0]
+            return Const(True) if a.name == obstacle else Not(conv(a))
+        if op in ("&", "|"):
+            a, b = (conv(c) for c in g.children)
+            return _fold(op, a, b)
+        if op == "F":
+            a = conv(g.children[0])
+            return a if isinstance(a, Const) else Eventually(a)
+        if op == "G":
+            if has_eventuality(g.children[0]):
+                raise SpecError(f"in {text!r}: 'G' over an eventuality ({g}) is a recurrence (G F), which has no "
+                                "finite-horizon STL MILP encoding; use a co-safe spec (F, U, G over regions only)")
+            a = conv(g.children[0])
+            return a if isinstance(a, Const) else Always(a)
+        if op == "U":
+            a, b = (conv(c) for c in g.children)
+            return Until(a, b)
+        raise SpecError(f"in {text!r}: operator {op!r} ({g}) is not supported by the STL MILP "
+                        "(use ! & | -> F G U over regions)")
+
+    return conv(to_nnf(f))
+
+
+def _fold(op, a, b):
+    if isinstance(a, Const) or isinstance(b, Const):
+        c, other = (a, b) if isinstance(a, Const) else (b, a)
+        if op == "&":
+            return other if c.value else Const(False)
+        return Const(True) if c.value else other
+    return And(a, b) if op == "&" else Or(a, b)
+
+
+# ---------------------------------------------------------------------------------------------
+# Predicates as linear forms
+# ---------------------------------------------------------------------------------------------
+def _linear(e, regions) -> dict:
+    """``e`` as {signal: coefficient, "": constant}; SpecError if not affine."""
+    if isinstance(e, Num):
+        return {"": float(e.value)}
+    if isinstance(e, Var):
+        return {e.name: 1.0}
+    if isinstance(e, Negate):
+        return {k: -v for k, v in _linear(e.arg, regions).items()}
+    if isinstance(e, Arith):
+        a, b = _linear(e.left, regions), _linear(e.right, regions)
+        if e.op in "+-":
+            s = 1.0 if e.op == "+" else -1.0
+            out = dict(a)
+            for k, v in b.items():
+                out[k] = out.get(k, 0.0) + s * v
+            return out
+        const_a, const_b = set(a) <= {""}, set(b) <= {""}
+        if e.op == "*" and (const_a or const_b):
+            c, other = (a.get("", 0.0), b) if const_a else (b.get("", 0.0), a)
+            return {k: c * v for k, v in other.items()}
+        if e.op == "/" and const_b and b.get("", 0.0) != 0:
+            return {k: v / b[""] for k, v in a.items()}
+    raise SpecError(f"predicate term {e} is not affine in the signals: the STL MILP needs linear predicates")
+
+
+def _rows_of(pred: Predicate, positive: bool, boxes: dict) -> tuple[str, list]:
+    """Rows ``(a_x, a_y, b)`` of a predicate: ("and", rows) means ``min_i a_i·p + b_i``, ("or", rows) max."""
+    lhs, rhs = _linear(pred.lhs, boxes), _linear(pred.rhs, boxes)
+    s = 1.0 if pred.op in (">", ">=") else -1.0
+    if not positive:
+        s = -s
+    lin = {k: s * lhs.get(k, 0.0) - s * rhs.get(k, 0.0) for k in set(lhs) | set(rhs)}
+    unknown = sorted(k for k in lin if k and k not in POSITION_SIGNALS and k not in boxes)
+    if unknown:
+        raise SpecError(f"predicate {pred} reads {', '.join(unknown)}: the STL MILP knows x, y and the regions "
+                        f"{', '.join(sorted(boxes)) or '(none)'}")
+    reg = [k for k in lin if k in boxes and lin[k] != 0]
+    if len(reg) > 1:
+        raise SpecError(f"predicate {pred} combines regions {', '.join(reg)}: use one region per predicate")
+    ax_, ay_, c = lin.get("x", 0.0), lin.get("y", 0.0), lin.get("", 0.0)
+    if not reg:
+        return "and", [(ax_, ay_, c)]
+    k = lin[reg[0]]
+    b = boxes[reg[0]]
+    sides = [(1.0, 0.0, -b.x_min), (-1.0, 0.0, b.x_max), (0.0, 1.0, -b.y_min), (0.0, -1.0, b.y_max)]
+    rows = [(ax_ + k * sx, ay_ + k * sy, c + k * sc) for sx, sy, sc in sides]
+    return ("and" if k > 0 else "or"), rows
+
+
+def _row_range(row, lo, hi) -> tuple[float, float]:
+    """min and max of ``a·p + b`` over the box ``lo <= p <= hi``."""
+    a = np.array(row[:2])
+    mn = row[2] + float(np.sum(np.minimum(a * lo, a * hi)))
+    mx = row[2] + float(np.sum(np.maximum(a * lo, a * hi)))
+    return mn, mx
+
+
+# ---------------------------------------------------------------------------------------------
+# The MILP
+# ---------------------------------------------------------------------------------------------
+class _Rows:
+    """Sparse rows ``Σ coef · var + const >= 0`` over the blocks x (flat, C order), z, w and ρ."""
+
+    def __init__(self):
+        self.r = {"x": [], "z": [], "w": [], "rho": []}
+        self.c = {"x": [], "z": [], "w": [], "rho": []}
+        self.v = {"x": [], "z": [], "w": [], "rho": []}
+        self.const: list[float] = []
+
+    def add(self, terms, const: float) -> None:
+        i = len(self.const)
+        for block, idx, coef in terms:
+            if coef != 0.0:
+                self.r[block].append(i)
+                self.c[block].append(idx)
+                self.v[block].append(coef)
+        self.const.append(float(const))
+
+    def matrix(self, block: str, ncols: int):
+        return sp.csr_matrix((self.v[block], (self.r[block], self.c[block])), shape=(len(self.const), max(ncols, 1)))
+
+
+class _Encoder:
+    """The formula at each sample as constraints on binaries (see the module docstring)."""
+
+    def __init__(self, boxes, lo, hi, rho_lo, rho_hi, rows: _Rows, H: int):
+        self.boxes, self.lo, self.hi = boxes, lo, hi
+        self.rho_lo, self.rho_hi = rho_lo, rho_hi
+        self.rows, self.H = rows, H
+        self.nz = self.nw = 0
+        self.memo: dict = {}
+
+    # literals: True, False, ("z", i) or ("w", i)
+    def _atom_terms(self, row, t):
+        return [("x", 4 * t, row[0]), ("x", 4 * t + 1, row[1]), ("rho", 0, -1.0)]
+
+    def atom(self, kind, rows, t, required):
+        lo, hi = self.lo[t], self.hi[t]
+        ranges = [_row_range(r, lo, hi) for r in rows]
+        if kind == "or":
+            return self.junction("or", [lambda req, r=r: self.atom("and", [r], t, req) for r in rows], required)
+        if any(mx < self.rho_lo for _, mx in ranges):
+            return False
+        live = [(r, mn) for r, (mn, _) in zip(rows, ranges) if mn < self.rho_hi]
+        if not live:
+            return True
+        if required:
+            for r, _ in live:
+                self.rows.add(self._atom_terms(r, t), r[2])
+            return True
+        z = self.nz
+        self.nz += 1
+        for r, mn in live:
+            M = self.rho_hi - mn
+            self.rows.add(self._atom_terms(r, t) + [("z", z, -M)], r[2] + M)
+        return ("z", z)
+
+    def junction(self, kind, makers, required):
+        if kind == "and" and required:
+            for mk in makers:
+                if mk(True) is False:
+                    return False
+            return True
+        lits = []
+        for mk in makers:
+            lit = mk(False)
+            if lit is (kind == "or"):  # True in a disjunction, False in a conjunction decides it
+                return lit
+            if lit is not (kind == "and"):
+                lits.append(lit)
+        if not lits:
+            return kind == "and"
+        if len(lits) == 1 and not required:
+            return lits[0]
+        if kind == "or" and required:
+            if len(lits) == 1:
+                return makers_required_single(self, lits[0])
+            self.rows.add([(b, i, 1.0) for b, i in lits], -1.0)
+            return True
+        w = self.nw
+        self.nw += 1
+        if kind == "and":
+            for b, i in lits:
+                self.rows.add([(b, i, 1.0), ("w", w, -1.0)], 0.0)
+        else:
+            self.rows.add([(b, i, 1.0) for b, i in lits] + [("w", w, -1.0)], 0.0)
+        return ("w", w)
+
+    def window(self, t, lo, hi):
+        last = self.H if hi is None else min(t + hi, self.H)
+        return range(t + lo, last + 1)
+
+    def enc(self, f, t, pos=True, required=False):
+        key = (id(f), t, pos, required)
+        if key in self.memo:
+            return self.memo[key]
+        out = self._enc(f, t, pos, required)
+        self.memo[key] = out
+        return out
+
+    def _enc(self, f, t, pos, required):
+        E = self.enc
+        if isinstance(f, Const):
+            return f.value == pos
+        if isinstance(f, Predicate):
+            kind, rows = _rows_of(f, pos, self.boxes)
+            return self.atom(kind, rows, t, required)
+        if isinstance(f, Not):
+            return E(f.arg, t, not pos, required)
+        if isinstance(f, (And, Or, Implies)):
+            left_pos = pos if not isinstance(f, Implies) else not pos  # a -> b is !a | b
+            conjunctive = isinstance(f, And) == pos if not isinstance(f, Implies) else not pos
+            makers = [lambda req: E(f.left, t, left_pos, req), lambda req: E(f.right, t, pos, req)]
+            return self.junction("and" if conjunctive else "or", makers, required)
+        if isinstance(f, (Always, Eventually)):
+            kind = "and" if isinstance(f, Always) == pos else "or"
+            makers = [lambda req, s=s: E(f.arg, s, pos, req) for s in self.window(t, f.lo, f.hi)]
+            return self.junction(kind, makers, required)
+        if isinstance(f, Until):
+            # ρ = max_{t'} min(ψ(t'), min_{t <= t'' < t'} φ(t''))
+            outer, inner = ("or", "and") if pos else ("and", "or")
+
+            def branch(s):
+                return lambda req: self.junction(
+                    inner, [lambda r2: E(f.right, s, pos, r2)] + [lambda r2, q=q: E(f.left, q, pos, r2) for q in range(t, s)], req)
+
+            return self.junction(outer, [branch(s) for s in self.window(t, f.lo, f.hi)], required)
+        raise SpecError(f"not an STL formula: {f!r}")
+
+
+def makers_required_single(enc: _Encoder, lit):
+    """A required disjunction with one live literal: that literal must be 1."""
+    b, i = lit
+    enc.rows.add([(b, i, 1.0)], -1.0)
+    return True
+
+
+def _reach(H: int, dt: float, u_max: float, v_max: float) -> np.ndarray:
+    """Upper bound (m, per axis) on the distance from a start at rest after k steps, k = 0..H."""
+    k = np.arange(H + 1)
+    v = np.minimum(k * u_max * dt, v_max)
+    d = np.zeros(H + 1)
+    d[1:] = np.cumsum(0.5 * dt * (v[:-1] + v[1:]))
+    return d
+
+
+def _dynamics(dt: float, discretization: str):
+    if discretization == "zoh":
+        return zoh_double_integrator(dt)
+    A = np.eye(4)
+    A[0, 2] = A[1, 3] = dt
+    B = np.zeros((4, 2))
+    B[2, 0] = B[3, 1] = dt
+    return A, B
+
+
+def _walls_rows(rows: _Rows, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0):
+    """Per step, wall and side one binary; the points of the step on that side. Returns (#binaries, #hard)."""
+    nz = nz0
+    for k in range(H):
+        pts = [(lo[k], hi[k], [(4 * k, 1.0)], [(4 * k + 1, 1.0)]),
+               (lo[k + 1], hi[k + 1], [(4 * (k + 1), 1.0)], [(4 * (k + 1) + 1, 1.0)])]
+        if with_control:
+            pts.append((qlo[k], qhi[k], [(4 * k, 1.0), (4 * k + 2, dt / 2)], [(4 * k + 1, 1.0), (4 * k + 3, dt / 2)]))
+        for w in walls:
+            x0, x1, y0, y1 = w.x_min - grow, w.x_max + grow, w.y_min - grow, w.y_max + grow
+            # side rows: (sign on x, sign on y, const): left x0 - x >= 0, right x - x1, below y0 - y, above y - y1
+            sides = ((-1.0, 0.0, x0), (1.0, 0.0, -x1), (0.0, -1.0, y0), (0.0, 1.0, -y1))
+            feasible, done = [], False
+            for sx, sy, c in sides:
+                mins, ok = [], True
+                for plo, phi, _, _ in pts:
+                    mn, mx = _row_range((sx, sy, c), plo, phi)
+                    if mx < 0:
+                        ok = False
+                        break
+                    mins.append(mn)
+                if not ok:
+                    continue
+                if min(mins) >= 0:
+                    done = True  # the bounds already keep the step on this side
+                    break
+                feasible.append(((sx, sy, c), mins))
+            if done:
+                continue
+            if not feasible:
+                raise InfeasibleError(
+                    f"step {k}: the reachable positions [{lo[k][0]:.2f}, {hi[k][0]:.2f}] x [{lo[k][1]:.2f}, {hi[k][1]:.2f}] m "
+                    f"lie inside the wall rectangle [{w.x_min:g}, {w.x_max:g}] x [{w.y_min:g}, {w.y_max:g}] m grown by "
+                    f"{grow:.3f} m: no safe trajectory from this start")
+            single = len(feasible) == 1
+            for (sx, sy, c), mins in feasible:
+                zi = nz
+                if not single:
+                    nz += 1
+                for (_, _, tx, ty), mn in zip(pts, mins):
+                    if mn >= 0:
+                        continue  # this point is on that side anyway
+                    terms = [("x", i, sx * a) for i, a in tx] + [("x", i, sy * a) for i, a in ty]
+                    if single:
+                        rows.add(terms, c)
+                    else:
+                        rows.add(terms + [("z", zi, mn)], c - mn)  # side >= mn (1 - z)
+            if not single:
+                first = nz - len(feasible)
+                rows.add([("z", first + n, 1.0) for n in range(len(feasible))], -1.0)
+    return nz - nz0
+
+
+def synthesize(spec, *, regions: Mapping, start, controller, settings: StlMilpSettings | None = None,
+               grid_map: GridMap | None = None, bounds=None) -> StlMilpResult:
+    """Solve the STL synthesis MILP: a trajectory of the double integrator satisfying ``spec``.
+
+    Parameters
+    ----------
+    spec : str or Formula
+        STL over ``x``, ``y`` and the regions (text of :func:`tlnav_lib.stl.parse_stl`, interval
+        bounds in **seconds**, multiples of ``controller.dt``), or a formula with bounds in samples.
+    regions : mapping of str to Box (or objects with ``.box``)
+    start : (float, float)
+        Start position (m); the vehicle starts at rest.
+    controller : ControllerSettings
+        ``dt`` (s), ``u_max`` (m/s²), ``v_max`` (m/s) per axis, ``rho_min`` (m, clearance from the
+        walls of ``grid_map``), ``q1`` (weight of Σ‖u‖₁).
+    settings : StlMilpSettings, optional
+    grid_map : GridMap, optional
+        The raw map: its walls become rectangles kept ``rho_min`` away, samples and ZOH arcs; the
+        map's edge is a wall.
+    bounds : (x_min, x_max, y_min, y_max), optional
+        Position bounds (m) without a map (required then: big-M needs bounded positions).
+
+    Returns
+    -------
+    StlMilpResult
+        ``status`` says whether a trajectory was found; infeasibility is a status, not an error.
+
+    Raises
+    ------
+    SpecError
+        The formula reads unknown signals or has a non-affine predicate.
+    InfeasibleError
+        The start is too close to a wall or outside the bounds (named).
+    SolverError
+        HiGHS failed.
+    """
+    t_all = time.perf_counter()
+    settings = settings or StlMilpSettings()
+    boxes = _boxes(regions)
+    dt, u_max, v_max = (float(getattr(controller, n)) for n in ("dt", "u_max", "v_max"))
+    q1 = float(controller.q1)
+    rho_min = float(controller.rho_min) if grid_map is not None else 0.0
+    H = int(settings.horizon)
+    formula = parse_stl(spec, set(boxes) | set(POSITION_SIGNALS), dt=dt) if isinstance(spec, str) else spec
+    start = np.asarray(start, float).reshape(2)
+    warnings: list[str] = []
+
+    # world box and per-step position bounds
+    tol = settings.tolerance_m
+    if grid_map is not None:
+        m = rho_min + tol
+        world = np.array([[m, m], [grid_map.width - m, grid_map.height - m]])
+        d0 = float(grid_map.signed_distance(start[None])[0])
+        if d0 < rho_min + tol:
+            raise InfeasibleError(f"the start ({start[0]:.2f}, {start[1]:.2f}) is {d0:.2f} m from the nearest wall or "
+                                  f"the map's edge, less than rho_min = {rho_min:g} m (+ tolerance)")
+    elif bounds is not None:
+        b = [float(v) for v in bounds]
+        world = np.array([[b[0], b[2]], [b[1], b[3]]])
+    else:
+        raise TlnavError("synthesize needs a grid_map or position bounds (x_min, x_max, y_min, y_max)")
+    if not ((world[0] <= start) & (start <= world[1])).all():
+        raise InfeasibleError(f"the start ({start[0]:.2f}, {start[1]:.2f}) is outside the allowed positions "
+                              f"[{world[0, 0]:g}, {world[1, 0]:g}] x [{world[0, 1]:g}, {world[1, 1]:g}] m")
+    d = _reach(H, dt, u_max, v_max)[:, None]
+    lo = np.maximum(start - d, world[0])
+    hi = np.minimum(start + d, world[1])
+    qlo, qhi = np.maximum(lo - v_max * dt / 2, world[0]), np.minimum(hi + v_max * dt / 2, world[1])
+
+    # robustness range: any predicate's value over the world bounds it
+    span = []
+    stack = [formula]
+    while stack:
+        g = stack.pop()
+        if isinstance(g, Predicate):
+            for pos in (True, False):
+                span += [_row_range(r, world[0], world[1])[1] for r in _rows_of(g, pos, boxes)[1]]
+        for name in ("arg", "left", "right"):
+            if hasattr(g, name) and not isinstance(getattr(g, name), (Var, Num, Arith, Negate)):
+                stack.append(getattr(g, name))
+    r_cap = max(span) if span else 0.0
+    if settings.objective == "robustness":
+        rho_lo = -r_cap if settings.min_robustness is None else float(settings.min_robustness)
+        rho_hi = max(r_cap, rho_lo)
+    else:
+        rho_lo = rho_hi = float(settings.min_robustness)
+
+    t0 = time.perf_counter()
+    rows = _Rows()
+    enc = _Encoder(boxes, lo, hi, rho_lo, rho_hi, rows, H)
+    top = enc.enc(formula, 0, True, True)
+    spec_binaries = enc.nz
+    walls: tuple = ()
+    wall_bins = 0
+    ctrl_pts = settings.continuous_safety and settings.discretization == "zoh"
+    if grid_map is not None:
+        walls = wall_rectangles(grid_map)
+        wall_bins = _walls_rows(rows, walls, rho_min + tol, lo, hi, qlo, qhi, H, dt, ctrl_pts, enc.nz)
+    nz, nw = enc.nz + wall_bins, enc.nw
+    if top is False:
+        return _failed("infeasible", formula, H, walls, spec_binaries, wall_bins, t_all,
+                       ("the spec cannot hold within the horizon from this start (decided before solving)",))
+
+    xlb = np.concatenate([lo, np.full((H + 1, 2), -v_max)], axis=1)
+    xub = np.concatenate([hi, np.full((H + 1, 2), v_max)], axis=1)
+    xlb[0] = xub[0] = [start[0], start[1], 0.0, 0.0]
+    if settings.end_at_rest:
+        xlb[H, 2:] = xub[H, 2:] = 0.0
+    x = cp.Variable((H + 1, 4), name="x", bounds=[xlb, xub])
+    u = cp.Variable((H, 2), name="u", bounds=[np.full((H, 2), -u_max), np.full((H, 2), u_max)])
+    z = cp.Variable(nz, name="z", boolean=True) if nz else None
+    w = cp.Variable(nw, name="w", bounds=[np.zeros(nw), np.ones(nw)]) if nw else None
+    rho = cp.Variable(name="rho", bounds=[rho_lo, rho_hi]) if settings.objective == "robustness" else None
+    A, B = _dynamics(dt, settings.discretization)
+    cons = [x[1:] == x[:-1] @ A.T + u @ B.T]
+    if ctrl_pts and grid_map is not None:  # the control points stay inside the map too
+        q = x[:-1, 0:2] + (dt / 2) * x[:-1, 2:4]
+        cons += [q >= world[0], q <= world[1]]
+    if rows.const:
+        expr = rows.matrix("x", 4 * (H + 1)) @ cp.reshape(x, (4 * (H + 1),), order="C") + np.array(rows.const)
+        if z is not None:
+            expr = expr + rows.matrix("z", nz) @ z
+        if w is not None:
+            expr = expr + rows.matrix("w", nw) @ w
+        rc = np.asarray(rows.matrix("rho", 1).todense()).ravel()
+        if rho is not None:
+            expr = expr + rc * rho
+        else:
+            expr = expr + rc * rho_lo
+        cons.append(expr >= 0)
+    effort = q1 * cp.sum(cp.abs(u))
+    if rho is not None:
+        eps = 1e-3 / max(1.0, q1 * 2 * H * u_max)  # tie-break: at most 1 mm of robustness
+        objective = cp.Maximize(rho - eps * effort)
+    else:
+        objective = cp.Minimize(effort)
+    problem = cp.Problem(objective, cons)
+    build_s = time.perf_counter() - t0
+
+    status, compile_s, solve_s, info, values = _solve_highs(problem, settings, nz > 0)
+    timings = dict(build_s=build_s, compile_s=compile_s, solve_s=solve_s, simulate_s=0.0)
+    sm = problem.size_metrics
+    sizes = dict(variables=int(sm.num_scalar_variables), binaries=int(nz),
+                 constraints=int(sm.num_scalar_eq_constr + sm.num_scalar_leq_constr), horizon=H,
+                 wall_rectangles=len(walls), wall_binaries=int(wall_bins), spec_binaries=int(spec_binaries))
+    if values is None:
+        timings["total_s"] = time.perf_counter() - t_all
+        return StlMilpResult(status=status, formula=str(formula), robustness=math.nan, robustness_check=math.nan,
+                             J=math.nan, sum_u1=math.nan, t=np.zeros(0), x=np.zeros(0), y=np.zeros(0),
+                             vx=np.zeros(0), vy=np.zeros(0), ax=np.zeros(0), ay=np.zeros(0),
+                             rho=dict(safety=math.nan, margin=math.nan, unicycle_safety=math.nan),
+                             sizes=sizes, timings=timings, walls=walls, warnings=tuple(warnings))
+    X, U = values[x], values[u]
+    rho_val = float(values[rho]) if rho is not None else rho_lo
+    pos = X[:, :2]
+    check = robustness(formula, stl_signals(pos, boxes))
+    sum_u1 = float(np.abs(U).sum())
+    uni, uni_d = None, math.nan
+    if settings.simulate:
+        t1 = time.perf_counter()
+        uni = _simulate(X, U, controller)
+        if uni is not None and grid_map is not None:
+            uni_d = float(np.min(grid_map.signed_distance(np.stack([uni.x, uni.y], axis=1))))
+        timings["simulate_s"] = time.perf_counter() - t1
+    safety = float(np.min(grid_map.signed_distance(pos))) if grid_map is not None else math.nan
+    gap = getattr(info, "mip_gap", None) if nz else 0.0
+    bound = getattr(info, "mip_dual_bound", None) if nz else None
+    timings["total_s"] = time.perf_counter() - t_all
+    return StlMilpResult(
+        status=status, formula=str(formula), robustness=rho_val, robustness_check=float(check),
+        J=q1 * sum_u1, sum_u1=sum_u1, t=np.arange(H + 1) * dt,
+        x=X[:, 0].copy(), y=X[:, 1].copy(), vx=X[:, 2].copy(), vy=X[:, 3].copy(), ax=U[:, 0].copy(), ay=U[:, 1].copy(),
+        rho=dict(safety=safety, margin=safety - rho_min, unicycle_safety=uni_d),
+        sizes=sizes, timings=timings, gap=None if gap is None or not math.isfinite(gap) else float(gap),
+        mip_bound=None if bound is None or not math.isfinite(bound) else float(bound),
+        unicycle=uni, walls=walls, warnings=tuple(warnings),
+    )
+
+
+def _failed(status, formula, H, walls, spec_bins, wall_bins, t_all, warnings) -> StlMilpResult:
+    e = np.zeros(0)
+    sizes = dict(variables=0, binaries=int(spec_bins + wall_bins), constraints=0, horizon=H, wall_rectangles=len(walls),
+                 wall_binaries=int(wall_bins), spec_binaries=int(spec_bins))
+    return StlMilpResult(status=status, formula=str(formula), robustness=math.nan, robustness_check=math.nan,
+                         J=math.nan, sum_u1=math.nan, t=e, x=e, y=e, vx=e, vy=e, ax=e, ay=e,
+                         rho=dict(safety=math.nan, margin=math.nan, unicycle_safety=math.nan), sizes=sizes,
+                         timings=dict(build_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0,
+                                      total_s=time.perf_counter() - t_all),
+                         walls=walls, warnings=tuple(warnings))
+
+
+def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
+    """Compile with cvxpy, solve with HiGHS quietly; keep the incumbent at a time limit.
+
+    Returns (status, compile seconds, solve seconds, HiGHS info, {variable: value} or None).
+    """
+    opts = dict(time_limit=float(settings.time_limit_s), threads=int(settings.threads))
+    if mip:
+        opts["mip_rel_gap"] = float(settings.mip_gap)
+        opts.update(HIGHS_DEFAULTS)
+    opts.update(dict(settings.highs_options))
+    t0 = time.perf_counter()
+    data, chain, inverse = problem.get_problem_data(cp.HIGHS, canon_backend=cp.SCIPY_CANON_BACKEND)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    try:
+        with _highs_session():
+            raw = chain.solver.solve_via_data(data, False, False, dict(opts))
+    except cp.error.SolverError as exc:
+        raise SolverError(f"HiGHS failed on the STL MILP: {exc}") from None
+    solve_s = time.perf_counter() - t0
+    info, model_status = raw.get("info"), str(raw.get("model_status"))
+    if "Infeasible" in model_status:
+        return "infeasible", compile_s, solve_s, info, None
+    has_point = getattr(info, "primal_solution_status", 0) == 2
+    if "Optimal" in model_status or ("TimeLimit" in model_status and has_point):
+        col = np.asarray(raw["solution"].col_value, float)
+        offsets = data[cp.settings.PARAM_PROB].var_id_to_col
+        values = {}
+        for var in problem.variables():
+            start = offsets[var.id]
+            values[var] = col[start:start + var.size].reshape(var.shape, order="F") if var.shape else col[start]
+        return ("optimal" if "Optimal" in model_status else "time_limit"), compile_s, solve_s, info, values
+    return "no_solution", compile_s, solve_s, info, None
+
+
+def synthesize_scenario(scenario, settings: StlMilpSettings | None = None, *, spec=None, stl: str | None = None) -> StlMilpResult:
+    """The scenario's task solved monolithically: its co-safe LTL (or ``stl``) and its walls as one MILP.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Map (walls, ``rho_min`` from them), start, regions and controller settings.
+    settings : StlMilpSettings, optional
+    spec : str, optional
+        LTL instead of ``scenario.spec`` (translated by :func:`ltl_to_stl`).
+    stl : str, optional
+        An STL spec instead of the LTL one (bounds in seconds).
+
+    Returns
+    -------
+    StlMilpResult
+    """
+    formula = stl if stl is not None else ltl_to_stl(spec or scenario.spec, scenario.regions)
+    return synthesize(formula, regions=scenario.regions, start=scenario.start, controller=scenario.controller,
+                      settings=settings, grid_map=scenario.grid_map)
