@@ -270,6 +270,24 @@ def test_region_next_to_start_is_reachable():
     assert res.spec_satisfied is True
 
 
+def test_retimed_waypoint_on_shared_region_edge():
+    """F(ga & F gb) with ga, gb sharing an edge, dt = 0.5 s: an obviously feasible task must get a plan.
+
+    KNOWN BUG (reported, not fixed here): with dt = 0.5 s the reference is re-timed to 2 MILP steps
+    per grid move, and the inserted waypoint (4.0, 1.5) lies on the shared edge x = 4, so it is
+    labelled {ga, gb}; a sample with exactly that label must lie on the line x = 4 (shrunk by the
+    tolerance: nowhere), and pipeline.run raises InfeasibleError "a region's edge runs closer than
+    rho_min to a wall", on a map without walls. With dt = 1 s it plans.
+    """
+    sc = make_scenario(np.zeros((8, 4), bool), (0.5, 1.5), {"ga": (2, 4, 0, 4), "gb": (4, 6, 0, 4)},
+                       "F(ga & F gb)", dt=0.5)
+    res = run(sc)
+    pts, _ = dense_points_of(res, sc)
+    k = first_index(in_box(pts, sc.regions["ga"].box))
+    assert k is not None and in_box(pts[k:], sc.regions["gb"].box).any()
+    assert res.spec_satisfied is True
+
+
 # ------------------------------------------------------------------------------ command line
 def _write_scenario(tmp_path, rows, start, regions, spec, rho_min=0.2):
     (tmp_path / "map.txt").write_text("\n".join(rows) + "\n")
