@@ -319,3 +319,58 @@ def test_issue9_movingai_header_duplicate_or_non_ascii_digits(tmp_path, text, wh
     p.write_text(text, encoding="utf-8")
     with pytest.raises(MapError, match=where):
         load_movingai_map(p)
+
+
+# ---- 5. inflation speed -----------------------------------------------------------------------
+def old_inflate(gm: GridMap, radius: float) -> np.ndarray:
+    """The definition inflation had before issue 9 (kept as the oracle): the exact distance field
+    at every cell centre, one KD-tree search per cell (16.6 s per million cells)."""
+    return gm.occupied | (gm.distance_field() < radius)
+
+
+def _tie_radius(s, a, b):
+    """A radius equal to the distance from a centre to a square (a, b) cells away: a tie."""
+    return s * float(np.hypot(max(a - 0.5, 0.0), max(b - 0.5, 0.0)))
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+
+@settings(max_examples=300, deadline=None)
+@given(occ=arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12)),
+                  elements=st.booleans() | st.just(False)),
+       s=st.sampled_from([1.0, 0.5, 0.3, 0.1, 0.7, 2.0, 1e-3, 1e3]),
+       radius=st.one_of(st.floats(0.0, 8.0),
+                        st.tuples(st.integers(0, 8), st.integers(0, 8)).map(lambda t: ("tie", t))))
+def test_issue9_fast_inflation_equals_the_old_definition(occ, s, radius):
+    r = _tie_radius(s, *radius[1]) if isinstance(radius, tuple) else radius * s
+    gm = GridMap(occ, s)
+    assert np.array_equal(gm.inflate(r).occupied, old_inflate(gm, r))
+
+
+@pytest.mark.parametrize("s, r", [(1.0, 1.5), (0.3, 0.45), (0.1, 0.73), (1.0, 7.2), (0.5, 2.5), (1.0, 60.0)])
+def test_issue9_fast_inflation_equals_the_old_definition_on_a_larger_map(s, r):
+    occ = np.random.default_rng(3).random((150, 120)) < 0.03
+    gm = GridMap(occ, s)
+    assert np.array_equal(gm.inflate(r).occupied, old_inflate(gm, r))
+
+
+def test_issue9_inflating_3000_by_3000_cells_is_fast():
+    import time
+
+    rng = np.random.default_rng(0)
+    occ = rng.random((3000, 3000)) < 0.002
+    for _ in range(300):
+        x, y = rng.integers(0, 2900, 2)
+        w, h = rng.integers(5, 100, 2)
+        occ[x:x + w, y:y + h] = True
+    gm = GridMap(occ, 1.0)
+    t0 = time.perf_counter()
+    inf = gm.inflate(1.5)  # the paper's radius: a tie with many cells (2 cells straight out)
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 5.0  # was about 150 s (16.6 s per million cells); about 0.7 s here
+    # a window against the old definition (away from the window's own edge, which is a wall)
+    win = GridMap(occ[1000:1200, 1000:1200], 1.0)
+    assert np.array_equal(old_inflate(win, 1.5)[3:-3, 3:-3], inf.occupied[1003:1197, 1003:1197])

@@ -248,8 +248,95 @@ class GridMap:
             raise MapError(f"inflation radius must be a non-negative number of metres, got {radius!r}")
         if radius == 0:
             return GridMap(self.occupied, self.cell_size)
-        d = self.distance_field()
-        return GridMap(self.occupied | (d < radius), self.cell_size)
+        return GridMap(self._inflated_occupancy(float(radius)), self.cell_size)
+
+    def _inflated_occupancy(self, r: float) -> np.ndarray:
+        """``occupied | (distance_field() < r)``, without computing the distance field.
+
+        The distance from the centre of cell ``(i, j)`` to the wall square ``(i + di, j + dj)``
+        depends only on the offset: ``s * hypot(max(|di| - 1/2, 0), max(|dj| - 1/2, 0))``. The
+        offsets closer than ``r`` form a disc-like stencil, one run ``[-w, w]`` per row offset,
+        so the inflated walls are a union of shifted 1-D dilations: boolean ORs of array slices.
+        Offsets whose distance ties with ``r`` up to rounding decide only their own cells; those
+        few cells are decided by the very floating-point expression of :meth:`_distance_to`, so
+        the result is bit-for-bit that of the distance-field definition. The map's edge, a wall
+        too, blocks the cells whose centre is closer than ``r`` to it.
+        """
+        occ, s = self.occupied, self.cell_size
+        nx, ny = occ.shape
+        x = (np.arange(nx, dtype=float) + 0.5) * s  # cell centres, as cell_centers computes them
+        y = (np.arange(ny, dtype=float) + 0.5) * s
+        out = occ | (np.minimum(x, self.width - x) < r)[:, None] | (np.minimum(y, self.height - y) < r)[None, :]
+        if not occ.any():
+            return out
+        if r > math.hypot(self.width, self.height) + s:
+            return np.ones_like(occ)  # every centre is closer than r to any wall
+        # Rounding of the reference expression is far below this (coordinates up to (nx + ny) s).
+        tol = 1e-9 * (r + s * (nx + ny + 1))
+        m = int(math.ceil(r / s)) + 1  # offsets beyond m cells are farther than r
+        mi, mj = min(m, nx), min(m, ny)  # and offsets beyond the map change nothing
+
+        def gaps(n):  # per-axis gap, metres, to a square k = 0..n cells away
+            return np.maximum(np.arange(n + 1) - 0.5, 0.0) * s
+
+        dist = np.hypot(gaps(mi)[:, None], gaps(mj)[None, :])  # (|di|, |dj|) -> distance
+        inside = dist < r - tol
+        ties = np.argwhere(np.abs(dist - r) <= tol)
+        # For each |dj| the widest |di| inside: row dj of the stencil is [-w, w]. The walls
+        # grown along x by w, shifted by dj along y, are the cells that row blocks.
+        widths = np.where(inside.any(axis=0), mi - np.argmax(inside[::-1, :], axis=0), -1)
+        grown, grown_by = occ.copy(), 0
+        for kj in range(mj, -1, -1):  # widths grow as |dj| shrinks: grow incrementally
+            w = int(widths[kj])
+            if w < 0:
+                continue
+            while grown_by < w:  # [-c, c] -> [-(c + t), c + t] with two shifted ORs
+                t = min(2 * grown_by + 1, w - grown_by)
+                grown[t:, :] |= grown[:-t, :]
+                grown[:-t, :] |= grown[t:, :]
+                grown_by += t
+            if kj == 0:
+                out |= grown
+            else:
+                out[:, kj:] |= grown[:, :-kj]
+                out[:, :-kj] |= grown[:, kj:]
+        if len(ties):
+            out |= self._tied_cells(out, r, ties)
+        return out
+
+    def _tied_cells(self, blocked: np.ndarray, r: float, ties: np.ndarray) -> np.ndarray:
+        """Cells not yet ``blocked`` that a wall at a tied offset puts closer than ``r``, rounded
+        exactly as :meth:`_distance_to` does (over the walls it searches: those touching free
+        space or the map's edge)."""
+        occ, s = self.occupied, self.cell_size
+        nx, ny = occ.shape
+        half = 0.5 * s
+        pad = np.pad(~occ, 1, constant_values=False)
+        touches = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
+        edge = np.zeros_like(occ)
+        edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
+        border_wall = occ & (touches | edge)
+        extra = np.zeros_like(occ)
+        offsets = {(si * a, sj * b) for a, b in ties.tolist() for si in (1, -1) for sj in (1, -1)}
+        for di, dj in sorted(offsets):
+            # cells (i, j) whose square (i + di, j + dj) is such a wall
+            i0, i1 = max(0, -di), min(nx, nx - di)
+            j0, j1 = max(0, -dj), min(ny, ny - dj)
+            if i0 >= i1 or j0 >= j1:
+                continue
+            cand = np.zeros_like(occ)
+            cand[i0:i1, j0:j1] = border_wall[i0 + di:i1 + di, j0 + dj:j1 + dj]
+            cand &= ~blocked & ~extra
+            cells = np.argwhere(cand)
+            if not len(cells):
+                continue
+            p = self.cell_centers(cells)
+            q = np.abs(self.cell_centers(cells + np.array([di, dj])) - p) - half
+            np.maximum(q, 0.0, out=q)
+            d = np.sqrt((q * q).sum(axis=1))
+            hit = cells[d < r]
+            extra[hit[:, 0], hit[:, 1]] = True
+        return extra
 
     def distance_field(self) -> np.ndarray:
         """Signed distance (metres) at every cell centre, shape ``(nx, ny)``; see :meth:`signed_distance`."""
