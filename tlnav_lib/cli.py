@@ -211,8 +211,140 @@ def _add_reproduce(sub) -> None:
     p.set_defaults(func=_cmd_reproduce)
 
 
+# ---------------------------------------------------------------------------------- bench / sweep
+def _progress(what: str):
+    """A ``progress(done, total, row)`` callback: a tqdm bar on a terminal, else a line every 10 s."""
+    state = {"bar": None, "t": 0.0, "failed": 0}
+    import time
+
+    t_start = time.perf_counter()
+
+    def progress(done: int, total: int, row) -> None:
+        if row is not None and not row["success"]:
+            state["failed"] += 1
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            if state["bar"] is None:
+                state["bar"] = tqdm(total=total, desc=what, unit="row", file=sys.stderr)
+            if row is not None:
+                state["bar"].update(1)
+                state["bar"].set_postfix_str(f"{state['failed']} failed")
+            if done == total and state["bar"] is not None:
+                state["bar"].close()
+            return
+        now = time.perf_counter()
+        if row is None or done == total or now - state["t"] >= 10.0:
+            state["t"] = now
+            print(f"{what}: {done}/{total} rows ({state['failed']} failed), {now - t_start:.0f} s",
+                  file=sys.stderr, flush=True)
+
+    return progress
+
+
+def _finish_run(args, report, kind: str) -> int:
+    from . import bench
+
+    out = Path(args.out)
+    rows = bench.read_results(report.results)
+    by = ("map", "planner", "setting") if kind == "bench" else ("planner", "setting")
+    summary = bench.write_summary(report.results, by=by)
+    files = [] if args.no_plots else (bench.plot_bench(rows, out) if kind == "bench" else bench.plot_sweep(rows, out))
+    print(f"tlnav {kind}: {report.submitted} rows run ({report.failed} failed), {report.skipped} already done, "
+          f"{report.wall_s:.1f} s on {report.workers} worker(s)")
+    print(f"wrote {report.results}, {summary}" + (f" and {len(files)} plots in {out}" if files else ""))
+    print(bench.summarize(rows, by).to_string(index=False, max_colwidth=60))
+    return EXIT_OK
+
+
+def _run_options(p) -> None:
+    p.add_argument("--out", default="bench", help="output folder: results.csv, summary.csv, tasks/, plots (default bench)")
+    p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: start a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--time-limit", dest="time_limit", type=float, default=None,
+                   help="per-task limit, seconds (HiGHS limit per solve; a longer row is recorded 'timeout')")
+    p.add_argument("--no-plots", dest="no_plots", action="store_true", help="write no figures")
+
+
+def _cmd_bench(args) -> int:
+    from . import bench
+
+    if not args.map and not args.scen:
+        raise bench.BenchError("give --map PATH.map (one or more) or --scen FILE.scen")
+    for f in list(args.map or []) + ([args.scen] if args.scen else []):
+        if not Path(f).is_file():
+            raise bench.BenchError(f"file {f} does not exist")
+    planners = [p for p in args.planners.split(",")]
+    tasks = []
+    for m in args.map or []:
+        tasks += bench.generate_tasks(m, args.tasks, goals=args.goals, seed=args.seed, kind=args.kind,
+                                      region_size=args.region_size, min_spacing=args.min_spacing,
+                                      inflate=args.inflate if args.inflate is not None else 1.0,
+                                      rho_min=args.rho_min if args.rho_min is not None else 0.5)
+    if args.scen:
+        tasks += bench.scen_tasks(args.scen, limit=args.limit,
+                                  inflate=args.inflate if args.inflate is not None else 0.0,
+                                  rho_min=args.rho_min if args.rho_min is not None else 0.5)
+    jobs = bench.make_jobs(tasks, planners, args.time_limit)
+    bench.write_task_files(tasks, args.out)
+    report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
+                            progress=_progress("bench"))
+    return _finish_run(args, report, "bench")
+
+
+def _add_bench(sub) -> None:
+    from .bench import PLANNERS, SPEC_KINDS
+
+    p = sub.add_parser("bench", help="benchmark planners on many tasks of real maps (on Dask, resumable)")
+    p.add_argument("--map", action="append", default=None, help="MovingAI .map file (repeat for several maps)")
+    p.add_argument("--scen", default=None, help="MovingAI .scen file: its single-goal problems as tasks")
+    p.add_argument("--limit", type=int, default=None, help="only the first N problems of --scen")
+    p.add_argument("--tasks", type=int, default=50, help="generated tasks per map (default 50)")
+    p.add_argument("--goals", type=int, default=3, help="goal regions per task (default 3)")
+    p.add_argument("--kind", choices=SPEC_KINDS, default="any",
+                   help="spec: any order (default), ordered, or patrol (G F, LTL stage only)")
+    p.add_argument("--seed", type=int, default=0, help="task generator seed (default 0)")
+    p.add_argument("--region-size", dest="region_size", type=float, default=4.0, help="goal box side, m (default 4)")
+    p.add_argument("--min-spacing", dest="min_spacing", type=float, default=40.0,
+                   help="least distance between goal centres and from the start, m (default 40)")
+    p.add_argument("--planners", default="ltl-milp,astar-milp,rrtstar-milp,ltl",
+                   help=f"comma-separated, from {', '.join(PLANNERS)} (default ltl-milp,astar-milp,rrtstar-milp,ltl)")
+    p.add_argument("--inflate", type=float, default=None, help="wall inflation, m (default 1; 0 for --scen)")
+    p.add_argument("--rho-min", dest="rho_min", type=float, default=None, help="required clearance, m (default 0.5)")
+    _run_options(p)
+    p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_sweep(args) -> int:
+    from . import bench
+
+    if not Path(args.scenario).is_file():
+        raise bench.BenchError(f"scenario file {args.scenario} does not exist")
+    task = bench.task_from_scenario_file(args.scenario)
+    grid = {k: bench.parse_grid(getattr(args, k), k) for k in ("rho_min", "q1", "q2", "dt") if getattr(args, k)}
+    if not grid:
+        raise bench.BenchError("give at least one of --rho-min, --q1, --q2, --dt to sweep")
+    jobs = bench.sweep_jobs(task, grid, args.planners.split(","), args.time_limit)
+    bench.write_task_files([task], args.out)
+    report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
+                            progress=_progress("sweep"))
+    return _finish_run(args, report, "sweep")
+
+
+def _add_sweep(sub) -> None:
+    p = sub.add_parser("sweep", help="run the pipeline over a grid of settings (on Dask, resumable)")
+    p.add_argument("scenario", help="scenario TOML file on a MovingAI map")
+    for name, what in (("rho_min", "m"), ("q1", "weight of sum |u|_1"), ("q2", "weight of sum |y - ref|_1"),
+                       ("dt", "s")):
+        p.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
+                       help=f"values of {name} ({what}): START:STOP:STEP or v1,v2,...")
+    p.add_argument("--planners", default="ltl-milp", help="comma-separated planners (default ltl-milp)")
+    _run_options(p)
+    p.set_defaults(func=_cmd_sweep)
+
+
 #: Functions registering one subcommand each (``tlnav reproduce`` is added the same way).
-SUBCOMMANDS = [_add_plan, _add_smv, _add_hoa, _add_reproduce]
+SUBCOMMANDS = [_add_plan, _add_smv, _add_hoa, _add_reproduce, _add_bench, _add_sweep]
 
 
 def build_parser() -> argparse.ArgumentParser:
