@@ -374,3 +374,49 @@ def test_issue9_inflating_3000_by_3000_cells_is_fast():
     # a window against the old definition (away from the window's own edge, which is a wall)
     win = GridMap(occ[1000:1200, 1000:1200], 1.0)
     assert np.array_equal(old_inflate(win, 1.5)[3:-3, 3:-3], inf.occupied[1003:1197, 1003:1197])
+
+
+# ---- 6. controller settings magnitudes --------------------------------------------------------
+@pytest.mark.parametrize("name, value, interval", [
+    ("dt", 1e308, r"\(0, 60\] s"), ("dt", 61.0, r"\(0, 60\] s"), ("q1", 1e300, r"\[0, 1e\+06\]"),
+    ("q2", 2e6, r"\[0, 1e\+06\]"), ("u_max", 1e5, r"\(0, 1000\] m/s²"), ("v_max", 1e4, r"\(0, 1000\] m/s"),
+    ("rho_min", 1e3, r"\[0, 1000\) m"),
+])
+def test_issue9_controller_settings_out_of_range(name, value, interval):
+    from tlnav_lib.scenario import ControllerSettings
+
+    # Used to end as "bad HiGHS option" from the solver, long after loading.
+    with pytest.raises(ScenarioError, match=rf"controller setting {name} = .* out of range.*{interval}"):
+        ControllerSettings(**{name: value})
+    s = small_scenario()
+    with pytest.raises(ScenarioError, match=rf"controller setting {name} = "):
+        s.with_changes(controller={name: value})  # what `tlnav plan --dt ...` does
+
+
+def test_issue9_controller_settings_out_of_range_in_a_scenario_file(tmp_path):
+    from tlnav_lib import load_scenario
+
+    p = _scenario_file(tmp_path)
+    p.write_text(p.read_text() + "[controller]\ndt = 1e308\n")
+    with pytest.raises(ScenarioError, match=r"s\.toml: \[controller\] controller setting dt = 1e\+308 s"):
+        load_scenario(p)
+
+
+def test_issue9_controller_settings_at_the_range_ends_are_accepted():
+    from tlnav_lib.scenario import ControllerSettings
+
+    ControllerSettings(dt=60.0, q1=1e6, q2=0.0, u_max=1e3, v_max=1e3, rho_min=999.0)
+
+
+def test_issue9_cli_dt_override_out_of_range():
+    import subprocess
+    import sys
+
+    from tlnav_lib import data_path
+
+    r = subprocess.run([sys.executable, "-m", "tlnav_lib", "plan", str(data_path("scenarios", "simple.toml")),
+                        "--dt", "1e308"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "tlnav plan: error: controller setting dt = 1e+308 s is out of range: it must lie in (0, 60] s "
+        "(larger values make the tracking MILP numerically meaningless)"]

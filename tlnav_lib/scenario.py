@@ -78,6 +78,17 @@ class Region:
         return self.box.center
 
 
+#: Allowed ranges of the controller settings: name -> (low, high, low open?, high open?, unit).
+CONTROLLER_RANGES = {
+    "dt": (0.0, 60.0, True, False, " s"),
+    "u_max": (0.0, 1e3, True, False, " m/s²"),
+    "v_max": (0.0, 1e3, True, False, " m/s"),
+    "rho_min": (0.0, 1e3, False, True, " m"),
+    "q1": (0.0, 1e6, False, False, ""),
+    "q2": (0.0, 1e6, False, False, ""),
+}
+
+
 @dataclass(frozen=True)
 class ControllerSettings:
     """Settings of the tracking MILP (the paper's and the authors' defaults).
@@ -94,6 +105,10 @@ class ControllerSettings:
         Weights of Σ‖u_k‖₁ and Σ‖y_k − τ_k‖₁ in the cost J.
     v_max : float
         Bound on each velocity component |v_x|, |v_y| in m/s.
+
+    Every value is checked against :data:`CONTROLLER_RANGES` (dt in (0, 60] s, u_max and v_max
+    in (0, 1000], rho_min in [0, 1000) m, q1 and q2 in [0, 10⁶]); a ScenarioError names the
+    setting otherwise.
     """
 
     dt: float = 1.0
@@ -104,7 +119,7 @@ class ControllerSettings:
     v_max: float = 2.0
 
     def __post_init__(self):
-        for name in ("dt", "u_max", "v_max", "rho_min", "q1", "q2"):
+        for name, (low, high, low_open, high_open, unit) in CONTROLLER_RANGES.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ScenarioError(f"controller setting {name} must be a number, got {v!r}")
@@ -112,6 +127,12 @@ class ControllerSettings:
                 raise ScenarioError(f"controller setting {name} must be positive, got {v:g}")
             if v < 0:
                 raise ScenarioError(f"controller setting {name} must not be negative, got {v:g}")
+            if (v <= low if low_open else v < low) or (v >= high if high_open else v > high):
+                interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+                raise ScenarioError(
+                    f"controller setting {name} = {v:g}{unit} is out of range: it must lie in "
+                    f"{interval}{unit} (larger values make the tracking MILP numerically meaningless)"
+                )
 
 
 @dataclass(frozen=True)
@@ -301,14 +322,19 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
     for k in c:
         if k not in known:
             r.fail(f"controller.{k}", f"unknown key; known keys: {', '.join(sorted(known))}")
-    controller = ControllerSettings(
-        dt=r.number(c, "dt", "controller", defaults.dt, positive=True),
-        u_max=r.number(c, "u_max", "controller", defaults.u_max, positive=True),
-        rho_min=r.number(c, "rho_min", "controller", defaults.rho_min, nonneg=True),
-        q1=r.number(c, "q1", "controller", defaults.q1, nonneg=True),
-        q2=r.number(c, "q2", "controller", defaults.q2, nonneg=True),
-        v_max=r.number(c, "v_max", "controller", defaults.v_max, positive=True),
-    )
+    try:  # the reader names the key of a mistyped value, ControllerSettings one out of range
+        controller = ControllerSettings(
+            dt=r.number(c, "dt", "controller", defaults.dt, positive=True),
+            u_max=r.number(c, "u_max", "controller", defaults.u_max, positive=True),
+            rho_min=r.number(c, "rho_min", "controller", defaults.rho_min, nonneg=True),
+            q1=r.number(c, "q1", "controller", defaults.q1, nonneg=True),
+            q2=r.number(c, "q2", "controller", defaults.q2, nonneg=True),
+            v_max=r.number(c, "v_max", "controller", defaults.v_max, positive=True),
+        )
+    except ScenarioError as exc:
+        if str(exc).startswith(src):
+            raise
+        raise ScenarioError(f"{src}: [controller] {exc}") from None
     scenario = Scenario(
         name=name,
         grid_map=grid_map,
