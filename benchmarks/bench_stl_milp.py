@@ -1,0 +1,186 @@
+"""Side by side: the two-stage pipeline (LTL plan, then the safe tracking MILP) against one monolithic
+STL MILP for the whole task (tlnav_lib.stl_milp), same dynamics, same solver, same machine.
+
+Run: python benchmarks/bench_stl_milp.py [--time-limit 120] [--horizons 30,45,60,79] [--no-plot]
+
+Cases:
+* the Simple map with phi_1 = F g1 & G !obstacle (rho_min = 1 m), the monolithic horizon H equal to
+  the two-stage tracking horizon;
+* the same task with H from short to beyond the LTL path length;
+* a small room, then crops of the Complex map with a growing number of wall rectangles and 1, 1, 2, 3 goals
+  (``F g1 & ... & G !obstacle``, any order, as the authors ran it).
+The monolithic MILP minimises q1 Σ‖u‖₁ subject to robustness >= 0.5 m (the goals entered 0.5 m
+deep, the tracking MILP's goal margin) and the walls kept rho_min away on samples and ZOH arcs.
+Printed per case: wall rectangles, variables / binaries / constraints, status (time_limit: HiGHS
+stopped at --time-limit with an incumbent, the gap it reached is shown), wall-clock seconds,
+J_u = q1 Σ‖u‖₁ (comparable for both; the two-stage J adds q2 Σ‖y − τ‖₁), the STL robustness of the
+task and the clearance to the walls. Then the headline ratio on the Simple map and the log-log
+growth exponent of the monolithic solve time in H (solved cases only). The CSV and the figure go to
+``tlnav_lib.scenario.figures_path()`` (``TLNAV_FIGURES`` overrides it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import time
+
+import numpy as np
+
+from tlnav_lib import paper_scenario, pipeline
+from tlnav_lib.maps import GridMap
+from tlnav_lib.scenario import figures_path
+from tlnav_lib.stl import robustness
+from tlnav_lib.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize_scenario, wall_rectangles
+
+GOAL_MARGIN = 0.5
+
+
+def crop(sc, width: int, height: int, goals):
+    """The Complex scenario cut to its lower-left ``width x height`` cells, with these goals."""
+    gm = GridMap(np.asarray(sc.grid_map.occupied)[:width, :height].copy(), sc.grid_map.cell_size)
+    regions = {n: sc.regions[n] for n in goals}
+    spec = " & ".join(f"F {n}" for n in goals) + " & G !obstacle"
+    return sc.with_changes(grid_map=gm, regions=regions, spec=spec, name=f"complex crop {width}x{height}")
+
+
+def room(sc):
+    """A 20 x 16 m room with one wall from the floor to y = 10 m, start left of it, g1 right of it."""
+    from tlnav_lib.maps import Box
+    from tlnav_lib.scenario import Region
+
+    occ = np.zeros((20, 16), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[9:11, 0:10] = True
+    return sc.with_changes(grid_map=GridMap(occ, 1.0), inflate_radius=1.0, start=(3.5, 3.5),
+                           regions={"g1": Region("g1", Box(14.0, 17.0, 2.0, 5.0))}, spec="F g1 & G !obstacle",
+                           name="room 20x16")
+
+
+def two_stage(sc):
+    t0 = time.perf_counter()
+    res = pipeline.run(sc)
+    wall = time.perf_counter() - t0
+    tr = res.tracking
+    task = ltl_to_stl(sc.spec, sc.regions)
+    rho_task = robustness(task, stl_signals(tr.positions, sc.regions))
+    return dict(approach="two-stage", H=int(tr.sizes["horizon"]), variables=tr.sizes["variables"],
+                binaries=tr.sizes["binaries"], constraints=tr.sizes["constraints"], status=tr.status, gap=None,
+                time_s=wall, J_u=float(sc.controller.q1) * tr.sum_u1, J=tr.J, rho_task=rho_task,
+                clearance=tr.rho["safety"])
+
+
+def monolithic(sc, H: int, time_limit: float):
+    s = StlMilpSettings(horizon=H, objective="input", min_robustness=GOAL_MARGIN, time_limit_s=time_limit)
+    t0 = time.perf_counter()
+    r = synthesize_scenario(sc, s)
+    wall = time.perf_counter() - t0
+    return dict(approach="monolithic", H=H, variables=r.sizes["variables"], binaries=r.sizes["binaries"],
+                constraints=r.sizes["constraints"], status=r.status, gap=r.gap, time_s=wall, J_u=r.J, J=r.J,
+                rho_task=r.robustness_check, clearance=r.rho["safety"])
+
+
+def fmt(v, spec=".2f"):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return format(v, spec) if isinstance(v, float) else str(v)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--time-limit", type=float, default=120.0, help="HiGHS time limit per monolithic solve, s")
+    ap.add_argument("--horizons", default="30,45,60,79", help="H of the Simple-map horizon sweep")
+    ap.add_argument("--no-plot", action="store_true")
+    args = ap.parse_args(argv)
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; HiGHS on 1 thread; "
+          f"monolithic time limit {args.time_limit:g} s")
+
+    simple = paper_scenario("simple")
+    complex_ = paper_scenario("complex")
+    cases = [("simple", simple), ("room 20x16, 1 goal", room(complex_))]
+    for w, h, goals in ((40, 40, ["g1"]), (40, 50, ["g1"]), (70, 70, ["g1", "g2"]), (104, 82, ["g1", "g2", "g3"])):
+        cases.append((f"complex {w}x{h}, {len(goals)} goal{'s' * (len(goals) > 1)}",
+                      crop(complex_, w, h, goals) if (w, h) != (104, 82) else complex_))
+    rows = []
+    header = (f"{'case':<26} {'approach':<10} {'rects':>5} {'H':>4} {'vars':>6} {'bins':>6} {'cons':>6} "
+              f"{'status':<11} {'gap':>5} {'T s':>7} {'J_u':>7} {'J':>7} {'rho_task':>8} {'clear':>6}")
+    print(header)
+    print("-" * len(header))
+
+    def emit(case, sc, row):
+        row = dict(case=case, rects=len(wall_rectangles(sc.grid_map)), **row)
+        rows.append(row)
+        print(f"{case:<26} {row['approach']:<10} {row['rects']:>5} {row['H']:>4} {row['variables']:>6} {row['binaries']:>6} "
+              f"{row['constraints']:>6} {row['status'][:11]:<11} {fmt(row['gap'], '.0%'):>5} {row['time_s']:>7.2f} "
+              f"{fmt(row['J_u'], '.1f'):>7} {fmt(row['J'], '.1f'):>7} {fmt(row['rho_task']):>8} {fmt(row['clearance']):>6}",
+              flush=True)
+        return row
+
+    for case, sc in cases:
+        ts_row = emit(case, sc, two_stage(sc))
+        emit(case, sc, monolithic(sc, ts_row["H"], args.time_limit))
+    sweep = [int(h) for h in args.horizons.split(",") if h.strip()]
+    for H in sweep:
+        emit("simple, H sweep", simple, monolithic(simple, H, args.time_limit))
+
+    # headline and growth
+    ts, mono = rows[0], rows[1]
+    gap = "" if mono["gap"] is None else f", gap {mono['gap']:.0%}"
+    note = " (a lower bound: the monolithic MILP hit its time limit)" if mono["status"] != "optimal" else ""
+    print()
+    print(f"Simple map, rho_min = {simple.controller.rho_min:g} m: two-stage {ts['time_s']:.2f} s, monolithic "
+          f"{mono['time_s']:.2f} s ({mono['status']}{gap}): ratio {mono['time_s'] / ts['time_s']:.0f}x{note}")
+    solved = [r for r in rows if r["approach"] == "monolithic" and r["case"].startswith("simple") and r["status"] == "optimal"]
+    hs = sorted({r["H"] for r in solved})
+    if len(hs) >= 2:
+        pts = np.array([[r["H"], r["time_s"]] for r in solved])
+        slope = np.polyfit(np.log(pts[:, 0]), np.log(pts[:, 1]), 1)[0]
+        print(f"monolithic solve time ~ H^{slope:.2f} over the solved Simple cases H = {hs}")
+    else:
+        print(f"growth exponent in H: fewer than two solved horizons ({hs}); the others hit the time limit or are infeasible")
+    late = [f"{r['case']} H = {r['H']}: {r['status']}" for r in rows
+            if r["approach"] == "monolithic" and r["status"] != "optimal"]
+    print("monolithic not optimal within the limit: " + ("; ".join(late) or "none"))
+
+    out = figures_path("stl_milp_vs_two_stage.csv")
+    with open(out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print("wrote", out)
+    if not args.no_plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for approach, marker in (("two-stage", "o"), ("monolithic", "s")):
+            sel = [r for r in rows if r["approach"] == approach]
+            for key, ax in (("H", axes[0]), ("rects", axes[1])):
+                pts = [(r[key], r["time_s"], r["status"]) for r in sel if not (key == "H" and not r["case"].startswith("simple"))
+                       and not (key == "rects" and r["case"] == "simple, H sweep")]
+                if not pts:
+                    continue
+                x, y, st = zip(*pts)
+                ax.loglog(x, y, marker, label=approach, linestyle="none")
+                for xi, yi, s in zip(x, y, st):
+                    if s != "optimal" and not s.startswith("optimal"):
+                        ax.annotate(s.split()[0], (xi, yi), fontsize=7)
+        axes[0].set_xlabel("horizon H (steps), Simple map")
+        axes[1].set_xlabel("wall rectangles (Simple and Complex crops)")
+        for ax in axes:
+            ax.set_ylabel("wall-clock s")
+            ax.axhline(args.time_limit, color="k", linestyle=":", linewidth=0.8)
+            ax.legend(fontsize=8)
+        fig.suptitle("two-stage (LTL + tracking MILP) vs one monolithic STL MILP")
+        fig.tight_layout()
+        out = figures_path("stl_milp_vs_two_stage.png")
+        fig.savefig(out, dpi=120)
+        print("wrote", out)
+
+
+if __name__ == "__main__":
+    main()
