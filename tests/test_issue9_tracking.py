@@ -223,3 +223,14 @@ def test_issue9_paris_3goals_is_feasible():
     assert spot_accepts(sc.spec.replace("G !obstacle", "true"), res.verdict.word)
     for name in ("a", "b", "c"):
         assert sc.regions[name].box.contains(res.tracking.positions).any()
+
+
+def test_issue9_start_near_a_diagonal_wall_corner():
+    """The start is 0.707 m from a wall corner with rho_min = 0.5: every axis-aligned free box
+    holds it exactly rho_min from its edge; the solver tolerance must not push it out."""
+    occ = np.zeros((8, 8), bool)
+    occ[1, 4] = True
+    sc = scenario(occ, (2.5, 3.5), {"g1": [5, 7, 1, 3]}, "F g1", inflate=0.5, rho_min=0.5)
+    res = run(sc)
+    assert wall_distance(sc.grid_map, dense(res.tracking)).min() >= 0.5 - 1e-6
+    assert spot_accepts(sc.spec, res.verdict.word)

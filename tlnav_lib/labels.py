@@ -133,7 +133,7 @@ def _apply_outside(b: np.ndarray, mask: np.ndarray, side: np.ndarray, r: np.ndar
         b[:, col] = fn(b[:, col], red)
 
 
-def label_bounds(reference, regions: Mapping[str, Box], *, tol: float = 1e-6) -> LabelBounds:
+def label_bounds(reference, regions: Mapping[str, Box], *, tol: float = 1e-6, labels=None) -> LabelBounds:
     """The label-preserving bounds of a reference path (see the module docstring).
 
     Parameters
@@ -144,6 +144,9 @@ def label_bounds(reference, regions: Mapping[str, Box], *, tol: float = 1e-6) ->
         The scenario's named regions.
     tol : float
         How far (m) inside or outside a region a bounded point must be (the solver's tolerance).
+    labels : bool array_like, shape (N, R), optional
+        The waypoints' labels, if not the closed boxes holding them (e.g. in-between waypoints of a
+        re-timed path take the nearer grid cell's label, not both labels of a shared edge).
 
     Returns
     -------
@@ -158,7 +161,7 @@ def label_bounds(reference, regions: Mapping[str, Box], *, tol: float = 1e-6) ->
     ref = np.asarray(reference, dtype=float).reshape(-1, 2)
     n = len(ref)
     names, r = _boxes(regions)
-    inside = labels_of(ref, regions)
+    inside = labels_of(ref, regions) if labels is None else np.asarray(labels, dtype=bool).reshape(n, len(names))
     free = np.tile([-np.inf, np.inf, -np.inf, np.inf], (n, 1)).astype(float)
     sample = free.copy()
     control = free[:-1].copy()
@@ -174,7 +177,7 @@ def label_bounds(reference, regions: Mapping[str, Box], *, tol: float = 1e-6) ->
     common = np.minimum(out[:-1], out[1:])  # (H, R, 4)
     side = np.argmax(common, axis=-1)
     gap = np.take_along_axis(common, side[..., None], axis=-1)[..., 0]
-    thin = neither & (gap <= 0)
+    thin = neither & (gap < -1e-9)
     if thin.any():
         k, q = np.argwhere(thin)[0]
         raise InfeasibleError(

@@ -414,13 +414,17 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
     big = np.iinfo(np.int64).max // 4
     B = len(shr)
     cost = np.full((H, B), big, dtype=np.int64)
-    c0 = cover[:, 0] & _in_box(shr, start)
+    c0 = cover[:, 0] & _in_box(fb.shrunk(rho_min), start)  # the start is given exactly: no solver tolerance
     if not cover[:, 0].any():
         raise _passage(_narrow(fb, ref, 0, margin, rho_min, settings), _narrowest(fb, ref, 0))
     if not c0.any():
         raise InfeasibleError(
-            f"the start {_fmt(start)} is not inside any safe box around the first reference "
-            f"waypoint {_fmt(ref[0])}: the reference path should begin at the start's cell"
+            f"the start {_fmt(start)} is not inside any obstacle-free box shrunk by rho_min = {rho_min:g} m around "
+            f"the first reference waypoint {_fmt(ref[0])}: it is near a wall corner (the safe boxes are axis-aligned, "
+            "so they need rho_min in x or in y); move the start or lower rho_min"
+            if any(_in_box(fb.bounds[cover[:, 0]], start))
+            else f"the start {_fmt(start)} is not inside any safe box around the first reference waypoint "
+                 f"{_fmt(ref[0])}: the reference path should begin at the start's cell"
         )
     for k in range(H):
         if k == 0:
@@ -515,12 +519,14 @@ def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: Mil
             more = order[:, k][np.isfinite(dseg[order[:, k], k])]
             more = more[~np.isin(more, cands[k])][: C - len(cands[k])]
             cands[k] = np.concatenate([cands[k], more])
+    # the first segment starts at the given start: only boxes holding it (shrunk by rho_min) serve it
+    cands[0] = cands[0][_in_box(fb.shrunk(rho_min)[cands[0]], start)]
     return shr, valid, cands, chain
 
 
 def _check_geometry(shr, cands, start) -> list:
     """Safety net after :func:`_chain`: the candidate boxes reachable from the start, step by step."""
-    reach = cands[0][_in_box(shr[cands[0]], start)]
+    reach = cands[0]  # every first-segment candidate holds the start (see _candidates)
     reach_sets = [reach]
     for k in range(1, len(cands)):
         reach = cands[k][_overlap(shr[cands[k]], shr[reach]).any(axis=1)]
@@ -563,7 +569,7 @@ class _Built:
 
 
 def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=False, width=0.0, height=0.0,
-           v0=(0.0, 0.0), terminal=True, labels=None, loop=None):
+           v0=(0.0, 0.0), terminal=True, labels=None, loop=None, free_start=False):
     """Assemble the cvxpy problem (vectorised over the horizon).
 
     ``v0`` is the initial velocity (m/s); ``terminal=False`` builds a window of a longer horizon:
@@ -577,6 +583,7 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
     dt, u_max, v_max = float(ctrl.dt), float(ctrl.u_max), float(ctrl.v_max)
     A_d, B_d = zoh_double_integrator(dt)
     safety = settings.safety and shr is not None
+    free_start = free_start and safety and settings.formulation == "bigm" and not any(v0)
 
     # position bounds of each sample: inside the hull of the candidates of both adjacent segments
     lo = np.full((H + 1, 2), -np.inf)
@@ -607,6 +614,14 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
     if final is not None and not elastic:
         lo[H] = np.maximum(lo[H], [final.box.x_min, final.box.y_min])
         hi[H] = np.minimum(hi[H], [final.box.x_max, final.box.y_max])
+    inter = (goals[:-1] if final is not None else list(goals)) if goals else []
+    if inter and settings.goal_window_steps == 0 and not elastic:
+        # each visit's sample is fixed (the reference's deepest step): plain bounds, no binaries
+        for g in inter:
+            c = min(max(_visit_step(g, ref), 1), H)
+            lo[c] = np.maximum(lo[c], [g.box.x_min, g.box.y_min])
+            hi[c] = np.minimum(hi[c], [g.box.x_max, g.box.y_max])
+        inter = []
     if labels is not None:
         lo = np.maximum(lo, labels.sample[:, [0, 2]])
         hi = np.minimum(hi, labels.sample[:, [1, 3]])
@@ -682,7 +697,8 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
             # the control point lies in its segment's hull: valid, and it bounds the big-M
             if not elastic:
                 q = x[:-1] @ C
-                cons += [q >= seg_hull[:, [0, 2]], q <= seg_hull[:, [1, 3]]]
+                first = 1 if free_start else 0
+                cons += [q[first:] >= seg_hull[first:, [0, 2]], q[first:] <= seg_hull[first:, [1, 3]]]
         if nz:
             z = cp.Variable(nz, name="z", boolean=not relax, bounds=None if not relax else [0, 1])
             Zm = sp.csr_matrix((np.ones(nz), (np.flatnonzero(choice), np.arange(nz))), shape=(P, nz))
@@ -724,15 +740,25 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
         for which, e in enumerate(pts):
             lo_rhs = bl - cp.multiply(m_lo, off) if nz else bl
             hi_rhs = bh + cp.multiply(m_hi, off) if nz else bh
+            if free_start and which != 1:
+                # y_0 is the given start, at rest (so is the first control point): it was checked
+                # to lie in its box shrunk by rho_min exactly, which keeps the first chord and arc
+                # safe; the solver tolerance is for points the solver computes
+                keep = np.flatnonzero(pair_seg != 0)
+                if not len(keep):
+                    continue
+                e, lo_rhs, hi_rhs = e[keep], lo_rhs[keep], hi_rhs[keep]
+                rows_of = samples[which][keep]
+            else:
+                rows_of = samples[which]
             if elastic:
-                sl = cp.reshape(slack[samples[which]], (P, 1), order="F")
+                sl = cp.reshape(slack[rows_of], (len(rows_of), 1), order="F")
                 cons += [e >= lo_rhs - sl, e <= hi_rhs + sl]
             else:
                 cons += [e >= lo_rhs, e <= hi_rhs]
 
     # intermediate goals: one binary per sample of the window, in the plan's order
     windows, centres = [], []
-    inter = (goals[:-1] if final is not None else list(goals)) if goals else []
     if inter:
         w = settings.goal_window_steps
         rows_g, cols_k = [], []
@@ -1023,7 +1049,7 @@ def _solve_window_once(ctx: _Context, ref, start, v0, goals, terminal, offset):
     chain = ctx.chain[sl] if ctx.chain is not None else None
     labels = ctx.labels.window(offset, n_seg) if ctx.labels is not None else None
     kw = dict(width=gm.width, height=gm.height, v0=v0, terminal=terminal, labels=labels,
-              loop=_window_loop(ctx, offset, n_seg))
+              loop=_window_loop(ctx, offset, n_seg), free_start=offset == 0)
     try:
         built = _build(ref, start, goals, ctrl, settings, ctx.shr, cands, **kw)
     except _EmptyStep as e:
@@ -1143,6 +1169,7 @@ def track(
     settings: MilpSettings | None = None,
     regions=None,
     loop_start: int | None = None,
+    reference_labels=None,
 ) -> TrackingResult:
     """Track a reference path with the safe MILP and Algorithm 1's loop.
 
@@ -1169,6 +1196,10 @@ def track(
         :mod:`tlnav_lib.labels`): samples, segments and ZOH arcs pass through the same sequence of
         region labels as the reference, with repeats allowed, so the trajectory satisfies every
         ``X``-free spec the reference satisfies.
+    reference_labels : bool array_like, shape (N, len(regions)), optional
+        The label of each waypoint (default: the closed region boxes holding it). A re-timed
+        reference gives its in-between waypoints the label of the nearer grid cell, so a waypoint
+        on a region's edge is not read as being in both regions.
     loop_start : int, optional
         The reference is a lasso whose cycle starts at waypoint ``loop_start`` (``reference[loop_start]
         == reference[-1]``): the vehicle rests there and comes back to the same point at rest, so the
@@ -1207,7 +1238,7 @@ def track(
     if regions:
         from .labels import label_bounds, labels_of
 
-        labels = label_bounds(ref, regions, tol=settings.tolerance_m * 1e-3)
+        labels = label_bounds(ref, regions, tol=settings.tolerance_m * 1e-3, labels=reference_labels)
         here = labels_of(start, regions)[0]
         if (here != labels.labels[0]).any():
             got = sorted(n for n, b in zip(labels.names, here) if b)
@@ -1430,7 +1461,7 @@ def _simulate(X, U, controller):
 
 
 def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_min, v0=(0.0, 0.0), terminal=True,
-              labels=None, loop=None, **_) -> str:
+              labels=None, loop=None, free_start=False, **_) -> str:
     """Name the constraint the dynamics cannot meet, from an elastic re-solve."""
     H = len(ref) - 1
     limits = (
@@ -1439,7 +1470,7 @@ def _diagnose(ref, start, gs, ctrl, settings, shr, cands, grid_map, margin, rho_
     )
     try:
         el = _build(ref, start, gs, ctrl, settings, shr, cands, elastic=True, width=grid_map.width, height=grid_map.height,
-                    v0=v0, terminal=terminal, labels=labels, loop=loop)
+                    v0=v0, terminal=terminal, labels=labels, loop=loop, free_start=free_start)
         st, _, _ = _solve(el, settings)
     except (SolverError, TlnavError):
         st = "error"

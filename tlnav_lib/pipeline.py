@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -196,14 +196,24 @@ def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict, loop_start:
     return holds(spec, LabelWord(prefix=tuple(letters[:loop_start]), loop=(letters[loop_start],)))
 
 
-def retime(ref: np.ndarray, steps_per_move: int) -> np.ndarray:
-    """The reference with every move split into ``steps_per_move`` equal steps (m, one per MILP step)."""
+def retime(ref: np.ndarray, steps_per_move: int, labels=None):
+    """The reference with every move split into ``steps_per_move`` equal steps (m, one per MILP step).
+
+    With ``labels`` ((N, R) bool, one row per waypoint) also returns the re-timed waypoints'
+    labels: each takes the label of the nearer of its move's two cells (the later one at the
+    midpoint), so a waypoint on a region's edge is not read as in both regions.
+    """
     n = int(steps_per_move)
     if n <= 1 or len(ref) < 2:
-        return ref
+        return ref if labels is None else (ref, np.asarray(labels, bool))
     j = np.arange(n) / n
     seg = ref[:-1, None, :] + j[None, :, None] * (ref[1:] - ref[:-1])[:, None, :]
-    return np.vstack([seg.reshape(-1, 2), ref[-1:]])
+    out = np.vstack([seg.reshape(-1, 2), ref[-1:]])
+    if labels is None:
+        return out
+    lab = np.asarray(labels, bool)
+    src = np.arange(len(ref) - 1)[:, None] + (j[None, :] >= 0.5)
+    return out, np.vstack([lab[src.ravel()], lab[-1:]])
 
 
 def steps_per_move(ref: np.ndarray, controller) -> int:
@@ -241,7 +251,7 @@ def _passage_cell(err, plan, scenario):
     if getattr(err, "kind", "") != "passage" or not len(plan.cells):
         return None
     n = max(1, int(getattr(err, "steps_per_move", 1)))
-    k = min(int(err.step) // n, len(plan.cells) - 1)
+    k = min(max(int(err.step) - int(getattr(err, "lead", 0)), 0) // n, len(plan.cells) - 1)
     cell = tuple(int(v) for v in plan.cells[k])
     return None if cell == tuple(plan.cells[0]) else cell
 
@@ -259,22 +269,30 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings):
                   "after the prefix satisfies the spec as well",)
         loop_start = None
     c = scenario.controller
-    # time to brake: the last move may end at rest in the goal, goal_margin deep, without having
-    # to enter and stop within one step
-    settle = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
+    # Time to speed up and to brake: the reference moves at v_max / 2 from its first waypoint on,
+    # but the vehicle starts at rest, and the last move may end at rest in the goal, goal_margin
+    # deep. So the first waypoint is held for this many steps, and so is the last (lasso: its loop
+    # point is held instead of the end, which must come back to it at rest).
+    hold = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
     n = steps_per_move(ref, c)
+    from .labels import labels_of
+
+    lab0 = labels_of(ref, regions) if regions else np.zeros((len(ref), 0), bool)
     for attempt in range(2):
-        tref = retime(ref, n)
-        if loop_start is None and len(tref) > 1:
-            tref = np.vstack([tref, np.repeat(tref[-1:], settle, axis=0)])
-        tgoals = tuple((a, b, k * n) for a, b, k in goals)
-        tloop = None if loop_start is None else loop_start * n
+        tref, tlab = retime(ref, n, lab0)
+        lead = hold if len(tref) > 1 else 0
+        tail = hold if (loop_start is None and len(tref) > 1) else 0
+        idx = np.concatenate([np.zeros(lead, int), np.arange(len(tref)), np.full(tail, len(tref) - 1)])
+        tref, tlab = tref[idx], tlab[idx]
+        tgoals = tuple((a, b, k * n + lead) for a, b, k in goals)
+        tloop = None if loop_start is None else loop_start * n + lead
         try:
             tracking = track(scenario.grid_map, tref, goals=tgoals, start=scenario.start, controller=c,
-                             settings=milp_settings, regions=regions, loop_start=tloop)
+                             settings=milp_settings, regions=regions, loop_start=tloop,
+                             reference_labels=tlab if regions else None)
             break
         except InfeasibleError as e:
-            e.steps_per_move = n
+            e.steps_per_move, e.lead = n, lead
             if getattr(e, "kind", "") != "dynamics" or attempt:
                 raise
             n *= 2
@@ -395,6 +413,12 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     result = PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=goals,
                             rho=rho, rho_min=rho_min, timings=timings,
                             warnings=tuple(plan.warnings) + notes, verdict=verdict, loop_start=loop_start)
+    if verdict is not None and not verdict.satisfied and milp_settings is not None and not milp_settings.safety:
+        # the user asked for the authors' tracking LP without wall constraints: a violation is
+        # the expected finding, not a bug
+        return replace(result, warnings=result.warnings + (
+            f"safety is off (MilpSettings.safety=False, the authors' LP): the trajectory does not satisfy the spec: "
+            f"{verdict.describe()}",))
     if verdict is not None and not verdict.satisfied:
         what = "tracked trajectory" if tracking is not None else "reference path"
         raise SpecViolationError(
