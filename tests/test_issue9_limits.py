@@ -420,3 +420,84 @@ def test_issue9_cli_dt_override_out_of_range():
     assert r.stderr.strip().splitlines() == [
         "tlnav plan: error: controller setting dt = 1e+308 s is out of range: it must lie in (0, 60] s "
         "(larger values make the tracking MILP numerically meaningless)"]
+
+
+# ---- 7. tlnav smv --chunk --margin -5 ---------------------------------------------------------
+def test_issue9_smv_negative_margin_is_refused(small_ts):
+    from tlnav_lib.errors import NuSMVError
+    from tlnav_lib.nusmv import to_smv
+
+    # used to write 'state : {};', which NuSMV rejects
+    for margin in (-5, -1, 1.5, True):
+        with pytest.raises(NuSMVError, match=f"margin must be a non-negative whole number of cells, got {margin!r}"):
+            to_smv(small_ts, "F g1", chunk=True, margin=margin)
+    assert "state : {" in to_smv(small_ts, "F g1", chunk=True, margin=0)
+
+
+def test_issue9_smv_chunk_without_free_cells_is_refused():
+    from tlnav_lib.errors import NuSMVError
+    from tlnav_lib.nusmv import to_smv
+
+    occ = np.zeros((6, 4), bool)
+    occ[2:4, :] = True
+    s = scenario_from_dict(small_doc(regions={"g1": [4.0, 6.0, 0.0, 4.0]}), grid_map=GridMap(occ, 1.0))
+    ts = build_transition_system(s)
+    with pytest.raises(NuSMVError, match="does not contain the start cell"):
+        to_smv(ts, "F g1", chunk=(2, 3, 0, 3))  # only walls
+    with pytest.raises(NuSMVError, match="does not contain the start cell"):
+        to_smv(ts, "F g1", chunk=(4, 5, 0, 3))
+
+
+def test_issue9_smv_empty_model_is_never_written(small_ts, monkeypatch):
+    # With the margin and start checks no chunk can be empty any more; the writer still refuses one.
+    from tlnav_lib import nusmv
+    from tlnav_lib.errors import NuSMVError
+
+    monkeypatch.setattr(nusmv, "_chunk_box", lambda *a: (10, 9, 10, 9))
+    with pytest.raises(NuSMVError, match="holds no free cell: nothing to model"):
+        nusmv.to_smv(small_ts, "F g1", chunk=True)
+
+
+def test_issue9_smv_long_and_deep_specs_are_written(small_ts):
+    from tlnav_lib.nusmv import to_smv
+
+    text = to_smv(small_ts, "F (" + " | ".join(["g1", "g2"] * 2500) + ")")
+    spec = next(line for line in text.splitlines() if line.startswith("LTLSPEC"))
+    assert spec.count("x.state = ") == 5000 and spec.count("(") == spec.count(")")
+    deep = to_smv(small_ts, "X " * 250 + "g1")
+    assert "X (" * 250 + "(x.state = 14)" + ")" * 250 in deep
+
+
+def _old_smv_formula(f, prop):
+    """The recursive writer before issue 9, as the oracle for the iterative one."""
+    op, ch = f.op, f.children
+    ops = {"&": "&", "|": "|", "->": "->", "<->": "<->", "U": "U", "R": "V"}
+    if op == "ap":
+        return prop(f.name)
+    if op in ("true", "false"):
+        return op.upper()
+    if op in ("!", "X", "F", "G"):
+        return f"{op} ({_old_smv_formula(ch[0], prop)})"
+    a, b = (_old_smv_formula(c, prop) for c in ch)
+    if op in ops:
+        return f"({a} {ops[op]} {b})"
+    if op == "W":
+        return f"(({a} U {b}) | G ({a}))"
+    return f"({b} U ({a} & {b}))"
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.recursive(
+    st.sampled_from(["a", "b", "true", "false"]).map(parse_ltl),
+    lambda sub: st.one_of(
+        st.tuples(st.sampled_from(["!", "X", "F", "G"]), sub).map(lambda t: Formula(t[0], (t[1],))),
+        st.tuples(st.sampled_from(["&", "|", "->", "<->", "U", "R", "W", "M"]), sub, sub)
+        .map(lambda t: Formula(t[0], (t[1], t[2])))),
+    max_leaves=12))
+def test_issue9_iterative_smv_writer_equals_the_recursive_one(f):
+    from tlnav_lib.nusmv import _smv_formula
+
+    def prop(name):
+        return f"<{name}>"
+
+    assert _smv_formula(f, prop) == _old_smv_formula(f, prop)

@@ -76,6 +76,8 @@ def _chunk_box(ts, spec_atoms, chunk, margin: int):
     if chunk is None or chunk is False:
         return None
     if chunk is True or chunk == "auto":
+        if isinstance(margin, bool) or not isinstance(margin, (int, np.integer)) or margin < 0:
+            raise NuSMVError(f"the chunk margin must be a non-negative whole number of cells, got {margin!r}")
         pts = [np.asarray(ts.cells[ts.start_index])[None, :]]
         for name in spec_atoms:
             if name in ts.propositions:
@@ -130,9 +132,23 @@ def to_smv(ts_or_scenario, spec, *, chunk=None, margin: int = 1) -> str:
         inside = (cells[:, 0] >= i0) & (cells[:, 0] <= i1) & (cells[:, 1] >= j0) & (cells[:, 1] <= j1)
     numbers = cells[:, 1] * nx + cells[:, 0] + 1
     keep = np.flatnonzero(inside)
+    if keep.size == 0:  # NuSMV rejects 'state : {};'
+        raise NuSMVError(f"the chunk i {box[0]}..{box[1]}, j {box[2]}..{box[3]} holds no free cell: "
+                         "nothing to model")
+    if not inside[ts.start_index]:
+        si, sj = ts.start_cell
+        raise NuSMVError(f"the chunk i {box[0]}..{box[1]}, j {box[2]}..{box[3]} does not contain the "
+                         f"start cell [{si}, {sj}]")
     labels = np.asarray(ts.labels, dtype=np.int64)
 
+    texts: dict[str, str] = {}
+
     def prop(name: str) -> str:
+        if name not in texts:
+            texts[name] = _prop_text(name)
+        return texts[name]
+
+    def _prop_text(name: str) -> str:
         b = ts.propositions.index(name)
         ks = keep[(labels[keep] >> b) & 1 == 1]
         if ks.size == 0:
@@ -157,24 +173,33 @@ def to_smv(ts_or_scenario, spec, *, chunk=None, margin: int = 1) -> str:
 
 
 def _smv_formula(f, prop) -> str:
-    """NuSMV LTL syntax of ``f`` (fully parenthesised); ``prop(name)`` gives each atom's text."""
-    op, ch = f.op, f.children
-    if op == "ap":
-        return prop(f.name)
-    if op == "true":
-        return "TRUE"
-    if op == "false":
-        return "FALSE"
-    if op in ("!", "X", "F", "G"):
-        return f"{op} ({_smv_formula(ch[0], prop)})"
-    a, b = (_smv_formula(c, prop) for c in ch)
-    if op in _NUSMV_OPS:
-        return f"({a} {_NUSMV_OPS[op]} {b})"
-    if op == "W":  # a W b = (a U b) | G a
-        return f"(({a} U {b}) | G ({a}))"
-    if op == "M":  # a M b = b U (a & b)
-        return f"({b} U ({a} & {b}))"
-    raise NuSMVError(f"operator {op} has no NuSMV equivalent")
+    """NuSMV LTL syntax of ``f`` (fully parenthesised); ``prop(name)`` gives each atom's text.
+
+    Written with an explicit stack of pieces, so long or deep formulas are no problem.
+    """
+    out: list[str] = []
+    stack: list = [f]
+    while stack:
+        g = stack.pop()
+        if isinstance(g, str):
+            out.append(g)
+            continue
+        op, ch = g.op, g.children
+        if op == "ap":
+            out.append(prop(g.name))
+        elif op in ("true", "false"):
+            out.append(op.upper())
+        elif op in ("!", "X", "F", "G"):
+            stack.extend(reversed([f"{op} (", ch[0], ")"]))
+        elif op in _NUSMV_OPS:
+            stack.extend(reversed(["(", ch[0], f" {_NUSMV_OPS[op]} ", ch[1], ")"]))
+        elif op == "W":  # a W b = (a U b) | G a
+            stack.extend(reversed(["((", ch[0], " U ", ch[1], ") | G (", ch[0], "))"]))
+        elif op == "M":  # a M b = b U (a & b)
+            stack.extend(reversed(["(", ch[1], " U (", ch[0], " & ", ch[1], "))"]))
+        else:
+            raise NuSMVError(f"operator {op} has no NuSMV equivalent")
+    return "".join(out)
 
 
 _STATE_RE = re.compile(r"^\s*->\s*State:\s*\S+\s*<-\s*$")
