@@ -266,7 +266,9 @@ class GridMap:
         nx, ny = occ.shape
         x = (np.arange(nx, dtype=float) + 0.5) * s  # cell centres, as cell_centers computes them
         y = (np.arange(ny, dtype=float) + 0.5) * s
-        out = occ | (np.minimum(x, self.width - x) < r)[:, None] | (np.minimum(y, self.height - y) < r)[None, :]
+        near_edge_x = np.minimum(x, self.width - x) < r
+        near_edge_y = np.minimum(y, self.height - y) < r
+        out = occ | near_edge_x[:, None] | near_edge_y[None, :]
         if not occ.any():
             return out
         if r > math.hypot(self.width, self.height) + s:
