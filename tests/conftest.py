@@ -1,6 +1,49 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the rule that running the tests never modifies a tracked file.
+
+Figures and tables that tests and notebooks (under nbmake) write go to a temporary folder:
+``TLNAV_FIGURES`` is set for the whole session (the notebooks' kernels inherit it), and
+:func:`tlnav_lib.scenario.figures_path` honours it. At the end of the session the tracked files
+are compared with how they were at its start; any new change fails the run.
+"""
+
+import os
+import subprocess
+import tempfile
+from pathlib import Path
 
 import pytest
+
+_ROOT = Path(__file__).resolve().parent.parent
+
+
+def _tracked_changes() -> set | None:
+    """``git status`` lines of modified tracked files (None outside a git work tree)."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=_ROOT,
+                             capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return set(out.stdout.splitlines()) if out.returncode == 0 else None
+
+
+def pytest_configure(config):
+    if not os.environ.get("TLNAV_FIGURES"):
+        os.environ["TLNAV_FIGURES"] = tempfile.mkdtemp(prefix="tlnav-figures-")
+    config._tlnav_tracked_before = _tracked_changes()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    before = getattr(session.config, "_tlnav_tracked_before", None)
+    after = _tracked_changes()
+    if before is None or after is None:
+        return
+    new = sorted(after - before)
+    if new:
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        msg = "the test run modified tracked files (tests must write into a temporary folder): " + ", ".join(new)
+        if reporter is not None:
+            reporter.write_line(msg, red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture(scope="session")
