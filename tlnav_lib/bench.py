@@ -610,7 +610,6 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     from .baselines import path_length, plan_astar, rrt_star
     from .maps import load_movingai_map
     from .metrics import heading_changes, track_baseline
-    from .milp import MilpSettings
     from .scenario import scenario_from_dict
     from .transition_system import build_transition_system
 
@@ -619,7 +618,11 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     doc = task_scenario_doc(task)
     doc["controller"].update(dict(job.setting))
     scenario = scenario_from_dict(doc, source=f"task {task.task_id}", grid_map=gm)
-    settings = MilpSettings(time_limit_s=float(job.time_limit_s)) if job.time_limit_s else None
+    settings = None
+    if job.time_limit_s and job.planner in MILP_PLANNERS:
+        from .milp import MilpSettings  # cvxpy is imported only for the MILP planners
+
+        settings = MilpSettings(time_limit_s=float(job.time_limit_s))
     rho_min = float(scenario.controller.rho_min)
     dt = float(scenario.controller.dt)
     t0 = time.perf_counter()
@@ -669,11 +672,15 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         row["horizon"] = int(tracking.sizes.get("horizon", len(tracking.ax)))
         row["binaries"] = int(tracking.sizes.get("binaries", 0))
         row["rho_exact"] = exact_clearance(scenario.grid_map, _arc_points(tracking, dt))
-    else:
+    elif planner == "ltl":
         row["horizon"] = int(len(path))
         row["rho_exact"] = exact_clearance(scenario.grid_map, _polyline_points(path))
+    else:  # A* alone (.scen problems): its cells are free by construction; ρ from rho_safety only
+        row["horizon"] = int(len(path))
     required = rho_min if tracking is not None else float(task.inflate)
-    if row["spec_satisfied"] is False:
+    if row["rho_exact"] is None:
+        pass
+    elif row["spec_satisfied"] is False:
         row["error"] = "SpecNotSatisfied"
     elif row["rho_exact"] < required - 1e-6:
         row["error"] = "Unsafe"
