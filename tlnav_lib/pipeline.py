@@ -421,6 +421,11 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
             f"{verdict.describe()}",))
     if verdict is not None and not verdict.satisfied:
         what = "tracked trajectory" if tracking is not None else "reference path"
+        if _has_next(plan.spec):
+            raise SpecViolationError(
+                f"the {what} does not satisfy the spec '{plan.spec}' read on its label word with repeats removed: "
+                f"{verdict.describe()}; the spec uses X (next), which label-preserving tracking keeps only up to "
+                "repeated labels (write the spec without X, e.g. with F/U)", result)
         raise SpecViolationError(
             f"internal error (please report): the {what} does not satisfy the spec '{plan.spec}': {verdict.describe()}",
             result)
