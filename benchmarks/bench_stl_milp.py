@@ -6,7 +6,8 @@ Run: python benchmarks/bench_stl_milp.py [--time-limit 120] [--horizons 30,45,60
 Cases:
 * the Simple map with phi_1 = F g1 & G !obstacle (rho_min = 1 m), the monolithic horizon H equal to
   the two-stage tracking horizon;
-* the same task with H from short to beyond the LTL path length;
+* the same task with H from short to beyond the LTL path length, and the same for a small room
+  (there the monolithic MILP solves to optimality, so its growth exponent in H can be fitted);
 * a small room, then crops of the Complex map with a growing number of wall rectangles and 1, 1, 2, 3 goals
   (``F g1 & ... & G !obstacle``, any order, as the authors ran it).
 The monolithic MILP minimises q1 Σ‖u‖₁ subject to robustness >= 0.5 m (the goals entered 0.5 m
@@ -92,6 +93,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--time-limit", type=float, default=120.0, help="HiGHS time limit per monolithic solve, s")
     ap.add_argument("--horizons", default="30,45,60,79", help="H of the Simple-map horizon sweep")
+    ap.add_argument("--room-horizons", default="16,20,25,30,40", help="H of the room horizon sweep (solves to optimality)")
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; HiGHS on 1 thread; "
@@ -124,6 +126,9 @@ def main(argv=None):
     sweep = [int(h) for h in args.horizons.split(",") if h.strip()]
     for H in sweep:
         emit("simple, H sweep", simple, monolithic(simple, H, args.time_limit))
+    small = room(complex_)
+    for H in [int(h) for h in args.room_horizons.split(",") if h.strip()]:
+        emit("room, H sweep", small, monolithic(small, H, args.time_limit))
 
     # headline and growth
     ts, mono = rows[0], rows[1]
@@ -132,14 +137,16 @@ def main(argv=None):
     print()
     print(f"Simple map, rho_min = {simple.controller.rho_min:g} m: two-stage {ts['time_s']:.2f} s, monolithic "
           f"{mono['time_s']:.2f} s ({mono['status']}{gap}): ratio {mono['time_s'] / ts['time_s']:.0f}x{note}")
-    solved = [r for r in rows if r["approach"] == "monolithic" and r["case"].startswith("simple") and r["status"] == "optimal"]
-    hs = sorted({r["H"] for r in solved})
-    if len(hs) >= 2:
-        pts = np.array([[r["H"], r["time_s"]] for r in solved])
-        slope = np.polyfit(np.log(pts[:, 0]), np.log(pts[:, 1]), 1)[0]
-        print(f"monolithic solve time ~ H^{slope:.2f} over the solved Simple cases H = {hs}")
-    else:
-        print(f"growth exponent in H: fewer than two solved horizons ({hs}); the others hit the time limit or are infeasible")
+    for family in ("simple", "room"):
+        solved = [r for r in rows if r["approach"] == "monolithic" and r["case"].startswith(family)
+                  and r["status"] == "optimal"]
+        hs = sorted({r["H"] for r in solved})
+        if len(hs) >= 2:
+            pts = np.array([[r["H"], r["time_s"]] for r in solved])
+            slope = np.polyfit(np.log(pts[:, 0]), np.log(pts[:, 1]), 1)[0]
+            print(f"{family}: monolithic wall time ~ H^{slope:.2f} over the horizons solved to optimality {hs}")
+        else:
+            print(f"{family}: growth exponent in H not fitted: fewer than two horizons solved to optimality ({hs})")
     late = [f"{r['case']} H = {r['H']}: {r['status']}" for r in rows
             if r["approach"] == "monolithic" and r["status"] != "optimal"]
     print("monolithic not optimal within the limit: " + ("; ".join(late) or "none"))
@@ -160,8 +167,8 @@ def main(argv=None):
         for approach, marker in (("two-stage", "o"), ("monolithic", "s")):
             sel = [r for r in rows if r["approach"] == approach]
             for key, ax in (("H", axes[0]), ("rects", axes[1])):
-                pts = [(r[key], r["time_s"], r["status"]) for r in sel if not (key == "H" and not r["case"].startswith("simple"))
-                       and not (key == "rects" and r["case"] == "simple, H sweep")]
+                pts = [(r[key], r["time_s"], r["status"]) for r in sel if not (key == "H" and "sweep" not in r["case"])
+                       and not (key == "rects" and "sweep" in r["case"])]
                 if not pts:
                     continue
                 x, y, st = zip(*pts)
@@ -169,7 +176,7 @@ def main(argv=None):
                 for xi, yi, s in zip(x, y, st):
                     if s != "optimal" and not s.startswith("optimal"):
                         ax.annotate(s.split()[0], (xi, yi), fontsize=7)
-        axes[0].set_xlabel("horizon H (steps), Simple map")
+        axes[0].set_xlabel("horizon H (steps): Simple map and room sweeps")
         axes[1].set_xlabel("wall rectangles (Simple and Complex crops)")
         for ax in axes:
             ax.set_ylabel("wall-clock s")

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import cvxpy as cp
@@ -521,7 +521,7 @@ class _Encoder:
             return lits[0]
         if kind == "or" and required:
             if len(lits) == 1:
-                return makers_required_single(self, lits[0])
+                return _require_literal(self, lits[0])
             self.rows.add([(b, i, 1.0) for b, i in lits], -1.0)
             return True
         w = self.nw
@@ -575,7 +575,7 @@ class _Encoder:
         raise SpecError(f"not an STL formula: {f!r}")
 
 
-def makers_required_single(enc: _Encoder, lit):
+def _require_literal(enc: _Encoder, lit):
     """A required disjunction with one live literal: that literal must be 1."""
     b, i = lit
     enc.rows.add([(b, i, 1.0)], -1.0)
