@@ -2,7 +2,7 @@
 
 Given a reference path ``τ_0..τ_H`` (one waypoint per time step, from the LTL planner, A* or RRT*)
 the vehicle's feedback-linearized model, the planar double integrator discretised with zero-order
-hold at ``dt``, is driven along it by
+hold at ``dt``, is driven along it by::
 
     minimize   J = q1 Σ_{k<H} ‖u_k‖₁ + q2 Σ_{k<=H} ‖y_k − τ_k‖₁
     subject to x_{k+1} = A_d x_k + B_d u_k,      |a_x|, |a_y| <= u_max,  |v_x|, |v_y| <= v_max,

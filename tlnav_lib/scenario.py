@@ -98,13 +98,13 @@ class ControllerSettings:
     dt : float
         Sampling period in seconds (the authors' code: 1 s).
     u_max : float
-        Bound on each acceleration component |a_x|, |a_y| in m/s².
+        Bound on each acceleration component ``|a_x|``, ``|a_y|`` in m/s².
     rho_min : float
         Minimum distance to the walls of the non-inflated map, metres.
     q1, q2 : float
         Weights of Σ‖u_k‖₁ and Σ‖y_k − τ_k‖₁ in the cost J.
     v_max : float
-        Bound on each velocity component |v_x|, |v_y| in m/s.
+        Bound on each velocity component ``|v_x|``, ``|v_y|`` in m/s.
 
     Every value is checked against :data:`CONTROLLER_RANGES` (dt in (0, 60] s, u_max and v_max
     in (0, 1000], rho_min in [0, 1000) m, q1 and q2 in [0, 10⁶]); a ScenarioError names the
