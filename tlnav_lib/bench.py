@@ -40,7 +40,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from .errors import TlnavError
+from .errors import InfeasibleError, TlnavError
 
 __all__ = [
     "PLANNERS", "SPEC_KINDS", "RESULT_COLUMNS", "SUMMARY_COLUMNS", "Task", "Job", "BenchError",
@@ -49,10 +49,12 @@ __all__ = [
     "done_keys", "read_results", "summarize", "write_summary", "plot_bench", "plot_sweep", "RunReport",
 ]
 
-#: Planners a benchmark row can run. ``astar`` is A* alone (no tracking), for ``.scen`` problems.
-PLANNERS = ("ltl-milp", "astar-milp", "rrtstar-milp", "ltl", "astar")
-#: Planners that track with the MILP (the others measure their own path).
-MILP_PLANNERS = ("ltl-milp", "astar-milp", "rrtstar-milp")
+#: Planners a benchmark row can run. ``astar`` is A* alone (no tracking), for ``.scen`` problems;
+#: ``stl-milp`` is the monolithic STL MILP (:mod:`tlnav_lib.stl_milp`), for small tasks only: its
+#: horizon is the LTL reference's length and its J is the input part ``q1 Σ‖u‖₁`` only.
+PLANNERS = ("ltl-milp", "astar-milp", "rrtstar-milp", "ltl", "stl-milp", "astar")
+#: Planners whose motion is a MILP's ZOH trajectory (the others measure their own path).
+MILP_PLANNERS = ("ltl-milp", "astar-milp", "rrtstar-milp", "stl-milp")
 #: Spec kinds of generated tasks: any order ``F g1 & ... & F gk``, ordered ``F(g1 & F(g2 & ...))``,
 #: patrol ``G F g1 & ... & G F gk`` (the LTL stage only: a lasso).
 SPEC_KINDS = ("any", "ordered", "patrol")
@@ -430,9 +432,6 @@ def _check_planners(planners: Sequence[str]) -> tuple:
     if not planners:
         raise BenchError(f"no planner given; use some of {', '.join(PLANNERS)}")
     for p in planners:
-        if p == "stl-milp":
-            raise BenchError("planner 'stl-milp' (the monolithic STL MILP) does not exist in tlnav yet; "
-                             f"use some of {', '.join(PLANNERS)}")
         if p not in PLANNERS:
             raise BenchError(f"unknown planner {p!r}; use some of {', '.join(PLANNERS)}")
     return planners
@@ -637,6 +636,23 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         tracking = res.tracking
         path = tracking.positions if tracking is not None else res.reference
         row["rho_safety"], row["rho_margin"] = float(res.rho["safety"]), float(res.rho["margin"])
+    elif planner == "stl-milp":
+        from .product import plan_reference
+        from .stl_milp import StlMilpSettings, synthesize_scenario
+
+        plan = plan_reference(build_transition_system(scenario), scenario.spec)
+        t0 = time.perf_counter()
+        res = synthesize_scenario(scenario, StlMilpSettings(
+            horizon=max(1, len(plan.path)), time_limit_s=float(job.time_limit_s or 60.0)))
+        row["plan_s"], row["track_s"] = 0.0, float(res.timings.get("total_s", time.perf_counter() - t0))
+        if res.status in ("infeasible", "no_solution"):
+            raise InfeasibleError(f"the monolithic STL MILP reports {res.status} "
+                                  f"(horizon {len(plan.path)} steps; {'; '.join(res.warnings)})".replace("; )", ")"))
+        tracking = res
+        path = np.stack([res.x, res.y], axis=1)
+        v = pipeline.verify_result(scenario, scenario.spec, path, res, None)
+        row["spec_satisfied"] = bool(v.satisfied)
+        row["rho_safety"], row["rho_margin"] = float(res.rho["safety"]), float(res.rho["margin"])
     else:
         if planner == "astar" or task.kind == "ordered" or len(task.regions) == 1:
             order = [n for n, _ in task.regions]
@@ -664,7 +680,7 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         sr = safety_robustness(scenario.grid_map, path, rho_min)
         row["rho_safety"] = float(sr.rho_safety)
         row["rho_margin"] = float(sr.rho_safety) - rho_min
-    row["total_s"] = time.perf_counter() - t0 if planner not in ("ltl", "ltl-milp") else row["plan_s"] + row["track_s"]
+    row["total_s"] = time.perf_counter() - t0 if planner not in ("ltl", "ltl-milp", "stl-milp") else row["plan_s"] + row["track_s"]
     row["path_length"] = float(path_length(path))
     row["heading_changes"] = int(heading_changes(path))
     if tracking is not None:
@@ -697,7 +713,11 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     each, closed on exit."""
     import logging
 
-    from distributed import Client, LocalCluster
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise BenchError("the benchmark runner needs Dask: pip install dask distributed "
+                         "(or the project's extra: pip install -e '.[bench]')") from None
 
     if scheduler:
         client = Client(scheduler, timeout="30s")
@@ -709,7 +729,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     n = int(workers) if workers else (os.cpu_count() or 1)
     if n < 1:
         raise BenchError(f"--workers must be at least 1, got {workers}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR, scheduler_port=0)
     client = Client(cluster)
     try:
