@@ -158,6 +158,11 @@ def test_grid_map_walls_kept_rho_min_away_on_samples_and_zoh_arcs():
     assert r.unicycle is not None and len(r.unicycle.t) > 0
     js = r.to_json()
     assert js["status"] == "optimal" and js["milp"]["binaries"] == r.sizes["binaries"]
+    # the independent check of the tracking MILP: exact label word of the ZOH arcs, LTL evaluated on it
+    from tlnav_lib.spec_check import verify_trajectory
+
+    verdict = verify_trajectory("F g1 & G !obstacle", r, regions, grid_map=gm, rho_min=CTRL.rho_min, dt=CTRL.dt)
+    assert verdict.satisfied
 
 
 # ------------------------------------------------------------------------------------ optimality
