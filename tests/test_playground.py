@@ -247,13 +247,13 @@ def test_widgets_plan_button_and_sliders(tmp_path):
     assert not app.interactive  # Agg backend: the figure is an Image widget
     app.plan_button.click()
     first = app.metrics.value
-    assert "ρ [m]" in first and "tlnav-status-ok" in app.status.value
+    assert "ρ (safety)" in first and "tlnav-status-ok" in app.status.value
     png_first = app.figure_widget.value
     assert png_first[:4] == b"\x89PNG"
     # a larger inflation radius keeps the LTL path further from the walls
     rho_before = app.ctl.last_result.rho
     app.sliders["inflate_radius"].value = 2.0
-    assert app.ctl.inflate_radius == 2.0 and app.ctl.last_result is None
+    assert app.ctl.inflate_radius == 2.0 and app.ctl.is_stale  # kept, marked out of date
     app.plan_button.click()
     assert app.metrics.value != first
     assert app.ctl.last_result.rho > rho_before
@@ -307,8 +307,9 @@ def test_widgets_mouse_editing_and_errors(tmp_path):
     # errors end up in the widgets, not as exceptions
     app.spec_text.value = "F (home"
     assert "column" in app.spec_feedback.value
-    app.plan_button.click()
-    assert "tlnav-status-error" in app.status.value and not app.plan_button.disabled
+    assert app.plan_button.disabled and "column" in app.plan_button.tooltip
+    app.plan()
+    assert "tlnav-status-error" in app.status.value and "not planned" in app.status.value
     app.mode.value = "start"
     app.on_press(_Event(ax, 8.5, 3.5))  # a wall
     assert "inside a wall" in app.status.value and app.ctl.start == (14.5, 3.5)
@@ -367,6 +368,386 @@ def test_plan_button_disabled_and_status_while_planning(tmp_path):
     app.ctl.plan = spy
     app.plan_button.click()
     assert seen and seen[0][0] is True and "planning" in seen[0][1]
-    assert not app.plan_button.disabled and "plan #1 done" in app.status.value
+    assert not app.plan_button.disabled and "plan #1 (LTL path) done" in app.status.value
     app.plan_button.click()
-    assert "plan #2 done" in app.status.value
+    assert "plan #2 (LTL path) done" in app.status.value
+
+
+# ---- issue 14: the playground as a research tool (state feedback) ---------------------------------
+class FakeLoop:
+    """A manual stand-in for the kernel's event loop: ``call_later`` queues, ``fire`` runs."""
+
+    class Handle:
+        def __init__(self, fn):
+            self.fn, self.cancelled = fn, False
+
+        def cancel(self):
+            self.cancelled = True
+
+    def __init__(self):
+        self.handles = []
+
+    def call_later(self, delay, fn):
+        assert delay == pytest.approx(0.3)
+        h = self.Handle(fn)
+        self.handles.append(h)
+        return h
+
+    def fire(self):
+        due, self.handles = self.handles, []
+        for h in due:
+            if not h.cancelled:
+                h.fn()
+
+
+def _all_texts(c, app=None):
+    """Every text the playground shows for the controller's current state."""
+    from tlnav_lib.playground import result_details, result_summary
+
+    out = [c.status.text, c.stale_message(), c.plan_blocker() or "", c.spec_feedback.message]
+    if c.last_result is not None:
+        out += [f"{k}: {v}" for k, v, _ in result_summary(c.last_result)]
+        out += [f"{k}: {v}" for k, v in result_details(c.last_result)]
+    if app is not None:
+        out += [app.status.value, app.stale_badge.value, app.metrics.value, app.details_html.value,
+                app.spec_feedback.value, app.plan_button.tooltip]
+    return out
+
+
+def test_issue14_stale_result_marked_after_any_setting_change(corridor):
+    c = corridor
+    c.plan(stage="ltl")
+    assert c.stale_reasons() == () and c.stale_message() == ""
+    edits = [
+        (lambda: c.set_param("rho_min", 0.6), "ρ_min 1 → 0.6 m"),
+        (lambda: c.set_param("q1", 8), "q1 7 → 8"),
+        (lambda: c.set_param("inflation", 0.5), "inflation 0 → 0.5 m"),
+        (lambda: c.paint((12, 5)), "walls edited"),
+        (lambda: c.set_start(3.5, 2.5), "start moved to (3.5, 2.5) m"),
+        (lambda: c.add_region("g2", [4.0, 6.0, 8.0, 10.0]), "regions: g2 added"),
+        (lambda: c.set_spec("F g1"), "spec edited"),
+        (lambda: c.set_stage("milp"), "stage LTL path → LTL + MILP"),
+    ]
+    for edit, reason in edits:
+        before = c.last_result
+        edit()
+        assert c.last_result is before  # the result stays on screen ...
+        assert reason in c.stale_reasons() and c.is_stale  # ... marked out of date, saying why
+        assert "settings changed" in c.stale_message() and "press Plan" in c.stale_message()
+        c.plan()
+        assert not c.is_stale
+    # changing a setting back makes the result current again
+    c.set_param("rho_min", 0.7)
+    c.set_param("rho_min", 0.6)
+    assert not c.is_stale
+
+
+def test_issue14_stale_marker_in_widgets_dims_result(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    app.plan()
+    fresh_png = app.figure_widget.value
+    assert app.stale_badge.value == "" and "tlnav-result-stale" not in app.metrics.value
+    app.sliders["rho_min"].value = 1.5  # auto re-plan is off
+    assert "settings changed (ρ_min 1 → 1.5 m)" in app.stale_badge.value
+    assert "tlnav-result-stale" in app.metrics.value and "ρ (safety)" in app.metrics.value
+    assert app.figure_widget.value != fresh_png  # dimmed, with an "out of date" label
+    assert "out of date" in app.ax_rho.get_title()
+    assert "plan #1" not in app.status.value  # the status speaks about the last action
+    app.plan()
+    assert app.stale_badge.value == "" and "out of date" not in app.ax_rho.get_title()
+
+
+def test_issue14_plan_with_invalid_spec_keeps_last_result(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    good = app.plan()
+    png = app.figure_widget.value
+    app.spec_text.value = "F (g1 &"
+    c = app.ctl
+    assert c.plan_blocker() is not None and "column 8" in c.plan_blocker()
+    assert app.plan_button.disabled and "fix the spec" in app.plan_button.tooltip
+    assert app.plan() is None and c.last_result is good  # kept
+    assert c.status.kind == "error" and c.status.text.startswith("not planned: fix the spec first")
+    assert "^" not in c.status.text and "\n" not in c.status.text  # the caret is in the spec box only
+    assert "no plan yet" not in app.metrics.value and "ρ (safety)" in app.metrics.value
+    assert "spec edited" in app.stale_badge.value
+    assert len(app.ax_map.lines) > 1  # the old path is still drawn (dimmed)
+    assert app.figure_widget.value != png
+    app.spec_text.value = "F g1 & G !obstacle"
+    assert not app.plan_button.disabled and not c.is_stale
+
+
+def test_issue14_no_numpy_reprs_in_status_text(corridor, tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(controller=corridor, stage="ltl", out_dir=tmp_path)
+    c = app.ctl
+    seen = []
+    f = np.float64
+    steps = [
+        ("add_region", "g2", [f(3.0), f(9.0), f(8.0), f(10.0)]),
+        ("add_region_cells", "g3", np.array([5, 6]), np.array([6, 7])),
+        ("set_start", f(3.5), f(2.5)),
+        ("set_start", f(0.5), f(0.5)),  # a wall: error
+        ("set_param", "rho_min", f(1.25)),
+        ("set_param", "dt", f(0.0)),  # error
+        ("set_param", "inflation", np.float32(0.5)),
+        ("plan",),
+        ("paint_segment", (f(10.5), f(1.5)), (f(10.5), f(6.5))),
+        ("remove_region", "g3"),
+        ("plan", "milp"),
+        ("save_toml", tmp_path / "x.toml"),
+        ("save_smv", tmp_path / "x.smv"),
+        ("new_empty_map", np.int64(12), np.int64(8)),
+    ]
+    for name, *args in steps:
+        c.act(name, *args)
+        app._refresh_state()
+        seen += _all_texts(c, app)
+    on_map = app.ctl.regions
+    app.mode.value = "region"
+    app.region_name.value = "g4"
+    app.on_press(_Event(app.ax_map, np.float64(2.2), np.float64(2.2)))
+    app.on_release(_Event(app.ax_map, np.float64(4.9), np.float64(4.9)))
+    assert "g4" in on_map
+    seen += _all_texts(c, app)
+    assert any("region g2 = x 3–9, y 8–10 m" in t for t in seen)
+    assert any("ρ (safety)" in t for t in seen)
+    for t in seen:
+        assert "np." not in t and "float64" not in t and "array(" not in t, t
+
+
+def test_issue14_every_action_writes_its_own_status(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    c, ax = app.ctl, app.ax_map
+    app.plan()
+    assert app.status_message.startswith("plan #1")
+    # paint: the status now speaks about the stroke, and the table still shows the (dimmed) result
+    app.mode.value = "paint"
+    app.on_press(_Event(ax, 30.5, 27.5))
+    app.on_release(_Event(ax, 30.5, 29.5))
+    assert app.status_message == "painted 3 wall cells"
+    assert "no plan yet" not in app.metrics.value and "walls edited" in app.stale_badge.value
+    app.sliders["inflate_radius"].value = 2.0
+    assert app.status_message == "inflation = 2 m" and "inflation 1.5 → 2 m" in app.stale_badge.value
+    # a bad start, then a good one: the error goes away
+    app.mode.value = "start"
+    app.on_press(_Event(ax, 0.5, 0.5))
+    assert "inside a wall" in app.status_message and c.status.kind == "error"
+    app.on_press(_Event(ax, 8.5, 8.5))
+    assert app.status_message == "start = (8.5, 8.5) m" and "wall" not in app.status.value
+    # a bad region name, then removing a region: the old name error does not stay
+    app.mode.value = "region"
+    app.region_name.value = "2bad"
+    app.on_press(_Event(ax, 20.5, 20.5))
+    app.on_release(_Event(ax, 22.5, 22.5))
+    assert "identifier" in app.status_message
+    app.region_remove.value = "g1"
+    app.region_remove_button.click()
+    assert app.status_message == "removed region g1"
+    # ... and the spec box explains the now unknown g1, with what to do about it
+    assert not app.last_feedback.ok and any("region" in h for h in app.last_feedback.hints)
+    # typing in the spec box clears the status line (the spec box speaks for the spec)
+    app.spec_text.value = "G !obstacle"
+    assert app.status_message == "" and app.last_feedback.ok
+    # every action name has its own status
+    for name in ("set_stage", "set_param", "remove_region"):
+        assert c.act(name, *{"set_stage": ("milp",), "set_param": ("q2", 0.5),
+                             "remove_region": ("nope",)}[name]).action == name
+
+
+def test_issue14_spec_check_debounced_and_paint_updates_only_the_image(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    loop = FakeLoop()
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path, call_later=loop.call_later)
+    checks = []
+    real = app.ctl.check_spec
+    app.ctl.check_spec = lambda text, advice=True: (checks.append(text), real(text, advice))[1]
+    burst = "F g1 & G !obstacle & (F g1 | F g1)  "  # 36 characters, typed one at a time
+    assert len(burst) == 36
+    for k in range(1, len(burst) + 1):
+        app.spec_text.value = burst[:k]
+    assert checks == [] and app.spec_debounce.pending  # nothing checked while typing
+    loop.fire()
+    assert checks == [burst] and app.last_feedback.text == burst and app.last_feedback.ok
+    # a paint stroke redraws only the map picture until the button is released
+    app.plan()
+    redraws = []
+    real_redraw = app.redraw
+    app.redraw = lambda: (redraws.append(1), real_redraw())
+    app.mode.value = "paint"
+    ax = app.ax_map
+    assert not app.ctl.grid_map.occupied[30, 3:14].any()
+    app.on_press(_Event(ax, 30.5, 3.5))
+    for k in range(20):
+        app.on_motion(_Event(ax, 30.5, 3.5 + 0.5 * k))
+    assert redraws == [] and app.ctl.grid_map.occupied[30, 3:13].all()
+    img = np.asarray(app._map_image.get_array())
+    assert (img.T[30, 3:13] == 1.0).all()  # the picture follows the stroke (set_data)
+    app.on_release(_Event(ax, 30.5, 13.5))
+    assert redraws == [1] and app.status_message == "painted 11 wall cells"
+    # Plan flushes a spec check that is still waiting
+    app.spec_text.value = "F (g1"
+    assert app.plan() is None and "not planned" in app.status_message
+
+
+def test_issue14_auto_replan_coalesced(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    loop = FakeLoop()
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path, call_later=loop.call_later)
+    app.plan()
+    planned = []
+    real = app.ctl.plan
+    app.ctl.plan = lambda **kw: (planned.append(app.ctl.controller.rho_min), real(**kw))[1]
+    app.auto_replan.value = True
+    for v in (1.1, 1.2, 1.3):  # three arrow-key presses on the slider
+        app.sliders["rho_min"].value = v
+    assert planned == [] and app.ctl.is_stale
+    loop.fire()
+    assert planned == [1.3] and not app.ctl.is_stale  # one plan, with the last value
+    loop.fire()
+    assert planned == [1.3]
+    # the Debouncer on its own: the last request wins, cancel drops it
+    from tlnav_lib.playground import Debouncer
+
+    d, calls = Debouncer(0.3, loop.call_later), []
+    for k in range(3):
+        d.request(lambda k=k: calls.append(k))
+    loop.fire()
+    d.request(lambda: calls.append("dropped"))
+    d.cancel()
+    loop.fire()
+    assert calls == [2] and d.calls == 1 and not d.pending
+
+
+def test_issue14_map_picker_loads_on_choice(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
+    assert app.empty_nx.layout.display == "none" and app.empty_ny.layout.display == "none"
+    app.map_choice.value = "complex"  # no Load button press
+    assert app.ctl.grid_map.shape == (104, 82) and app.status_message.startswith("loaded Complex")
+    app.map_choice.value = "empty"
+    assert app.ctl.grid_map.shape == (30, 20) and app.empty_nx.layout.display is None
+    assert app.load_button.description == "New grid"
+    app.empty_nx.value = 16
+    app.load_button.click()
+    assert app.ctl.grid_map.shape == (16, 20)
+
+
+def test_issue14_layout_and_labels(tmp_path):
+    from tlnav_lib.widgets import PlaygroundApp
+
+    app = PlaygroundApp(stage="milp", out_dir=tmp_path)
+    assert app.region_name.style.description_width == "initial"  # "Region name" in full
+    assert app.mode.style.button_width and app.stage.style.button_width  # compact: label on the same row
+    assert app.spec_feedback.layout.height  # fixed height: errors do not push the sliders down
+    assert "tlnav-upload" in app.upload._dom_classes and "Upload map" in app.widget.children[0].value
+    app.plan()
+    # the ρ label does not sit on the dotted ρ_min line
+    app.canvas.draw()
+    r = app.ax_rho
+    label = next(t for t in r.texts if t.get_text().startswith("ρ = "))
+    box = label.get_window_extent(app.canvas.get_renderer())
+    line_y = r.transData.transform((0, app.ctl.controller.rho_min))[1]
+    assert not box.y0 <= line_y <= box.y1
+    assert "ρ = 1.27 m" == label.get_text()
+
+
+def test_issue14_metrics_table_leads_with_results():
+    import re
+
+    from tlnav_lib.playground import result_details, result_summary
+
+    c = PlaygroundController()
+    r = c.plan(stage="milp")
+    rows = result_summary(r)
+    names = [n for n, _, _ in rows]
+    assert names[:3] == ["ρ (safety)", "spec satisfied", "J"]
+    assert "total time" in names and "trajectory length" in names
+    text = dict((n, v) for n, v, _ in rows)
+    assert re.fullmatch(r"1\.27 m ≥ ρ_min 1 m: pass", text["ρ (safety)"])
+    assert re.fullmatch(r"yes \(F g1 at t = \d+(\.\d)? s\)", text["spec satisfied"])
+    details = dict(result_details(r))
+    assert "transition system build" in details and "MILP binaries" in details
+    assert not set(details) & set(text)
+    for v in list(text.values()) + list(details.values()):
+        assert not re.search(r"\d\.\d{4,}", v), v  # meaningful digits only
+    assert re.fullmatch(r"\d+(\.\d+)? ms", details["transition system build"])
+
+
+def test_issue14_save_toml_validates(tmp_path, monkeypatch):
+    c = PlaygroundController()
+    c.remove_region("g1")  # the spec still says F g1
+    st = c.act("save_toml", tmp_path / "bad.toml")
+    assert st.kind == "error" and st.text.startswith("not saved") and "g1" in st.text
+    assert not (tmp_path / "bad.toml").exists() and not (tmp_path / "bad_map.txt").exists()
+    with pytest.raises(ScenarioError, match="not saved"):
+        c.save_toml(tmp_path / "bad.toml")
+    c.set_spec("G !obstacle")
+    monkeypatch.chdir(tmp_path)
+    st = c.act("save_toml", tmp_path / "out" / "ok.toml")
+    assert st.text == "saved out/ok.toml and ok_map.txt"  # relative to the notebook's folder
+    assert load_scenario(tmp_path / "out" / "ok.toml").spec == "G !obstacle"
+
+
+def test_issue14_hint_for_missing_goal_region():
+    c = PlaygroundController()
+    c.load_map_file(b"######\n#....#\n#....#\n######\n", "grid", name="room.txt")
+    assert c.regions == {}
+    st = c.act("load_map_file", b"######\n#....#\n#....#\n######\n", "grid", name="room.txt")
+    assert "no goal regions yet" in st.text
+    fb = c.set_spec("F g1 & G !obstacle")
+    assert not fb.ok and "'g1'" in fb.errors[0]
+    assert fb.hints and "mouse mode 'region'" in fb.hints[0] and "hint:" in fb.message
+
+
+def test_issue14_verdict_and_pipeline_errors(monkeypatch):
+    from tlnav_lib import pipeline
+    from tlnav_lib.errors import SpecViolationError, TimeLimitError
+
+    c = PlaygroundController()
+    good = c.plan(stage="ltl")
+    assert good.spec_satisfied is True and "spec satisfied" in c.result_status().text
+    c.set_param("rho_min", 1.2)
+    real_run = pipeline.run
+
+    def timeout(*a, **k):
+        raise TimeLimitError("HiGHS stopped at its time limit of 1 s before finding a solution")
+
+    monkeypatch.setattr(pipeline, "run", timeout)
+    st = c.act("plan", "milp")
+    assert st.kind == "error" and st.text.startswith("MILP time limit reached without a solution")
+    assert c.last_result is good and "the last Plan failed" in c.stale_message()
+
+    def violated(scen, **k):
+        res = real_run(scen, **k)
+        raise SpecViolationError("internal error (please report): the tracked trajectory does not "
+                                 "satisfy the spec 'F g1'", res)
+
+    monkeypatch.setattr(pipeline, "run", violated)
+    st = c.act("plan", "ltl")
+    assert st.kind == "error" and "please report" in st.text
+    assert c.last_result is not good and not c.is_stale  # the offending result is shown
+
+    def bug(*a, **k):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(pipeline, "run", bug)
+    st = c.act("plan")
+    assert st.text == "internal error (please report): ZeroDivisionError: division by zero"
+
+
+def test_issue14_busy_indicator():
+    from tlnav_lib.playground import Status
+    from tlnav_lib.widgets import status_html
+
+    assert "tlnav-spinner" in status_html(Status("planning…", "busy"))
+    assert "tlnav-spinner" not in status_html(Status("plan #1 done", "ok"))

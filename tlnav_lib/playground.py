@@ -8,11 +8,24 @@ can be driven (and tested) without a browser; :mod:`tlnav_lib.widgets` is a thin
 The inflated map and the transition system are cached: editing the spec or the MILP settings and
 re-planning does not rebuild them; painting a wall, moving the start or a region, or changing the
 inflation radius does.
+
+The controller also owns what the playground *says* (so it is tested without a browser):
+
+* :attr:`PlaygroundController.status` -- every user action run through
+  :meth:`PlaygroundController.act` writes its own status line (or clears it), so no message
+  outlives the action it was about;
+* :meth:`PlaygroundController.stale_reasons` -- what changed since the shown result was planned
+  (the widgets dim the result and show a "settings changed, press Plan" badge);
+* :meth:`PlaygroundController.plan_blocker` -- why Plan is disabled (an invalid spec), so a bad
+  spec never wipes the last good result;
+* :func:`format_number`, :func:`format_box`, :func:`result_summary`, :func:`result_details` --
+  numbers for people (no ``np.float64(...)`` reprs, meaningful digits).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from dataclasses import dataclass, field, replace
@@ -21,9 +34,14 @@ from pathlib import Path
 import numpy as np
 
 from .errors import (
+    InfeasibleError,
     MapError,
+    NoPlanError,
     ScenarioError,
+    SolverError,
     SpecSyntaxError,
+    SpecViolationError,
+    TimeLimitError,
     TlnavError,
     UnknownPropositionError,
 )
@@ -49,6 +67,94 @@ PARAMS = {"rho_min": False, "q1": False, "q2": False, "dt": True, "u_max": True,
 PAPER_MAPS = ("simple", "complex")
 #: File kinds :meth:`PlaygroundController.load_map_file` reads.
 MAP_KINDS = ("image", "grid", "movingai")
+#: Labels of the stages for people.
+STAGE_LABELS = {"ltl": "LTL path", "milp": "LTL + MILP"}
+#: Labels and units of the settings, for status lines and the stale marker.
+PARAM_LABELS = {"rho_min": ("ρ_min", "m"), "q1": ("q1", ""), "q2": ("q2", ""), "dt": ("dt", "s"),
+                "u_max": ("u_max", "m/s²"), "v_max": ("v_max", "m/s"),
+                "inflate_radius": ("inflation", "m")}
+
+
+# -- numbers for people ------------------------------------------------------------------------
+def format_number(value, digits: int = 3, unit: str = "") -> str:
+    """``value`` for a person: ``digits`` significant digits, no exponent for everyday sizes.
+
+    Integers (Python or numpy) print as integers, booleans as ``yes``/``no``, NaN as ``–`` and
+    infinities as ``∞``; ``unit`` is appended after a space. Never shows a numpy repr.
+
+    >>> format_number(np.float64(1.26649)), format_number(0.0004342, unit="s"), format_number(12345.6)
+    ('1.27', '0.000434 s', '12346')
+    """
+    if isinstance(value, (bool, np.bool_)):
+        text = "yes" if value else "no"
+    elif isinstance(value, (int, np.integer)):
+        text = f"{int(value):d}"
+    elif isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
+            text = "–"
+        elif math.isinf(v):
+            text = "∞" if v > 0 else "−∞"
+        elif v == 0:
+            text = "0"
+        elif abs(v) >= 10 ** digits:
+            text = f"{v:.0f}"
+        else:
+            text = f"{v:.{digits}g}"
+            if "e" in text:  # tiny numbers: plain decimals, still `digits` significant
+                text = f"{v:.{digits - 1 - int(math.floor(math.log10(abs(v))))}f}"
+    else:
+        text = str(value)
+    return f"{text} {unit}" if unit else text
+
+
+def format_seconds(seconds: float) -> str:
+    """A duration for a person: ``0.43 ms``, ``29 ms``, ``1.41 s``, ``72 s``."""
+    s = float(seconds)
+    if not math.isfinite(s):
+        return "–"
+    if s < 1.0:
+        return format_number(s * 1000.0, 2, "ms")
+    return format_number(s, 3, "s")
+
+
+def format_point(p, unit: str = "m") -> str:
+    """``(14.5, 3.5) m``."""
+    return f"({format_number(p[0])}, {format_number(p[1])}) {unit}".rstrip()
+
+
+def format_box(box) -> str:
+    """A box as ``x 3–9, y 9–11 m`` (Box or ``[x0, x1, y0, y1]`` metres)."""
+    x0, x1, y0, y1 = (box.x_min, box.x_max, box.y_min, box.y_max) if isinstance(box, Box) else box
+    return f"x {format_number(x0)}–{format_number(x1)}, y {format_number(y0)}–{format_number(y1)} m"
+
+
+def display_path(path, start=None) -> str:
+    """``path`` relative to ``start`` (default: the working directory, i.e. the notebook's folder)."""
+    path = Path(path)
+    try:
+        rel = os.path.relpath(path, Path(start) if start is not None else Path.cwd())
+    except ValueError:  # another drive
+        return str(path)
+    return rel if rel.count("..") <= 2 else str(path)
+
+
+@dataclass(frozen=True)
+class Status:
+    """The playground's status line.
+
+    Attributes
+    ----------
+    text : str
+        One line for a person ("" = nothing to say); errors may add lines (a caret).
+    kind : {"info", "busy", "ok", "warning", "error"}
+    action : str
+        The action that wrote it (``"plan"``, ``"set_start"``, ...).
+    """
+
+    text: str = ""
+    kind: str = "info"
+    action: str = ""
 
 
 @dataclass(frozen=True)
@@ -69,6 +175,8 @@ class SpecFeedback:
         Vacuity ("the plan does not depend on g1") and reachability ("no plan: g2 unreachable").
     line, column : int or None
         Position of a syntax error (1-based), if any.
+    hints : tuple of str
+        What to do about the errors (e.g. "draw a region named g1").
     """
 
     text: str
@@ -78,11 +186,13 @@ class SpecFeedback:
     warnings: tuple[str, ...] = ()
     line: int | None = None
     column: int | None = None
+    hints: tuple[str, ...] = ()
 
     @property
     def message(self) -> str:
-        """All errors and warnings, one per line ("spec OK" when there are none)."""
-        lines = [f"error: {e}" for e in self.errors] + [f"warning: {w}" for w in self.warnings]
+        """All errors, hints and warnings, one per line ("spec OK" when there are none)."""
+        lines = ([f"error: {e}" for e in self.errors] + [f"hint: {h}" for h in self.hints]
+                 + [f"warning: {w}" for w in self.warnings])
         return "\n".join(lines) if lines else f"spec OK: {self.formula}"
 
 
@@ -109,7 +219,11 @@ class PlaygroundResult:
     metrics : dict
         Name -> value for the metrics table (ρ, J, times in seconds, MILP size, path length).
     pipeline : PipelineResult
-        The full result of :func:`tlnav_lib.pipeline.run` (warnings, goals, ρ margin and goal).
+        The full result of :func:`tlnav_lib.pipeline.run` (warnings, goals, ρ margin and goal,
+        ``verdict`` of the independent spec check).
+    state : dict
+        The editable state it was planned from (:meth:`PlaygroundController.state`), to tell
+        when it is out of date.
     """
 
     stage: str
@@ -121,6 +235,23 @@ class PlaygroundResult:
     rho: float
     metrics: dict = field(default_factory=dict)
     pipeline: object = None
+    state: dict = field(default_factory=dict)
+
+    @property
+    def verdict(self):
+        """The independent spec check (:class:`~tlnav_lib.spec_check.SpecVerdict`) or None."""
+        return getattr(self.pipeline, "verdict", None)
+
+    @property
+    def spec_satisfied(self) -> bool | None:
+        """Whether the flown (or reference) word satisfies the spec (None: not checked)."""
+        v = self.verdict
+        return None if v is None else bool(v.satisfied)
+
+    @property
+    def warnings(self) -> tuple:
+        """The pipeline's warnings (vacuity, re-timing, re-routing, relaxed goal margins, ...)."""
+        return tuple(getattr(self.pipeline, "warnings", ()) or ())
 
 
 class PlaygroundController:
@@ -148,7 +279,14 @@ class PlaygroundController:
     controller : ControllerSettings
         dt, u_max, rho_min, q1, q2, v_max of the tracking MILP.
     last_result : PlaygroundResult or None
-        The last successful :meth:`plan`.
+        The result shown: the last successful :meth:`plan` (a failed plan keeps it; loading
+        another map clears it). :meth:`stale_reasons` says whether it is out of date.
+    stage : {"milp", "ltl"}
+        The stage Plan runs.
+    status : Status
+        The status line, written by every action run through :meth:`act`.
+    spec_feedback : SpecFeedback
+        The last check of :attr:`spec`.
 
     Examples
     --------
@@ -161,11 +299,17 @@ class PlaygroundController:
     >>> r = c.plan(stage="ltl")             # doctest: +SKIP
     """
 
-    def __init__(self, scenario: Scenario | None = None):
+    def __init__(self, scenario: Scenario | None = None, stage: str = "milp"):
         self._ts_cache: dict = {}
         self._inflated_cache: dict = {}
         self._map_cache: dict = {}
         self.last_result: PlaygroundResult | None = None
+        self.status = Status("ready")
+        self.plans_done = 0
+        self._failed_state: dict | None = None  # the state the last failed Plan was for
+        self.stage = "milp" if stage == "full" else stage
+        if self.stage not in STAGES:
+            raise ValueError(f"unknown stage {stage!r}; use one of {', '.join(STAGES)}")
         self.load_scenario(scenario if scenario is not None else paper_scenario("simple"))
 
     # -- state ---------------------------------------------------------------------------------
@@ -180,6 +324,8 @@ class PlaygroundController:
         self.spec = scenario.spec
         self.controller = scenario.controller
         self.last_result = None
+        self._failed_state = None
+        self.spec_feedback = self.check_spec(self.spec)
 
     @property
     def grid_map(self) -> GridMap:
@@ -257,6 +403,7 @@ class PlaygroundController:
             self.spec = "F g1 & G !obstacle"
         else:
             self.regions, self.spec = {}, "G !obstacle"
+        self.spec_feedback = self.check_spec(self.spec)
 
     def load_map_file(self, data: bytes, kind: str, *, cell_size: float = 1.0,
                       shape: tuple[int, int] | None = None, name: str = "uploaded map") -> None:
@@ -307,6 +454,8 @@ class PlaygroundController:
         j = min(max(int(y // gm.cell_size), 0), gm.ny - 1)
         self.start = self._free_point(i, j)
         self.last_result = None
+        self._failed_state = None
+        self.spec_feedback = self.check_spec(self.spec)
 
     def _free_point(self, i: int, j: int) -> tuple[float, float]:
         """Centre of cell (i, j) if free on the inflated map, else of the nearest such cell."""
@@ -417,9 +566,17 @@ class PlaygroundController:
     # -- spec ----------------------------------------------------------------------------------
     def set_spec(self, text: str) -> SpecFeedback:
         """Store the spec and check it: syntax, names, vacuity, reachability of its regions."""
+        self.spec = text
+        self.spec_feedback = self.check_spec(text)
+        return self.spec_feedback
+
+    def check_spec(self, text: str, advice: bool = True) -> SpecFeedback:
+        """Check ``text`` against the current regions without storing it.
+
+        ``advice=False`` skips the vacuity and reachability warnings (syntax and names only).
+        """
         from . import ltl
 
-        self.spec = text
         props = tuple(self.regions) + (OBSTACLE,)
         if not text.strip():
             return SpecFeedback(text, False, errors=("the spec is empty; e.g. F g1 & G !obstacle",))
@@ -428,7 +585,18 @@ class PlaygroundController:
         except SpecSyntaxError as exc:
             return SpecFeedback(text, False, errors=(str(exc),), line=exc.line, column=exc.column)
         except UnknownPropositionError as exc:
-            return SpecFeedback(text, False, errors=(str(exc),))
+            name = getattr(exc, "name", None)
+            if not self.regions:
+                hint = ("this map has no goal regions yet: choose the mouse mode 'region' and drag a "
+                        f"rectangle on the map (it is named {name or 'g1'})")
+            elif name is not None and name.isidentifier():
+                hint = (f"to define {name}, choose the mouse mode 'region', type {name} as the region "
+                        "name and drag a rectangle on the map")
+            else:
+                hint = ""
+            return SpecFeedback(text, False, errors=(str(exc),), hints=(hint,) if hint else ())
+        if not advice:
+            return SpecFeedback(text, True, formula=str(f))
         warnings = []
         try:
             vac = ltl.vacuous_propositions(f)
@@ -467,16 +635,17 @@ class PlaygroundController:
         return out
 
     # -- planning ------------------------------------------------------------------------------
-    def plan(self, stage: str = "milp", milp_settings=None) -> PlaygroundResult:
+    def plan(self, stage: str | None = None, milp_settings=None) -> PlaygroundResult:
         """Run the pipeline on the current scenario up to ``stage`` (``"ltl"`` or ``"milp"``).
 
-        Calls :func:`tlnav_lib.pipeline.run` with the cached transition system.
+        Calls :func:`tlnav_lib.pipeline.run` with the cached transition system. A failure keeps
+        the last good result in ``last_result`` (it is then out of date: :meth:`stale_reasons`).
 
         Parameters
         ----------
-        stage : {"ltl", "milp"}
+        stage : {"ltl", "milp"}, optional
             Reference path only, or reference path + MILP tracking + unicycle (``"full"`` is
-            accepted as a synonym of ``"milp"``).
+            accepted as a synonym of ``"milp"``); default :attr:`stage`. It becomes :attr:`stage`.
         milp_settings : MilpSettings, optional
             Options of :func:`tlnav_lib.milp.track`.
 
@@ -488,40 +657,226 @@ class PlaygroundController:
         Raises
         ------
         ScenarioError, SpecSyntaxError, UnknownPropositionError, NoPlanError, InfeasibleError, SolverError
+        SpecViolationError
+            The result failed its independent spec check (a bug in tlnav); ``last_result`` then
+            holds that result, so the failing trajectory can be looked at.
         """
-        if stage == "full":
-            stage = "milp"
-        if stage not in STAGES:
-            raise ValueError(f"unknown stage {stage!r}; use one of {', '.join(STAGES)}")
+        if stage is not None:
+            self.set_stage(stage)
+        stage = self.stage
         from .pipeline import run
 
+        state = self.state()
         t0 = time.perf_counter()
-        scen = self.scenario()
-        ts = self.transition_system()
-        ts_s = time.perf_counter() - t0
-        pr = run(scen, stage="full" if stage == "milp" else "ltl", ts=ts, milp_settings=milp_settings)
+        try:
+            scen = self.scenario()
+            ts = self.transition_system()
+            ts_s = time.perf_counter() - t0
+            try:
+                pr = run(scen, stage="full" if stage == "milp" else "ltl", ts=ts, milp_settings=milp_settings)
+            except SpecViolationError as exc:
+                if exc.result is not None:
+                    self.last_result = self._result(stage, scen, ts, ts_s, t0, exc.result, state)
+                raise
+        except Exception:
+            self._failed_state = state
+            raise
+        self._failed_state = None
+        self.plans_done += 1
+        self.last_result = self._result(stage, scen, ts, ts_s, t0, pr, state)
+        return self.last_result
+
+    def _result(self, stage, scen, ts, ts_s, t0, pr, state) -> PlaygroundResult:
         reference, tracking = pr.plan, pr.tracking
         xy = tracking.positions if tracking is not None else np.asarray(pr.reference, dtype=float)
         d = scen.grid_map.signed_distance(xy)
-        metrics = {"ρ [m]": float(pr.rho["safety"]), "ρ_min [m]": scen.controller.rho_min,
+        metrics = {"ρ [m]": float(pr.rho["safety"]), "ρ_min [m]": float(scen.controller.rho_min),
+                   "spec satisfied": pr.spec_satisfied,
+                   "path length [m]": float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0,
                    "path moves": reference.num_moves, "automaton states": reference.automaton_states,
                    "TS states": ts.num_states, "TS build [s]": ts_s,
                    "LTL time [s]": reference.timings.get("ltl_s", float("nan"))}
+        if "check_s" in pr.timings:
+            metrics["spec check time [s]"] = pr.timings["check_s"]
         if tracking is not None:
             metrics.update(_tracking_metrics(tracking))
         metrics["total time [s]"] = time.perf_counter() - t0
-        self.last_result = PlaygroundResult(stage, scen, reference, tracking, xy, d,
-                                            float(d.min()), metrics, pipeline=pr)
-        return self.last_result
+        return PlaygroundResult(stage, scen, reference, tracking, xy, d, float(d.min()), metrics,
+                                pipeline=pr, state=state)
+
+    def set_stage(self, stage: str) -> None:
+        """Choose what Plan runs: ``"ltl"`` (reference path) or ``"milp"`` (``"full"``: the same)."""
+        stage = "milp" if stage == "full" else stage
+        if stage not in STAGES:
+            raise ValueError(f"unknown stage {stage!r}; use one of {', '.join(STAGES)}")
+        self.stage = stage
+
+    # -- what the user sees ----------------------------------------------------------------------
+    def state(self) -> dict:
+        """The editable state as comparable values (what a result depends on)."""
+        c = self.controller
+        return {"map": (self.name, self._occupied.shape, self.cell_size),
+                "walls": self._occupied.tobytes(), "inflate_radius": self.inflate_radius,
+                "start": self.start, "regions": tuple((r.name, r.box) for r in self.regions.values()),
+                "spec": self.spec, "stage": self.stage,
+                **{k: float(getattr(c, k)) for k in ("rho_min", "q1", "q2", "dt", "u_max", "v_max")}}
+
+    def stale_reasons(self) -> tuple[str, ...]:
+        """What changed since :attr:`last_result` was planned, for people (empty: up to date).
+
+        >>> c = PlaygroundController(); c.last_result = None; c.stale_reasons()
+        ()
+        """
+        res = self.last_result
+        if res is None or not res.state:
+            return ()
+        old, new = res.state, self.state()
+        out = []
+        if old["map"] != new["map"]:
+            out.append("another map")
+        elif old["walls"] != new["walls"]:
+            out.append("walls edited")
+        for k in ("inflate_radius", "rho_min", "q1", "q2", "dt", "u_max", "v_max"):
+            if old[k] != new[k]:
+                label, unit = PARAM_LABELS[k]
+                out.append(f"{label} {format_number(old[k])} → {format_number(new[k], unit=unit)}")
+        if old["start"] != new["start"]:
+            out.append(f"start moved to {format_point(new['start'])}")
+        if old["regions"] != new["regions"]:
+            was, now = dict(old["regions"]), dict(new["regions"])
+            added = [n for n in now if n not in was]
+            removed = [n for n in was if n not in now]
+            moved = [n for n in now if n in was and now[n] != was[n]]
+            parts = ([f"{', '.join(added)} added"] if added else []) + \
+                    ([f"{', '.join(removed)} removed"] if removed else []) + \
+                    ([f"{', '.join(moved)} redrawn"] if moved else [])
+            out.append("regions: " + "; ".join(parts))
+        if old["spec"] != new["spec"]:
+            out.append("spec edited")
+        if old["stage"] != new["stage"]:
+            out.append(f"stage {STAGE_LABELS[old['stage']]} → {STAGE_LABELS[new['stage']]}")
+        return tuple(out)
+
+    @property
+    def is_stale(self) -> bool:
+        """Whether a result is shown and the settings changed since it was planned."""
+        return bool(self.stale_reasons())
+
+    def stale_message(self) -> str:
+        """The out-of-date badge ("" when the shown result is current or there is none)."""
+        reasons = self.stale_reasons()
+        if not reasons:
+            return ""
+        what = "; ".join(reasons)
+        if self._failed_state is not None and self._failed_state == self.state():
+            return f"result out of date ({what}): the last Plan failed, see the status line"
+        return f"settings changed ({what}): the result shown is out of date, press Plan"
+
+    def plan_blocker(self) -> str | None:
+        """Why Plan is disabled (None: it is not); today, an invalid spec."""
+        fb = self.spec_feedback
+        if fb.text != self.spec:
+            fb = self.spec_feedback = self.check_spec(self.spec)
+        if not fb.ok:
+            first = fb.errors[0].splitlines()[0] if fb.errors else "invalid"
+            return f"fix the spec first: {first}"
+        return None
+
+    def act(self, action: str, *args, **kwargs) -> Status:
+        """Run one user action by name and write its status line (also kept in :attr:`status`).
+
+        ``action`` is a method name (``plan``, ``paint_segment``, ``set_start``, ``add_region``,
+        ``add_region_cells``, ``remove_region``, ``set_param``, ``set_stage``, ``set_spec``,
+        ``load_paper_map``, ``new_empty_map``, ``load_map_file``, ``save_toml``, ``save_smv``).
+        The library's errors become an error status instead of an exception; the state is left
+        as it was. Every action writes a status, so no earlier message sticks.
+        """
+        if action not in _ACTIONS:
+            raise ValueError(f"unknown playground action {action!r}; known: {', '.join(_ACTIONS)}")
+        if action == "plan":
+            blocker = self.plan_blocker()
+            if blocker:
+                self.status = Status(f"not planned: {blocker}", "error", action)
+                return self.status
+        try:
+            out = getattr(self, action)(*args, **kwargs)
+        except SpecViolationError as exc:
+            text = str(exc)
+            if not text.startswith("internal error"):
+                text = f"internal error (please report): {text}"
+            self.status = Status(text, "error", action)
+        except TimeLimitError as exc:
+            self.status = Status(f"MILP time limit reached without a solution: {exc}. The last good result "
+                                 "is kept; try the LTL path stage, a larger dt or a smaller ρ_min.", "error", action)
+        except InfeasibleError as exc:
+            self.status = Status(f"no safe tracking: {exc}", "error", action)
+        except NoPlanError as exc:
+            text = str(exc)
+            self.status = Status(text if text.startswith("no plan") else f"no plan: {text}", "error", action)
+        except SolverError as exc:
+            self.status = Status(f"MILP solver failed: {exc}", "error", action)
+        except TlnavError as exc:
+            self.status = Status(str(exc), "error", action)
+        except Exception as exc:  # a bug: say so in the UI instead of a lost traceback
+            if action != "plan":
+                raise
+            self._failed_state = self.state()
+            self.status = Status(f"internal error (please report): {type(exc).__name__}: {exc}", "error", action)
+        else:
+            self.status = _ACTIONS[action](self, out, *args, **kwargs)
+        return self.status
+
+    def stroke_status(self, changed: int, wall: bool = True) -> Status:
+        """The status after a paint/erase stroke that changed ``changed`` cells (also stored)."""
+        verb = "painted" if wall else "erased"
+        if changed:
+            self.status = Status(f"{verb} {changed} wall cell{'s' if changed != 1 else ''}", "info", "paint")
+        else:
+            self.status = Status("nothing changed: those cells were already "
+                                 + ("walls" if wall else "free"), "info", "paint")
+        return self.status
+
+    def result_status(self, result: PlaygroundResult | None = None) -> Status:
+        """The status line of a finished plan: ρ against ρ_min, J, the verdict and the warnings."""
+        r = result if result is not None else self.last_result
+        if r is None:
+            return Status("no plan yet: press Plan")
+        rho_min = r.scenario.controller.rho_min
+        safe = r.rho >= rho_min - 1e-6
+        parts = [f"plan #{self.plans_done} ({STAGE_LABELS[r.stage]}) done in "
+                 f"{format_seconds(r.metrics['total time [s]'])}",
+                 f"ρ = {format_number(r.rho)} m {'≥' if safe else '<'} ρ_min = {format_number(rho_min)} m"]
+        if r.tracking is not None:
+            parts.append(f"J = {format_number(r.tracking.J)}")
+        sat = r.spec_satisfied
+        if sat is not None:
+            parts.append("spec satisfied" if sat else "spec NOT satisfied")
+        if r.warnings:
+            parts.append(f"{len(r.warnings)} warning{'s' if len(r.warnings) != 1 else ''} (below)")
+        kind = "ok" if safe and sat is not False else "warning"
+        return Status(": ".join(parts[:2]) + (", " + ", ".join(parts[2:]) if len(parts) > 2 else ""), kind, "plan")
 
     # -- export --------------------------------------------------------------------------------
     def save_toml(self, path) -> tuple[Path, Path]:
         """Write the scenario as TOML at ``path`` and its map beside it (``<stem>_map.txt``).
 
         Returns the two paths; :func:`tlnav_lib.scenario.load_scenario` reads the TOML back.
+
+        Raises
+        ------
+        ScenarioError
+            Nothing is written when the scenario is invalid: the spec does not parse or names
+            a region that does not exist, the start is in a wall, a region is off the map.
         """
         path = Path(path)
-        scen = self.scenario()
+        fb = self.check_spec(self.spec, advice=False)
+        if not fb.ok:
+            raise ScenarioError(f"not saved: the spec {self.spec.strip()!r} is not valid for this scenario: "
+                                f"{fb.errors[0].splitlines()[0]}")
+        try:
+            scen = self.scenario()
+        except ScenarioError as exc:
+            raise ScenarioError(f"not saved: {exc}") from None
         map_path = path.with_name(f"{path.stem}_map.txt")
         path.parent.mkdir(parents=True, exist_ok=True)
         save_text_map(scen.grid_map, map_path)
@@ -532,7 +887,56 @@ class PlaygroundController:
         """The NuSMV model of the current scenario and spec (text of a ``.smv`` file)."""
         from .nusmv import to_smv
 
+        fb = self.check_spec(self.spec, advice=False)
+        if not fb.ok:
+            raise ScenarioError(f"no NuSMV model: the spec {self.spec.strip()!r} is not valid for this "
+                                f"scenario: {fb.errors[0].splitlines()[0]}")
         return to_smv(self.transition_system(), self.spec)
+
+    def save_smv(self, path) -> Path:
+        """Write :meth:`export_smv` to ``path`` (folders created); returns the path."""
+        path = Path(path)
+        text = self.export_smv()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+        return path
+
+
+def _param_status(c, _out, name, value) -> Status:
+    name = "inflate_radius" if name == "inflation" else name
+    label, unit = PARAM_LABELS[name]
+    return Status(f"{label} = {format_number(c.get_param(name), unit=unit)}", "info", "set_param")
+
+
+def _spec_status(c, fb, *_a, **_k) -> Status:
+    # the spec box shows the details; the status line only clears what came before
+    return Status("", "info", "set_spec")
+
+
+_ACTIONS = {
+    "plan": lambda c, r, *a, **k: c.result_status(r),
+    "paint": lambda c, changed, cell, wall=True: Status(
+        f"cell ({int(cell[0])}, {int(cell[1])}) is now {'a wall' if wall else 'free'}" if changed
+        else "nothing changed", "info", "paint"),
+    "paint_segment": lambda c, n, p0, p1, wall=True: c.stroke_status(n, wall),
+    "set_start": lambda c, _o, x, y: Status(f"start = {format_point((x, y))}", "info", "set_start"),
+    "add_region": lambda c, r, *a, **k: Status(f"region {r.name} = {format_box(r.box)}", "ok", "add_region"),
+    "add_region_cells": lambda c, r, *a, **k: Status(f"region {r.name} = {format_box(r.box)}", "ok",
+                                                     "add_region_cells"),
+    "remove_region": lambda c, _o, name: Status(f"removed region {name}", "info", "remove_region"),
+    "set_param": _param_status,
+    "set_stage": lambda c, _o, stage: Status(f"stage: {STAGE_LABELS[c.stage]}", "info", "set_stage"),
+    "set_spec": _spec_status,
+    "load_paper_map": lambda c, *_a, **_k: Status(f"loaded {c.name}", "ok", "load_paper_map"),
+    "new_empty_map": lambda c, *_a, **_k: Status(f"loaded {c.name}", "ok", "new_empty_map"),
+    "load_map_file": lambda c, *_a, **_k: Status(
+        f"loaded {c.name}: {c.grid_map.nx} x {c.grid_map.ny} cells"
+        + ("" if c.regions else "; no goal regions yet: drag one with the mouse mode 'region'"),
+        "ok", "load_map_file"),
+    "save_toml": lambda c, paths, *a, **k: Status(
+        f"saved {display_path(paths[0])} and {paths[1].name}", "ok", "save_toml"),
+    "save_smv": lambda c, path, *a, **k: Status(f"saved {display_path(path)}", "ok", "save_smv"),
+}
 
 
 def _tracking_metrics(tr) -> dict:
@@ -556,6 +960,158 @@ def _tracking_metrics(tr) -> dict:
     return out
 
 
+def _when(t, k) -> str:
+    if t is not None:
+        return f"t = {format_number(float(t), 3)} s"
+    if k is not None:
+        return f"step {int(k)}"
+    return "never"
+
+
+def verdict_text(verdict) -> str:
+    """The independent spec check in one short line: yes/no and the witnesses.
+
+    ``spec satisfied: yes (F g1 at t = 42 s)`` or
+    ``spec satisfied: NO (G !obstacle fails at t = 3.5 s)``.
+    """
+    if verdict is None:
+        return "not checked"
+    if verdict.satisfied:
+        found = [text if t is None and k is None else f"{text} at {_when(t, k)}"
+                 for text, t, k in verdict.witnesses]
+        return "yes" + (f" ({'; '.join(found)})" if found else "")
+    why = [f"{text} fails at {_when(t, k)}" for text, t, k in verdict.invariant_failures]
+    why += [f"{text} never reached" for text, t, _ in verdict.witnesses if t is None and _ is None]
+    return "NO" + (f" ({'; '.join(why)})" if why else "")
+
+
+def result_summary(result: PlaygroundResult) -> list[tuple[str, str, str]]:
+    """The rows a researcher reads first: ``(name, value text, kind)``, kind ``ok``/``fail``/``""``.
+
+    ρ against ρ_min (pass or fail), the spec verdict, J, the total time and the path length.
+    """
+    m = result.metrics
+    rho_min = result.scenario.controller.rho_min
+    safe = result.rho >= rho_min - 1e-6
+    rows = [("ρ (safety)", f"{format_number(result.rho)} m {'≥' if safe else '<'} ρ_min "
+             f"{format_number(rho_min)} m: {'pass' if safe else 'FAIL'}", "ok" if safe else "fail")]
+    sat = result.spec_satisfied
+    rows.append(("spec satisfied", verdict_text(result.verdict),
+                 "" if sat is None else ("ok" if sat else "fail")))
+    if result.tracking is not None:
+        rows.append(("J", format_number(result.tracking.J), ""))
+        goal = m.get("ρ goal [m]")
+        if goal is not None:
+            rows.append(("goal depth", format_number(goal, unit="m"), ""))
+    rows.append(("total time", format_seconds(m["total time [s]"]), ""))
+    label = "trajectory length" if result.tracking is not None else "path length"
+    rows.append((label, format_number(m["path length [m]"], unit="m"), ""))
+    if result.tracking is not None:
+        rows.append(("duration", format_number(float(result.tracking.t[-1]), unit="s"), ""))
+    return rows
+
+
+#: Detail rows: metric key -> (label, formatter).
+_DETAILS = (
+    ("path moves", "LTL path moves", format_number),
+    ("automaton states", "automaton states", format_number),
+    ("TS states", "transition system states", format_number),
+    ("TS build [s]", "transition system build", format_seconds),
+    ("LTL time [s]", "LTL stage", format_seconds),
+    ("spec check time [s]", "spec check", format_seconds),
+    ("ρ unicycle [m]", "ρ of the unicycle", lambda v: format_number(v, unit="m")),
+    ("Σ‖u‖₁ [m/s²]", "Σ‖u‖₁", lambda v: format_number(v, unit="m/s²")),
+    ("Σ‖y−τ‖₁ [m]", "Σ‖y−τ‖₁", lambda v: format_number(v, unit="m")),
+    ("MILP status", "MILP status", str),
+    ("Algorithm 1 rounds", "Algorithm 1 rounds", format_number),
+    ("MILP horizon", "MILP horizon (steps)", format_number),
+    ("MILP variables", "MILP variables", format_number),
+    ("MILP binaries", "MILP binaries", format_number),
+    ("MILP constraints", "MILP constraints", format_number),
+    ("compile time [s]", "MILP compile", format_seconds),
+    ("solve time [s]", "MILP solve", format_seconds),
+    ("milp time [s]", "MILP stage", format_seconds),
+)
+
+
+def result_details(result: PlaygroundResult) -> list[tuple[str, str]]:
+    """The internals (sizes, stage times, MILP status) as ``(name, value text)``, for a fold-out."""
+    m = result.metrics
+    return [(label, fmt(m[key])) for key, label, fmt in _DETAILS if key in m]
+
+
+class Debouncer:
+    """Coalesce bursts of requests into one call of the last one, ``delay_s`` after the burst.
+
+    The spec box uses it so a fast burst of keystrokes is checked once, and auto re-plan so three
+    slider steps plan once, with the last value. ``call_later(delay, fn)`` schedules ``fn`` and
+    returns a handle with ``cancel()`` (the kernel's asyncio loop in a notebook); without one
+    (no running event loop: scripts, tests) or with ``delay_s = 0`` the call runs at once.
+
+    Parameters
+    ----------
+    delay_s : float
+        Seconds of quiet before the call.
+    call_later : callable, optional
+        ``call_later(delay_s, fn) -> handle``; default: the running asyncio loop's, if any.
+
+    Examples
+    --------
+    >>> calls = []
+    >>> d = Debouncer(0.0)
+    >>> d.request(lambda: calls.append(1)); calls
+    [1]
+    """
+
+    def __init__(self, delay_s: float, call_later=None):
+        self.delay_s = float(delay_s)
+        self._call_later = call_later
+        self._handle = None
+        self._fn = None
+        self.calls = 0  # calls actually run, for tests and the UI
+
+    def _scheduler(self):
+        if self._call_later is not None:
+            return self._call_later
+        import asyncio
+
+        try:
+            return asyncio.get_running_loop().call_later
+        except RuntimeError:
+            return None
+
+    @property
+    def pending(self) -> bool:
+        """Whether a call is waiting."""
+        return self._fn is not None
+
+    def request(self, fn) -> None:
+        """Ask for ``fn()``: it replaces any waiting call and runs after ``delay_s`` of quiet."""
+        self.cancel()
+        sched = self._scheduler() if self.delay_s > 0 else None
+        self._fn = fn
+        if sched is None:
+            self.flush()
+        else:
+            self._handle = sched(self.delay_s, self.flush)
+
+    def cancel(self) -> None:
+        """Drop the waiting call, if any."""
+        if self._handle is not None:
+            self._handle.cancel()
+        self._handle = self._fn = None
+
+    def flush(self) -> None:
+        """Run the waiting call now (nothing if none is waiting)."""
+        fn = self._fn
+        if self._handle is not None:
+            self._handle.cancel()
+        self._handle = self._fn = None
+        if fn is not None:
+            self.calls += 1
+            fn()
+
+
 def guess_map_kind(filename: str) -> str:
     """Map kind from a file name: ``.map`` -> movingai, ``.txt``/``.grid`` -> grid, else image."""
     suffix = Path(filename).suffix.lower()
@@ -566,5 +1122,7 @@ def guess_map_kind(filename: str) -> str:
     return "image"
 
 
-__all__ = ["PlaygroundController", "PlaygroundResult", "SpecFeedback", "guess_map_kind", "STAGES",
-           "PARAMS", "PAPER_MAPS", "MAP_KINDS"]
+__all__ = ["PlaygroundController", "PlaygroundResult", "SpecFeedback", "Status", "Debouncer",
+           "guess_map_kind", "format_number", "format_seconds", "format_point", "format_box",
+           "display_path", "verdict_text", "result_summary", "result_details", "STAGES", "STAGE_LABELS",
+           "PARAMS", "PARAM_LABELS", "PAPER_MAPS", "MAP_KINDS"]

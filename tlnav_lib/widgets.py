@@ -27,8 +27,18 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from .errors import TlnavError
-from .playground import PlaygroundController, PlaygroundResult, guess_map_kind
+from .playground import (
+    STAGE_LABELS,
+    Debouncer,
+    PlaygroundController,
+    PlaygroundResult,
+    Status,
+    display_path,
+    format_number,
+    guess_map_kind,
+    result_details,
+    result_summary,
+)
 from .scenario import data_path
 
 #: Slider ranges: name -> (label, min, max, step).
@@ -43,6 +53,26 @@ SLIDERS = {
 MODES = ("paint", "erase", "start", "region")
 MAP_CHOICES = (("Simple (paper, Example A)", "simple"), ("Complex (paper, Example B)", "complex"),
                ("Empty grid", "empty"))
+#: Colours of the status kinds.
+STATUS_COLORS = {"info": "#333", "busy": "#a60", "ok": "#070", "warning": "#a60", "error": "#b00"}
+
+# The spinner shows only for plans longer than 0.3 s (a delayed fade-in); the upload button's
+# label is drawn by CSS because ipywidgets always appends the file count "(1)" to it.
+_CSS = """<style>
+.tlnav-spinner{display:inline-block;width:11px;height:11px;margin-right:6px;vertical-align:-1px;
+  border:2px solid #a60;border-right-color:transparent;border-radius:50%;opacity:0;
+  animation:tlnav-spin .8s linear infinite,tlnav-show 0s .3s forwards}
+@keyframes tlnav-spin{to{transform:rotate(360deg)}}
+@keyframes tlnav-show{to{opacity:1}}
+.tlnav-upload{font-size:0 !important}
+.tlnav-upload i{font-size:var(--jp-widgets-font-size,13px)}
+.tlnav-upload::after{content:"Upload map";font-size:var(--jp-widgets-font-size,13px);margin-left:4px}
+.tlnav-stale-badge{background:#fff3cd;border:1px solid #e0b84c;color:#6b4e00;padding:2px 8px;
+  border-radius:4px;display:inline-block}
+.tlnav-result-stale{opacity:.45}
+.tlnav-metrics-table td{padding:1px 6px;line-height:1.35}
+.tlnav-pass{color:#070} .tlnav-fail{color:#b00}
+</style>"""
 
 
 def _interactive_backend() -> bool:
@@ -50,40 +80,51 @@ def _interactive_backend() -> bool:
     return "ipympl" in matplotlib.get_backend().lower() or "widget" in matplotlib.get_backend().lower()
 
 
-def _fmt(v) -> str:
-    if isinstance(v, (bool, np.bool_)):
-        return str(bool(v))
-    if isinstance(v, (int, np.integer)):
-        return f"{int(v):d}"
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        if not np.isfinite(v):
-            return str(v)
-        return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
-    return html.escape(str(v))
+def status_html(status: Status) -> str:
+    """The status line as HTML (class ``tlnav-status-<kind>``; a spinner while busy)."""
+    color = STATUS_COLORS.get(status.kind, "#333")
+    body = html.escape(status.text)
+    if "\n" in status.text:
+        body = f"<pre style='margin:0;color:{color};white-space:pre-wrap'>{body}</pre>"
+    spin = "<span class='tlnav-spinner'></span>" if status.kind == "busy" else ""
+    return f"<span class='tlnav-status-{status.kind}' style='color:{color}'>{spin}{body}</span>"
 
 
-def metrics_html(metrics: dict, columns: int = 3) -> str:
-    """A compact HTML table of ``metrics`` (name -> value), laid out in ``columns`` column pairs."""
-    items = list(metrics.items())
+def metrics_html(rows, columns: int = 2) -> str:
+    """A compact HTML table of ``rows``: ``(name, text)`` or ``(name, text, kind)``, or a dict."""
+    items = [(k, format_number(v) if not isinstance(v, str) else v) for k, v in rows.items()] \
+        if isinstance(rows, dict) else list(rows)
     n = -(-len(items) // columns) if items else 0
-    cells = "padding:1px 6px;line-height:1.35"
-    rows = []
+    trs = []
     for r in range(n):
         tds = []
         for c in range(columns):
             k = c * n + r
             if k < len(items):
-                name, v = items[k]
-                tds.append(f"<td style='{cells}'>{html.escape(name)}</td>"
-                           f"<td style='{cells};text-align:right;padding-right:18px'><b>{_fmt(v)}</b></td>")
-        rows.append("<tr>" + "".join(tds) + "</tr>")
+                name, text, *kind = items[k]
+                cls = {"ok": " class='tlnav-pass'", "fail": " class='tlnav-fail'"}.get(kind[0] if kind else "", "")
+                tds.append(f"<td>{html.escape(name)}</td>"
+                           f"<td style='padding-right:22px'><b{cls}>{html.escape(text)}</b></td>")
+        trs.append("<tr>" + "".join(tds) + "</tr>")
     return (f"<table class='tlnav-metrics-table' style='font-size:12px;border-collapse:collapse'>"
-            f"{''.join(rows)}</table>")
+            f"{''.join(trs)}</table>")
+
+
+def result_html(result: PlaygroundResult | None, stale: bool = False) -> str:
+    """The result panel: what a researcher reads first, then the pipeline's warnings."""
+    if result is None:
+        return "<i>no plan yet: press Plan</i>"
+    out = metrics_html(result_summary(result), columns=2)
+    if result.warnings:
+        items = "".join(f"<li>{html.escape(w)}</li>" for w in result.warnings)
+        out += (f"<div style='font-size:12px;color:#a60;margin-top:2px'>warnings:"
+                f"<ul style='margin:0;padding-left:18px'>{items}</ul></div>")
+    cls = "tlnav-result tlnav-result-stale" if stale else "tlnav-result"
+    return f"<div class='{cls}'>{out}</div>"
 
 
 class PlaygroundApp:
-    """The playground: map editor, spec box, settings, Plan button, figure and metrics.
+    """The playground: map editor, spec box, settings, Plan button, figure and result panel.
 
     Parameters
     ----------
@@ -93,56 +134,72 @@ class PlaygroundApp:
         Initial stage of the Plan button (reference path only, or with MILP tracking).
     out_dir : path-like, optional
         Folder the save buttons write to (default: ``playground/`` in the project folder).
+    debounce_s : float
+        Quiet time (s) before the spec box is checked and before an automatic re-plan runs.
+    call_later : callable, optional
+        Scheduler of the debounced calls, ``call_later(delay, fn) -> handle`` (default: the
+        kernel's asyncio loop; without a running loop the calls run at once).
 
     Attributes
     ----------
     widget : ipywidgets.Widget
         The whole app, to display.
-    plan_button, status, metrics, spec_text, spec_feedback, mode, sliders (dict name -> slider),
-    auto_replan, stage, map_choice, upload, figure, canvas : the parts, for scripts and tests.
+    plan_button, status, stale_badge, metrics, details, spec_text, spec_feedback, mode,
+    sliders (dict name -> slider), auto_replan, stage, map_choice, upload, figure, canvas :
+        the parts, for scripts and tests.
     """
 
     def __init__(self, controller: PlaygroundController | None = None, stage: str = "milp",
-                 out_dir=None):
+                 out_dir=None, debounce_s: float = 0.3, call_later=None):
         import ipywidgets as W
 
         self.ctl = controller if controller is not None else PlaygroundController()
+        self.ctl.set_stage(stage)
         self.out_dir = Path(out_dir) if out_dir is not None else data_path().parent / "playground"
-        self._drag = None  # (mode, first point, last point) while the mouse button is down
-        self._result_artists: list = []
+        self._drag = None  # (mode, first point, last point, cells changed) while the button is down
+        self._map_image = None
+        self._syncing = False
         self.busy = False
-        self.plans_done = 0
+        self.spec_debounce = Debouncer(debounce_s, call_later)
+        self.replan_debounce = Debouncer(debounce_s, call_later)
+        self.last_feedback = self.ctl.spec_feedback
 
         # -- map choice and upload ------------------------------------------------------------
         self.map_choice = W.Dropdown(options=MAP_CHOICES, value="simple", description="Map",
-                                     layout=W.Layout(width="260px"))
-        small = {"description_width": "24px"}
+                                     style={"description_width": "34px"}, layout=W.Layout(width="290px"))
+        small = {"description_width": "22px"}
         self.empty_nx = W.BoundedIntText(value=30, min=4, max=500, description="nx", style=small,
-                                         layout=W.Layout(width="110px"))
+                                         layout=W.Layout(width="100px"))
         self.empty_ny = W.BoundedIntText(value=20, min=4, max=500, description="ny", style=small,
-                                         layout=W.Layout(width="110px"))
-        self.load_button = W.Button(description="Load map", icon="folder-open")
+                                         layout=W.Layout(width="100px"))
+        self.load_button = W.Button(description="Reload map", icon="rotate-left",
+                                    tooltip="load the chosen map again (drops the edits)")
         self.upload = W.FileUpload(accept=".png,.jpg,.jpeg,.bmp,.txt,.map,.grid", multiple=False,
-                                   description="Upload map")
-        self.load_button.on_click(lambda _: self._guard(self._load_choice))
-        self.upload.observe(lambda ch: self._guard(self._load_upload), names="value")
+                                   description="Upload map",
+                                   tooltip="a picture (dark = wall), a text grid (# wall) or a MovingAI .map")
+        self.map_choice.observe(lambda ch: self._load_choice(), names="value")
+        self.load_button.on_click(lambda _: self._load_choice())
+        self.upload.observe(lambda ch: self._load_upload(), names="value")
 
         # -- editing ------------------------------------------------------------------------
         self.mode = W.ToggleButtons(options=MODES, value="paint", description="Mouse",
+                                    style={"description_width": "44px", "button_width": "62px"},
                                     tooltips=["paint walls", "erase walls", "set the start",
                                               "drag a rectangle: new goal region"])
         self.region_name = W.Text(value=self.ctl.next_region_name(), description="Region name",
-                                  layout=W.Layout(width="220px"))
+                                  style={"description_width": "initial"}, layout=W.Layout(width="190px"))
         self.region_remove = W.Dropdown(options=list(self.ctl.regions), description="Remove",
-                                        layout=W.Layout(width="200px"))
-        self.region_remove_button = W.Button(description="Remove region", icon="trash")
-        self.region_remove_button.on_click(lambda _: self._guard(self._remove_region))
+                                        style={"description_width": "initial"}, layout=W.Layout(width="150px"))
+        self.region_remove_button = W.Button(description="Remove", icon="trash",
+                                             layout=W.Layout(width="90px"), tooltip="delete the chosen region")
+        self.region_remove_button.on_click(lambda _: self._remove_region())
 
         # -- spec ---------------------------------------------------------------------------
         self.spec_text = W.Textarea(value=self.ctl.spec, description="LTL spec",
-                                    continuous_update=True, layout=W.Layout(width="560px", height="48px"))
-        self.spec_feedback = W.HTML()
-        self.spec_text.observe(lambda ch: self._spec_changed(), names="value")
+                                    continuous_update=True, layout=W.Layout(width="620px", height="48px"))
+        # a fixed height, so a multi-line error does not push the settings down while typing
+        self.spec_feedback = W.HTML(layout=W.Layout(height="5.4em", overflow="auto", width="720px"))
+        self.spec_text.observe(lambda ch: self._spec_typed(), names="value")
 
         # -- settings -----------------------------------------------------------------------
         self.sliders = {}
@@ -154,24 +211,32 @@ class PlaygroundApp:
             sl.add_class(f"tlnav-{name}")
             sl.observe(lambda ch, name=name: self._param_changed(name, ch["new"]), names="value")
             self.sliders[name] = sl
-        self.stage = W.ToggleButtons(options=(("LTL path", "ltl"), ("LTL + MILP", "milp")), value=stage,
-                                     description="Stage")
-        self.auto_replan = W.Checkbox(value=False, description="re-plan automatically")
+        self.stage = W.ToggleButtons(options=tuple((v, k) for k, v in STAGE_LABELS.items()), value=self.ctl.stage,
+                                     description="Stage",
+                                     style={"description_width": "44px", "button_width": "96px"})
+        self.stage.observe(lambda ch: self._stage_changed(), names="value")
+        self.auto_replan = W.Checkbox(value=False, description="re-plan automatically", indent=False,
+                                      layout=W.Layout(width="190px"))
         self.plan_button = W.Button(description="Plan", button_style="primary", icon="play")
         self.plan_button.on_click(lambda _: self.plan())
-        self.status = W.HTML(value="ready")
-        self.status_message = "ready"  # the status line as plain text
-        self.metrics = W.HTML(value="<i>no plan yet: press Plan</i>")
+        self.auto_replan.observe(lambda ch: ch["new"] and self._after_edit(redraw=False), names="value")
+        self.status = W.HTML()
+        self.stale_badge = W.HTML()
+        self.metrics = W.HTML()
+        self.details_html = W.HTML()
+        self.details = W.Accordion(children=[self.details_html], layout=W.Layout(width="720px"))
+        self.details.set_title(0, "details: sizes and stage times")
+        self.details.selected_index = None
 
         # -- export -------------------------------------------------------------------------
         self.save_name = W.Text(value="my_scenario", description="File name",
-                                layout=W.Layout(width="240px"))
+                                style={"description_width": "initial"}, layout=W.Layout(width="220px"))
         self.save_toml_button = W.Button(description="Save TOML", icon="save")
         self.save_smv_button = W.Button(description="Export NuSMV", icon="file-code")
         self.save_fig_button = W.Button(description="Save figure", icon="image")
-        self.save_toml_button.on_click(lambda _: self._guard(self.save_toml))
-        self.save_smv_button.on_click(lambda _: self._guard(self.save_smv))
-        self.save_fig_button.on_click(lambda _: self._guard(self.save_figure))
+        self.save_toml_button.on_click(lambda _: self.save_toml())
+        self.save_smv_button.on_click(lambda _: self.save_smv())
+        self.save_fig_button.on_click(lambda _: self.save_figure())
 
         # -- figure -------------------------------------------------------------------------
         self.interactive = _interactive_backend()
@@ -205,43 +270,71 @@ class PlaygroundApp:
         for w, cls in ((self.plan_button, "plan"), (self.status, "status"), (self.metrics, "metrics"),
                        (self.spec_text, "spec"), (self.spec_feedback, "spec-feedback"), (self.mode, "mode"),
                        (self.map_choice, "map"), (self.load_button, "load"), (self.stage, "stage"),
-                       (self.auto_replan, "auto-replan"), (self.region_name, "region-name")):
+                       (self.auto_replan, "auto-replan"), (self.region_name, "region-name"),
+                       (self.upload, "upload"), (self.stale_badge, "stale"), (self.details, "details"),
+                       (self.empty_nx, "nx"), (self.empty_ny, "ny")):
             w.add_class(f"tlnav-{cls}")
 
         row = W.HBox
         self.widget = W.VBox([
+            W.HTML(_CSS),
             row([self.map_choice, self.empty_nx, self.empty_ny, self.load_button, self.upload]),
-            row([self.mode, self.region_name]),
-            row([self.region_remove, self.region_remove_button]),
+            row([self.mode, self.region_name, self.region_remove, self.region_remove_button]),
             self.figure_widget,
             row([self.spec_text]), self.spec_feedback,
             row([W.VBox([self.sliders[k] for k in ("rho_min", "q1", "q2")]),
                  W.VBox([self.sliders[k] for k in ("dt", "u_max", "inflate_radius")])]),
             row([self.stage, self.plan_button, self.auto_replan]),
             self.status,
+            self.stale_badge,
             self.metrics,
+            self.details,
             row([self.save_name, self.save_toml_button, self.save_smv_button, self.save_fig_button]),
         ])
         self.widget.add_class("tlnav-playground")
         self._sync_from_controller()
 
-    # -- helpers --------------------------------------------------------------------------------
-    def _set_status(self, text: str, kind: str = "info") -> None:
-        self.status_message = text
-        color = {"info": "#333", "busy": "#a60", "ok": "#070", "error": "#b00"}[kind]
-        body = html.escape(text)
-        if "\n" in text:
-            body = f"<pre style='margin:0;color:{color}'>{body}</pre>"
-        self.status.value = f"<span class='tlnav-status-{kind}' style='color:{color}'>{body}</span>"
+    # -- state -> widgets -----------------------------------------------------------------------
+    @property
+    def status_message(self) -> str:
+        """The status line as plain text."""
+        return self.ctl.status.text
 
-    def _guard(self, fn, *args) -> bool:
-        """Run an action; show our errors in the status line instead of raising."""
-        try:
-            fn(*args)
-            return True
-        except TlnavError as exc:
-            self._set_status(str(exc), "error")
-            return False
+    @property
+    def plans_done(self) -> int:
+        """How many plans succeeded."""
+        return self.ctl.plans_done
+
+    def _show_status(self) -> None:
+        self.status.value = status_html(self.ctl.status)
+
+    def _refresh_state(self) -> None:
+        """Plan button, stale badge and result panel from the controller (cheap; no redraw)."""
+        blocker = self.ctl.plan_blocker()
+        self.plan_button.disabled = self.busy or blocker is not None
+        self.plan_button.tooltip = blocker or "run the chosen stage on the current settings"
+        stale = self.ctl.stale_message()
+        self.stale_badge.value = (f"<span class='tlnav-stale-badge'>⚠ {html.escape(stale)}</span>"
+                                  if stale else "")
+        res = self.ctl.last_result
+        self.metrics.value = result_html(res, stale=bool(stale))
+        self.details_html.value = metrics_html(result_details(res), columns=3) if res is not None else ""
+        self._show_status()
+
+    def _render_feedback(self) -> None:
+        fb = self.last_feedback = self.ctl.spec_feedback
+        parts = [f"<pre style='color:#b00;margin:0;white-space:pre-wrap'>{html.escape(e)}</pre>" for e in fb.errors]
+        parts += [f"<div style='color:#05a'>→ {html.escape(h)}</div>" for h in fb.hints]
+        parts += [f"<div style='color:#a60'>⚠ {html.escape(w)}</div>" for w in fb.warnings]
+        if fb.ok and not fb.warnings:
+            parts.append(f"<div style='color:#070'>✓ {html.escape(fb.formula)}</div>")
+        self.spec_feedback.value = "".join(parts)
+
+    def _recheck_spec(self) -> None:
+        """Re-check the stored spec after an edit (regions, walls, start) without touching the status."""
+        self.spec_debounce.cancel()
+        self.ctl.set_spec(self.spec_text.value)
+        self._render_feedback()
 
     def _sync_from_controller(self) -> None:
         """Refresh every widget from the controller's state (after loading a map)."""
@@ -250,26 +343,42 @@ class PlaygroundApp:
             for name, sl in self.sliders.items():
                 sl.value = min(max(self.ctl.get_param(name), sl.min), sl.max)
             self.spec_text.value = self.ctl.spec
+            self.stage.value = self.ctl.stage
             self._refresh_regions()
+            empty = self.map_choice.value == "empty"
+            for w in (self.empty_nx, self.empty_ny):
+                w.layout.display = None if empty else "none"
+            self.load_button.description = "New grid" if empty else "Reload map"
         finally:
             self._syncing = False
-        self._spec_changed()
-        self._clear_result()
+        self.spec_debounce.cancel()
+        self._render_feedback()
+        self._refresh_state()
         self.redraw()
 
     def _refresh_regions(self) -> None:
         self.region_remove.options = list(self.ctl.regions)
         self.region_name.value = self.ctl.next_region_name()
 
+    def _after_edit(self, redraw: bool = True) -> None:
+        """Every edit ends here: stale marker, Plan button, figure, and the automatic re-plan."""
+        self._refresh_state()
+        if redraw:
+            self.redraw()
+        if self.auto_replan.value and (self.ctl.is_stale or self.ctl.last_result is None) \
+                and self.ctl.plan_blocker() is None:
+            self.replan_debounce.request(self.plan)
+
     # -- actions --------------------------------------------------------------------------------
     def _load_choice(self) -> None:
+        if self._syncing:
+            return
         choice = self.map_choice.value
         if choice == "empty":
-            self.ctl.new_empty_map(int(self.empty_nx.value), int(self.empty_ny.value))
+            self.ctl.act("new_empty_map", int(self.empty_nx.value), int(self.empty_ny.value))
         else:
-            self.ctl.load_paper_map(choice)
+            self.ctl.act("load_paper_map", choice)
         self._sync_from_controller()
-        self._set_status(f"loaded {self.ctl.name}", "ok")
 
     def _load_upload(self) -> None:
         files = self.upload.value
@@ -278,95 +387,87 @@ class PlaygroundApp:
         f = files[0] if isinstance(files, (tuple, list)) else next(iter(files.values()))
         name = f["name"] if isinstance(f, dict) else f.name
         content = f["content"] if isinstance(f, dict) else f.content
-        self.ctl.load_map_file(bytes(content), guess_map_kind(name), name=name)
+        self.ctl.act("load_map_file", bytes(content), guess_map_kind(name), name=name)
         self._sync_from_controller()
-        self._set_status(f"loaded {name}: {self.ctl.grid_map.nx} x {self.ctl.grid_map.ny} cells", "ok")
 
     def _remove_region(self) -> None:
-        if self.region_remove.value:
-            self.ctl.remove_region(self.region_remove.value)
-            self._refresh_regions()
-            self._spec_changed()
-            self._map_edited()
-
-    def _spec_changed(self) -> None:
-        if getattr(self, "_syncing", False):
+        name = self.region_remove.value
+        if not name:
+            self.ctl.status = Status("no region to remove", "info", "remove_region")
+            self._show_status()
             return
-        fb = self.ctl.set_spec(self.spec_text.value)
-        parts = [f"<pre style='color:#b00;margin:0'>{html.escape(e)}</pre>" for e in fb.errors]
-        parts += [f"<div style='color:#a60'>⚠ {html.escape(w)}</div>" for w in fb.warnings]
-        if fb.ok and not fb.warnings:
-            parts.append(f"<div style='color:#070'>✓ {html.escape(fb.formula)}</div>")
-        self.spec_feedback.value = "".join(parts)
-        self.last_feedback = fb
+        self.ctl.act("remove_region", name)
+        self._refresh_regions()
+        self._recheck_spec()
+        self._after_edit()
+
+    def _spec_typed(self) -> None:
+        if self._syncing:
+            return
+        self.spec_debounce.request(self._check_typed_spec)
+
+    def _check_typed_spec(self) -> None:
+        self.ctl.act("set_spec", self.spec_text.value)
+        self._render_feedback()
+        self._after_edit(redraw=self.ctl.last_result is not None)
 
     def _param_changed(self, name: str, value: float) -> None:
-        if getattr(self, "_syncing", False):
+        if self._syncing:
             return
-        if self._guard(self.ctl.set_param, name, float(value)):
-            if name == "inflate_radius":
-                self._spec_changed()
-                self._clear_result()
-                self.redraw()
-            if self.auto_replan.value:
-                self.plan()
+        st = self.ctl.act("set_param", name, float(value))
+        if st.kind != "error" and name == "inflate_radius":
+            self._recheck_spec()
+        self._after_edit()
 
-    def _map_edited(self) -> None:
-        self._clear_result()
-        self.redraw()
-        if self.auto_replan.value:
-            self.plan()
+    def _stage_changed(self) -> None:
+        if self._syncing:
+            return
+        self.ctl.act("set_stage", self.stage.value)
+        self._after_edit()
 
     def plan(self) -> PlaygroundResult | None:
-        """Run the chosen stage (the Plan button); errors go to the status line."""
+        """Run the chosen stage (the Plan button); errors go to the status line.
+
+        An invalid spec plans nothing and keeps the last result; so does a failed plan.
+        """
+        self.replan_debounce.cancel()
+        if self.spec_debounce.pending:  # the spec box has unchecked keystrokes
+            self.spec_debounce.flush()
         if self.busy:
             return None
         self.busy = True
         self.plan_button.disabled = True
         stage = self.stage.value
-        self._set_status("planning: LTL reference path" + (" + MILP tracking…" if stage == "milp" else "…"),
-                         "busy")
+        self.ctl.status = Status("planning: LTL reference path"
+                                 + (" + MILP tracking…" if stage == "milp" else "…"), "busy", "plan")
+        self._show_status()
         try:
-            res = self.ctl.plan(stage=stage)
-        except TlnavError as exc:
-            self._set_status(str(exc), "error")
-            self._clear_result()
-            self.redraw()
-            return None
+            status = self.ctl.act("plan", stage=stage)
         finally:
             self.busy = False
-            self.plan_button.disabled = False
-        self.plans_done += 1
-        self.metrics.value = metrics_html(res.metrics)
-        self._set_status(f"plan #{self.plans_done} done in {res.metrics['total time [s]']:.2f} s: "
-                         f"ρ = {res.rho:.3f} m"
-                         + (f", J = {res.tracking.J:.2f}" if res.tracking is not None else ""), "ok")
+        self._refresh_state()
         self.redraw()
-        return res
+        return self.ctl.last_result if status.kind != "error" else None
 
-    def save_toml(self) -> tuple[Path, Path]:
+    def save_toml(self):
         """Save the edited scenario as TOML (and its map as a text grid) in ``out_dir``."""
-        p, m = self.ctl.save_toml(self.out_dir / f"{self.save_name.value or 'scenario'}.toml")
-        self._set_status(f"saved {p} and {m.name}", "ok")
-        return p, m
+        self.ctl.act("save_toml", self.out_dir / f"{self.save_name.value or 'scenario'}.toml")
+        self._show_status()
 
-    def save_smv(self) -> Path:
+    def save_smv(self):
         """Write the scenario's NuSMV model (the paper's Figure 1 format) to ``out_dir``."""
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        p = self.out_dir / f"{self.save_name.value or 'scenario'}.smv"
-        p.write_text(self.ctl.export_smv(), encoding="utf-8")
-        self._set_status(f"saved {p}", "ok")
-        return p
+        self.ctl.act("save_smv", self.out_dir / f"{self.save_name.value or 'scenario'}.smv")
+        self._show_status()
 
     def save_figure(self, path=None) -> Path:
         """Save the current figure as PNG (default ``<out_dir>/<file name>.png``)."""
         if path is None:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
             path = self.out_dir / f"{self.save_name.value or 'scenario'}.png"
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         self.figure.savefig(path, dpi=110)
-        self._set_status(f"saved {path}", "ok")
+        self.ctl.status = Status(f"saved {display_path(path)}", "ok", "save_figure")
+        self._show_status()
         return path
 
     # -- mouse ----------------------------------------------------------------------------------
@@ -377,61 +478,68 @@ class PlaygroundApp:
         p = (float(event.xdata), float(event.ydata))
         mode = self.mode.value
         if mode in ("paint", "erase"):
-            self._drag = (mode, p, p)
-            if self.ctl.paint_segment(p, p, wall=(mode == "paint")):
+            n = self.ctl.paint_segment(p, p, wall=(mode == "paint"))
+            self._drag = (mode, p, p, n)
+            if n:
                 self._update_map_image()
         elif mode == "start":
-            if self._guard(self.ctl.set_start, *p):
-                self._spec_changed()
-                self._map_edited()
+            if self.ctl.act("set_start", *p).kind != "error":
+                self._recheck_spec()
+            self._after_edit()
         else:
-            self._drag = (mode, p, p)
+            self._drag = (mode, p, p, 0)
 
     def on_motion(self, event) -> None:
         """Mouse drag on the map: continue the current stroke or region box."""
         if self._drag is None or event.inaxes is not self.ax_map or event.xdata is None:
             return
-        mode, p0, last = self._drag
+        mode, p0, last, n = self._drag
         p = (float(event.xdata), float(event.ydata))
         if mode in ("paint", "erase"):
-            if self.ctl.paint_segment(last, p, wall=(mode == "paint")):
+            k = self.ctl.paint_segment(last, p, wall=(mode == "paint"))
+            if k:
                 self._update_map_image()
-            self._drag = (mode, p0, p)
+            self._drag = (mode, p0, p, n + k)
         else:
-            self._drag = (mode, p0, p)
+            self._drag = (mode, p0, p, n)
             self._draw_rubber_band(p0, p)
 
     def on_release(self, event) -> None:
-        """Mouse release: finish the stroke (region: add the dragged box) and re-plan if automatic."""
+        """Mouse release: finish the stroke (region: add the dragged box) and redraw everything."""
         if self._drag is None:
             return
-        mode, p0, last = self._drag
+        mode, p0, last, n = self._drag
         self._drag = None
         if event.xdata is not None and event.inaxes is self.ax_map:
             p = (float(event.xdata), float(event.ydata))
             if mode in ("paint", "erase"):
-                self.ctl.paint_segment(last, p, wall=(mode == "paint"))
+                n += self.ctl.paint_segment(last, p, wall=(mode == "paint"))
             last = p
         if mode == "region":
             gm = self.ctl.grid_map
             a = gm.cells_of([p0])[0]
             b = gm.cells_of([last])[0]
             name = self.region_name.value.strip() or self.ctl.next_region_name()
-            if self._guard(self.ctl.add_region_cells, name, a, b):
+            if self.ctl.act("add_region_cells", name, a, b).kind != "error":
                 self._refresh_regions()
-                self._set_status(f"region {name} = {self.ctl.regions[name].box.as_list()} m", "ok")
-            self._spec_changed()
         else:
-            self._spec_changed()
-        self._map_edited()
+            self.ctl.stroke_status(n, wall=(mode == "paint"))
+        self._recheck_spec()
+        self._after_edit()
 
     # -- drawing --------------------------------------------------------------------------------
-    def _clear_result(self) -> None:
-        self.ctl.last_result = None
-        self.metrics.value = "<i>no plan yet: press Plan</i>"
-
     def _update_map_image(self) -> None:
-        self.redraw()
+        """While a stroke is drawn: update only the map picture (the inflation follows on release)."""
+        if self._map_image is None or self._map_image.get_array().shape != self.ctl.grid_map.occupied.T.shape:
+            self.redraw()
+            return
+        gm = self.ctl.grid_map
+        old = np.asarray(self._map_image.get_array())
+        img = np.where(gm.occupied.T, 1.0, np.where(old == 1.0, 0.0, old))
+        if self.ctl.inflate_radius <= 0:
+            img = gm.occupied.T.astype(float)
+        self._map_image.set_data(img)
+        self._show()
 
     def _draw_rubber_band(self, p0, p1) -> None:
         if getattr(self, "_band", None) is not None:
@@ -442,7 +550,7 @@ class PlaygroundApp:
         self._show()
 
     def redraw(self) -> None:
-        """Redraw the map, regions, start, the last result and the robustness plot."""
+        """Redraw the map, regions, start, the last result (dimmed when out of date) and the robustness plot."""
         from .plotting import plot_map
 
         ax, gm = self.ax_map, self.ctl.grid_map
@@ -451,44 +559,55 @@ class PlaygroundApp:
         inflated = self.ctl.inflated_map if self.ctl.inflate_radius > 0 else None
         plot_map(ax, gm, inflated, regions=self.ctl.regions, start=self.ctl.start,
                  region_color=(0.2, 0.7, 0.2, 0.45))
+        self._map_image = ax.images[0] if ax.images else None
         res = self.ctl.last_result
+        stale = self.ctl.is_stale
+        a = 0.25 if stale else 1.0  # out-of-date results are dimmed
         ax.set_title(self.ctl.name, fontsize=10)
         ax.set_xlabel("x [m]", fontsize=9)
         ax.set_ylabel("y [m]", fontsize=9)
         ax.tick_params(labelsize=8)
         r = self.ax_rho
         r.clear()
-        r.set_title("safety robustness", fontsize=10)
+        r.set_title("safety robustness" + (" (out of date)" if stale else ""), fontsize=10,
+                    color="#a60" if stale else "black")
         r.set_xlabel("time [s]" if res is not None and res.tracking is not None else "path step",
                      fontsize=9)
         r.set_ylabel("distance to walls d(x) [m]", fontsize=9)
         r.tick_params(labelsize=8)
-        if res is not None:
+        if res is not None and res.scenario.grid_map.shape == gm.shape:
             ref = np.asarray(res.reference.path)
-            ax.plot(ref[:, 0], ref[:, 1], "-", color="tab:blue", lw=1.2, alpha=0.8, label="LTL path")
+            ax.plot(ref[:, 0], ref[:, 1], "-", color="tab:blue", lw=1.2, alpha=0.8 * a, label="LTL path")
             if res.tracking is not None:
                 tr = res.tracking
-                ax.plot(tr.x, tr.y, ".-", color="tab:red", lw=1.2, ms=3, label="MILP trajectory")
+                ax.plot(tr.x, tr.y, ".-", color="tab:red", lw=1.2, ms=3, alpha=a, label="MILP trajectory")
                 uni = tr.unicycle
                 if uni is not None:
-                    ax.plot(uni.x, uni.y, "--", color="tab:purple", lw=1.0, label="unicycle")
-                    du = self.ctl.grid_map.signed_distance(np.column_stack([uni.x, uni.y]))
-                    r.plot(uni.t, du, "--", color="tab:purple", lw=1.0, label="unicycle")
+                    ax.plot(uni.x, uni.y, "--", color="tab:purple", lw=1.0, alpha=a, label="unicycle")
+                    du = res.scenario.grid_map.signed_distance(np.column_stack([uni.x, uni.y]))
+                    r.plot(uni.t, du, "--", color="tab:purple", lw=1.0, alpha=a, label="unicycle")
                 t = np.asarray(tr.t, dtype=float)
-                r.plot(t, res.distances, ".-", color="tab:red", ms=3, label="MILP samples")
+                r.plot(t, res.distances, ".-", color="tab:red", ms=3, alpha=a, label="MILP samples")
             else:
                 t = np.arange(len(res.distances), dtype=float)
-                r.plot(t, res.distances, ".-", color="tab:blue", ms=3, label="LTL path")
+                r.plot(t, res.distances, ".-", color="tab:blue", ms=3, alpha=a, label="LTL path")
             rho_min = res.scenario.controller.rho_min
-            r.axhline(rho_min, color="k", ls=":", lw=1, label=f"ρ_min = {rho_min:g} m")
+            r.axhline(rho_min, color="k", ls=":", lw=1, alpha=a, label=f"ρ_min = {format_number(rho_min)} m")
             k = int(np.argmin(res.distances))
-            r.plot(t[k], res.distances[k], "v", color="k")
+            r.plot(t[k], res.distances[k], "v", color="k", alpha=a)
             right = t[k] > 0.6 * t[-1]  # keep the label inside the axes
-            r.annotate(f"ρ = {res.rho:.2f} m", (t[k], res.distances[k]), textcoords="offset points",
-                       xytext=(-6 if right else 6, -12), ha="right" if right else "left", fontsize=9)
+            # below the marker, on a white box, so the dotted ρ_min line does not strike it through
+            r.annotate(f"ρ = {format_number(res.rho)} m", (t[k], res.distances[k]), textcoords="offset points",
+                       xytext=(-8 if right else 8, -16), ha="right" if right else "left", va="top",
+                       fontsize=9, alpha=a, bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.85))
             r.set_ylim(bottom=0)
             r.legend(fontsize=7, loc="best")
             ax.legend(fontsize=7, loc="best", framealpha=0.8)
+            if stale:
+                for axis in (ax, r):
+                    axis.text(0.5, 0.5, "out of date:\npress Plan", ha="center", va="center",
+                              transform=axis.transAxes, fontsize=13, color="#a60", zorder=10,
+                              bbox=dict(boxstyle="round", fc="#fff3cd", ec="#e0b84c", alpha=0.9))
         else:
             r.text(0.5, 0.5, "press Plan", ha="center", va="center", transform=r.transAxes,
                    color="gray")
@@ -508,4 +627,5 @@ def playground(**kwargs) -> PlaygroundApp:
     return PlaygroundApp(**kwargs)
 
 
-__all__ = ["PlaygroundApp", "metrics_html", "playground", "SLIDERS", "MODES"]
+__all__ = ["PlaygroundApp", "metrics_html", "result_html", "status_html", "playground", "SLIDERS",
+           "MODES"]
