@@ -1,6 +1,6 @@
 """Scenario files: a map, a start, named goal regions, an LTL spec and the controller settings.
 
-Scenarios are TOML files (read with :mod:`tomllib`), one per paper example in ``data/scenarios/``::
+Scenarios are TOML files (read with ``tomllib``), one per paper example in ``data/scenarios/``::
 
     name = "Simple environment, Example A"
     [map]
