@@ -207,6 +207,11 @@ def test_a_failed_task_is_a_row(small_map, tmp_path, client):
     bad = _by_key(rows)[(tasks[0].task_id, "ltl-milp", "rho_min=3")]
     assert bad["success"] is False and bad["error"] == "InfeasibleError" and "rho_min" in bad["message"]
     assert _by_key(rows)[(tasks[0].task_id, "ltl-milp", "rho_min=0.25")]["success"] is True
+    jobs = bench.sweep_jobs(tasks[0], {"rho_min": [0.25, 3.0]})
+    assert bench.run_jobs(jobs, tmp_path, client=client).submitted == 0
+    retry = bench.run_jobs(jobs, tmp_path, client=client, retry_failed=True)
+    assert (retry.submitted, retry.skipped, retry.failed) == (1, 1, 1)
+    assert len(bench.read_results(tmp_path / "results.csv")) == 2
 
 
 def test_killed_worker_does_not_stop_the_run(small_map, tmp_path, client):

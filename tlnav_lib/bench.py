@@ -34,7 +34,7 @@ import math
 import os
 import time
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -46,7 +46,8 @@ __all__ = [
     "PLANNERS", "SPEC_KINDS", "RESULT_COLUMNS", "SUMMARY_COLUMNS", "Task", "Job", "BenchError",
     "generate_tasks", "scen_tasks", "read_scen", "task_scenario_doc", "task_to_toml", "write_task_files",
     "make_jobs", "sweep_jobs", "parse_grid", "run_job", "exact_clearance", "open_client", "run_jobs",
-    "done_keys", "read_results", "summarize", "write_summary", "plot_bench", "plot_sweep", "RunReport",
+    "done_keys", "read_results", "results_frame", "task_from_scenario_file", "summarize", "write_summary",
+    "plot_bench", "plot_sweep", "RunReport", "MILP_PLANNERS",
 ]
 
 #: Planners a benchmark row can run. ``astar`` is A* alone (no tracking), for ``.scen`` problems;
@@ -146,7 +147,8 @@ def _controller_items(rho_min: float, controller: dict | None) -> tuple:
 
 def generate_tasks(map_path, n: int, *, goals: int = 3, seed: int = 0, kind: str = "any",
                    region_size: float = 4.0, min_spacing: float = 40.0, inflate: float = 1.0,
-                   rho_min: float = 0.5, controller: dict | None = None, cell_size: float = 1.0) -> list[Task]:
+                   rho_min: float = 0.5, controller: dict | None = None, cell_size: float = 1.0,
+                   max_distance: float | None = None) -> list[Task]:
     """``n`` seeded random tasks on a MovingAI map: a start and ``goals`` goal boxes.
 
     Task ``i`` depends only on ``(seed, i)`` and the map, so a larger ``n`` extends a run with the
@@ -179,6 +181,8 @@ def generate_tasks(map_path, n: int, *, goals: int = 3, seed: int = 0, kind: str
         Other ``[controller]`` settings (``dt``, ``q1``, ``q2``, ``u_max``, ``v_max``).
     cell_size : float
         Metres per cell.
+    max_distance : float, optional
+        Goal centres at most this far from the start (straight line, metres): short tasks.
 
     Returns
     -------
@@ -230,6 +234,9 @@ def generate_tasks(map_path, n: int, *, goals: int = 3, seed: int = 0, kind: str
                 continue
             centres = (c + side / 2.0) * cell_size
             start = ((si + 0.5) * cell_size, (sj + 0.5) * cell_size)
+            if max_distance is not None:
+                near = np.hypot(*(centres - np.asarray(start)).T) <= max_distance
+                c, centres = c[near], centres[near]
             picked = _pick_spaced(rng, centres, start, int(goals), float(min_spacing), 2.0 * region_size)
             if picked is None:
                 continue
@@ -341,7 +348,8 @@ def task_scenario_doc(task: Task, map_ref: str | None = None) -> dict:
     """The scenario TOML document of ``task`` (the map as ``movingai = map_ref``, default its path)."""
     return {
         "name": task.task_id,
-        "map": {"movingai": map_ref or task.map_path, "cell_size": float(task.cell_size), "inflate": float(task.inflate)},
+        "map": {"movingai": map_ref or task.map_path, "cell_size": float(task.cell_size),
+                "inflate": float(task.inflate)},
         "start": {"position": [float(task.start[0]), float(task.start[1])]},
         "regions": {name: [float(v) for v in box] for name, box in task.regions},
         "spec": {"ltl": task.spec},
@@ -680,7 +688,7 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         sr = safety_robustness(scenario.grid_map, path, rho_min)
         row["rho_safety"] = float(sr.rho_safety)
         row["rho_margin"] = float(sr.rho_safety) - rho_min
-    row["total_s"] = time.perf_counter() - t0 if planner not in ("ltl", "ltl-milp", "stl-milp") else row["plan_s"] + row["track_s"]
+    row["total_s"] = row["plan_s"] + row["track_s"]  # planning + tracking, as T in Table 1
     row["path_length"] = float(path_length(path))
     row["heading_changes"] = int(heading_changes(path))
     if tracking is not None:
@@ -772,6 +780,18 @@ def _open_results(path: Path):
     return f, w
 
 
+def _drop_failed(results: Path, keys: set) -> None:
+    """Rewrite ``results.csv`` without the failed rows whose key is in ``keys`` (atomically)."""
+    rows = [r for r in read_results(results)
+            if r["success"] == "True" or (r["task_id"], r["planner"], r["setting"]) not in keys]
+    tmp = results.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=RESULT_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, results)
+
+
 def _csv_value(v):
     if isinstance(v, float):
         return "" if not math.isfinite(v) else repr(v)
@@ -806,7 +826,7 @@ class RunReport:
 
 
 def run_jobs(jobs: Sequence[Job], out_dir, *, client=None, scheduler: str | None = None,
-             workers: int | None = None, progress: Callable | None = None) -> RunReport:
+             workers: int | None = None, progress: Callable | None = None, retry_failed: bool = False) -> RunReport:
     """Run ``jobs`` on Dask, appending each row to ``out_dir/results.csv`` as soon as it finishes.
 
     Jobs whose rows are already in the file are skipped (resume). A job that fails with an
@@ -824,6 +844,8 @@ def run_jobs(jobs: Sequence[Job], out_dir, *, client=None, scheduler: str | None
     workers : int, optional
     progress : callable, optional
         ``progress(done, total, row)`` after each row (``row`` None once at the start).
+    retry_failed : bool
+        Drop the failed rows of these jobs from ``results.csv`` first, so they run again.
 
     Returns
     -------
@@ -838,6 +860,8 @@ def run_jobs(jobs: Sequence[Job], out_dir, *, client=None, scheduler: str | None
         if j.key not in keys:
             keys.add(j.key)
             unique.append(j)
+    if retry_failed and results.is_file():
+        _drop_failed(results, keys)
     done = done_keys(results)
     todo = [j for j in unique if j.key not in done]
     report = RunReport(results=results, skipped=len(unique) - len(todo), submitted=len(todo))
@@ -891,7 +915,9 @@ def _run_on(client, todo, results: Path, report: RunReport, note) -> RunReport:
 
 
 # ---------------------------------------------------------------------------------- summary
-def _frame(rows):
+def results_frame(rows):
+    """Result rows (dicts as read from ``results.csv``, or a DataFrame) as a typed pandas DataFrame:
+    numbers as floats (NaN where empty), ``success`` as bool, text columns as strings."""
     import pandas as pd
 
     df = pd.DataFrame(list(rows), columns=list(RESULT_COLUMNS)) if not hasattr(rows, "columns") else rows.copy()
@@ -913,7 +939,7 @@ def summarize(rows, by: Sequence[str] = ("map", "planner", "setting")):
     """
     import pandas as pd
 
-    df = _frame(rows)
+    df = results_frame(rows)
     out = []
     for key, g in df.groupby(list(by), sort=True, dropna=False):
         key = key if isinstance(key, tuple) else (key,)
@@ -949,7 +975,7 @@ def plot_bench(rows, out_dir, rho_min: float | None = None) -> list[Path]:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    df = _frame(rows)
+    df = results_frame(rows)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -1009,7 +1035,7 @@ def plot_sweep(rows, out_dir) -> list[Path]:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    df = _frame(rows)
+    df = results_frame(rows)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -1054,8 +1080,3 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def task_dicts(tasks: Iterable[Task]) -> list[dict]:
-    """Tasks as plain dictionaries (for tables in notebooks)."""
-    return [asdict(t) for t in tasks]

@@ -264,6 +264,8 @@ def _run_options(p) -> None:
     p.add_argument("--time-limit", dest="time_limit", type=float, default=None,
                    help="per-task limit, seconds (HiGHS limit per solve; a longer row is recorded 'timeout')")
     p.add_argument("--no-plots", dest="no_plots", action="store_true", help="write no figures")
+    p.add_argument("--retry-failed", dest="retry_failed", action="store_true",
+                   help="run the failed rows of an earlier run again (default: every row found is done)")
 
 
 def _cmd_bench(args) -> int:
@@ -288,7 +290,7 @@ def _cmd_bench(args) -> int:
     jobs = bench.make_jobs(tasks, planners, args.time_limit)
     bench.write_task_files(tasks, args.out)
     report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
-                            progress=_progress("bench"))
+                            progress=_progress("bench"), retry_failed=args.retry_failed)
     return _finish_run(args, report, "bench")
 
 
@@ -327,7 +329,7 @@ def _cmd_sweep(args) -> int:
     jobs = bench.sweep_jobs(task, grid, args.planners.split(","), args.time_limit)
     bench.write_task_files([task], args.out)
     report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
-                            progress=_progress("sweep"))
+                            progress=_progress("sweep"), retry_failed=args.retry_failed)
     return _finish_run(args, report, "sweep")
 
 
