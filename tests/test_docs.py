@@ -32,3 +32,66 @@ def test_every_public_name_is_documented():
 def test_lazy_exports_resolve():
     for name in tlnav_lib._LAZY:
         assert getattr(tlnav_lib, name).__name__ == name
+
+
+# ---- the release: one version number, citation metadata, the API reference --------------------
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_version_lives_in_one_place():
+    version = tlnav_lib.__version__
+    assert re.fullmatch(r"\d+\.\d+\.\d+((a|b|rc)\d+)?(\.dev\d+)?", version), version
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "tlnav_lib.__version__"}
+    out = subprocess.run([sys.executable, "-m", "tlnav_lib", "--version"], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == f"tlnav {version}"
+
+
+def test_changelog_names_the_current_version():
+    release = re.match(r"\d+\.\d+\.\d+", tlnav_lib.__version__).group(0)
+    headings = re.findall(r"^## (\d+\.\d+\.\d+)", (ROOT / "CHANGELOG.md").read_text(encoding="utf-8"), re.M)
+    assert headings and headings[0] == release, (headings, tlnav_lib.__version__)
+
+
+def _read_cff(text: str) -> dict:
+    try:
+        import yaml
+    except ImportError:  # a simple check of the top-level keys without PyYAML
+        return {m.group(1): m.group(2).strip().strip('"') for m in re.finditer(r"^([a-z-]+):\s*(.*)$", text, re.M)}
+    return yaml.safe_load(text)
+
+
+def test_citation_cff_parses_and_cites_software_and_paper():
+    text = (ROOT / "CITATION.cff").read_text(encoding="utf-8")
+    cff = _read_cff(text)
+    assert cff["cff-version"] == "1.2.0"
+    assert cff["type"] == "software"
+    assert str(cff["version"]) == tlnav_lib.__version__
+    assert cff["license"] == "MIT"
+    assert "Temporal Logic Guided Safe Navigation for Autonomous Vehicles" in text
+    if isinstance(cff.get("references"), list):
+        paper = cff["references"][0]
+        assert [a["family-names"] for a in paper["authors"]] == ["Parameshwaran", "Wang"]
+        assert paper["year"] == 2024
+
+
+def test_license_is_the_one_pyproject_names():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    assert project["project"]["license"] == {"text": "MIT"}
+    assert (ROOT / "LICENSE").read_text(encoding="utf-8").startswith("MIT License")
+
+
+def test_every_module_is_in_the_api_reference():
+    pages = "".join(p.read_text(encoding="utf-8") for p in (ROOT / "docs" / "api").glob("*.rst"))
+    documented = set(re.findall(r"^\.\. automodule:: tlnav_lib\.(\w+)", pages, re.M))
+    modules = {info.name for info in pkgutil.iter_modules(tlnav_lib.__path__)} - {"__main__"}
+    assert modules - documented == set(), "add these modules to a stage page of docs/api/"
+    assert documented - modules == set(), "these docs/api/ entries name no module"

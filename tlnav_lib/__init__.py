@@ -70,7 +70,8 @@ _LAZY = {
     "PlaygroundController": "playground", "SpecFeedback": "playground",
 }
 
-__version__ = "0.1.0"
+#: The version, in this one place (pyproject.toml, the docs and ``tlnav --version`` read it).
+__version__ = "0.2.0.dev0"
 
 
 def __getattr__(name):

@@ -354,6 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tlnav", description="Temporal-logic guided safe navigation (LTL planning + STL-safe MILP tracking)."
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"tlnav {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in SUBCOMMANDS:
         add(sub)
