@@ -1346,7 +1346,8 @@ def track(
         windows=len(parts),
     )
     built = parts[-1].built
-    status = built.problem.status + ("" if not warnings else " (rho below rho_min)")
+    below = settings.safety and uni is not None and uni_d < rho_min
+    status = built.problem.status + (" (rho below rho_min)" if below else "")
     timings["milp_s"] = time.perf_counter() - t_all
     dt = float(controller.dt)
     return TrackingResult(

@@ -251,9 +251,21 @@ def _passage_cell(err, plan, scenario):
     if getattr(err, "kind", "") != "passage" or not len(plan.cells):
         return None
     n = max(1, int(getattr(err, "steps_per_move", 1)))
-    k = min(max(int(err.step) - int(getattr(err, "lead", 0)), 0) // n, len(plan.cells) - 1)
+    of_step = getattr(err, "waypoint_of_step", None)
+    step = int(err.step)
+    k = (int(of_step[min(step, len(of_step) - 1)]) if of_step is not None else step) // n
+    k = min(k, len(plan.cells) - 1)
     cell = tuple(int(v) for v in plan.cells[k])
     return None if cell == tuple(plan.cells[0]) else cell
+
+
+def _deepest(ref: np.ndarray, box, k: int) -> int:
+    """Index of the waypoint deepest in ``box`` during the visit that begins at ``k``."""
+    p = ref[k:]
+    d = np.minimum.reduce([p[:, 0] - box.x_min, box.x_max - p[:, 0], p[:, 1] - box.y_min, box.y_max - p[:, 1]])
+    out = np.flatnonzero(d < 0)
+    run = d[: out[0]] if len(out) else d
+    return k + (int(np.argmax(run)) if len(run) else 0)
 
 
 def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings):
@@ -280,19 +292,28 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings):
     lab0 = labels_of(ref, regions) if regions else np.zeros((len(ref), 0), bool)
     for attempt in range(2):
         tref, tlab = retime(ref, n, lab0)
-        lead = hold if len(tref) > 1 else 0
-        tail = hold if (loop_start is None and len(tref) > 1) else 0
-        idx = np.concatenate([np.zeros(lead, int), np.arange(len(tref)), np.full(tail, len(tref) - 1)])
+        # extra copies of some waypoints: the first (speed up), each goal visit's deepest one (go
+        # goal_margin deep and come out again) and, without a cycle, the last (brake)
+        extra = np.zeros(len(tref), dtype=int)
+        if len(tref) > 1:
+            extra[0] += hold
+            for _, box, k in goals:
+                extra[_deepest(ref, box, k) * n] += hold
+            if loop_start is None:
+                extra[-1] += hold
+        idx = np.repeat(np.arange(len(tref)), 1 + extra)
+        first = np.concatenate([[0], np.cumsum(1 + extra)[:-1]])  # new index of each waypoint's first copy
+        last = first + extra  # ... and of its last copy
         tref, tlab = tref[idx], tlab[idx]
-        tgoals = tuple((a, b, k * n + lead) for a, b, k in goals)
-        tloop = None if loop_start is None else loop_start * n + lead
+        tgoals = tuple((a, b, int(first[k * n])) for a, b, k in goals)
+        tloop = None if loop_start is None else int(last[loop_start * n])
         try:
             tracking = track(scenario.grid_map, tref, goals=tgoals, start=scenario.start, controller=c,
                              settings=milp_settings, regions=regions, loop_start=tloop,
                              reference_labels=tlab if regions else None)
             break
         except InfeasibleError as e:
-            e.steps_per_move, e.lead = n, lead
+            e.steps_per_move, e.waypoint_of_step = n, idx
             if getattr(e, "kind", "") != "dynamics" or attempt:
                 raise
             n *= 2
