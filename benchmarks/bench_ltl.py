@@ -8,7 +8,8 @@ automaton states) <= 10 s and <= 4 GB peak memory. Lassos (issue 17): reach-avoi
 goals (issue 9): ``F g1 & ... & F g10`` on the Complex map <= 10 s.
 
 The plan column is ``plan_reference`` on a cached transition system (parsing, vacuity check,
-translation and search); "gap" is the lasso's proven distance to the shortest (0 = exact).
+translation and search), "plan CPU" the process time of the same call (steadier than wall time
+on a shared machine); "gap" is the lasso's proven distance to the shortest (0 = exact).
 """
 
 from __future__ import annotations
@@ -86,11 +87,14 @@ def bench(label: str, scenario: Scenario, spec: str, repeat: int = 3) -> None:
         t1 = time.perf_counter()
         aut = translate(parse_ltl(spec, ts.propositions))
         t2 = time.perf_counter()
+        c2 = time.process_time()
         plan = plan_reference(ts, spec)
+        cpu = time.process_time() - c2
         t3 = time.perf_counter()
-        row = (t1 - t0, t2 - t1, plan.timings["search_s"], plan.timings["ltl_s"], (t1 - t0) + (t3 - t2))
+        row = (t1 - t0, t2 - t1, plan.timings["search_s"], plan.timings["ltl_s"], cpu,
+               (t1 - t0) + (t3 - t2))
         best = row if best is None or row[-1] < best[-1] else best
-    ts_s, tr_s, se_s, ltl_s, e2e = best
+    ts_s, tr_s, se_s, ltl_s, cpu, e2e = best
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB -> MiB (Linux)
     gap = "-" if plan.loop_start is None else "0"
     for w in plan.warnings:
@@ -99,6 +103,7 @@ def bench(label: str, scenario: Scenario, spec: str, repeat: int = 3) -> None:
     print(f"{label:34s} cells {ts.num_states:8d}  aut {aut.num_states:4d}  moves {plan.num_moves:6d}  "
           f"gap {gap:>3s}  explored {plan.product_states_explored:9d}  map->TS {ts_s * 1e3:8.1f} ms  "
           f"translate {tr_s * 1e3:6.1f} ms  search {se_s * 1e3:8.1f} ms  plan {ltl_s * 1e3:8.1f} ms  "
+          f"plan CPU {cpu * 1e3:8.1f} ms  "
           f"end-to-end {e2e * 1e3:8.1f} ms  peak RSS {rss:7.0f} MiB")
 
 

@@ -488,3 +488,44 @@ def test_many_goals_have_no_vacuous_proposition():
 
     spec = " & ".join(f"F g{k}" for k in range(1, 9)) + " & G !obstacle"
     assert vacuous_propositions(spec) == ()
+
+
+@pytest.mark.parametrize("seed", range(40, 46))
+@pytest.mark.parametrize("greedy, direct, batch_bytes", [(0, 8, None), (4, 0, None), (0, 8, 1)])
+def test_lasso_threshold_rounds_match_brute_force(seed, greedy, direct, batch_bytes, monkeypatch):
+    # the threshold rounds alone (no greedy upper bound), the greedy bound with the smallest
+    # steps, and one anchor per pass: each exact against the brute-force lasso on Spot's automaton
+    from tlnav_lib import product
+
+    monkeypatch.setattr(product, "_GREEDY_TRIES", greedy)
+    monkeypatch.setattr(product, "_DIRECT_SLACK", direct)
+    if batch_bytes is not None:
+        monkeypatch.setattr(product, "_BATCH_BYTES", batch_bytes)
+    sc = random_scenario(seed)
+    ts = build_transition_system(sc)
+    for text in GENERAL_SPECS:
+        want = oracle_length(sc, text, cosafe=False)
+        res = search_product(ts, SpotAutomaton(text, ts.propositions), cosafe=False)
+        if want is None:
+            assert not res.nodes, (seed, text)
+            continue
+        assert len(res.nodes) - 1 == want, (seed, text)
+        assert res.optimality_gap == 0
+        assert res.nodes[res.loop_start] == res.nodes[-1]
+
+
+def test_bfs_tree_matches_csgraph():
+    from scipy.sparse import random as sparse_random
+    from scipy.sparse.csgraph import dijkstra
+
+    from tlnav_lib.product import _FAR, _bfs_tree
+
+    for seed in range(5):
+        g = sparse_random(300, 300, density=0.01, random_state=seed, format="csr")
+        sources = [0, 7, 123]
+        dist, parent = _bfs_tree(g.indptr.astype(np.int64), g.indices.astype(np.int64), sources)
+        want = dijkstra(g, unweighted=True, indices=sources, min_only=True)
+        assert np.array_equal(np.where(np.isfinite(want), want, _FAR).astype(np.int64), dist)
+        tree = parent >= 0
+        assert np.all(dist[tree] == dist[parent[tree]] + 1)
+        assert np.all(g[parent[tree], np.flatnonzero(tree)] != 0)

@@ -25,8 +25,9 @@ Results:
   whose cycle carries every acceptance mark. The path lists the prefix, then the cycle, and ends
   with the cell the cycle started at (as NuSMV's trace does); ``loop_start`` is the index of that
   cell's first occurrence, so ``cells[loop_start] == cells[-1]``. Among lassos of equal total
-  length the compiled engine returns the first one found in order of (lower bound, prefix length,
-  product-state index), i.e. it prefers short prefixes; the tie-break is deterministic.
+  length the compiled engine returns its greedy upper bound when that is already shortest, else
+  the first cycle its search closes (ties: the cycle start of shortest prefix, then of lowest
+  product-state index); the tie-break is deterministic.
   "Shortest" is over lassos of the product with the automaton used: a grid cycle that needs
   several turns to close a cycle of the automaton counts all those turns, so another automaton of
   the same formula may give a different length (the good prefixes of co-safe specs do not have
@@ -448,13 +449,67 @@ def _csr_expand(indptr, indices, states):
 
 def _bfs_distances(graph, sources) -> np.ndarray:
     """Multi-source breadth-first distances on a CSR graph (unreached: a large int)."""
-    if len(sources) == 0:
-        return np.full(graph.shape[0], _FAR, dtype=np.int64)
-    d = csgraph.dijkstra(graph, unweighted=True, indices=np.unique(sources), min_only=True)
-    return np.where(np.isfinite(d), d, _FAR).astype(np.int64)
+    return _bfs_tree(np.asarray(graph.indptr, dtype=np.int64), graph.indices, sources)[0]
 
 
 _FAR = 1 << 40  # "unreachable" in integer distance arrays (sums of a few stay far below int64 limits)
+
+
+def _bfs_tree(indptr, indices, sources):
+    """Multi-source breadth-first search on CSR arrays: ``(dist, parent)``.
+
+    ``dist`` counts moves from the nearest source (``_FAR`` if unreached); ``parent`` is the
+    previous node on a shortest path (-1 at sources and unreached nodes). scipy's C traversal
+    from a virtual source joined to every source (:func:`_bfs_from_root`).
+    """
+    n = int(indptr.size - 1)
+    src = np.unique(np.asarray(sources, dtype=np.int64))
+    if src.size == 0:
+        return np.full(n, _FAR, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+    ip = np.concatenate([indptr, [indptr[-1] + src.size]])
+    ix = np.concatenate([indices, src.astype(indices.dtype)])
+    g = csr_matrix((np.ones(ix.size, dtype=np.float64), ix, ip), shape=(n + 1, n + 1))
+    del ip, ix
+    dist, parent = _bfs_from_root(g, n)
+    dist = np.where(dist < _FAR, dist - 1, _FAR)[:n]
+    parent = np.where(parent == n, -1, parent)[:n]
+    return dist, parent
+
+
+def _bfs_from_root(g, root):
+    """Breadth-first search of the CSR matrix ``g`` from ``root``: ``(dist, parent)`` arrays
+    (``_FAR`` / -1 where unreached, parent -1 at the root).
+
+    scipy's traversal returns the visiting order and the tree; the order is first-in first-out,
+    so the parents' positions in it never decrease, and each level ends where the parents of
+    the previous level end (one binary search per level). Pointer jumping if that ever fails.
+    """
+    n = g.shape[0]
+    order, pred = csgraph.breadth_first_order(g, root, directed=True, return_predecessors=True)
+    pos = np.empty(n, dtype=np.int64)
+    pos[order] = np.arange(order.size)
+    ppos = pos[pred[order[1:]]]  # position of the parent of order[1:]
+    depth = np.zeros(order.size, dtype=np.int64)
+    if ppos.size and np.all(ppos[1:] >= ppos[:-1]):
+        ends = [1]
+        while ends[-1] < order.size:
+            ends.append(1 + int(np.searchsorted(ppos, ends[-1], side="left")))
+        depth = np.repeat(np.arange(len(ends), dtype=np.int64), np.diff([0] + ends))
+    elif ppos.size:
+        up = np.concatenate([[-1], ppos])
+        depth = (up >= 0).astype(np.int64)
+        while True:  # pointer jumping: each round doubles the jumps
+            live = up >= 0
+            if not live.any():
+                break
+            u = np.maximum(up, 0)
+            depth = depth + np.where(live, depth[u], 0)
+            up = np.where(live, up[u], -1)
+    dist = np.full(n, _FAR, dtype=np.int64)
+    dist[order] = depth
+    parent = np.full(n, -1, dtype=np.int64)
+    parent[order[1:]] = pred[order[1:]]
+    return dist, parent
 
 
 class _AcceptingPart:
@@ -472,7 +527,8 @@ class _AcceptingPart:
     and for two sets the same with the shortest ``T_i -> S_j`` link in between, in the better
     order. On a grid (every move changes one coordinate by one) every cycle that is not a
     self-loop of an isolated cell has an even number of moves, so bounds are rounded up to even,
-    and the Manhattan distance to ``p`` bounds the way back during a search.
+    and the Manhattan distance to ``p`` bounds the way back during a search. The completion
+    tables (:func:`_completion_tables`) bound the rest of a cycle from any (state, marks) pair.
     """
 
     def __init__(self, t, dist):
@@ -555,6 +611,7 @@ class _AcceptingPart:
                 lb = np.maximum(lb, np.minimum(
                     self.to_src[i] + 1 + link[i, j] + self.from_dst[j],
                     self.to_src[j] + 1 + link[j, i] + self.from_dst[i]))
+        self.complete = self.complete_parent = None  # built on demand: add_completion_tables
         del src_of
         cells = np.asarray(t.cells, dtype=np.int64)
         self.grid = _is_unit_grid(t, cells)
@@ -564,7 +621,73 @@ class _AcceptingPart:
             isolated = (np.diff(t.indptr) == 1) & (t.indices[t.indptr[:-1]] == np.arange(t.n))
             even = ~isolated[self.states % t.n]
             lb[even] += lb[even] % 2
+            self.even = even  # cycles through an isolated cell may stay there any number of steps
         self.lb = lb
+
+
+#: Completion tables (:func:`_completion_tables`) are built for at most this many acceptance sets
+#: (they take ``8 * sets * 2^sets`` bytes per state).
+_COMPLETION_MAX_SETS = 4
+_FAR32 = 1 << 30  # "unreachable" in the int32 completion tables
+
+
+def _completion_tables(m, k, src_of, dst, acc):
+    """Moves from each (state, marks seen) pair to the first edge that completes the marks.
+
+    For every acceptance set ``j``: ``complete[j][marks * m + p]`` is the fewest moves from state
+    ``p`` with ``marks`` seen (``j`` not among them) to the end of an edge that carries ``j`` and
+    completes every mark, ``j`` not seen on the way (``_FAR32`` if none; ``marks`` containing ``j``:
+    ``_FAR32``). The completing edge carries some mark not seen before it, so a cycle through an
+    anchor ``a`` has, from ``(p, marks)``, at least ``min_j complete[j] + from_dst[j][a]`` moves
+    left: the visits of the missing sets stay together, in the best order, unlike the
+    per-set bounds. ``complete_parent[j]`` is the next pair on such a shortest way (-1 at the
+    pair the completing edge leaves). One breadth-first search per set on ``2^(k-1)`` layers.
+
+    Returns ``(None, None)`` without acceptance sets or above ``_COMPLETION_MAX_SETS`` of them.
+    """
+    if k == 0 or k > _COMPLETION_MAX_SETS:
+        return None, None
+    nsets = 1 << k
+    full = nsets - 1
+    complete = np.full((k, nsets * m), _FAR32, dtype=np.int32)
+    parent = np.full((k, nsets * m), -1, dtype=np.int32)
+    if np.all(acc == full):  # every inner edge completes (reach-avoid): one move to go
+        for j in range(k):
+            for marks in range(nsets):
+                if not (marks >> j) & 1:
+                    complete[j][marks * m : (marks + 1) * m] = 1
+        return complete, parent
+    size = nsets * m
+    for j in range(k):
+        # the reverse layered graph (heads -> tails) plus a virtual root -> the pairs the
+        # completing edges leave; int32 indices keep it small
+        rows, cols = [], []
+        without = ((acc >> j) & 1) == 0
+        for marks in range(nsets):
+            if (marks >> j) & 1:
+                continue
+            rows.append(((marks | acc[without]) * m + dst[without]).astype(np.int32))
+            cols.append((marks * m + src_of[without]).astype(np.int32))
+            done = src_of[~without & ((marks | acc) == full)]
+            rows.append(np.full(done.size, size, dtype=np.int32))
+            cols.append((marks * m + done).astype(np.int32))
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        g = csr_matrix((np.ones(rows.size, dtype=np.float64), (rows, cols)), shape=(size + 1,) * 2)
+        del rows, cols
+        d, par = _bfs_from_root(g, size)
+        del g
+        reached = d[:size] < _FAR
+        complete[j][reached] = d[:size][reached]  # the root counts as the completing edge
+        parent[j] = np.where(par[:size] == size, -1, par[:size])
+    return complete, parent
+
+
+def _add_completion_tables(part) -> None:
+    """Build ``part.complete`` and ``part.complete_parent`` (:func:`_completion_tables`)."""
+    k = part.to_src.shape[0]
+    src_of = np.repeat(np.arange(part.m, dtype=np.int64), np.diff(part.indptr))
+    part.complete, part.complete_parent = _completion_tables(part.m, k, src_of, part.indices,
+                                                             part.acc)
 
 
 def _is_unit_grid(t, cells) -> bool:
@@ -583,38 +706,52 @@ def _is_unit_grid(t, cells) -> bool:
 #: as a multiple of the augmented accepting part; past it the best lasso found is returned with
 #: its proven gap to the shortest (see :func:`_lasso_compiled`).
 LASSO_WORK_FACTOR = 40
-#: Bytes for the per-search arrays of one batch of anchors searched together.
+#: Bytes of one round's "seen" array (one byte per anchor x marks x state); more anchors than
+#: fit are searched in several passes.
 _BATCH_BYTES = 256 * 2**20
-_BATCH_MAX = 16
+#: Anchors (lowest keys first) whose greedy cycle (:func:`_greedy_cycle`) may give the first
+#: upper bound.
+_GREEDY_TRIES = 2
+#: A threshold round goes straight to ``upper - 1`` when that is at most this far above the
+#: lower bound; otherwise thresholds grow from the lower bound by 2, 4, 8, ... moves.
+_DIRECT_SLACK = 8
 
 
 def _lasso_compiled(t: _Tables, parent, dist, explored) -> SearchResult:
-    """Shortest accepting lasso ``prefix + cycle`` (fewest total moves), by best-first search
+    """Shortest accepting lasso ``prefix + cycle`` (fewest total moves), by threshold rounds
     over anchors.
 
     1. The reachable product is split into strongly connected components (SCCs, scipy, linear
        time); a cycle can only be accepting inside an SCC whose inner edges carry every mark,
-       so only the states of those SCCs are anchors (:class:`_AcceptingPart`).
-    2. Each anchor ``p`` has the key ``dist[p] + lb[p]`` (prefix length from the forward
-       breadth-first search plus a lower bound on its cycle). Anchors are taken from a heap in
-       key order, a batch at a time; the cycle through each is searched breadth-first on
-       (state, marks) inside its SCC, pruned by ``depth + bound(rest) <= limit``. A search that
-       fails within ``limit < best - dist[p]`` raises ``lb[p]`` to ``limit + 1`` and puts ``p``
-       back (deepening: the bound first, then a quarter more per round), so long cycles never
-       cost an unbounded search. The loop stops when the smallest key reaches the best lasso
-       found: the result is then the shortest lasso (exact).
-    3. A cycle is searched only over states ranked no lower than its anchor (rank = (prefix
+       so only the states of those SCCs are anchors (:class:`_AcceptingPart`). Each anchor
+       ``p`` has the key ``dist[p] + lb[p]`` (prefix length from the forward breadth-first
+       search plus a lower bound on its cycle); the smallest key bounds every lasso from below.
+    2. A first, small round (step 3) at the lower bound, with the per-set bounds only and a
+       work cap of a quarter of the accepting part: on open maps the bound is often met. Else
+       the completion tables (:func:`_completion_tables`) are built and give an upper bound, the
+       greedy cycle of the lowest-key anchors (the shortest way to complete every mark, then the
+       shortest way back, :func:`_greedy_cycle`), entered at its state of shortest prefix. If it
+       meets the lower bound it is the answer (reach-avoid: the shortest good prefix and a
+       2-cycle to a neighbouring safe cell).
+    3. Otherwise rounds with a threshold ``F`` (below the upper bound): every anchor with key
+       ``<= F`` searches its cycle on (state, marks) pairs in one breadth-first search where
+       anchor ``p`` starts at time ``dist[p]`` (:func:`_lasso_round`), so time is the lasso's
+       total length and the first closed cycle is the shortest lasso of at most ``F`` moves.
+       States whose time plus a lower bound on the rest exceeds ``F`` are pruned, which keeps
+       the search exact. A round without a lasso raises the lower bound past ``F``; the loop
+       ends when a round finds a lasso or the lower bound meets the upper one.
+    4. A cycle is searched only over states ranked no lower than its anchor (rank = (prefix
        length, index)): a cycle through a lower-ranked state is a better lasso from there.
 
     Reach-avoid and every "co-safe part & G safety part": the automaton's accepting SCC is the
     state reached once the co-safe obligations are met, where every edge that keeps the safety
     part is accepting. The lasso is then the shortest good prefix (obligations met, safety never
     violated) followed by the shortest cycle that keeps the safety part; on a grid without
-    self-loops that is a 2-cycle to a neighbouring safe cell and back (any safe neighbour will
-    do, and grid cycles are even), so the bound 2 is met by the first anchor searched.
+    self-loops that is a 2-cycle to a neighbouring safe cell and back (grid cycles are even), so
+    the first round of step 2 finds it after two moves.
 
-    If the searches touch more than ``LASSO_WORK_FACTOR`` times the augmented accepting part
-    (``2^sets`` x its states), the loop stops with the best lasso found and
+    If the rounds touch more than ``LASSO_WORK_FACTOR`` times the augmented accepting part
+    (``2^sets`` x its states) and an upper bound is known, the loop stops with that lasso and
     ``SearchResult.optimality_gap`` is the proven bound on how many moves longer it may be than
     the shortest (0 = exact).
     """
@@ -624,147 +761,233 @@ def _lasso_compiled(t: _Tables, parent, dist, explored) -> SearchResult:
     if m == 0:
         return SearchResult((), None, explored)
     d0 = dist[part.states].astype(np.int64)
-    lb = part.lb.copy()
+    key = d0 + part.lb
     rank = np.empty(m + 1, dtype=np.int64)
-    rank[np.lexsort((part.states, d0))] = np.arange(m)
+    by_rank = np.lexsort((part.states, d0))
+    rank[by_rank] = np.arange(m)
     rank[m] = -1  # the padding state of the neighbour table: never entered
+    order = np.lexsort((rank[:m], key))  # anchors by key, then rank
     nsets = 1 << t.num_sets
-    width = max(1, min(_BATCH_MAX, _BATCH_BYTES // (12 * nsets * (m + 1))))
-    seen = np.full(width * nsets * (m + 1), -1, dtype=np.int32)  # stamp = batch number
-    aparent = np.zeros(width * nsets * (m + 1), dtype=np.int64)
     budget = LASSO_WORK_FACTOR * nsets * max(m, 2500)
-    order = np.lexsort((part.states, d0, d0 + lb))  # anchors by initial key, pushed lazily
-    heap: list = []
-    best_total, best, batches, touched_all, gap = None, None, 0, 0, 0
-    tried: dict = {}  # anchor -> the last limit searched without success
-    nxt = 0
-    while heap or nxt < m:
-        if nxt < m and (len(heap) < width or d0[order[nxt]] + lb[order[nxt]] <= heap[0][0]):
-            for p in order[nxt : nxt + 4096].tolist():
-                heapq.heappush(heap, (int(d0[p] + lb[p]), int(d0[p]), int(part.states[p]), p))
-            nxt = min(m, nxt + 4096)
-            continue
-        if best_total is not None and heap[0][0] >= best_total:
+    lower = int(key[order[0]])
+    best_total, best = None, None  # best = cycle (accepting-part states) from its junction
+    cap = max(1, _BATCH_BYTES // (nsets * (m + 1)))
+    seen = np.zeros(min(cap, int(np.sum(key == lower))) * nsets * (m + 1), dtype=np.uint8)
+    # a first, small round at the lower bound with the per-set bounds only: on open maps the
+    # bound is often met, and the completion tables are not needed
+    firsts = order[key[order] == lower][:cap]
+    firsts = firsts[np.argsort(rank[firsts], kind="stable")]
+    cyc, touched_all, pruned = _lasso_round(part, firsts, d0[firsts], lower, rank, seen, 1,
+                                            max(m // 4, 2500))
+    stamp = 1
+    if cyc:
+        best_total, best = int(d0[cyc[0]]) + len(cyc) - 1, cyc
+    elif cyc is None and firsts.size == int(np.sum(key == lower)):
+        rest = order[key[order] > lower]
+        lower = max(lower + 1, min(pruned, int(key[rest[0]]) if rest.size else _FAR))
+    if best is None:
+        _add_completion_tables(part)
+    if best is None and (part.complete is not None or t.num_sets == 0):
+        for p in order[:_GREEDY_TRIES].tolist():
+            cyc = _greedy_cycle(part, p)
+            j = min(range(len(cyc) - 1), key=lambda i: rank[cyc[i]])  # enter at the best prefix
+            cyc = cyc[j:-1] + cyc[: j + 1]
+            total = int(d0[cyc[0]]) + len(cyc) - 1
+            if best_total is None or total < best_total:
+                best_total, best = total, cyc
+            if best_total <= lower:
+                break
+    step, gap = 2, 0
+    while best_total is None or lower < best_total:
+        if best_total is not None and touched_all > budget:
+            gap = best_total - lower
             break
-        if touched_all > budget and best_total is not None:
-            gap = best_total - heap[0][0]
-            break
-        batch = []
-        while heap and len(batch) < width and (best_total is None or heap[0][0] < best_total):
-            batch.append(heapq.heappop(heap))
-        limits = []
-        for _, dv, _, p in batch:
-            cur = int(lb[p])
-            limit = cur if p not in tried else max(cur, tried[p] + max(2, tried[p] // 4))
+        if best_total is not None and best_total - 1 - lower <= _DIRECT_SLACK:
+            limit = best_total - 1
+        else:
+            limit = lower + step
             if best_total is not None:
-                limit = min(limit, best_total - dv - 1)
-            limits.append(limit)
-        anchors = np.array([p for *_, p in batch], dtype=np.int64)
-        cycles, touched = _cycle_search(part, anchors, np.array(limits, dtype=np.int64), rank,
-                                        seen, aparent, batches)
-        batches += 1
-        touched_all += touched
-        for (key, dv, _, p), limit, cyc in zip(batch, limits, cycles):
+                limit = min(limit, best_total - 1)
+            step *= 2
+        chosen = order[key[order] <= limit]
+        chosen = chosen[np.argsort(rank[chosen], kind="stable")]  # by prefix length
+        found, floor, aborted = False, _FAR, False
+        for lo in range(0, chosen.size, cap):
+            anchors = chosen[lo : lo + cap]
+            need = anchors.size * nsets * (m + 1)
+            if seen.size < need:
+                seen = np.zeros(need, dtype=np.uint8)
+                stamp = 0
+            if stamp == 255:
+                seen[:] = 0
+                stamp = 0
+            stamp += 1
+            allowance = None if best_total is None else budget - touched_all
+            cyc, touched, pruned = _lasso_round(part, anchors, d0[anchors], limit, rank, seen,
+                                                stamp, allowance)
+            touched_all += touched
+            floor = min(floor, pruned)
+            if cyc is False:
+                aborted = True
+                break
             if cyc is not None:
-                total = dv + len(cyc) - 1
-                if best_total is None or (total, key) < (best_total, best[2]):
-                    best_total, best = total, (p, cyc, key)
-            elif best_total is None or limit < best_total - dv - 1:
-                # no cycle within `limit` moves: that is a better lower bound
-                tried[p] = limit
-                lb[p] = limit + (2 if part.grid and limit % 2 == 0 else 1)
-                heapq.heappush(heap, (int(dv + lb[p]), dv, int(part.states[p]), p))
+                total = int(d0[cyc[0]]) + len(cyc) - 1
+                best_total, best, found = total, cyc, True
+                limit = total - 1  # later passes look for a strictly shorter lasso
+        if found:
+            lower = best_total  # every shorter lasso would have been found
+        elif not aborted:
+            rest = order[key[order] > limit]
+            floor = min(floor, int(key[rest[0]]) if rest.size else _FAR)
+            lower = max(limit + 1, floor)  # no lasso of at most `limit` moves
+            if best_total is None and lower >= _FAR:
+                break
     explored += touched_all
     if best is None:
         return SearchResult((), None, explored)
-    p, cyc, _ = best
-    prefix = _trace(parent, int(part.states[p]))
-    nodes = [q % n for q in prefix] + [int(part.states[c]) % n for c in cyc[1:]]
+    prefix = _trace(parent, int(part.states[best[0]]))
+    nodes = [q % n for q in prefix] + [int(part.states[c]) % n for c in best[1:]]
     return SearchResult(tuple(int(k) for k in nodes), len(prefix) - 1, explored, gap)
 
 
-def _cycle_search(part: _AcceptingPart, anchors, limits, rank, seen, aparent, stamp):
-    """Shortest accepting cycle through each of ``anchors`` of at most ``limits`` moves.
+def _greedy_cycle(part: _AcceptingPart, p: int) -> list:
+    """An accepting cycle through accepting-part state ``p`` (``p`` first and last): the shortest
+    way from ``p`` to an edge completing every mark (completion tables, the completing set ``j``
+    chosen by the bound ``complete[j][p] + from_dst[j][p]``), then a shortest way back to ``p``.
+    An upper bound for the lasso search, exact when the marks and the way back do not compete.
+    """
+    m = part.m
+    k = part.to_src.shape[0]
+    full = (1 << k) - 1
+    path = [p]
+    if k:
+        j = min(range(k), key=lambda i: (int(part.complete[i][p]) + int(part.from_dst[i][p]), i))
+        x = p
+        while part.complete_parent[j][x] >= 0:
+            x = int(part.complete_parent[j][x])
+            path.append(x % m)
+        u, marks = x % m, x // m
+        e = np.arange(part.indptr[u], part.indptr[u + 1])
+        e = e[(((part.acc[e] >> j) & 1) == 1) & ((marks | part.acc[e]) == full)]
+        w = int(part.indices[e[0]])
+    else:
+        w = int(part.indices[part.indptr[p]])  # no marks: any inner edge, then back
+    _, par = _bfs_tree(part.indptr, part.indices, [w])
+    back = [p]
+    while back[-1] != w:
+        back.append(int(par[back[-1]]))
+    return path + back[::-1]
 
-    One breadth-first search for the whole batch, on augmented states
-    ``((b * 2^sets + marks) * (m + 1) + p)`` (``b`` = slot of the anchor, marks = acceptance
-    sets seen since leaving it) over the inner edges of the anchor's SCC and states ranked no
-    lower than the anchor. States that cannot close an accepting cycle within the anchor's limit
-    (lower bounds of :class:`_AcceptingPart`) are pruned, which keeps each search exact.
+
+def _lasso_round(part: _AcceptingPart, anchors, start, limit, rank, seen, stamp, allowance):
+    """Shortest lasso of at most ``limit`` moves whose cycle starts at one of ``anchors``.
+
+    One breadth-first search on augmented states ``((b * 2^sets + marks) * (m + 1) + p)``
+    (``b`` = slot of the anchor, marks = acceptance sets seen since leaving it) over the inner
+    edges of the accepting part and states ranked no lower than the anchor. Anchor ``b`` enters
+    at time ``start[b]`` (its prefix length; ``anchors`` sorted by it), so the time of a state
+    is the length of the lasso so far and the first anchor to close its cycle with every mark
+    gives the shortest lasso. A state is pruned when its time plus a lower bound on the moves
+    back to its anchor with the missing marks (Manhattan distance on grids, the per-set bounds
+    of :class:`_AcceptingPart`, the completion tables) exceeds ``limit``.
 
     Returns
     -------
-    cycles : list
-        Per anchor: the accepting-part states of its cycle from the anchor back to it, or None.
+    cycle : list, None or False
+        Accepting-part states of the cycle from its anchor back to it; ``None`` if no lasso of
+        at most ``limit`` moves; ``False`` if the search touched more than ``allowance`` states.
     touched : int
         Augmented states reached.
+    pruned : int
+        The smallest time plus bound of a pruned state (a lower bound on any lasso missed).
     """
-    m1 = part.m + 1
+    m = part.m
+    m1 = m + 1
     k = part.to_src.shape[0]
     nsets = 1 << k
     full = nsets - 1
-    nb_table, acc_table = part.table, part.acc_table
-    width = nb_table.shape[1]
-    cycles = [None] * anchors.size
-    done = np.zeros(anchors.size, dtype=bool)
-    targets = (np.arange(anchors.size) * nsets + full) * m1 + anchors
-    front_p = anchors.copy()
-    front_b = np.arange(anchors.size, dtype=np.int64)
-    front_m = np.zeros(anchors.size, dtype=np.int64)
-    front_id = np.full(anchors.size, -1, dtype=np.int64)  # starts are not stored: reached again
+    table, acc_table = part.table, part.acc_table
+    width = table.shape[1]
+    back = part.from_dst[:, anchors] + 1  # (k, B): marked edge + T_i -> anchor
+    fd = part.from_dst[:, anchors]
+    comp = part.complete
     rank_a = rank[anchors]
-    back = part.from_dst[:, anchors] + 1 if k else None  # (k, B): marked edge + T_i -> anchor
-    depth = 0
-    touched = 0
-    top = int(limits.max()) if limits.size else 0
-    while front_p.size and depth < top:
-        depth += 1
-        dst = nb_table[front_p].ravel()
-        marks = (np.repeat(front_m, width) | acc_table[front_p].ravel())
-        b = np.repeat(front_b, width)
-        src = np.repeat(front_id, width)
-        v = anchors[b]
-        ok = rank[dst] >= rank_a[b]
-        dst, marks, b, src, v = dst[ok], marks[ok], b[ok], src[ok], v[ok]
-        aug = (b * nsets + marks) * m1 + dst
-        new = seen[aug] != stamp
-        aug, marks, dst, b, src, v = aug[new], marks[new], dst[new], b[new], src[new], v[new]
+    if part.grid:
+        ci_a, cj_a = part.ci[anchors], part.cj[anchors]
+        even_a = part.even[anchors].astype(np.int64)
+    reached, parents = {}, {}  # time -> sorted augmented states, their parents
+    now = int(start[0])
+    entered = 0
+    front = np.zeros(0, dtype=np.int64)
+    touched, pruned = 0, _FAR
+    while True:
+        # anchors whose prefix ends now start their cycle (their start state is not "seen":
+        # the cycle comes back to it)
+        upto = entered if entered == anchors.size else int(np.searchsorted(start, now, "right"))
+        if upto > entered:
+            slots = np.arange(entered, upto, dtype=np.int64)
+            front = np.concatenate([front, slots * nsets * m1 + anchors[slots]])
+            entered = upto
+        if front.size == 0:
+            if entered >= anchors.size:
+                break
+            now = int(start[entered])
+            continue
+        if now >= limit:
+            break
+        now += 1
+        p = front % m1
+        rest = front // m1
+        b0 = rest // nsets
+        # every edge out of the front as (front row, neighbour column), then the survivors
+        dst = table[p]
+        marks = (rest % nsets)[:, None] | acc_table[p]
+        aug = (b0[:, None] * nsets + marks) * m1 + dst
+        keep = (rank[dst] >= rank_a[b0][:, None]) & (seen[aug] != stamp)
+        row = np.flatnonzero(keep) // width
+        aug, dst, marks = aug[keep], dst[keep], marks[keep]
+        b, src = b0[row], front[row]
         # lower bound on the moves still needed from dst back to the anchor with every mark
         if part.grid:
-            h = np.abs(part.ci[dst] - part.ci[v]) + np.abs(part.cj[dst] - part.cj[v])
-            manh = h
+            manh = np.abs(part.ci[dst] - ci_a[b]) + np.abs(part.cj[dst] - cj_a[b])
+            h = manh
         else:
             h = np.zeros(dst.size, dtype=np.int64)
         for i in range(k):
-            need = ((marks >> i) & 1) == 0
-            h = np.maximum(h, np.where(need, part.to_src[i][dst] + back[i][b], 0))
-        if part.grid:
-            h = h + ((h - manh) & 1)  # the way back has the parity of the Manhattan distance
-        fine = depth + h <= limits[b]
-        aug, src = aug[fine], src[fine]
-        # dedupe without sorting: the last write of each state wins
-        slot = np.arange(aug.size, dtype=np.int64)
-        aparent[aug] = slot
-        keep = aparent[aug] == slot
-        aug, src = aug[keep], src[keep]
+            h = np.maximum(h, np.where((marks >> i) & 1, 0, part.to_src[i][dst] + back[i][b]))
+        if comp is not None:
+            open_ = marks != full
+            idx = np.where(open_, marks * m + dst, 0)
+            c = comp[0][idx] + fd[0][b]
+            for j in range(1, k):
+                c = np.minimum(c, comp[j][idx] + fd[j][b])
+            h = np.maximum(h, np.where(open_, c, 0))
+        if part.grid:  # the way back has the parity of the Manhattan distance
+            h = h + ((h - manh) & even_a[b])
+        f = now + h
+        fine = f <= limit
+        if not fine.all():
+            pruned = min(pruned, int(f[~fine].min()))
+        aug, first = np.unique(aug[fine], return_index=True)
+        src = src[fine][first]
         seen[aug] = stamp
-        aparent[aug] = src
         touched += int(aug.size)
-        if aug.size:
-            hit = np.flatnonzero(~done & (seen[targets] == stamp))
-            for bi in hit.tolist():
-                out = [int(targets[bi])]
-                while aparent[out[-1]] >= 0:
-                    out.append(int(aparent[out[-1]]))
-                cycles[bi] = [int(anchors[bi])] + [a % m1 for a in out[::-1]]
-                done[bi] = True
-            if hit.size:
-                live = ~done[(aug // m1) // nsets]
-                aug = aug[live]
-        front_p = aug % m1
-        rest = aug // m1
-        front_b, front_m, front_id = rest // nsets, rest % nsets, aug
-    return cycles, touched
+        reached[now], parents[now] = aug, src
+        closing = aug[(aug // m1) % nsets == full]  # every mark seen
+        closing = closing[closing % m1 == anchors[(closing // m1) // nsets]]
+        if closing.size:
+            x = int(closing.min())  # ties: the lowest slot, i.e. the anchor of shortest prefix
+            b0 = (x // m1) // nsets
+            cyc, when = [x % m1], now
+            while when > start[b0]:
+                x = int(parents[when][np.searchsorted(reached[when], x)])
+                when -= 1
+                cyc.append(x % m1)
+            return cyc[::-1], touched, pruned
+        if allowance is not None and touched > allowance:
+            return False, touched, pruned
+        front = aug
+    return None, touched, pruned
 
 
 # --------------------------------------------------------------------------------------------
@@ -777,15 +1000,18 @@ def product_memory_estimate(num_cells: int, num_automaton_states: int, num_accep
 
     The compiled engine keeps two int32 arrays per product state (BFS parent and distance) plus
     the widest frontier's edges; a lasso search also holds the reachable product's edge list,
-    its SCC labels, the accepting part's tables and one distance array per acceptance set. The
-    networkx engine stores Python objects (about 1 kB per product state with its edges).
+    its SCC labels, the accepting part's tables, one distance array per acceptance set and, for
+    at most four sets, the completion tables (two int32 per set and marks subset) with the
+    layered graph they are searched on. The networkx engine stores Python objects (about 1 kB
+    per product state with its edges).
     """
+    k = int(num_acceptance_sets)
     if engine == "networkx":
         per = 1024
     elif cosafe:
         per = 48
     else:
-        per = 320 + 16 * int(num_acceptance_sets)
+        per = 320 + 16 * k + ((8 * k + 32) << k if 0 < k <= _COMPLETION_MAX_SETS else 0)
     return int(num_cells) * int(num_automaton_states) * per, per
 
 
