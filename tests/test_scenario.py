@@ -113,7 +113,8 @@ def test_paper_scenarios():
     assert [complex_.goal_cell(g) for g in ("g1", "g2", "g3")] == [(10, 29), (50, 52), (91, 44)]
     assert complex_.inflate_radius == 2.0
     assert "paper" in complex_.alt_specs and "ordered" in complex_.alt_specs
-    with pytest.raises(ScenarioError, match="no scenario named 'nope'; the project has: complex, paris_3goals_regression, simple"):
+    with pytest.raises(ScenarioError, match="no scenario named 'nope'; the project has: complex, paris_3goals_regression, simple, "
+                                           "stlpy_narrow_passage, stlpy_reach_avoid"):
         paper_scenario("nope")
 
 
@@ -126,3 +127,103 @@ def test_with_changes_reinflates(write):
     assert s3.controller.rho_min == 2.0 and s3.controller.q1 == s.controller.q1
     with pytest.raises(ScenarioError, match="inside a wall after inflating"):
         s.with_changes(inflate_radius=3.0)
+
+
+# ---- the STL MILP's keys (issue 11): [world], [spec] stl, [controller] discretization, [stl_milp]
+WORLD = """
+name = "box world"
+[world]
+bounds = [0.0, 10.0, 0.0, 8.0]
+[start]
+position = [1.0, 1.0]
+[regions]
+goal = [7.0, 9.0, 5.0, 7.0]
+obs = [3.0, 5.0, 0.0, 5.0]
+[spec]
+stl = "F[0,12] goal & G[0,12] !obs"
+[controller]
+dt = 1.0
+discretization = "euler"
+[stl_milp]
+horizon = 12
+objective = "input"
+end_at_rest = false
+time_limit_s = 5.0
+min_robustness = 0.2
+"""
+
+
+def test_world_scenario_with_stl_loads(write):
+    from tlnav_lib.maps import Box
+    from tlnav_lib.scenario import NoGridMap
+
+    s = load_scenario(write(WORLD))
+    assert s.world == Box(0.0, 10.0, 0.0, 8.0) and not s.has_grid
+    assert isinstance(s.grid_map, NoGridMap) and not s.grid_map
+    assert s.stl == "F[0,12] goal & G[0,12] !obs" and s.spec == "" and "stl" not in s.alt_specs
+    assert s.controller.discretization == "euler"
+    assert s.stl_milp == {"horizon": 12, "objective": "input", "end_at_rest": False, "time_limit_s": 5.0,
+                          "min_robustness": 0.2}
+    # a grid scenario keeps its defaults, and stl sits next to ltl
+    g = load_scenario(write(GOOD.replace('ltl = "F g1 & G !obstacle"', 'ltl = "F g1"\nstl = "F[0,9] g1"'), "g.toml"))
+    assert g.has_grid and g.world is None and g.spec == "F g1" and g.stl == "F[0,9] g1"
+    assert g.controller.discretization == "zoh" and g.stl_milp == {} and g.alt_specs == {}
+
+
+def test_world_scenario_toml_round_trip(write, tmp_path):
+    s = load_scenario(write(WORLD))
+    out = tmp_path / "rt.toml"
+    out.write_text(scenario_to_toml(s))
+    s2 = load_scenario(out)
+    assert (s2.world, s2.stl, s2.spec, s2.stl_milp, s2.controller, s2.regions, s2.start) == \
+        (s.world, s.stl, s.spec, s.stl_milp, s.controller, s.regions, s.start)
+
+
+@pytest.mark.parametrize("change, message", [
+    (("[world]\nbounds = [0.0, 10.0, 0.0, 8.0]", "[world]\nbounds = [0.0, 10.0, 8.0, 0.0]"), r"'world.bounds': box .* is empty"),
+    (("[world]\nbounds = [0.0, 10.0, 0.0, 8.0]", "[world]\nbounds = [0.0, 10.0]"), r"'world.bounds': expected"),
+    (("[world]\nbounds = [0.0, 10.0, 0.0, 8.0]", "[world]\nbounds = [0.0, 10.0, 0.0, 8.0]\ngrid = 1"), r"'world.grid': unknown key"),
+    (("[world]\nbounds = [0.0, 10.0, 0.0, 8.0]", "[wrld]\nbounds = [0.0, 10.0, 0.0, 8.0]"), r"missing table \[map\] \(or \[world\]"),
+    (("[world]", '[map]\ngrid = "m.txt"\n[world]'), r"either \[map\] .* or \[world\]"),
+    (("position = [1.0, 1.0]", "position = [11.0, 1.0]"), r"start \(11, 1\) m is outside the \[world\] bounds"),
+    (("goal = [7.0, 9.0, 5.0, 7.0]", "goal = [17.0, 19.0, 5.0, 7.0]"), r"region 'goal' .* lies outside the \[world\]"),
+    (('stl = "F[0,12] goal & G[0,12] !obs"', 'stl = "F[0,12] (goal &"'), r"key 'spec.stl': .*column"),
+    (('stl = "F[0,12] goal & G[0,12] !obs"', 'stl = "F[0,12] gaol"'), r"key 'spec.stl': .*gaol"),
+    (('stl = "F[0,12] goal & G[0,12] !obs"', 'stl = "F[0,1.5] goal"'), r"key 'spec.stl': .*multiple"),
+    (('stl = "F[0,12] goal & G[0,12] !obs"', "stl = 3"), r"key 'spec.stl': expected a string"),
+    (('stl = "F[0,12] goal & G[0,12] !obs"', 'other = "x"'), r"missing key 'spec.ltl' \(a string\) or 'spec.stl'"),
+    (("goal = [7.0", "x = [7.0"), r"'regions.x': region name 'x' clashes with the position signal"),
+    (('discretization = "euler"', 'discretization = "rk4"'), r"'controller.discretization': expected one of 'zoh', 'euler'"),
+    (("horizon = 12", "horizon = 0"), r"'stl_milp.horizon': expected a positive whole number"),
+    (("horizon = 12", "horizon = 2.5"), r"'stl_milp.horizon': expected a positive whole number"),
+    (('objective = "input"', 'objective = "fast"'), r"'stl_milp.objective': expected one of 'robustness', 'input'"),
+    (("end_at_rest = false", 'end_at_rest = "no"'), r"'stl_milp.end_at_rest': expected true or false"),
+    (("time_limit_s = 5.0", "time_limit_s = -1"), r"'stl_milp.time_limit_s': must be positive"),
+    (("time_limit_s = 5.0", "gap = 0.1"), r"'stl_milp.gap': unknown key; known keys: horizon, objective"),
+])
+def test_bad_stl_milp_keys_name_the_problem(write, change, message):
+    old, new = change
+    assert old in WORLD
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(write(WORLD.replace(old, new)))
+    assert "s.toml" in str(info.value)
+
+
+def test_two_stage_planner_refuses_a_world_scenario_by_name(write):
+    from tlnav_lib.pipeline import run
+
+    s = load_scenario(write(WORLD.replace('stl = "F', 'ltl = "F goal"\nstl = "F')))
+    with pytest.raises(ScenarioError, match=r"\[world\] box and no \[map\] grid.*--planner stl-milp"):
+        run(s, stage="ltl")
+    with pytest.raises(ScenarioError, match=r"--planner stl-milp"):
+        s.with_changes(inflate_radius=1.0)
+
+
+def test_stlpy_example_scenarios_load():
+    ra, npass = paper_scenario("stlpy_reach_avoid"), paper_scenario("stlpy_narrow_passage")
+    assert ra.start == (1.0, 2.0) and ra.regions["goal"].box.as_list() == [7.0, 8.0, 8.0, 9.0]
+    assert ra.regions["obs"].box.as_list() == [3.0, 5.0, 4.0, 6.0] and ra.stl_milp["horizon"] == 10
+    assert npass.start == (3.0, 3.6) and len(npass.regions) == 6 and npass.stl_milp["horizon"] == 25
+    for s in (ra, npass):
+        assert s.world.as_list() == [0.0, 10.0, 0.0, 10.0] and s.controller.discretization == "euler"
+        assert (s.controller.u_max, s.controller.v_max, s.controller.dt) == (0.5, 1.0, 1.0)

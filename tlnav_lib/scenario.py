@@ -27,6 +27,25 @@ hand after loading, as the authors did); ``[controller] v_max`` (m/s per axis); 
 ``[spec]`` is kept in ``Scenario.alt_specs`` (e.g. the paper's printed formula).
 
 The proposition ``obstacle`` is always defined: it holds on the walls of the inflated map.
+
+For the monolithic STL MILP (:mod:`tlnav_lib.stl_milp`, ``tlnav plan --planner stl-milp``)::
+
+    [world]
+    bounds = [0.0, 10.0, 0.0, 10.0]   # instead of [map]: x_min, x_max, y_min, y_max in metres
+    [spec]
+    stl = "F[0,10] goal & G[0,10] !obs"   # next to, or instead of, ltl (bounds in seconds)
+    [controller]
+    discretization = "euler"          # or "zoh" (default)
+    [stl_milp]
+    horizon = 10                      # steps
+    objective = "robustness"          # or "input"
+    end_at_rest = false               # default true
+    time_limit_s = 60.0               # optional
+    min_robustness = 0.0              # optional, metres
+
+A ``[world]`` has no grid: positions stay in its box and obstacles are regions of the spec; the
+two-stage planner refuses it (it needs a grid). ``[spec] stl`` is parsed at load time over ``x``,
+``y`` and the regions (:func:`tlnav_lib.stl.parse_stl`), its bounds whole multiples of ``dt``.
 """
 
 from __future__ import annotations
@@ -49,6 +68,12 @@ OBSTACLE = "obstacle"
 MAX_REGIONS = 62
 #: Names a region may not take (the obstacle proposition and every LTL keyword).
 RESERVED_NAMES = frozenset({OBSTACLE}) | KEYWORDS
+#: ``[controller] discretization``: exact zero-order hold, or forward Euler (stlpy's DoubleIntegrator).
+DISCRETIZATIONS = ("zoh", "euler")
+#: ``[stl_milp] objective``: maximise the robustness, or minimise q1 Σ‖u‖₁ subject to robustness >= bound.
+STL_MILP_OBJECTIVES = ("robustness", "input")
+#: Keys of the ``[stl_milp]`` table.
+STL_MILP_KEYS = ("horizon", "objective", "end_at_rest", "time_limit_s", "min_robustness")
 
 
 def data_path(*parts: str) -> Path:
@@ -105,6 +130,9 @@ class ControllerSettings:
         Weights of Σ‖u_k‖₁ and Σ‖y_k − τ_k‖₁ in the cost J.
     v_max : float
         Bound on each velocity component ``|v_x|``, ``|v_y|`` in m/s.
+    discretization : {"zoh", "euler"}
+        The double integrator's discrete model for the STL MILP: exact zero-order hold (default,
+        the tracking MILP's) or forward Euler ``p⁺ = p + dt v``, ``v⁺ = v + dt u`` (stlpy's).
 
     Every value is checked against :data:`CONTROLLER_RANGES` (dt in (0, 60] s, u_max and v_max
     in (0, 1000], rho_min in [0, 1000) m, q1 and q2 in [0, 10⁶]); a ScenarioError names the
@@ -117,8 +145,12 @@ class ControllerSettings:
     q1: float = 7.0
     q2: float = 0.4
     v_max: float = 2.0
+    discretization: str = "zoh"
 
     def __post_init__(self):
+        if self.discretization not in DISCRETIZATIONS:
+            raise ScenarioError(f"controller setting discretization must be one of "
+                                f"{', '.join(repr(d) for d in DISCRETIZATIONS)}, got {self.discretization!r}")
         for name, (low, high, low_open, high_open, unit) in CONTROLLER_RANGES.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -136,8 +168,37 @@ class ControllerSettings:
 
 
 @dataclass(frozen=True)
+class NoGridMap:
+    """The map of a scenario with a ``[world]`` box and no ``[map]`` grid.
+
+    It stands in for ``Scenario.grid_map`` and ``inflated_map``: any use (the transition system, the
+    tracking MILP, plots of the grid) raises a ScenarioError that says the scenario needs
+    ``--planner stl-milp``, instead of failing somewhere deep in the two-stage planner.
+    """
+
+    source: str = "<scenario>"
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise ScenarioError(
+            f"{self.source}: this scenario has a [world] box and no [map] grid, and the two-stage planner "
+            "(LTL on the grid, then the tracking MILP) needs a grid: plan it with `tlnav plan --planner stl-milp` "
+            "(tlnav_lib.stl_milp.synthesize_scenario), or give a [map]")
+
+    def __bool__(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A planning problem: raw and inflated map, start, regions, spec and controller settings."""
+    """A planning problem: raw and inflated map, start, regions, spec and controller settings.
+
+    ``world`` is the position box of a scenario without a grid (``[world] bounds``; then
+    ``grid_map`` and ``inflated_map`` are :class:`NoGridMap`), ``stl`` the ``[spec] stl`` text (or
+    None), ``stl_milp`` the validated ``[stl_milp]`` table. ``spec`` (the LTL) is ``""`` when the
+    file gives only ``stl``.
+    """
 
     name: str
     grid_map: GridMap
@@ -149,6 +210,14 @@ class Scenario:
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     alt_specs: Mapping[str, str] = field(default_factory=dict)
     source: Path | None = None
+    world: Box | None = None
+    stl: str | None = None
+    stl_milp: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def has_grid(self) -> bool:
+        """Whether the scenario has a grid map (else a ``[world]`` box: STL MILP only)."""
+        return self.world is None
 
     @property
     def start_cell(self) -> tuple[int, int]:
@@ -278,25 +347,36 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
     if not isinstance(name, str):
         r.fail("name", f"expected a string, got {name!r}")
 
-    m = r.table(doc, "map")
-    cell_size = r.number(m, "cell_size", "map", default=1.0, positive=True)
-    try:
-        check_cell_size(cell_size)
-    except MapError as exc:
-        r.fail("map.cell_size", str(exc).removeprefix("map: "))
-    inflate = r.number(m, "inflate", "map", default=0.0, nonneg=True)
-    if grid_map is None:
-        grid_map = _load_map(r, m, base_dir, cell_size)
-    fixes_wall = r.cells(m, "fix_walls", "map")
-    fixes_free = r.cells(m, "fix_free", "map")
-    for key, cells in (("fix_walls", fixes_wall), ("fix_free", fixes_free)):
-        for i, j in cells:
-            if not grid_map.in_bounds(i, j):
-                r.fail(f"map.{key}", f"cell [{i}, {j}] is outside the {grid_map.nx} x {grid_map.ny} grid")
-    if fixes_wall:
-        grid_map = grid_map.with_cells(fixes_wall, True)
-    if fixes_free:
-        grid_map = grid_map.with_cells(fixes_free, False)
+    world = None
+    if "world" in doc and ("map" in doc or grid_map is not None):
+        raise ScenarioError(f"{src}: give either [map] (a grid) or [world] (a box with no grid), not both")
+    if "world" in doc:
+        world = _read_world(r, r.table(doc, "world"))
+        grid_map = NoGridMap(src)
+        inflate = 0.0
+    else:
+        if "map" not in doc:
+            raise ScenarioError(f"{src}: missing table [map] (or [world] bounds = [x_min, x_max, y_min, y_max] "
+                                "for a world with no grid, planned with --planner stl-milp)")
+        m = r.table(doc, "map")
+        cell_size = r.number(m, "cell_size", "map", default=1.0, positive=True)
+        try:
+            check_cell_size(cell_size)
+        except MapError as exc:
+            r.fail("map.cell_size", str(exc).removeprefix("map: "))
+        inflate = r.number(m, "inflate", "map", default=0.0, nonneg=True)
+        if grid_map is None:
+            grid_map = _load_map(r, m, base_dir, cell_size)
+        fixes_wall = r.cells(m, "fix_walls", "map")
+        fixes_free = r.cells(m, "fix_free", "map")
+        for key, cells in (("fix_walls", fixes_wall), ("fix_free", fixes_free)):
+            for i, j in cells:
+                if not grid_map.in_bounds(i, j):
+                    r.fail(f"map.{key}", f"cell [{i}, {j}] is outside the {grid_map.nx} x {grid_map.ny} grid")
+        if fixes_wall:
+            grid_map = grid_map.with_cells(fixes_wall, True)
+        if fixes_free:
+            grid_map = grid_map.with_cells(fixes_free, False)
 
     st = r.table(doc, "start")
     start = tuple(r.numbers(st, "position", "start", 2, "[x, y] in metres"))
@@ -313,12 +393,21 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
         regions[rname] = Region(rname, Box(xmin, xmax, ymin, ymax))
 
     sp = r.table(doc, "spec")
-    spec = r.string(sp, "ltl", "spec")
-    alt = {k: v for k, v in sp.items() if k != "ltl" and isinstance(v, str)}
+    stl = r.string(sp, "stl", "spec") if "stl" in sp else None
+    if stl is not None and "ltl" not in sp:
+        spec = ""
+    else:
+        try:
+            spec = r.string(sp, "ltl", "spec")
+        except ScenarioError as exc:
+            if "missing key" not in str(exc):
+                raise
+            raise ScenarioError(f"{exc} or 'spec.stl' (an STL string)") from None
+    alt = {k: v for k, v in sp.items() if k not in ("ltl", "stl") and isinstance(v, str)}
 
     c = r.table(doc, "controller", required=False)
     defaults = ControllerSettings()
-    known = {"dt", "u_max", "rho_min", "q1", "q2", "v_max"}
+    known = {"dt", "u_max", "rho_min", "q1", "q2", "v_max", "discretization"}
     for k in c:
         if k not in known:
             r.fail(f"controller.{k}", f"unknown key; known keys: {', '.join(sorted(known))}")
@@ -330,25 +419,90 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
             q1=r.number(c, "q1", "controller", defaults.q1, nonneg=True),
             q2=r.number(c, "q2", "controller", defaults.q2, nonneg=True),
             v_max=r.number(c, "v_max", "controller", defaults.v_max, positive=True),
+            discretization=_read_choice(r, c, "discretization", "controller", DISCRETIZATIONS, defaults.discretization),
         )
     except ScenarioError as exc:
         if str(exc).startswith(src):
             raise
         raise ScenarioError(f"{src}: [controller] {exc}") from None
+    stl_milp = _read_stl_milp(r, r.table(doc, "stl_milp", required=False))
+    if stl is not None:
+        _check_stl(r, stl, regions, controller.dt)
     scenario = Scenario(
         name=name,
         grid_map=grid_map,
         inflate_radius=inflate,
-        inflated_map=grid_map.inflate(inflate),
+        inflated_map=grid_map if world is not None else grid_map.inflate(inflate),
         start=start,
         regions=regions,
         spec=spec,
         controller=controller,
         alt_specs=alt,
         source=Path(source) if source is not None and not isinstance(source, str) else None,
+        world=world,
+        stl=stl,
+        stl_milp=stl_milp,
     )
     validate_scenario(scenario, src)
     return scenario
+
+
+def _read_world(r: _Reader, w: Mapping) -> Box:
+    for k in w:
+        if k != "bounds":
+            r.fail(f"world.{k}", "unknown key; [world] has only 'bounds'")
+    x0, x1, y0, y1 = r.numbers(w, "bounds", "world", 4, "[x_min, x_max, y_min, y_max] in metres")
+    if not (x0 < x1 and y0 < y1):
+        r.fail("world.bounds", f"box {[x0, x1, y0, y1]} is empty: need x_min < x_max and y_min < y_max")
+    return Box(x0, x1, y0, y1)
+
+
+def _read_choice(r: _Reader, t: Mapping, key: str, prefix: str, choices, default: str) -> str:
+    if key not in t:
+        return default
+    v = t[key]
+    if v not in choices:
+        r.fail(f"{prefix}.{key}", f"expected one of {', '.join(repr(c) for c in choices)}, got {v!r}")
+    return v
+
+
+def _read_stl_milp(r: _Reader, t: Mapping) -> dict[str, Any]:
+    """The ``[stl_milp]`` table, validated (only the keys the file gives)."""
+    out: dict[str, Any] = {}
+    for k in t:
+        if k not in STL_MILP_KEYS:
+            r.fail(f"stl_milp.{k}", f"unknown key; known keys: {', '.join(STL_MILP_KEYS)}")
+    if "horizon" in t:
+        h = t["horizon"]
+        if not isinstance(h, int) or isinstance(h, bool) or h < 1:
+            r.fail("stl_milp.horizon", f"expected a positive whole number of steps, got {h!r}")
+        out["horizon"] = h
+    if "objective" in t:
+        out["objective"] = _read_choice(r, t, "objective", "stl_milp", STL_MILP_OBJECTIVES, "robustness")
+    if "end_at_rest" in t:
+        if not isinstance(t["end_at_rest"], bool):
+            r.fail("stl_milp.end_at_rest", f"expected true or false, got {t['end_at_rest']!r}")
+        out["end_at_rest"] = t["end_at_rest"]
+    if "time_limit_s" in t:
+        out["time_limit_s"] = r.number(t, "time_limit_s", "stl_milp", positive=True)
+    if "min_robustness" in t:
+        out["min_robustness"] = r.number(t, "min_robustness", "stl_milp")
+    return out
+
+
+def _check_stl(r: _Reader, text: str, regions: Mapping, dt: float) -> None:
+    """``[spec] stl`` parses over x, y and the regions, its bounds whole multiples of ``dt``."""
+    from .errors import SpecError
+    from .stl import parse_stl
+
+    for name in ("x", "y"):
+        if name in regions:
+            r.fail(f"regions.{name}", f"region name {name!r} clashes with the position signal {name!r} "
+                                      "that [spec] stl reads; choose another region name")
+    try:
+        parse_stl(text, set(regions) | {"x", "y"}, dt=dt)
+    except SpecError as exc:
+        r.fail("spec.stl", " ".join(part.strip() for part in str(exc).splitlines() if part.strip()))
 
 
 def _load_map(r: _Reader, m: Mapping, base_dir: Path, cell_size: float) -> GridMap:
@@ -409,6 +563,9 @@ def validate_scenario(s: Scenario, source: str | None = None) -> None:
             raise ScenarioError(f"{src}: {problem}")
         if key != reg.name:
             raise ScenarioError(f"{src}: region '{reg.name}' is stored under the different key {key!r}")
+    if s.world is not None:
+        _validate_world(s, src)
+        return
     gm, inf = s.grid_map, s.inflated_map
     x, y = s.start
     if not (0 <= x < gm.width and 0 <= y < gm.height):
@@ -451,6 +608,19 @@ def validate_scenario(s: Scenario, source: str | None = None) -> None:
             )
 
 
+def _validate_world(s: Scenario, src: str) -> None:
+    w = s.world
+    if not isinstance(s.grid_map, NoGridMap):
+        raise ScenarioError(f"{src}: a scenario with a [world] box has no grid map")
+    x, y = s.start
+    if not (w.x_min <= x <= w.x_max and w.y_min <= y <= w.y_max):
+        raise ScenarioError(f"{src}: start ({x:g}, {y:g}) m is outside the [world] bounds {w.as_list()}")
+    for reg in s.regions.values():
+        b = reg.box
+        if b.x_max <= w.x_min or b.y_max <= w.y_min or b.x_min >= w.x_max or b.y_min >= w.y_max:
+            raise ScenarioError(f"{src}: region '{reg.name}' {b.as_list()} lies outside the [world] bounds {w.as_list()}")
+
+
 def paper_scenario(name: str) -> Scenario:
     """The paper's scenarios: ``"simple"`` (Example A) or ``"complex"`` (Example B)."""
     path = data_path("scenarios", f"{name}.toml")
@@ -471,16 +641,31 @@ def scenario_to_toml(s: Scenario, map_file: str | None = None) -> str:
         return repr(float(v))
 
     mf = map_file or f"{_slug(s.name)}.txt"
-    lines = [f"name = {_toml_str(s.name)}", "", "[map]", f"grid = {_toml_str(mf)}",
-             f"cell_size = {fmt(s.grid_map.cell_size)}", f"inflate = {fmt(s.inflate_radius)}", "",
+    if s.world is not None:
+        head = ["[world]", f"bounds = [{', '.join(fmt(v) for v in s.world.as_list())}]"]
+    else:
+        head = ["[map]", f"grid = {_toml_str(mf)}", f"cell_size = {fmt(s.grid_map.cell_size)}",
+                f"inflate = {fmt(s.inflate_radius)}"]
+    lines = [f"name = {_toml_str(s.name)}", "", *head, "",
              "[start]", f"position = [{fmt(s.start[0])}, {fmt(s.start[1])}]", "", "[regions]"]
     for reg in s.regions.values():
         lines.append(f"{reg.name} = [{', '.join(fmt(v) for v in reg.box.as_list())}]")
-    lines += ["", "[spec]", f"ltl = {_toml_str(s.spec)}"]
+    lines += ["", "[spec]"]
+    if s.spec or s.stl is None:
+        lines.append(f"ltl = {_toml_str(s.spec)}")
+    if s.stl is not None:
+        lines.append(f"stl = {_toml_str(s.stl)}")
     for k, v in s.alt_specs.items():
         lines.append(f"{k} = {_toml_str(v)}")
     c = s.controller
     lines += ["", "[controller]"] + [f"{k} = {fmt(getattr(c, k))}" for k in ("dt", "u_max", "rho_min", "q1", "q2", "v_max")]
+    if c.discretization != "zoh":
+        lines.append(f"discretization = {_toml_str(c.discretization)}")
+    if s.stl_milp:
+        lines += ["", "[stl_milp]"]
+        for k, v in s.stl_milp.items():
+            text = _toml_str(v) if isinstance(v, str) else str(v).lower() if isinstance(v, bool) else repr(v)
+            lines.append(f"{k} = {text}")
     return "\n".join(lines) + "\n"
 
 

@@ -51,18 +51,19 @@ from .dynamics import zoh_double_integrator
 from .errors import InfeasibleError, SolverError, SpecError, TlnavError
 from .maps import Box, GridMap
 from .milp import HIGHS_DEFAULTS, _highs_session, _simulate
+from .scenario import DISCRETIZATIONS, STL_MILP_OBJECTIVES
 from .stl import (Always, And, Arith, Const, Eventually, Implies, Negate, Not, Num, Or, Predicate, Until, Var,
                   box_margin, parse_stl, robustness)
 
 __all__ = [
-    "StlMilpSettings", "StlMilpResult", "synthesize", "synthesize_scenario", "ltl_to_stl", "wall_rectangles",
-    "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
+    "StlMilpSettings", "StlMilpResult", "synthesize", "synthesize_scenario", "scenario_settings", "scenario_formula",
+    "stl_horizon", "ltl_to_stl", "wall_rectangles", "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
 ]
 
 #: Signals of the position (metres).
 POSITION_SIGNALS = ("x", "y")
-OBJECTIVES = ("robustness", "input")
-DISCRETIZATIONS = ("zoh", "euler")
+#: The objectives and discretisations (the scenario file's contract, :mod:`tlnav_lib.scenario`).
+OBJECTIVES = STL_MILP_OBJECTIVES
 
 
 @dataclass(frozen=True)
@@ -880,23 +881,103 @@ def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
     return "no_solution", compile_s, solve_s, info, None
 
 
-def synthesize_scenario(scenario, settings: StlMilpSettings | None = None, *, spec=None, stl: str | None = None) -> StlMilpResult:
-    """The scenario's task solved monolithically: its co-safe LTL (or ``stl``) and its walls as one MILP.
+def stl_horizon(formula) -> int | None:
+    """Samples after ``t = 0`` that the formula reads (its bounded horizon), None if an operator is unbounded.
+
+    ``G[a,b] φ`` and ``F[a,b] φ`` read ``b + horizon(φ)``, ``φ U[a,b] ψ`` ``b + max``; predicates 0.
+    """
+    if isinstance(formula, (Const, Predicate)):
+        return 0
+    if isinstance(formula, Not):
+        return stl_horizon(formula.arg)
+    if isinstance(formula, (And, Or, Implies, Until)):
+        a, b = stl_horizon(formula.left), stl_horizon(formula.right)
+        if a is None or b is None:
+            return None
+        if isinstance(formula, Until):
+            return None if formula.hi is None else formula.hi + max(a, b)
+        return max(a, b)
+    if isinstance(formula, (Always, Eventually)):
+        a = stl_horizon(formula.arg)
+        return None if a is None or formula.hi is None else formula.hi + a
+    raise SpecError(f"not an STL formula: {formula!r}")
+
+
+def scenario_formula(scenario, *, spec=None, stl: str | None = None):
+    """The formula the STL MILP solves for a scenario (bounds in samples).
+
+    ``stl`` (text, bounds in seconds), else the LTL ``spec`` (:func:`ltl_to_stl`), else the
+    scenario's ``[spec] stl``, else its LTL spec.
+    """
+    names = set(scenario.regions) | set(POSITION_SIGNALS)
+    if stl is not None:
+        return parse_stl(stl, names, dt=scenario.controller.dt)
+    if spec is not None:
+        return ltl_to_stl(spec, scenario.regions)
+    if getattr(scenario, "stl", None):
+        return parse_stl(scenario.stl, names, dt=scenario.controller.dt)
+    return ltl_to_stl(scenario.spec, scenario.regions)
+
+
+def scenario_settings(scenario, *, horizon: int | None = None, time_limit_s: float | None = None, formula=None,
+                      **changes) -> StlMilpSettings:
+    """:class:`StlMilpSettings` from a scenario's ``[stl_milp]`` table and ``[controller] discretization``.
 
     Parameters
     ----------
     scenario : Scenario
-        Map (walls, ``rho_min`` from them), start, regions and controller settings.
+    horizon : int, optional
+        Steps; overrides ``[stl_milp] horizon``. Without either: the formula's bounded horizon
+        (:func:`stl_horizon`), else :class:`StlMilpSettings`'s default (40).
+    time_limit_s : float, optional
+        Seconds; overrides ``[stl_milp] time_limit_s``.
+    formula : Formula, optional
+        The formula solved (for its horizon).
+    **changes
+        Other :class:`StlMilpSettings` fields.
+
+    Returns
+    -------
+    StlMilpSettings
+    """
+    table = dict(getattr(scenario, "stl_milp", None) or {})
+    kw = {k: table[k] for k in ("objective", "end_at_rest", "time_limit_s", "min_robustness") if k in table}
+    kw["discretization"] = getattr(scenario.controller, "discretization", "zoh")
+    H = horizon if horizon is not None else table.get("horizon")
+    if H is None and formula is not None:
+        H = stl_horizon(formula) or None
+    if H is not None:
+        kw["horizon"] = int(H)
+    if time_limit_s is not None:
+        kw["time_limit_s"] = float(time_limit_s)
+    kw.update(changes)
+    return StlMilpSettings(**kw)
+
+
+def synthesize_scenario(scenario, settings: StlMilpSettings | None = None, *, spec=None, stl: str | None = None) -> StlMilpResult:
+    """The scenario's task solved monolithically: its spec and its walls (or world box) as one MILP.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Map (walls, ``rho_min`` from them) or ``[world]`` box (positions bounded to it), start,
+        regions and controller settings.
     settings : StlMilpSettings, optional
+        Default: :func:`scenario_settings` (the scenario's ``[stl_milp]`` table and
+        discretisation).
     spec : str, optional
-        LTL instead of ``scenario.spec`` (translated by :func:`ltl_to_stl`).
+        LTL instead of the scenario's spec (translated by :func:`ltl_to_stl`).
     stl : str, optional
-        An STL spec instead of the LTL one (bounds in seconds).
+        An STL spec (bounds in seconds) instead of the scenario's; see :func:`scenario_formula`.
 
     Returns
     -------
     StlMilpResult
     """
-    formula = stl if stl is not None else ltl_to_stl(spec or scenario.spec, scenario.regions)
+    formula = scenario_formula(scenario, spec=spec, stl=stl)
+    if settings is None:
+        settings = scenario_settings(scenario, formula=formula)
+    world = getattr(scenario, "world", None)
     return synthesize(formula, regions=scenario.regions, start=scenario.start, controller=scenario.controller,
-                      settings=settings, grid_map=scenario.grid_map)
+                      settings=settings, grid_map=None if world is not None else scenario.grid_map,
+                      bounds=None if world is None else world.as_list())
