@@ -103,3 +103,71 @@ def test_bad_override_is_one_line_exit_2():
     r = run_cli("plan", SIMPLE, "--dt", "-1")
     assert r.returncode == 2
     assert r.stderr.strip() == "tlnav plan: error: controller setting dt must be positive, got -1"
+
+
+# ---- tlnav plan --planner stl-milp (issue 11)
+TINY_WORLD = """
+name = "tiny world"
+[world]
+bounds = [0.0, 6.0, 0.0, 6.0]
+[start]
+position = [1.0, 1.0]
+[regions]
+goal = [4.0, 5.0, 4.0, 5.0]
+wall = [2.0, 3.0, 0.0, 3.0]
+[spec]
+stl = "F[0,6] goal & G[0,6] !wall"
+[controller]
+dt = 1.0
+u_max = 1.0
+v_max = 2.0
+[stl_milp]
+horizon = 6
+objective = "input"
+min_robustness = 0.1
+"""
+
+
+def test_plan_stl_milp_on_a_world_scenario_writes_the_json(tmp_path):
+    import numpy as np
+
+    scen = tmp_path / "w.toml"
+    scen.write_text(TINY_WORLD)
+    out = tmp_path / "r.json"
+    assert main(["plan", str(scen), "--planner", "stl-milp", "--horizon", "7", "--time-limit", "20", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["status"] == "optimal" and res["planner"] == "stl-milp" and res["horizon"] == 7
+    assert set(res["milp"]) >= {"variables", "binaries", "constraints"} and res["milp"]["binaries"] > 0
+    for key in ("scenario", "spec", "trajectory", "unicycle", "rho", "J", "timings", "warnings", "spec_satisfied"):
+        assert key in res
+    assert res["spec_satisfied"] is True and res["robustness"] >= 0.1 - 1e-6
+    # independent check: the samples end at rest inside the goal (0.1 m deep) and never enter the wall
+    p = np.column_stack([res["trajectory"]["x"], res["trajectory"]["y"]])
+    assert len(p) == 8 and np.allclose(p[0], [1.0, 1.0])
+    inside_goal = (p[:, 0] >= 4.1 - 1e-6) & (p[:, 0] <= 4.9 + 1e-6) & (p[:, 1] >= 4.1 - 1e-6) & (p[:, 1] <= 4.9 + 1e-6)
+    assert inside_goal.any()
+    outside_wall = np.maximum.reduce([2.0 - p[:, 0], p[:, 0] - 3.0, -p[:, 1], p[:, 1] - 3.0])
+    assert outside_wall.min() >= 0.1 - 1e-6
+    assert abs(res["trajectory"]["vx"][-1]) < 1e-7 and abs(res["trajectory"]["vy"][-1]) < 1e-7
+
+
+def test_plan_stl_milp_infeasible_exits_1_with_the_status_in_the_json(tmp_path, capsys):
+    scen = tmp_path / "w.toml"
+    scen.write_text(TINY_WORLD)
+    for horizon in ("2", "3"):  # decided before solving (2); by the solver: the wall blocks the only ways in time (3)
+        out = tmp_path / f"r{horizon}.json"
+        assert main(["plan", str(scen), "--planner", "stl-milp", "--horizon", horizon, "--out", str(out)]) == 1
+        assert json.loads(out.read_text())["status"] == "infeasible"
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "no plan" in err and "infeasible" in err
+
+
+def test_two_stage_planner_refuses_a_world_scenario_exit_2(tmp_path, capsys):
+    scen = tmp_path / "w.toml"
+    scen.write_text(TINY_WORLD)
+    assert main(["plan", str(scen), "--out", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[world]" in err and "--planner stl-milp" in err
+    assert not (tmp_path / "r.json").exists()
+    assert main(["plan", SIMPLE, "--stage", "ltl", "--horizon", "10"]) == 2
+    assert "--horizon is an option of --planner stl-milp" in capsys.readouterr().err

@@ -268,3 +268,52 @@ def test_bad_inputs_raise_errors_that_name_them():
         synthesize("x > 1", regions={}, start=(1, 1), controller=CTRL)
     with pytest.raises(TlnavError, match="objective"):
         StlMilpSettings(objective="fast")
+
+
+# ------------------------------------------------------------------------------------ scenarios (issue 11)
+
+
+def test_stlpy_reach_avoid_solves_and_passes_the_independent_checks():
+    """stlpy's ReachAvoid (data/scenarios/stlpy_reach_avoid.toml): Euler double integrator, T = 10."""
+    from tlnav_lib.scenario import paper_scenario
+    from tlnav_lib.stl_milp import scenario_formula, scenario_settings, synthesize_scenario
+
+    sc = paper_scenario("stlpy_reach_avoid")
+    s = scenario_settings(sc, formula=scenario_formula(sc))
+    assert (s.horizon, s.objective, s.discretization, s.end_at_rest) == (10, "robustness", "euler", False)
+    r = synthesize_scenario(sc)
+    assert r.status == "optimal"
+    # the goal is 1 m wide, so 0.5 m is the most robustness any trajectory can have; the MILP reaches it
+    assert r.robustness == pytest.approx(0.5, abs=1e-5)
+    # robustness by hand (no tlnav code): min over t of the outside-obstacle margin, max of the goal depth
+    p = r.positions
+    goal, obs = (sc.regions[n].box for n in ("goal", "obs"))
+    depth = np.minimum.reduce([p[:, 0] - goal.x_min, goal.x_max - p[:, 0], p[:, 1] - goal.y_min, goal.y_max - p[:, 1]])
+    out = np.maximum.reduce([obs.x_min - p[:, 0], p[:, 0] - obs.x_max, obs.y_min - p[:, 1], p[:, 1] - obs.y_max])
+    by_hand = min(out.min(), depth.max())
+    assert r.robustness_check == pytest.approx(by_hand, abs=1e-12)
+    assert r.robustness == pytest.approx(by_hand, abs=1e-5)
+    theirs = _rtamt_robustness(_rtamt_text(parse_stl(sc.stl, {"goal", "obs", "x", "y"}, dt=1.0)),
+                               stl_signals(p, sc.regions))[0]
+    assert theirs == pytest.approx(by_hand, abs=1e-9)
+    # stlpy's model and bounds: x+ = x + v, v+ = v + u; |u| <= 0.5, |v| <= 1, positions in [0, 10]^2
+    _check_motion(r, sc.controller, zoh=False, end_at_rest=False)
+    assert np.allclose(p[0], sc.start) and p.min() >= -1e-7 and p.max() <= 10 + 1e-7
+    js = r.to_json()
+    assert js["status"] == "optimal" and js["milp"]["binaries"] == r.sizes["binaries"] > 0
+
+
+def test_scenario_settings_precedence_and_stl_horizon():
+    from tlnav_lib.scenario import paper_scenario
+    from tlnav_lib.stl_milp import scenario_settings, stl_horizon
+
+    assert stl_horizon(parse_stl("F[0,4] (g1 > 0) & G[2,3] F[0,5] (x > 1)")) == 8
+    assert stl_horizon(parse_stl("(x > 1) U[1,6] (y > 2)")) == 6
+    assert stl_horizon(parse_stl("F (x > 1)")) is None
+    sc = paper_scenario("stlpy_reach_avoid")
+    assert scenario_settings(sc).horizon == 10  # [stl_milp] horizon
+    s = scenario_settings(sc, horizon=7, time_limit_s=3.0)
+    assert (s.horizon, s.time_limit_s, s.discretization) == (7, 3.0, "euler")
+    simple = paper_scenario("simple")  # no [stl_milp] table, an unbounded LTL task: the default horizon
+    assert scenario_settings(simple, formula=ltl_to_stl(simple.spec, simple.regions)).horizon == StlMilpSettings().horizon
+    assert scenario_settings(simple, formula=parse_stl("F[0,12] (g1 > 0)")).horizon == 12

@@ -3,6 +3,7 @@
 Subcommands::
 
     tlnav plan SCENARIO.toml [--stage ltl|full] [--spec LTL] [--out result.json]
+    tlnav plan SCENARIO.toml --planner stl-milp [--horizon H] [--time-limit S] [--out r.json]
     tlnav smv SCENARIO.toml [--spec LTL] [--chunk]      # the authors' NuSMV model (Figure 1)
     tlnav hoa "FORMULA"                                 # the spec's Büchi automaton, HOA v1
     tlnav reproduce [--out figures]                     # the paper's Figures 1-5 and Table 1
@@ -11,7 +12,10 @@ Exit status: 0 success (the result passed its independent spec check), 1 no plan
 InfeasibleError, a solver time limit without a solution), 2 bad input (any other TlnavError, a
 missing file), 3 a result that failed its own spec check (a bug in tlnav: SpecViolationError; the
 JSON is still written, with ``spec_satisfied: false``). Errors are printed to stderr as one
-readable line, no traceback.
+readable line, no traceback. ``--planner stl-milp`` (the monolithic STL MILP,
+:mod:`tlnav_lib.stl_milp`) keeps these codes: an infeasible problem or a time limit without an
+incumbent exits 1, and with ``--out`` its JSON is still written (``status: infeasible`` or
+``no_solution``).
 
 Each subcommand is one ``_add_<name>(subparsers)`` function that registers its parser and sets
 ``func``; adding a subcommand means writing one such function and listing it in
@@ -102,6 +106,9 @@ def _cmd_plan(args) -> int:
         scenario = scenario.with_changes(
             **({"controller": changes} if changes else {}),
             **({"inflate_radius": args.inflate} if args.inflate is not None else {}))
+    if getattr(args, "planner", "two-stage") == "stl-milp":
+        return _plan_stl_milp(args, scenario)
+    _check_two_stage(args, scenario)
     spec = args.spec if args.spec is not None else scenario.spec
     from .pipeline import run, verify_result
 
@@ -131,6 +138,85 @@ def _cmd_plan(args) -> int:
     return EXIT_OK
 
 
+def _check_two_stage(args, scenario) -> None:
+    """The keys of a scenario that only the STL MILP reads, refused by the two-stage planner by name."""
+    from .errors import ScenarioError
+
+    src = scenario.source or scenario.name
+    if not scenario.has_grid:
+        raise ScenarioError(f"{src}: the scenario has a [world] box and no [map] grid; the two-stage planner needs "
+                            "a grid: use --planner stl-milp")
+    if args.horizon is not None:
+        raise TlnavError("--horizon is an option of --planner stl-milp (the two-stage tracking horizon follows "
+                         "the reference path)")
+    if not scenario.spec and args.spec is None:
+        raise ScenarioError(f"{src}: the scenario has only [spec] stl; the two-stage planner needs an LTL spec "
+                            "([spec] ltl or --spec): use --planner stl-milp for the STL one")
+    if scenario.controller.discretization != "zoh":
+        raise ScenarioError(f"{src}: [controller] discretization = {scenario.controller.discretization!r} is for "
+                            "--planner stl-milp; the tracking MILP uses the exact ZOH model")
+
+
+def _plan_stl_milp(args, scenario) -> int:
+    """``tlnav plan --planner stl-milp``: the whole task as one STL MILP (:func:`tlnav_lib.stl_milp.synthesize_scenario`)."""
+    from .errors import SpecViolationError
+    from .stl_milp import StlMilpSettings, scenario_formula, scenario_settings, synthesize
+
+    if args.stage == "ltl":
+        raise TlnavError("--stage ltl is the first stage of the two-stage planner; --planner stl-milp has no stages")
+    if args.goal_margin is not None:
+        raise TlnavError("--goal-margin is an option of the two-stage planner; for --planner stl-milp set "
+                         "[stl_milp] min_robustness in the scenario")
+    formula = scenario_formula(scenario, spec=args.spec)
+    settings = scenario_settings(scenario, horizon=args.horizon, time_limit_s=args.time_limit, formula=formula)
+    notes = []
+    if args.horizon is None and "horizon" not in scenario.stl_milp and settings.horizon == StlMilpSettings.horizon:
+        notes.append(f"no horizon given ([stl_milp] horizon or --horizon): H = {settings.horizon} steps")
+    world = scenario.world
+    head = {"scenario": scenario.name, "stage": "full", "planner": "stl-milp",
+            "world": None if world is None else world.as_list(), "horizon": settings.horizon,
+            "objective": settings.objective, "discretization": settings.discretization,
+            "rho_min": float(scenario.controller.rho_min) if scenario.has_grid else 0.0}
+    try:
+        res = synthesize(formula, regions=scenario.regions, start=scenario.start, controller=scenario.controller,
+                         settings=settings, grid_map=scenario.grid_map if scenario.has_grid else None,
+                         bounds=None if world is None else world.as_list())
+    except InfeasibleError as e:
+        if args.out is not None:
+            result = head | {"status": "infeasible", "spec": str(formula), "robustness": None, "trajectory": None,
+                             "milp": None, "spec_satisfied": None, "warnings": notes + [_one_line(e)]}
+            _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
+        raise
+    result = head | res.to_json()
+    result["warnings"] = notes + result["warnings"]
+    result.update(reference_path=None, loop_start=None, spec_satisfied=None, verdict=None)
+    if not res.solved:
+        if args.out is not None:
+            _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
+        if res.status == "infeasible":
+            raise InfeasibleError(f"the STL MILP is infeasible: no trajectory satisfies the spec within H = "
+                                  f"{settings.horizon} steps of {scenario.controller.dt:g} s (a longer --horizon may help)")
+        raise TimeLimitError(f"the STL MILP found no solution within {settings.time_limit_s:g} s "
+                             f"(status {res.status}); raise --time-limit")
+    # independent checks: the robustness of the returned samples, and the LTL label word of the ZOH arcs
+    satisfied = bool(res.robustness_check >= -1e-5)
+    ltl = args.spec if args.spec is not None else (scenario.spec if not scenario.stl else None)
+    if ltl and settings.discretization == "zoh":
+        from .spec_check import verify_trajectory
+
+        verdict = verify_trajectory(ltl, res, scenario.regions, grid_map=scenario.grid_map if scenario.has_grid else None,
+                                    rho_min=float(scenario.controller.rho_min) if scenario.has_grid else 0.0,
+                                    dt=float(scenario.controller.dt))
+        result["verdict"] = verdict.to_json()
+        satisfied = satisfied and bool(verdict.satisfied)
+    result["spec_satisfied"] = satisfied
+    _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
+    if not satisfied:
+        raise SpecViolationError(f"internal error (please report): the STL MILP's trajectory fails its independent "
+                                 f"check (robustness of the samples {res.robustness_check:.4g} m)")
+    return EXIT_OK
+
+
 def _add_plan(sub) -> None:
     p = sub.add_parser("plan", help="plan a reference path (LTL) and track it (MILP)")
     p.add_argument("scenario", help="scenario TOML file")
@@ -147,7 +233,13 @@ def _add_plan(sub) -> None:
                    help="how deep (m) every goal visit must be entered (default 0.5; less where the region is "
                         "smaller, relaxed to the solver tolerance when infeasible)")
     p.add_argument("--time-limit", dest="time_limit", type=float, default=None,
-                   help="HiGHS time limit per MILP solve, seconds (default 30)")
+                   help="HiGHS time limit per MILP solve, seconds (default 30; stl-milp: [stl_milp] time_limit_s, "
+                        "else 60)")
+    p.add_argument("--planner", choices=("two-stage", "stl-milp"), default="two-stage",
+                   help="two-stage (default): LTL reference path, then the tracking MILP; stl-milp: the whole task "
+                        "as one STL MILP (needed for a [world] scenario or an STL spec)")
+    p.add_argument("--horizon", type=int, default=None,
+                   help="stl-milp: steps (default [stl_milp] horizon, else the STL spec's own horizon, else 40)")
     p.set_defaults(func=_cmd_plan)
 
 
