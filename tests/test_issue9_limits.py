@@ -163,14 +163,52 @@ def test_issue9_deep_formulas_built_in_code_print_substitute_and_nnf():
 
 
 def test_issue9_5000_term_disjunction_plans(small_ts):
+    # automata.py (progression, _dnf, _is_propositional) and the vacuity check
+    # (ltl._lasso_positions) used to recurse once per term.
     for text in ("F (" + _long_disjunction(5000) + ")", "F (" + " | ".join(["g1", "g2"] * 2500) + ")"):
-        try:
-            plan = plan_reference(small_ts, text)
-        except RecursionError:
-            # Not in ltl.py's parser or rewrites (tested above) but further on: reported to the
-            # owners of automata.py (prog, _is_propositional, _dnf) and of ltl._lasso_positions.
-            pytest.xfail("a recursion outside the parser still fails on long &/| chains")
+        plan = plan_reference(small_ts, text)
         assert plan.cells[-1] in ((3, 2), (0, 3))
+
+
+def test_issue9_5000_term_conjunction_plans(small_ts):
+    plan = plan_reference(small_ts, " & ".join(["F g1"] * 5000))
+    assert plan.cells[-1] == (3, 2) and len(plan.cells) == 6
+
+
+def test_issue9_nesting_one_under_the_limit_plans_and_one_over_is_refused(small_ts):
+    from tlnav_lib.nusmv import to_smv
+    from tlnav_lib.spec_check import LabelWord, holds
+
+    # MAX_NESTING - 1 = 499 X: an odd number of moves, like the 5 from the start to g1.
+    text = "X " * (MAX_NESTING - 1) + "g1"
+    plan = plan_reference(small_ts, text)
+    assert len(plan.cells) == MAX_NESTING and plan.cells[-1] == (3, 2)
+    assert holds(text, LabelWord(prefix=[set()] * (MAX_NESTING - 1), loop=[{"g1"}]))
+    assert "X (" * (MAX_NESTING - 1) + "(x.state = 14)" in to_smv(small_ts, text)
+    for deep in ("X " * (MAX_NESTING + 1) + "g1", " U ".join(["!g2"] * (MAX_NESTING + 1)) + " U g1"):
+        with pytest.raises(SpecSyntaxError, match=f"nested deeper than {MAX_NESTING} levels"):
+            plan_reference(small_ts, deep)
+
+
+def test_issue9_u_chain_one_under_the_limit_plans(small_ts):
+    text = " U ".join(["!g2"] * (MAX_NESTING - 1)) + " U g1"
+    assert parse_ltl(text).size() == 2 * (MAX_NESTING - 1)  # 499 U and 499 !
+    assert plan_reference(small_ts, text).cells[-1] == (3, 2)
+
+
+def test_issue9_long_chains_built_in_code_translate():
+    from tlnav_lib.automata import translate
+
+    # Not limited by the parser: the tableau's expansion and the progression use explicit stacks.
+    g = atom("g2")
+    for _ in range(3000):
+        g = Formula("|", (atom("g1"), g))
+    assert translate(Formula("G", (Formula("F", (g,)),))).num_states == 1
+    h = atom("g1")
+    for _ in range(3000):
+        h = Formula("&", (Formula("F", (atom("g1"),)), h))
+    aut = translate(Formula("F", (h,)))
+    assert aut.cosafe and aut.num_states == 2
 
 
 # ---- 3. 64 or more regions --------------------------------------------------------------------

@@ -169,21 +169,47 @@ class Automaton:
 
 
 def _hoa_label(g: Formula, index: dict[str, int]) -> str:
-    op = g.op
-    if op == "true":
-        return "t"
-    if op == "false":
-        return "f"
-    if op == "ap":
-        return str(index[g.name])
-    if op == "!":
-        return "!" + _hoa_label(g.children[0], index)
-    a, b = (_hoa_label(c, index) for c in g.children)
-    if op == "&":
-        return f"({a})&({b})" if "|" in a + b else f"{a}&{b}"
-    if op == "|":
-        return f"{a} | {b}"
-    raise ValueError(f"guard with temporal operator {op!r}")
+    def node(h: Formula) -> str:
+        op = h.op
+        if op == "true":
+            return "t"
+        if op == "false":
+            return "f"
+        if op == "ap":
+            return str(index[h.name])
+        if op == "!":
+            return "!" + done[h.children[0]]
+        a, b = (done[c] for c in h.children)
+        if op == "&":
+            return f"({a})&({b})" if "|" in a + b else f"{a}&{b}"
+        if op == "|":
+            return f"{a} | {b}"
+        raise ValueError(f"guard with temporal operator {op!r}")
+
+    done: dict[Formula, str] = {}
+    return _bottom_up(g, lambda h: h.children, node, done)  # a guard may have many cubes
+
+
+def _bottom_up(root: Formula, needs, value, memo: dict):
+    """``memo[root]`` computed children first, with an explicit stack instead of recursion.
+
+    ``needs(e)`` lists the subformulas whose values ``value(e)`` reads from ``memo``; each
+    distinct subformula is evaluated once. Formulas can be thousands of levels deep (long
+    ``&``/``|`` chains do not count towards the parser's nesting limit), so no Python recursion.
+    """
+    if root in memo:
+        return memo[root]
+    stack: list[tuple[Formula, bool]] = [(root, False)]
+    while stack:
+        e, ready = stack.pop()
+        if e in memo:
+            continue
+        if ready:
+            memo[e] = value(e)
+        else:
+            stack.append((e, True))
+            stack.extend((c, False) for c in needs(e) if c not in memo)
+    return memo[root]
 
 
 # ----------------------------------------------------------------------------------------
@@ -413,10 +439,30 @@ _DNF_FALSE: frozenset = frozenset()
 
 
 def _minimize(cubes: Iterable[frozenset]) -> frozenset:
+    """The inclusion-minimal cubes.
+
+    Only a shorter cube can be a proper subset, and one-element cubes are tested as a set of
+    elements: residuals of long ``U`` chains or disjunctions hold hundreds of one-element cubes.
+    """
+    cs = set(cubes)
+    if frozenset() in cs:
+        return _DNF_TRUE
     out: list[frozenset] = []
-    for c in sorted(set(cubes), key=len):
-        if not any(o <= c for o in out):
-            out.append(c)
+    units: set = set()  # elements of the kept one-element cubes
+    shorter: list[frozenset] = []  # kept cubes of 2 or more elements, shorter than c
+    same: list[frozenset] = []  # kept cubes of 2 or more elements, as long as c
+    length = 0
+    for c in sorted(cs, key=len):
+        if len(c) != length:
+            shorter += same
+            same, length = [], len(c)
+        if not units.isdisjoint(c) or any(o <= c for o in shorter):
+            continue
+        if length == 1:
+            units |= c
+        else:
+            same.append(c)
+        out.append(c)
     return frozenset(out)
 
 
@@ -450,20 +496,36 @@ def _contradictory(cube: frozenset) -> bool:
 
 
 def _dnf(f: Formula) -> frozenset:
-    if f.op == "true":
-        return _DNF_TRUE
-    if f.op == "false":
-        return _DNF_FALSE
-    if f.op == "&":
-        return _dnf_and(_dnf(f.children[0]), _dnf(f.children[1]))
-    if f.op == "|":
-        return _dnf_or(_dnf(f.children[0]), _dnf(f.children[1]))
-    return frozenset({frozenset({f})})
+    """The minimal DNF of ``f`` over its elements (bottom-up over its ``&``/``|`` nodes)."""
+    memo: dict[Formula, frozenset] = {}
+
+    def needs(g: Formula):
+        return g.children if g.op in ("&", "|") else ()
+
+    def value(g: Formula) -> frozenset:
+        if g.op == "true":
+            return _DNF_TRUE
+        if g.op == "false":
+            return _DNF_FALSE
+        if g.op == "&":
+            return _dnf_and(memo[g.children[0]], memo[g.children[1]])
+        if g.op == "|":
+            return _dnf_or(memo[g.children[0]], memo[g.children[1]])
+        return frozenset({frozenset({g})})
+
+    return _bottom_up(f, needs, value, memo)
 
 
 def _is_propositional(f: Formula) -> bool:
-    return f.op in ("true", "false", "ap") or (
-        f.op in ("!", "&", "|") and all(_is_propositional(c) for c in f.children))
+    stack = [f]
+    while stack:
+        g = stack.pop()
+        if g.op in ("true", "false", "ap"):
+            continue
+        if g.op not in ("!", "&", "|"):
+            return False
+        stack.extend(g.children)
+    return True
 
 
 def _conjunction(fs: Iterable[Formula]) -> Formula:
@@ -519,10 +581,16 @@ def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE
     def const(d: frozenset) -> dict:
         return {d: full}
 
+    def needs(e: Formula) -> tuple:  # the subformulas whose progressions prog(e) combines
+        return e.children if e.op in ("&", "|", "F", "U", "M") else ()
+
     def prog(e: Formula) -> dict[frozenset, int]:
         r = memo.get(e)
         if r is not None:
             return r
+        return _bottom_up(e, needs, prog1, memo)  # children first, without recursion
+
+    def prog1(e: Formula) -> dict[frozenset, int]:  # prog(e), the children's being in memo
         op, ch = e.op, e.children
         if op == "true":
             r = const(_DNF_TRUE)
@@ -546,7 +614,6 @@ def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE
             r = p_and(prog(ch[1]), p_or(prog(ch[0]), const(frozenset({frozenset({e})}))))
         else:
             raise ValueError(f"operator {op!r} in a co-safe formula")
-        memo[e] = r
         return r
 
     allowed = prog(invariant).get(_DNF_TRUE, 0)  # letters meeting the invariant
@@ -656,7 +723,13 @@ def _tableau(nnf: Formula, local: tuple[str, ...]):
         """All ways to meet `obligations`: (positive lits, negative lits, next, acc mask)."""
         out: list[tuple[int, int, frozenset, int]] = []
 
-        def rec(todo: list, done: frozenset, pos: int, neg: int, nxt: frozenset, post: int):
+        # Depth first over the choices, with an explicit stack of the alternatives still to
+        # explore (most recent first, the order of the recursive formulation): a choice takes
+        # its first alternative now and leaves the second on `branches`.
+        branches = [(list(obligations), frozenset(), 0, 0, frozenset(), 0)]
+        while branches:
+            todo, done, pos, neg, nxt, post = branches.pop()
+            dead = False
             while todo:
                 g = todo.pop()
                 if g in done:
@@ -666,16 +739,19 @@ def _tableau(nnf: Formula, local: tuple[str, ...]):
                 if op == "true":
                     continue
                 if op == "false":
-                    return
+                    dead = True
+                    break
                 if op == "ap":
                     b = bit[g.name]
                     if neg & b:
-                        return
+                        dead = True
+                        break
                     pos |= b
                 elif op == "!":
                     b = bit[ch[0].name]
                     if pos & b:
-                        return
+                        dead = True
+                        break
                     neg |= b
                 elif op == "&":
                     todo = todo + [ch[1], ch[0]]
@@ -685,28 +761,27 @@ def _tableau(nnf: Formula, local: tuple[str, ...]):
                     todo = todo + [ch[0]]
                     nxt = nxt | {g}
                 elif op == "|":
-                    rec(todo + [ch[1]], done, pos, neg, nxt, post)
-                    todo = todo + [ch[0]]
+                    branches.append((todo + [ch[0]], done, pos, neg, nxt, post))
+                    todo = todo + [ch[1]]
                 elif op == "F":  # a now, or postpone
-                    rec(list(todo), done, pos, neg, nxt | {g}, post | 1 << eventualities[g])
-                    todo = todo + [ch[0]]
+                    branches.append((todo + [ch[0]], done, pos, neg, nxt, post))
+                    todo, nxt, post = list(todo), nxt | {g}, post | 1 << eventualities[g]
                 elif op == "U":  # b now, or a now and postpone
-                    rec(todo + [ch[0]], done, pos, neg, nxt | {g}, post | 1 << eventualities[g])
-                    todo = todo + [ch[1]]
+                    branches.append((todo + [ch[1]], done, pos, neg, nxt, post))
+                    todo, nxt, post = todo + [ch[0]], nxt | {g}, post | 1 << eventualities[g]
                 elif op == "M":  # a & b now, or b now and postpone
-                    rec(todo + [ch[1]], done, pos, neg, nxt | {g}, post | 1 << eventualities[g])
-                    todo = todo + [ch[1], ch[0]]
+                    branches.append((todo + [ch[1], ch[0]], done, pos, neg, nxt, post))
+                    todo, nxt, post = todo + [ch[1]], nxt | {g}, post | 1 << eventualities[g]
                 elif op == "R":  # a & b now, or b now and a R b next
-                    rec(todo + [ch[1]], done, pos, neg, nxt | {g}, post)
-                    todo = todo + [ch[1], ch[0]]
+                    branches.append((todo + [ch[1], ch[0]], done, pos, neg, nxt, post))
+                    todo, nxt = todo + [ch[1]], nxt | {g}
                 elif op == "W":  # b now, or a now and a W b next
-                    rec(todo + [ch[0]], done, pos, neg, nxt | {g}, post)
-                    todo = todo + [ch[1]]
+                    branches.append((todo + [ch[1]], done, pos, neg, nxt, post))
+                    todo, nxt = todo + [ch[0]], nxt | {g}
                 else:
                     raise ValueError(f"operator {op!r} not in NNF")
-            out.append((pos, neg, nxt, all_acc & ~post))
-
-        rec(list(obligations), frozenset(), 0, 0, frozenset(), 0)
+            if not dead:
+                out.append((pos, neg, nxt, all_acc & ~post))
         # Drop expansions implied by a weaker one with at least the same acceptance.
         out = list(dict.fromkeys(out))
         kept = []
@@ -847,22 +922,41 @@ def _bisimulation_quotient(groups, initial, final):
     unreachable from it are dropped.
     """
     states = range(len(groups))
+    # Partition refinement to the coarsest bisimulation (unique, so the result does not depend
+    # on the order of the splits): a block splits by its members' signatures; a split block
+    # keeps its number for the first part, and only the predecessors of the states that got a
+    # new number are re-signed (a chain of n states takes n rounds; each touches few states).
     block = [0] * len(groups)
-    nblocks = 1
-    while True:
-        sigs: dict = {}
-        new_block = [0] * len(groups)
-        for q in states:
+    members: dict[int, list[int]] = {0: list(states)}
+    pred: list[set[int]] = [set() for _ in states]
+    for q in states:
+        for (d, _) in groups[q]:
+            pred[d].add(q)
+    sig_of: list = [None] * len(groups)
+    dirty = set(states)
+    while dirty:
+        for q in dirty:
             sig: dict[tuple[int, int], int] = {}
             for (d, a), ls in groups[q].items():
                 key = (block[d], a)
                 sig[key] = sig.get(key, 0) | ls
-            key = (block[q], frozenset(_dedupe(sig).items()))  # always refines
-            new_block[q] = sigs.setdefault(key, len(sigs))
-        block = new_block
-        if len(sigs) == nblocks:
-            break
-        nblocks = len(sigs)
+            sig_of[q] = frozenset(_dedupe(sig).items())
+        moved = []
+        for b in sorted({block[q] for q in dirty}):
+            parts: dict = {}
+            for q in members[b]:
+                parts.setdefault(sig_of[q], []).append(q)
+            if len(parts) == 1:
+                continue
+            first, *rest = parts.values()
+            members[b] = first
+            for part in rest:
+                nb = len(members)
+                members[nb] = part
+                for q in part:
+                    block[q] = nb
+                moved += part
+        dirty = {u for q in moved for u in pred[q]}
     rep: dict[int, int] = {}
     for q in states:
         rep.setdefault(block[q], q)

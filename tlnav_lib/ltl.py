@@ -339,7 +339,7 @@ IDENTIFIER_RULE = ("an ASCII letter or '_' followed by ASCII letters, digits or 
                    "the LTL keywords " + " ".join(sorted(KEYWORDS, key=lambda w: (len(w), w))))
 #: Deepest nesting the parser accepts: open parentheses, prefix operators and operands waiting
 #: in ``U R W M -> <->`` chains together (``&``/``|`` chains of any length do not nest).
-MAX_NESTING = 300
+MAX_NESTING = 500
 
 
 def identifier_problem(name) -> str | None:
@@ -806,7 +806,11 @@ def _lasso_holds(f: Formula, word, memo: dict) -> bool:
 
 
 def _lasso_positions(f: Formula, word, memo: dict) -> int:
-    """Bitmask of the positions of the lasso word where ``f`` holds (fixpoints on positions)."""
+    """Bitmask of the positions of the lasso word where ``f`` holds (fixpoints on positions).
+
+    Subformulas are evaluated children first with an explicit stack (formulas may be thousands
+    of levels deep or long ``&``/``|`` chains), each distinct one once (``memo``).
+    """
     key = ("pos", f, word)
     if key in memo:
         return memo[key]
@@ -826,39 +830,56 @@ def _lasso_positions(f: Formula, word, memo: dict) -> int:
                 return s
             s = t
 
-    op, ch = f.op, f.children
-    sub = [_lasso_positions(c, word, memo) for c in ch]
-    if op == "true":
-        r = allpos
-    elif op == "false":
-        r = 0
-    elif op == "ap":
-        r = sum(1 << k for k in range(m) if f.name in letters[k])
-    elif op == "!":
-        r = allpos & ~sub[0]
-    elif op == "&":
-        r = sub[0] & sub[1]
-    elif op == "|":
-        r = sub[0] | sub[1]
-    elif op == "->":
-        r = (allpos & ~sub[0]) | sub[1]
-    elif op == "<->":
-        r = allpos & ~(sub[0] ^ sub[1])
-    elif op == "X":
-        r = pre(sub[0])
-    elif op == "F":
-        r = fix(lambda s: sub[0] | pre(s), 0)
-    elif op == "G":
-        r = fix(lambda s: sub[0] & pre(s), allpos)
-    elif op == "U":
-        r = fix(lambda s: sub[1] | (sub[0] & pre(s)), 0)
-    elif op == "W":
-        r = fix(lambda s: sub[1] | (sub[0] & pre(s)), allpos)
-    elif op == "R":
-        r = fix(lambda s: sub[1] & (sub[0] | pre(s)), allpos)
-    elif op == "M":
-        r = fix(lambda s: sub[1] & (sub[0] | pre(s)), 0)
-    else:
+    def node(g: Formula, sub: list[int]) -> int:
+        op = g.op
+        if op == "true":
+            return allpos
+        if op == "false":
+            return 0
+        if op == "ap":
+            return sum(1 << k for k in range(m) if g.name in letters[k])
+        if op == "!":
+            return allpos & ~sub[0]
+        if op == "&":
+            return sub[0] & sub[1]
+        if op == "|":
+            return sub[0] | sub[1]
+        if op == "->":
+            return (allpos & ~sub[0]) | sub[1]
+        if op == "<->":
+            return allpos & ~(sub[0] ^ sub[1])
+        if op == "X":
+            return pre(sub[0])
+        if op == "F":
+            return fix(lambda s: sub[0] | pre(s), 0)
+        if op == "G":
+            return fix(lambda s: sub[0] & pre(s), allpos)
+        if op == "U":
+            return fix(lambda s: sub[1] | (sub[0] & pre(s)), 0)
+        if op == "W":
+            return fix(lambda s: sub[1] | (sub[0] & pre(s)), allpos)
+        if op == "R":
+            return fix(lambda s: sub[1] & (sub[0] | pre(s)), allpos)
+        if op == "M":
+            return fix(lambda s: sub[1] & (sub[0] | pre(s)), 0)
         raise ValueError(f"unknown operator {op!r}")
-    memo[key] = r
-    return r
+
+    # Children first with an explicit stack; `val` holds this word's values by node identity
+    # (a lookup in `memo` compares equal formulas node by node).
+    val: dict[int, int] = {}
+    stack: list[tuple[Formula, bool]] = [(f, False)]
+    while stack:
+        g, ready = stack.pop()
+        if id(g) in val:
+            continue
+        if ready:
+            r = val[id(g)] = node(g, [val[id(c)] for c in g.children])
+            memo[("pos", g, word)] = r
+            continue
+        r = memo.get(("pos", g, word))
+        if r is not None:
+            val[id(g)] = r
+            continue
+        stack.append((g, True))
+        stack.extend((c, False) for c in g.children if id(c) not in val)
+    return val[id(f)]
