@@ -2,14 +2,18 @@
 
 A fixture starts JupyterLab on 127.0.0.1 (free port, random token, root = the repository, autosave
 off so the committed notebook stays without outputs), the test runs every cell through the Run
-menu, moves the ρ_min slider with the keyboard, clicks Plan and checks that the displayed metrics
-and the plot change. Screenshots go to ``test-artifacts/``.
+menu, moves the ρ_min slider with the keyboard and checks the stale marker (issue 14), types a
+broken spec and checks that Plan is disabled and the old result stays, clicks Plan and checks that
+the displayed metrics and the plot change, then paints a wall with the mouse. Screenshots go to
+``test-artifacts/``.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -131,16 +135,22 @@ def _row(text: str, name: str) -> str:
     raise AssertionError(f"no {name!r} entry in the metrics:\n{text}")
 
 
+def _number(text: str) -> float:
+    """The first number in ``text`` ("1.27 m ≥ ρ_min 1 m: pass" -> 1.27)."""
+    return float(re.search(r"-?\d+(?:\.\d+)?", text).group(0))
+
+
 def _plan_and_wait(page) -> int:
-    """Click Plan, wait until the status line reports the outcome, return the path moves shown."""
+    """Click Plan, wait until the status line reports the outcome, return the path length shown (m)."""
     before = page.locator(".tlnav-status").inner_text()
     page.click(".tlnav-plan")
     page.wait_for_function(
         "(before) => { const s = document.querySelector('.tlnav-status').innerText;"
-        " return s !== before && !s.startsWith('planning'); }", arg=before, timeout=120_000)
+        " return s !== before && /done in|not planned|no plan|error|failed/.test(s); }", arg=before,
+        timeout=120_000)
     status = page.locator(".tlnav-status").inner_text()
     assert "done in" in status, status
-    return int(_row(_metrics(page), "path moves"))
+    return round(_number(_row(_metrics(page), "path length")))  # 1 m cells: moves
 
 
 def _canvas_px(point) -> tuple[float, float]:
@@ -204,9 +214,10 @@ def test_playground_in_jupyterlab(jupyterlab):
             before_text = _metrics(page)
             figure.screenshot(path=str(ARTIFACTS / "browser_plot_before.png"))
             page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_before.png"))
-            assert _row(before_text, "ρ_min [m]") == "1"
+            assert "ρ_min 1 m: pass" in _row(before_text, "ρ (safety)")
+            assert page.locator(".tlnav-stale").inner_text().strip() == ""
 
-            # ρ_min 1.0 -> 1.5 with the keyboard on the slider handle (step 0.1)
+            # ρ_min 1.0 -> 1.5 with the keyboard on the slider handle (step 0.1), auto re-plan off
             handle = page.locator(".tlnav-rho_min .noUi-handle")
             handle.scroll_into_view_if_needed()
             handle.focus()
@@ -217,6 +228,36 @@ def test_playground_in_jupyterlab(jupyterlab):
                 "() => document.querySelector('.tlnav-rho_min .widget-readout').innerText.trim() === '1.50'",
                 timeout=10_000)
             assert readout.inner_text().strip() == "1.50"
+            # the shown result is marked out of date, and still shown (issue 14, defect 1)
+            page.wait_for_function(
+                "() => document.querySelector('.tlnav-stale').innerText.includes('→ 1.5 m')",
+                timeout=20_000)
+            stale_text = page.locator(".tlnav-stale").inner_text()
+            assert "ρ_min 1 → 1.5 m" in stale_text and "press Plan" in stale_text, stale_text
+            assert page.locator(".tlnav-result-stale").count() == 1
+            page.wait_for_timeout(800)  # let the dimmed canvas arrive
+            page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_stale.png"))
+
+            # a broken spec typed fast: the feedback settles soon after the last key, Plan is
+            # disabled with the reason, and the old result stays (defects 2 and 5)
+            spec = page.locator(".tlnav-spec textarea")
+            spec.click()
+            page.keyboard.press("Control+A")
+            page.keyboard.type("F (g1 & G !obstacle & F g1 | F g1 &", delay=15)
+            t_last_key = time.monotonic()
+            page.wait_for_function(
+                "() => document.querySelector('.tlnav-spec-feedback').innerText.includes('column 36')",
+                timeout=10_000)
+            spec_settle_s = time.monotonic() - t_last_key
+            page.wait_for_function(
+                "() => { const b = document.querySelector('.tlnav-plan');"
+                " return b.disabled && (b.getAttribute('title') || '').includes('fix the spec'); }",
+                timeout=5_000)
+            assert "ρ (safety)" in _metrics(page) and "no plan yet" not in _metrics(page)
+            page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_bad_spec.png"))
+            page.keyboard.press("Control+A")
+            page.keyboard.type("F g1 & G !obstacle", delay=5)
+            page.wait_for_function("() => !document.querySelector('.tlnav-plan').disabled", timeout=10_000)
             page.click(".tlnav-plan")
             page.wait_for_function(
                 "(before) => { const m = document.querySelector('.tlnav-metrics');"
@@ -230,23 +271,42 @@ def test_playground_in_jupyterlab(jupyterlab):
             figure.screenshot(path=str(ARTIFACTS / "browser_plot_after.png"))
             page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_after.png"))
 
-            # paint a wall with the mouse on an empty room and re-plan around it
+            assert page.locator(".tlnav-stale").inner_text().strip() == ""
+
+            # paint a wall with the mouse on an empty room and re-plan around it; choosing the
+            # map loads it (defect 7)
             page.select_option(".tlnav-map select", label="Empty grid")
-            page.click(".tlnav-load")
             page.wait_for_function(
                 "() => document.querySelector('.tlnav-status').innerText.includes('loaded Empty 30 x 20')")
             page.click(".tlnav-stage button:text-is('LTL path')")
+            page.wait_for_function(
+                "() => document.querySelector('.tlnav-status').innerText.includes('stage: LTL path')")
             moves_open = _plan_and_wait(page)
             page.click(".tlnav-mode button:text-is('paint')")
             box = figure.bounding_box()
             (x0, y0), (x1, y1) = _canvas_px(stroke_start), _canvas_px(stroke_end)
             page.mouse.move(box["x"] + x0, box["y"] + y0)
             page.mouse.down()
-            page.mouse.move(box["x"] + x1, box["y"] + y1, steps=12)
+            page.mouse.move(box["x"] + x1, box["y"] + y1, steps=20)
             page.mouse.up()
+            t_up = time.monotonic()
+            # the stroke's last cell is black on the canvas (sampled from screenshots)
+            top = _canvas_px((15.5, 14.5))
+            while True:
+                shot = Image.open(io.BytesIO(figure.screenshot())).convert("L")
+                if shot.getpixel((round(top[0]), round(top[1]))) < 60:
+                    break
+                if time.monotonic() - t_up > 10:
+                    raise AssertionError("the painted stroke did not reach the canvas within 10 s")
+            stroke_drawn_s = time.monotonic() - t_up
             page.wait_for_function(
-                "() => document.querySelector('.tlnav-metrics').innerText.includes('no plan yet')",
+                "() => document.querySelector('.tlnav-stale').innerText.includes('walls edited')",
                 timeout=20_000)
+            stroke_settle_s = time.monotonic() - t_up
+            page.wait_for_timeout(500)
+            page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_painted_stale.png"))
+            status = page.locator(".tlnav-status").inner_text()
+            assert re.fullmatch(r"painted \d+ wall cells", status.strip()), status
             moves_wall = _plan_and_wait(page)
             page.wait_for_timeout(1000)
             page.locator(".tlnav-playground").screenshot(path=str(ARTIFACTS / "browser_painted.png"))
@@ -256,10 +316,22 @@ def test_playground_in_jupyterlab(jupyterlab):
         finally:
             browser.close()
 
-    assert _row(after_text, "ρ_min [m]") == "1.5"
-    rho_before, rho_after = float(_row(before_text, "ρ [m]")), float(_row(after_text, "ρ [m]"))
+    assert "ρ_min 1.5 m: pass" in _row(after_text, "ρ (safety)")
+    rho_before, rho_after = _number(_row(before_text, "ρ (safety)")), _number(_row(after_text, "ρ (safety)"))
     assert rho_after >= 1.5 - 1e-3 and rho_after != rho_before
     assert _row(after_text, "J") != _row(before_text, "J")
+    assert _row(after_text, "spec satisfied").startswith("yes")
+    for text in (before_text, after_text):
+        assert "np." not in text
+    # regression guards with slack for a loaded 2-core CI machine (issue 14 aims at 1 s and 0.5 s;
+    # the measured numbers are in browser_timings.txt; the stroke time includes screenshot polling)
+    assert spec_settle_s < 2.0, f"spec feedback settled {spec_settle_s:.2f} s after the last key"
+    assert stroke_drawn_s < 4.0, f"the stroke was drawn {stroke_drawn_s:.2f} s after the gesture"
+    assert stroke_settle_s < 5.0, f"the stale marker came {stroke_settle_s:.2f} s after the gesture"
+    (ARTIFACTS / "browser_timings.txt").write_text(
+        f"spec feedback after the last key: {spec_settle_s:.2f} s\n"
+        f"stroke drawn on the canvas after mouse up: {stroke_drawn_s:.2f} s\n"
+        f"stale marker after mouse up: {stroke_settle_s:.2f} s\n")
     assert (moves_open, moves_wall) == (moves_open_expected, moves_wall_expected)
     a = Image.open(ARTIFACTS / "browser_plot_before.png").convert("RGB")
     b = Image.open(ARTIFACTS / "browser_plot_after.png").convert("RGB")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import html
 import io
+import time
 from pathlib import Path
 
 import matplotlib
@@ -182,8 +183,9 @@ class PlaygroundApp:
         self.upload.observe(lambda ch: self._load_upload(), names="value")
 
         # -- editing ------------------------------------------------------------------------
-        self.mode = W.ToggleButtons(options=MODES, value="paint", description="Mouse",
-                                    style={"description_width": "44px", "button_width": "62px"},
+        # labels as separate widgets: a ToggleButtons' own description sits on a row of its own
+        self.mode = W.ToggleButtons(options=MODES, value="paint",
+                                    style={"button_width": "62px"}, layout=W.Layout(width="auto"),
                                     tooltips=["paint walls", "erase walls", "set the start",
                                               "drag a rectangle: new goal region"])
         self.region_name = W.Text(value=self.ctl.next_region_name(), description="Region name",
@@ -212,8 +214,7 @@ class PlaygroundApp:
             sl.observe(lambda ch, name=name: self._param_changed(name, ch["new"]), names="value")
             self.sliders[name] = sl
         self.stage = W.ToggleButtons(options=tuple((v, k) for k, v in STAGE_LABELS.items()), value=self.ctl.stage,
-                                     description="Stage",
-                                     style={"description_width": "44px", "button_width": "96px"})
+                                     style={"button_width": "96px"}, layout=W.Layout(width="auto"))
         self.stage.observe(lambda ch: self._stage_changed(), names="value")
         self.auto_replan = W.Checkbox(value=False, description="re-plan automatically", indent=False,
                                       layout=W.Layout(width="190px"))
@@ -279,12 +280,14 @@ class PlaygroundApp:
         self.widget = W.VBox([
             W.HTML(_CSS),
             row([self.map_choice, self.empty_nx, self.empty_ny, self.load_button, self.upload]),
-            row([self.mode, self.region_name, self.region_remove, self.region_remove_button]),
+            row([W.Label("Mouse", layout=W.Layout(width="48px")), self.mode, self.region_name,
+                 self.region_remove, self.region_remove_button]),
             self.figure_widget,
             row([self.spec_text]), self.spec_feedback,
             row([W.VBox([self.sliders[k] for k in ("rho_min", "q1", "q2")]),
                  W.VBox([self.sliders[k] for k in ("dt", "u_max", "inflate_radius")])]),
-            row([self.stage, self.plan_button, self.auto_replan]),
+            row([W.Label("Stage", layout=W.Layout(width="48px")), self.stage, self.plan_button,
+                 self.auto_replan]),
             self.status,
             self.stale_badge,
             self.metrics,
@@ -311,8 +314,8 @@ class PlaygroundApp:
     def _refresh_state(self) -> None:
         """Plan button, stale badge and result panel from the controller (cheap; no redraw)."""
         blocker = self.ctl.plan_blocker()
-        self.plan_button.disabled = self.busy or blocker is not None
         self.plan_button.tooltip = blocker or "run the chosen stage on the current settings"
+        self.plan_button.disabled = self.busy or blocker is not None
         stale = self.ctl.stale_message()
         self.stale_badge.value = (f"<span class='tlnav-stale-badge'>⚠ {html.escape(stale)}</span>"
                                   if stale else "")
@@ -515,6 +518,9 @@ class PlaygroundApp:
             if mode in ("paint", "erase"):
                 n += self.ctl.paint_segment(last, p, wall=(mode == "paint"))
             last = p
+        if mode in ("paint", "erase") and self.interactive:
+            self._last_frame = 0.0  # show the whole stroke at once, before the full redraw below
+            self._update_map_image()
         if mode == "region":
             gm = self.ctl.grid_map
             a = gm.cells_of([p0])[0]
@@ -528,8 +534,15 @@ class PlaygroundApp:
         self._after_edit()
 
     # -- drawing --------------------------------------------------------------------------------
+    #: Seconds between two picture updates during a stroke (the stroke's end always redraws).
+    STROKE_FRAME_S = 0.1
+
     def _update_map_image(self) -> None:
-        """While a stroke is drawn: update only the map picture (the inflation follows on release)."""
+        """While a stroke is drawn: update only the map picture (the inflation follows on release).
+
+        On the ipympl canvas only the map axes' artists are re-drawn onto the last frame and
+        blitted (no full-figure render per mouse move), at most every :attr:`STROKE_FRAME_S`.
+        """
         if self._map_image is None or self._map_image.get_array().shape != self.ctl.grid_map.occupied.T.shape:
             self.redraw()
             return
@@ -539,7 +552,29 @@ class PlaygroundApp:
         if self.ctl.inflate_radius <= 0:
             img = gm.occupied.T.astype(float)
         self._map_image.set_data(img)
-        self._show()
+        # counted from the end of the last frame, so queued mouse moves are handled between frames
+        if time.perf_counter() - getattr(self, "_last_frame", 0.0) < self.STROKE_FRAME_S:
+            return
+        if not (self.interactive and self._blit_map()):
+            self._show()
+        self._last_frame = time.perf_counter()
+
+    def _blit_map(self) -> bool:
+        """Draw the map axes' artists onto the canvas's last frame and send only that part."""
+        try:
+            ax = self.ax_map
+            artists = [self._map_image, *ax.patches, *ax.lines, *ax.texts]
+            if ax.get_legend() is not None:
+                artists.append(ax.get_legend())
+            self.canvas.get_renderer()
+            for a in sorted(artists, key=lambda a: a.get_zorder()):
+                ax.draw_artist(a)
+            # a whole frame, not a diff: a diff the front end drops would corrupt the picture
+            self.canvas._force_full = True
+            self.canvas.blit(ax.bbox)
+            return True
+        except Exception:  # a backend without blitting: fall back to a full draw
+            return False
 
     def _draw_rubber_band(self, p0, p1) -> None:
         if getattr(self, "_band", None) is not None:
