@@ -539,3 +539,13 @@ def test_issue9_iterative_smv_writer_equals_the_recursive_one(f):
         return f"<{name}>"
 
     assert _smv_formula(f, prop) == _old_smv_formula(f, prop)
+
+
+def test_issue9_more_acceptance_sets_than_the_search_supports_is_refused():
+    """``F`` x 70 ``G`` x 70: 70 acceptance sets overflowed the int64 mask of the product search."""
+    from tlnav_lib import build_transition_system, paper_scenario, plan_reference
+    from tlnav_lib.errors import NoPlanError
+
+    ts = build_transition_system(paper_scenario("simple"))
+    with pytest.raises(NoPlanError, match="70 acceptance sets"):
+        plan_reference(ts, "F " * 70 + "G " * 70 + "g1")

@@ -1015,8 +1015,19 @@ def product_memory_estimate(num_cells: int, num_automaton_states: int, num_accep
     return int(num_cells) * int(num_automaton_states) * per, per
 
 
+#: Acceptance sets are bits of an int64 mask in the compiled search.
+MAX_ACCEPTANCE_SETS = 62
+
+
 def _check_memory(ts, aut, cosafe: bool, engine: str) -> None:
     n, nq = int(ts.csr.shape[0]), int(aut.num_states)
+    k = int(aut.num_acceptance_sets)
+    if k > MAX_ACCEPTANCE_SETS:
+        raise NoPlanError(
+            f"the spec's automaton has {k} acceptance sets (one per F/U obligation that must recur), "
+            f"more than the {MAX_ACCEPTANCE_SETS} the product search supports; split the spec or use fewer "
+            "nested F/G"
+        )
     need, per = product_memory_estimate(n, nq, aut.num_acceptance_sets, cosafe, engine)
     if need > MEMORY_LIMIT_BYTES:
         raise NoPlanError(
