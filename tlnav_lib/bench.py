@@ -1016,7 +1016,8 @@ def plot_bench(rows, out_dir, rho_min: float | None = None) -> list[Path]:
         maps = df.drop_duplicates("task_id").set_index("task_id")["map"]
         for m in sorted(set(maps)):
             sel = both[both.index.get_level_values(0).map(maps) == m]
-            ax.scatter(sel["astar"], sel["ltl"], s=12, label=m)
+            if len(sel):
+                ax.scatter(sel["astar"], sel["ltl"], s=12, label=m)
         lim = [0, float(max(both.max())) * 1.05]
         ax.plot(lim, lim, "k--", lw=1)
         ax.legend(fontsize=8)
