@@ -165,8 +165,12 @@ def test_bad_regions_and_params(corridor):
     c = corridor
     with pytest.raises(ScenarioError, match="reserved"):
         c.add_region("obstacle", [1, 3, 1, 3])
-    with pytest.raises(ScenarioError, match="identifier"):
+    with pytest.raises(ScenarioError, match="starts with a digit"):
         c.add_region("2x", [1, 3, 1, 3])
+    with pytest.raises(ScenarioError, match="ASCII"):  # the spec parser's rule (issue 9)
+        c.add_region("zielé", [1, 3, 1, 3])
+    with pytest.raises(ScenarioError, match="keywords"):
+        c.add_region("TRUE", [1, 3, 1, 3])
     with pytest.raises(ScenarioError, match="outside"):
         c.add_region("g5", [50, 60, 1, 3])
     with pytest.raises(ScenarioError, match="positive"):
@@ -546,7 +550,7 @@ def test_issue14_every_action_writes_its_own_status(tmp_path):
     app.region_name.value = "2bad"
     app.on_press(_Event(ax, 20.5, 20.5))
     app.on_release(_Event(ax, 22.5, 22.5))
-    assert "identifier" in app.status_message
+    assert "starts with a digit" in app.status_message
     app.region_remove.value = "g1"
     app.region_remove_button.click()
     assert app.status_message == "removed region g1"

@@ -47,12 +47,12 @@ from .errors import (
 )
 from .maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map, save_text_map
 from .scenario import (
-    RESERVED_NAMES,
     OBSTACLE,
     ControllerSettings,
     Region,
     Scenario,
     paper_scenario,
+    region_name_problem,
     scenario_to_toml,
     validate_scenario,
 )
@@ -503,10 +503,9 @@ class PlaygroundController:
     def add_region(self, name: str, box) -> Region:
         """Add (or replace) the goal region ``name`` covering ``box`` (Box or [x0, x1, y0, y1] m)."""
         name = str(name).strip()
-        if not name.isidentifier():
-            raise ScenarioError(f"region name {name!r} must be an identifier (letters, digits, _)")
-        if name in RESERVED_NAMES:
-            raise ScenarioError(f"region name {name!r} is reserved; choose another name")
+        problem = region_name_problem(name)  # the spec parser's identifier rule, one rule everywhere
+        if problem:
+            raise ScenarioError(problem)
         if not isinstance(box, Box):
             x0, x1, y0, y1 = (float(v) for v in box)
             box = Box(min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1))
@@ -589,7 +588,7 @@ class PlaygroundController:
             if not self.regions:
                 hint = ("this map has no goal regions yet: choose the mouse mode 'region' and drag a "
                         f"rectangle on the map (it is named {name or 'g1'})")
-            elif name is not None and name.isidentifier():
+            elif name is not None and region_name_problem(name) is None:
                 hint = (f"to define {name}, choose the mouse mode 'region', type {name} as the region "
                         "name and drag a rectangle on the map")
             else:
