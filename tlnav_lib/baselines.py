@@ -153,12 +153,16 @@ def goal_cell(grid_map: GridMap, region) -> tuple[int, int]:
 def grid_neighbours(occupied: np.ndarray, i: int, j: int):
     """Free 8-neighbours ``((i2, j2), cost)`` of cell ``(i, j)``; diagonals only when both side cells
     are free (no cutting wall corners). Costs are in cells (1 or √2)."""
-    nx_, ny_ = occupied.shape
+    yield from _neighbours(occupied, *occupied.shape, i, j)
+
+
+def _neighbours(rows: list, nx_: int, ny_: int, i: int, j: int):
+    """:func:`grid_neighbours` on ``rows[i][j]`` (nested lists index ~10x faster than numpy scalars)."""
     for di, dj in MOVES8:
         a, b = i + di, j + dj
-        if not (0 <= a < nx_ and 0 <= b < ny_) or occupied[a, b]:
+        if not (0 <= a < nx_ and 0 <= b < ny_) or rows[a][b]:
             continue
-        if di and dj and (occupied[i + di, j] or occupied[i, j + dj]):
+        if di and dj and (rows[i + di][j] or rows[i][j + dj]):
             continue
         yield (a, b), (SQRT2 if di and dj else 1.0)
 
@@ -193,6 +197,8 @@ def astar_grid(occupied: np.ndarray, start: tuple[int, int], goal: tuple[int, in
             raise NoPlanError(f"A*: the {name} cell [{c[0]}, {c[1]}] is a wall or off the map")
     start, goal = (int(start[0]), int(start[1])), (int(goal[0]), int(goal[1]))
     gx, gy = goal
+    rows = occ.tolist()  # nested Python lists: ~10x faster to index than numpy scalars here
+    nx_, ny_ = occ.shape
 
     def h(c):
         return math.hypot(c[0] - gx, c[1] - gy)
@@ -216,7 +222,7 @@ def astar_grid(occupied: np.ndarray, start: tuple[int, int], goal: tuple[int, in
                 cells.append(c)
                 c = parent[c]
             return cells[::-1], gc, expansions
-        for nb, w in grid_neighbours(occ, *c):
+        for nb, w in _neighbours(rows, nx_, ny_, *c):
             ng = gc + w
             if nb not in closed and ng < g.get(nb, math.inf) - 1e-12:
                 g[nb] = ng
