@@ -17,7 +17,7 @@ stopped at --time-limit with an incumbent, the gap it reached is shown), wall-cl
 J_u = q1 Σ‖u‖₁ (comparable for both; the two-stage J adds q2 Σ‖y − τ‖₁), the STL robustness of the
 task and the clearance to the walls. Then the headline ratio on the Simple map and the log-log
 growth exponent of the monolithic solve time in H (solved cases only). The CSV and the figure go to
-``tlnav_lib.scenario.figures_path()`` (``TLNAV_FIGURES`` overrides it).
+``tlnav_lib.scenario.figures_path()`` as ``two_stage_vs_monolithic.{csv,png}`` (``TLNAV_FIGURES`` overrides it).
 """
 
 from __future__ import annotations
@@ -151,7 +151,7 @@ def main(argv=None):
             if r["approach"] == "monolithic" and r["status"] != "optimal"]
     print("monolithic not optimal within the limit: " + ("; ".join(late) or "none"))
 
-    out = figures_path("stl_milp_vs_two_stage.csv")
+    out = figures_path("two_stage_vs_monolithic.csv")
     with open(out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -184,7 +184,7 @@ def main(argv=None):
             ax.legend(fontsize=8)
         fig.suptitle("two-stage (LTL + tracking MILP) vs one monolithic STL MILP")
         fig.tight_layout()
-        out = figures_path("stl_milp_vs_two_stage.png")
+        out = figures_path("two_stage_vs_monolithic.png")
         fig.savefig(out, dpi=120)
         print("wrote", out)
 
