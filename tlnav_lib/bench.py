@@ -967,9 +967,8 @@ def write_summary(results_csv, out_csv=None, by: Sequence[str] = ("map", "planne
     return out
 
 
-def plot_bench(rows, out_dir, rho_min: float | None = None) -> list[Path]:
-    """The benchmark's figures into ``out_dir``: time CDFs per planner, ρ histograms with the ρ_min
-    line, and J of LTL + MILP against A* + MILP per task. Returns the files written."""
+def _plot_setup(rows, out_dir):
+    """Matplotlib (headless backend), the results frame, its successful rows and the output folder."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -978,8 +977,14 @@ def plot_bench(rows, out_dir, rho_min: float | None = None) -> list[Path]:
     df = results_frame(rows)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    return plt, df, df[df["success"]], out
+
+
+def plot_bench(rows, out_dir, rho_min: float | None = None) -> list[Path]:
+    """The benchmark's figures into ``out_dir``: time CDFs per planner, ρ histograms with the ρ_min
+    line, and J of LTL + MILP against A* + MILP per task. Returns the files written."""
+    plt, df, ok, out = _plot_setup(rows, out_dir)
     files = []
-    ok = df[df["success"]]
     planners = [p for p in PLANNERS if p in set(df["planner"])]
     fig, ax = plt.subplots(figsize=(6, 4))
     for p in planners:
@@ -1031,16 +1036,8 @@ def plot_bench(rows, out_dir, rho_min: float | None = None) -> list[Path]:
 def plot_sweep(rows, out_dir) -> list[Path]:
     """The sweep's figures into ``out_dir``: J and time against ρ_min per (q1, q2), the ρ/J
     trade-off, and where the MILP fails (and with which error). Returns the files written."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    df = results_frame(rows)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    plt, df, ok, out = _plot_setup(rows, out_dir)
     files = []
-    ok = df[df["success"]]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     for (q1, q2, dt), g in ok.groupby(["q1", "q2", "dt"]):
         g = g.sort_values("rho_min")

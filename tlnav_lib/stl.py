@@ -737,7 +737,7 @@ def box_depth(box, xy) -> np.ndarray:
     """
     p = _points(xy)
     x, y = p[:, 0], p[:, 1]
-    inside_depth = np.minimum.reduce([x - box.x_min, box.x_max - x, y - box.y_min, box.y_max - y])
+    inside_depth = box_margin(box, p)
     dx = np.maximum.reduce([box.x_min - x, np.zeros_like(x), x - box.x_max])
     dy = np.maximum.reduce([box.y_min - y, np.zeros_like(y), y - box.y_max])
     return np.where(inside_depth >= 0, inside_depth, -np.hypot(dx, dy))
