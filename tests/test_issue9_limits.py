@@ -549,3 +549,15 @@ def test_issue9_more_acceptance_sets_than_the_search_supports_is_refused():
     ts = build_transition_system(paper_scenario("simple"))
     with pytest.raises(NoPlanError, match="70 acceptance sets"):
         plan_reference(ts, "F " * 70 + "G " * 70 + "g1")
+
+
+def test_issue14_load_scenario_refuses_a_spec_naming_an_unknown_region(tmp_path):
+    """A saved file whose spec names a region it does not define is refused when loaded."""
+    from tlnav_lib.scenario import load_scenario
+
+    (tmp_path / "g.txt").write_text("....\n....\n")
+    toml = tmp_path / "s.toml"
+    toml.write_text('name = "s"\n[map]\ngrid = "g.txt"\n[start]\nposition = [0.5, 0.5]\n'
+                    '[regions]\na = [1.0, 2.0, 0.0, 1.0]\n[spec]\nltl = "F a & F g1"\n')
+    with pytest.raises(ScenarioError, match=r"spec\.ltl.*unknown proposition 'g1'"):
+        load_scenario(toml)

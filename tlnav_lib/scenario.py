@@ -444,6 +444,17 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
         stl_milp=stl_milp,
     )
     validate_scenario(scenario, src)
+    if spec:
+        # the file's spec must name only this file's propositions (a saved file stays plannable);
+        # editing a loaded scenario may leave it stale for a while, so this is not in validate_scenario
+        from .errors import SpecError
+        from .ltl import parse_ltl
+
+        try:
+            parse_ltl(spec, scenario.propositions)
+        except SpecError as exc:
+            first = str(exc).splitlines()[0]  # the caret picture stays out of a one-line error
+            raise ScenarioError(f"{src}: key 'spec.ltl': {first}: \"{spec}\"") from None
     return scenario
 
 
