@@ -397,11 +397,10 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, settings, labels=
         if len(lost):
             k = int(lost[0])
             names = sorted(labels.label(k) | labels.label(k + 1))
-            raise InfeasibleError(
+            raise _passage(
                 f"near reference step {k} {_fmt(ref[k])} the safe corridor (rho_min = {rho_min:g} m from the walls) "
                 f"does not reach the part of the map with the reference's label there (regions {names or 'none'}): "
-                "a region's edge runs closer than rho_min to a wall; move the region or lower rho_min"
-            )
+                "a region's edge runs closer than rho_min to a wall; move the region or lower rho_min", k)
         cover = lab_cover
     need = {}  # segment -> (goal, boxes meeting it)
     ends = _ends_in(goals, ref)
@@ -1055,12 +1054,12 @@ def _solve_window_once(ctx: _Context, ref, start, v0, goals, terminal, offset):
     except _EmptyStep as e:
         k = offset + e.step
         lab = sorted(ctx.labels.label(k)) if ctx.labels is not None else []
-        raise InfeasibleError(
+        raise _passage(
             f"at reference step {k} {_fmt(ref[e.step])} no point keeps rho_min = {ctx.rho_min:g} m from the walls "
             f"and the reference's label there ({'{' + ', '.join(lab) + '}'}: inside exactly those regions"
             + (", and deep enough in the goal" if goals else "")
-            + "): a region's edge runs closer than rho_min to a wall, or crosses the corridor where the reference turns"
-        ) from None
+            + "): a region's edge runs closer than rho_min to a wall, or crosses the corridor where the reference turns",
+            k) from None
     start_boxes, lp = None, None
 
     def infeasible():

@@ -242,7 +242,8 @@ def _has_next(f) -> bool:
     return False
 
 
-#: How many too-narrow passages :func:`run` blocks on the planning grid before giving up.
+#: How many places :func:`run` blocks on the planning grid before giving up: passages too narrow
+#: for rho_min, and places where the safe corridor cannot follow the reference's labels.
 MAX_REROUTES = 5
 
 
@@ -394,8 +395,8 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
                 cell = _passage_cell(e, plan, scenario)
                 if cell is None or reference is not None or len(blocked) >= MAX_REROUTES:
                     if blocked:
-                        e.args = (f"{e.args[0]} (after blocking {len(blocked)} too-narrow passage(s) at cells "
-                                  f"{', '.join(map(str, blocked))} and re-planning)",)
+                        e.args = (f"{e.args[0]} (after blocking {len(blocked)} place(s) the safe corridor could not "
+                                  f"follow, at cells {', '.join(map(str, blocked))}, and re-planning)",)
                     raise
                 blocked.append(cell)
                 occ = np.array(scenario.inflated_map.occupied, copy=True)
@@ -413,8 +414,9 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
                 ref, goals, _ = milp_goals(scenario, plan, regions)
         notes += more
         if blocked:
-            notes += (f"re-planned {len(blocked)} time(s): the passage(s) at cells {', '.join(map(str, blocked))} are too "
-                      f"narrow for rho_min = {rho_min:g} m, so they were blocked on the planning grid",)
+            notes += (f"re-planned {len(blocked)} time(s): at cells {', '.join(map(str, blocked))} the safe corridor "
+                      f"(rho_min = {rho_min:g} m) could not follow the reference (a passage too narrow, or a region "
+                      "edge too close to a wall), so they were blocked on the planning grid",)
         t_milp = time.perf_counter() - t1
         # the MILP already measured these on its samples, with the same definitions
         rho = {k: float(tracking.rho[k]) for k in ("safety", "margin", "goal")}
