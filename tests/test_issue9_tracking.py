@@ -7,62 +7,38 @@ tests on densely resampled ZOH arcs, and Spot for the spec on the flown label wo
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
-import spot
 
 from tlnav_lib import cli
 from tlnav_lib.errors import InfeasibleError, TimeLimitError
 from tlnav_lib.labels import label_bounds, labels_of
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.milp import MilpSettings, track
+from tlnav_lib.maps import Box
+from tlnav_lib.milp import MilpSettings
 from tlnav_lib.pipeline import run
-from tlnav_lib.scenario import ControllerSettings, Region, Scenario, data_path, load_scenario, paper_scenario
+from tlnav_lib.scenario import data_path, load_scenario, paper_scenario
+
+from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario, spot, spot_holds
 
 
-def scenario(occ, start, regions, spec, inflate=0.0, **ctrl) -> Scenario:
-    gm = GridMap(np.asarray(occ, bool), 1.0)
-    return Scenario(name="t", grid_map=gm, inflate_radius=inflate, inflated_map=gm.inflate(inflate), start=start,
-                    regions={n: Region(n, Box(*b)) for n, b in regions.items()}, spec=spec,
-                    controller=ControllerSettings(**ctrl))
+scenario = make_scenario
 
 
 def dense(tr, per_step=40) -> np.ndarray:
     """Positions on the exact ZOH arcs, ``per_step`` points per step plus the samples."""
     dt = float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 1.0
-    tau = np.linspace(0.0, dt, per_step, endpoint=False)
-    p = np.stack([tr.x[:-1], tr.y[:-1]], 1)[:, None, :]
-    v = np.stack([tr.vx[:-1], tr.vy[:-1]], 1)[:, None, :]
-    a = np.stack([tr.ax, tr.ay], 1)[:, None, :]
-    arcs = p + v * tau[None, :, None] + 0.5 * a * tau[None, :, None] ** 2
-    return np.vstack([arcs.reshape(-1, 2), np.stack([tr.x[-1:], tr.y[-1:]], 1)])
+    return dense_zoh(tr, dt, per_step)[0]
 
 
 def wall_distance(grid_map, points) -> np.ndarray:
     """Distance (m) from each point to the nearest wall square or the map's edge (brute force)."""
-    s = grid_map.cell_size
-    p = np.asarray(points, float)
-    edge = np.minimum.reduce([p[:, 0], grid_map.width - p[:, 0], p[:, 1], grid_map.height - p[:, 1]])
-    walls = np.argwhere(grid_map.occupied).astype(float) * s
-    if not len(walls):
-        return edge
-    lo, hi = walls[None], walls[None] + s
-    gap = np.maximum(np.maximum(lo - p[:, None], p[:, None] - hi), 0.0)
-    return np.minimum(np.sqrt((gap ** 2).sum(axis=2)).min(axis=1), edge)
+    return np.minimum(brute_force_wall_distance(grid_map, points), edge_distance(grid_map, points))
 
 
 def spot_accepts(spec: str, word) -> bool:
-    """Spot's verdict on the flown lasso word (every region atom valued in every letter)."""
-    f = spot.formula(spec)
-    atoms = sorted({str(a) for a in spot.atomic_prop_collect(f)})
-
-    def letter(a):
-        return " & ".join(n if n in a else f"!{n}" for n in atoms) or "1"
-
-    text = "; ".join([letter(a) for a in word.prefix] + ["cycle{" + "; ".join(letter(a) for a in word.loop) + "}"])
-    return spot.translate(f).intersects(spot.parse_word(text).as_automaton())
+    """Spot's verdict on the flown lasso word (every atom of the spec valued in every letter)."""
+    return spot_holds(spec, word, sorted(str(a) for a in spot.atomic_prop_collect(spot.formula(spec))))
 
 
 # ---- label bounds: the reference itself satisfies them ------------------------------------------
@@ -94,7 +70,6 @@ def test_issue9_goal_margin_never_more_than_the_region_allows():
     request is cut down to what the region allows instead of refusing."""
     occ = np.zeros((12, 3), bool)
     sc = scenario(occ, (1.5, 1.5), {"g": [8, 9, 0, 3]}, "F g", rho_min=0.2)
-    from tlnav_lib.milp import MilpSettings
 
     res = run(sc, milp_settings=MilpSettings(goal_margin_m=0.8))
     x = res.tracking.x[-1]

@@ -13,7 +13,6 @@ cell, and Spot (``spot.parse_word`` + ``intersects``) for the LTL semantics of t
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -22,44 +21,14 @@ from hypothesis import strategies as st
 
 import tlnav_lib.pipeline as pipeline
 from tlnav_lib.cli import EXIT_NO_PLAN, EXIT_OK, EXIT_SPEC_VIOLATED, main
-from tlnav_lib.errors import InfeasibleError, NoPlanError, SpecViolationError, TimeLimitError
-from tlnav_lib.maps import Box, GridMap
+from tlnav_lib.errors import InfeasibleError, NoPlanError, TimeLimitError
+from tlnav_lib.maps import Box
 from tlnav_lib.pipeline import run
-from tlnav_lib.scenario import ControllerSettings, Region, Scenario
 
-spot = pytest.importorskip("spot")
-
-#: Points per ZOH step where the arcs are resampled (plus every sample itself).
-DENSE = 20
+from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario, spot, spot_holds
 
 
-# ------------------------------------------------------------------------------ oracles
-def make_scenario(occ, start, regions, spec, *, rho_min=0.2, inflate=0.0, **controller) -> Scenario:
-    """A scenario from an occupancy array (``occ[i, j]``, 1 m cells) and ``{name: (x0, x1, y0, y1)}``."""
-    gm = GridMap(np.asarray(occ, bool), 1.0)
-    return Scenario(name="test", grid_map=gm, inflate_radius=float(inflate), inflated_map=gm.inflate(float(inflate)),
-                    start=tuple(map(float, start)), regions={n: Region(n, Box(*b)) for n, b in regions.items()},
-                    spec=spec, controller=ControllerSettings(rho_min=rho_min, **controller))
-
-
-def dense_zoh(tr, dt: float, per_step: int = DENSE):
-    """Positions along the exact ZOH arcs: ``(M, 2)`` points and the sample index of each point's step.
-
-    Every sample ``k`` is included (at ``τ = 0`` of its step; the last sample at the end).
-    """
-    x, y, vx, vy = (np.asarray(getattr(tr, k), float) for k in ("x", "y", "vx", "vy"))
-    ax, ay = np.asarray(tr.ax, float), np.asarray(tr.ay, float)
-    H = len(x) - 1
-    if H == 0:
-        return np.array([[x[0], y[0]]]), np.zeros(1, int)
-    tau = np.linspace(0.0, dt, per_step, endpoint=False)[None, :]
-    px = x[:-1, None] + vx[:-1, None] * tau + 0.5 * ax[:, None] * tau ** 2
-    py = y[:-1, None] + vy[:-1, None] * tau + 0.5 * ay[:, None] * tau ** 2
-    pts = np.vstack([np.stack([px.ravel(), py.ravel()], axis=1), [[x[-1], y[-1]]]])
-    step = np.concatenate([np.repeat(np.arange(H), per_step), [H]])
-    return pts, step
-
-
+# ------------------------------------------------------------------------------ helpers
 def in_box(points, box) -> np.ndarray:
     """Closed-box membership of each point (``box`` a Box or ``(x0, x1, y0, y1)``)."""
     x0, x1, y0, y1 = (box.x_min, box.x_max, box.y_min, box.y_max) if isinstance(box, Box) else box
@@ -67,46 +36,9 @@ def in_box(points, box) -> np.ndarray:
     return (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
 
 
-def brute_force_wall_distance(grid_map, points):
-    """Distance (m) from each point to the nearest wall square, by checking every wall cell."""
-    s = grid_map.cell_size
-    walls = np.argwhere(grid_map.occupied).astype(float) * s  # lower-left corners
-    p = np.asarray(points, float)
-    if not len(walls):
-        return np.full(len(p), np.inf)
-    out = np.empty(len(p))
-    for a in range(0, len(p), 2048):  # chunks: points x walls can be large
-        q = p[a:a + 2048, None, :]
-        gap = np.maximum(np.maximum(walls[None] - q, q - walls[None] - s), 0.0)
-        out[a:a + 2048] = np.sqrt((gap ** 2).sum(axis=2)).min(axis=1)
-    return out
-
-
-def edge_distance(grid_map, points):
-    """Distance (m) from each point to the map's edge (which counts as a wall)."""
-    p = np.asarray(points, float)
-    w, h = grid_map.nx * grid_map.cell_size, grid_map.ny * grid_map.cell_size
-    return np.minimum(np.minimum(p[:, 0], w - p[:, 0]), np.minimum(p[:, 1], h - p[:, 1]))
-
-
 def first_index(mask) -> int | None:
     hits = np.flatnonzero(mask)
     return int(hits[0]) if len(hits) else None
-
-
-def spot_word(word, atoms):
-    """A tlnav LabelWord (prefix/loop of frozensets) as a Spot word, every atom assigned in every letter."""
-    def letter(a):
-        return " & ".join(p if p in a else f"!{p}" for p in atoms) if atoms else "1"
-
-    cycle = "cycle{" + "; ".join(letter(a) for a in word.loop) + "}"
-    if word.prefix:
-        return spot.parse_word("; ".join(letter(a) for a in word.prefix) + "; " + cycle)
-    return spot.parse_word(cycle)
-
-
-def spot_holds(spec: str, word, atoms) -> bool:
-    return spot.translate(spot.formula(spec)).intersects(spot_word(word, atoms).as_automaton())
 
 
 def word_atoms(spec: str, result) -> list:

@@ -47,8 +47,9 @@ import numpy as np
 
 from .errors import InfeasibleError
 from .maps import Box
+from .stl import box_margin
 
-__all__ = ["LabelBounds", "label_bounds", "labels_of"]
+__all__ = ["LabelBounds", "deepest_in_visit", "label_bounds", "labels_of"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,18 @@ def labels_of(points, regions: Mapping[str, Box]) -> np.ndarray:
         (p[:, None, 0] >= r[None, :, 0]) & (p[:, None, 0] <= r[None, :, 1])
         & (p[:, None, 1] >= r[None, :, 2]) & (p[:, None, 1] <= r[None, :, 3])
     )
+
+
+def deepest_in_visit(points, box: Box, k: int) -> int:
+    """Index of the point deepest (L∞, m) inside ``box`` during the visit that begins at index ``k``.
+
+    The visit is the run of points from ``k`` on that stay in the closed box; ``k`` itself is
+    returned when ``points[k]`` is outside it.
+    """
+    d = box_margin(box, np.asarray(points, dtype=float)[k:])
+    out = np.flatnonzero(d < 0)
+    run = d[: out[0]] if len(out) else d
+    return int(k) + (int(np.argmax(run)) if len(run) else 0)
 
 
 def _outside(p: np.ndarray, r: np.ndarray) -> np.ndarray:

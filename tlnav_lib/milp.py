@@ -72,6 +72,7 @@ import scipy.sparse as sp
 from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import zoh_double_integrator
 from .errors import InfeasibleError, SolverError, TimeLimitError, TlnavError
+from .labels import deepest_in_visit
 from .maps import Box, GridMap
 from .stl import goal_robustness
 
@@ -760,7 +761,6 @@ def _build(ref, start, goals, ctrl, settings, shr, cands, relax=False, elastic=F
     windows, centres = [], []
     if inter:
         w = settings.goal_window_steps
-        rows_g, cols_k = [], []
         for g in inter:
             c = _visit_step(g, ref)
             ks = np.arange(max(1, c - w), min(H - 1, c + w) + 1)
@@ -964,17 +964,7 @@ def _normalize_goals(goals, H) -> list[_Goal]:
 
 def _visit_step(g: _Goal, ref: np.ndarray) -> int:
     """The step where the reference is deepest inside goal ``g`` during the visit starting at ``g.index``."""
-    d = _goal_depth(g.box, ref[g.index :])
-    stay = np.flatnonzero(d < 0)
-    run = d[: stay[0]] if len(stay) else d
-    if len(run) == 0:  # the plan's index is not inside the box: use it as given
-        return g.index
-    return g.index + int(np.argmax(run))
-
-
-def _goal_depth(box: Box, p: np.ndarray) -> np.ndarray:
-    """L∞ depth (m) of points (N,2) inside ``box`` (negative outside)."""
-    return np.minimum.reduce([p[:, 0] - box.x_min, box.x_max - p[:, 0], p[:, 1] - box.y_min, box.y_max - p[:, 1]])
+    return deepest_in_visit(ref, g.box, g.index)
 
 
 @dataclass

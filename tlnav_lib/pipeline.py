@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .errors import InfeasibleError, NoPlanError, SpecViolationError, TlnavError
+from .maps import GridMap
 from .scenario import OBSTACLE, Scenario
 from .transition_system import TransitionSystem, build_transition_system
 
@@ -247,8 +248,8 @@ def _has_next(f) -> bool:
 MAX_REROUTES = 5
 
 
-def _passage_cell(err, plan, scenario):
-    """The grid cell of the reference where a too-narrow passage stopped the MILP (or None)."""
+def _passage_cell(err, plan):
+    """The grid cell of the reference where the safe corridor broke (``err.kind == "passage"``), or None."""
     if getattr(err, "kind", "") != "passage" or not len(plan.cells):
         return None
     n = max(1, int(getattr(err, "steps_per_move", 1)))
@@ -258,15 +259,6 @@ def _passage_cell(err, plan, scenario):
     k = min(k, len(plan.cells) - 1)
     cell = tuple(int(v) for v in plan.cells[k])
     return None if cell == tuple(plan.cells[0]) else cell
-
-
-def _deepest(ref: np.ndarray, box, k: int) -> int:
-    """Index of the waypoint deepest in ``box`` during the visit that begins at ``k``."""
-    p = ref[k:]
-    d = np.minimum.reduce([p[:, 0] - box.x_min, box.x_max - p[:, 0], p[:, 1] - box.y_min, box.y_max - p[:, 1]])
-    out = np.flatnonzero(d < 0)
-    run = d[: out[0]] if len(out) else d
-    return k + (int(np.argmax(run)) if len(run) else 0)
 
 
 def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings):
@@ -288,7 +280,7 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings):
     # point is held instead of the end, which must come back to it at rest).
     hold = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
     n = steps_per_move(ref, c)
-    from .labels import labels_of
+    from .labels import deepest_in_visit, labels_of
 
     lab0 = labels_of(ref, regions) if regions else np.zeros((len(ref), 0), bool)
     for attempt in range(2):
@@ -299,7 +291,7 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings):
         if len(tref) > 1:
             extra[0] += hold
             for _, box, k in goals:
-                extra[_deepest(ref, box, k) * n] += hold
+                extra[deepest_in_visit(ref, box, k) * n] += hold
             if loop_start is None:
                 extra[-1] += hold
         idx = np.repeat(np.arange(len(tref)), 1 + extra)
@@ -376,9 +368,9 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
         plan = reference
     t_ltl = time.perf_counter() - t0
     regions = spec_regions(scenario, plan.spec)
-    ref, goals, notes = milp_goals(scenario, plan, regions)
-    loop_start = plan.loop_start
-    if _has_next(plan.spec):
+    notes = ()
+    uses_next = _has_next(plan.spec)
+    if uses_next:
         notes += ("the spec uses X (next): the trajectory is checked on its label word with repeats removed, "
                   "so X reads as 'at the next change of label', not 'one time step later'",)
     rho_min = float(scenario.controller.rho_min)
@@ -392,7 +384,7 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
                 tracking, ref, goals, loop_start, more = _track_plan(scenario, plan, regions, milp_settings)
                 break
             except InfeasibleError as e:
-                cell = _passage_cell(e, plan, scenario)
+                cell = _passage_cell(e, plan)
                 if cell is None or reference is not None or len(blocked) >= MAX_REROUTES:
                     if blocked:
                         e.args = (f"{e.args[0]} (after blocking {len(blocked)} place(s) the safe corridor could not "
@@ -400,18 +392,13 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
                     raise
                 blocked.append(cell)
                 occ = np.array(scenario.inflated_map.occupied, copy=True)
-                for c in blocked:
-                    occ[c] = True
-                from .maps import GridMap
-                from .product import plan_reference as _plan
-
+                occ[tuple(np.array(blocked).T)] = True
                 ts2 = build_transition_system(scenario, grid_map=GridMap(occ, scenario.inflated_map.cell_size))
                 try:
-                    plan = _plan(ts2, plan.spec)
+                    plan = plan_reference(ts2, plan.spec)
                 except NoPlanError as no:
                     raise InfeasibleError(f"{e.args[0]}; blocking that passage on the planning grid leaves no other "
                                           f"route ({no})") from None
-                ref, goals, _ = milp_goals(scenario, plan, regions)
         notes += more
         if blocked:
             notes += (f"re-planned {len(blocked)} time(s): at cells {', '.join(map(str, blocked))} the safe corridor "
@@ -423,6 +410,9 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     else:
         from .stl import goal_robustness
 
+        ref, goals, more = milp_goals(scenario, plan, regions)
+        loop_start = plan.loop_start
+        notes += more
         d = scenario.grid_map.signed_distance(ref)
         rho = {"safety": float(d.min()), "margin": float(d.min()) - rho_min,
                "goal": float(goal_robustness(ref, [b for _, b, _ in goals])) if goals else math.inf}
@@ -444,7 +434,7 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
             f"{verdict.describe()}",))
     if verdict is not None and not verdict.satisfied:
         what = "tracked trajectory" if tracking is not None else "reference path"
-        if _has_next(plan.spec):
+        if uses_next:
             raise SpecViolationError(
                 f"the {what} does not satisfy the spec '{plan.spec}' read on its label word with repeats removed: "
                 f"{verdict.describe()}; the spec uses X (next), which label-preserving tracking keeps only up to "
