@@ -34,6 +34,12 @@ def _data_files() -> set[str]:
             if p.is_file() and "__pycache__" not in p.parts}
 
 
+def _tracked_files() -> list[str]:
+    """The repository's tracked files (``git ls-files``), relative to its root."""
+    out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
+    return [n for n in out.stdout.decode().split("\0") if n]
+
+
 def _clean_env(**extra) -> dict:
     """This process's environment without anything that points back at the repository."""
     env = {k: v for k, v in os.environ.items()
@@ -52,11 +58,11 @@ def _run(cmd, cwd, env, timeout=600):
 def dist(tmp_path_factory):
     """The sdist and the wheel, built from a copy of the sources (the repository stays untouched)."""
     src = tmp_path_factory.mktemp("src")
-    for name in ("pyproject.toml", "README.md", "LICENSE"):
+    for name in _tracked_files():  # what a clean checkout holds, nothing the working tree grew
+        if (ROOT / name).is_symlink():  # the top-level data -> tlnav_lib/data convenience link
+            continue
+        (src / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / name, src / name)
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
-    shutil.copytree(ROOT / "tlnav_lib", src / "tlnav_lib", ignore=ignore)
-    shutil.copytree(ROOT / "tests", src / "tests", ignore=ignore)
     out = tmp_path_factory.mktemp("dist")
     _run([sys.executable, "-m", "build", "--outdir", out, src], cwd=src, env=_clean_env())
     (sdist,), (wheel,) = sorted(out.glob("*.tar.gz")), sorted(out.glob("*.whl"))
@@ -99,6 +105,30 @@ def test_wheel_and_sdist_carry_all_the_data(dist):
         prefix = sdist.name.removesuffix(".tar.gz") + "/tlnav_lib/data/"
         in_sdist = {n.removeprefix(prefix) for n in t.getnames() if n.startswith(prefix) and t.getmember(n).isfile()}
     assert in_sdist == expected
+
+
+def test_sdist_is_the_source_tree_the_tests_need(dist, tmp_path, venv):
+    """Every tracked file of the test suite, the notebooks, the docs and the benchmarks is in the
+    sdist, and a test file that imports the shared oracles runs from the unpacked sdist."""
+    sdist, _ = dist
+    prefix = sdist.name.removesuffix(".tar.gz") + "/"
+    with tarfile.open(sdist) as t:
+        names = {n.removeprefix(prefix) for n in t.getnames() if t.getmember(n).isfile()}
+        t.extractall(tmp_path, filter="data")
+    wanted = {n for n in _tracked_files()
+              if n.split("/")[0] in ("tests", "notebooks", "docs", "benchmarks", "figures")}
+    wanted |= {"conftest.py", "environment.txt", "pyproject.toml", "README.md", "LICENSE"}
+    assert wanted - names == set()
+    assert not {n for n in names if "__pycache__" in n or n.endswith(".pyc")}
+    # from the unpacked sdist, with the venv's python: the whole suite is collected (every test
+    # module imports, with tests/oracles.py and both conftest.py files) and the map tests run
+    bin_dir, _ = venv
+    tree = tmp_path / prefix.rstrip("/")
+    for args in (["--collect-only", "tests"], ["tests/test_maps.py"]):
+        r = subprocess.run([bin_dir / "python", "-m", "pytest", "-q", "-p", "no:cacheprovider", *args], cwd=tree,
+                           env=_clean_env(), capture_output=True, text=True, timeout=900)
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        assert "error" not in r.stdout.splitlines()[-1], r.stdout[-3000:]
 
 
 def test_installed_package_finds_its_data_outside_the_repository(venv, tmp_path):
