@@ -87,16 +87,16 @@ def main():
         for _ in range(max(1, args.repeat)):
             ref, goals, how, ltl_s = reference_for(sc, order)
             r = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller)
-            runs.append((ltl_s + r.timings["milp_s"], r))
+            runs.append((ltl_s + r.timings.milp_s, r))
         e2e = sorted(t for t, _ in runs)
         r = min(runs, key=lambda tr: tr[0])[1]
         s, t = r.sizes, r.timings
-        print(f"{name + ' (' + how + ')':<22}{s['horizon']:>6}{s['variables']:>8}{s['binaries']:>6}{s['constraints']:>8}"
-              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s']:>8.3f}{r.J:>9.2f}"
-              f"{r.rho['safety']:>7.2f}{r.rho['unicycle_safety']:>8.2f}{r.iterations:>4}")
+        print(f"{name + ' (' + how + ')':<22}{s.horizon:>6}{s.variables:>8}{s.binaries:>6}{s.constraints:>8}"
+              f"{t.compile_s:>9.3f}{t.solve_s:>8.3f}{t.milp_s:>8.3f}{r.J:>9.2f}"
+              f"{r.rho.safety:>7.2f}{r.rho.unicycle_safety:>8.2f}{r.iterations:>4}")
         gap = (r.J - r.lp_bound) / r.J if r.lp_bound else float("nan")
         mb = f"{r.mip_bound:.2f}" if r.mip_bound is not None else "-"
-        print(f"{'':<22}reference {ltl_s:.3f} s; LP relaxation {t['lp_relaxation_s']:.3f} s, LP bound {r.lp_bound:.2f} "
+        print(f"{'':<22}reference {ltl_s:.3f} s; LP relaxation {t.lp_relaxation_s:.3f} s, LP bound {r.lp_bound:.2f} "
               f"(J within {100 * gap:.2f} %), MIP bound {mb}; end to end best {e2e[0]:.3f} s, "
               f"median {e2e[len(e2e) // 2]:.3f} s over {len(e2e)} runs")
     hs, times = [], []
@@ -112,10 +112,10 @@ def main():
             h *= 2
             continue
         s, t = r.sizes, r.timings
-        print(f"{'snake':<22}{s['horizon']:>6}{s['variables']:>8}{s['binaries']:>6}{s['constraints']:>8}"
-              f"{t['compile_s']:>9.3f}{t['solve_s']:>8.3f}{t['milp_s'] - t['lp_bound_s']:>8.3f}{r.J:>9.2f}{r.rho['safety']:>7.2f}{'':>8}{r.iterations:>4}"
-              f"  windows {s['windows']}, LP bound {r.lp_bound:.2f} ({100 * (r.J - r.lp_bound) / r.J:.2f} % below J)")
-        hs.append(s["horizon"])
+        print(f"{'snake':<22}{s.horizon:>6}{s.variables:>8}{s.binaries:>6}{s.constraints:>8}"
+              f"{t.compile_s:>9.3f}{t.solve_s:>8.3f}{t.milp_s - t.lp_bound_s:>8.3f}{r.J:>9.2f}{r.rho.safety:>7.2f}{'':>8}{r.iterations:>4}"
+              f"  windows {s.windows}, LP bound {r.lp_bound:.2f} ({100 * (r.J - r.lp_bound) / r.J:.2f} % below J)")
+        hs.append(s.horizon)
         times.append(t["milp_s"] - t["lp_bound_s"])
         h *= 2
     if len(hs) >= 2:

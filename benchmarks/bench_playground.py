@@ -42,12 +42,12 @@ CHANGES = {"q1": (6.0, 8.0, 5.0, 9.0, 7.5, 6.5, 8.5), "q2": (0.3, 0.5, 0.35, 0.4
 TARGET_MS = {"simple": 150, "complex": 250}
 #: Parts of a re-plan, from the results' own timings (seconds).
 PARTS = (("LTL", lambda r: r.metrics["LTL time [s]"]),
-         ("boxes", lambda r: r.tracking.timings.get("boxes_s", 0.0)),
-         ("LP relax", lambda r: r.tracking.timings.get("lp_relaxation_s", 0.0)),
-         ("compile", lambda r: r.tracking.timings.get("compile_s", 0.0)),
-         ("HiGHS", lambda r: r.tracking.timings.get("solve_s", 0.0)),
-         ("unicycle", lambda r: r.tracking.timings.get("simulate_s", 0.0)),
-         ("MILP total", lambda r: r.tracking.timings.get("milp_s", 0.0)),
+         ("boxes", lambda r: r.tracking.timings.boxes_s),
+         ("LP relax", lambda r: r.tracking.timings.lp_relaxation_s),
+         ("compile", lambda r: r.tracking.timings.compile_s),
+         ("HiGHS", lambda r: r.tracking.timings.solve_s),
+         ("unicycle", lambda r: r.tracking.timings.simulate_s),
+         ("MILP total", lambda r: r.tracking.timings.milp_s),
          ("spec check", lambda r: r.metrics.get("spec check time [s]", 0.0)))
 
 

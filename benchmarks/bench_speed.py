@@ -79,9 +79,9 @@ def main():
         unsafe_k = dict(k, settings=MilpSettings(safety=False))
         tu, unsafe = median_time(milp_module.track, rep, *a, **unsafe_k)
         t = safe.timings
-        parts = " ".join(f"{n[:-2]} {t[n]:.3f}" for n in ("boxes_s", "compile_s", "lp_relaxation_s", "solve_s", "simulate_s"))
-        print(f"{name:<10}{safe.sizes['horizon']:>5}{safe.sizes['binaries']:>6}{safe.sizes['windows']:>5}{ts:>9.3f}{tu:>10.3f}"
-              f"{ts / tu:>7.1f}{safe.J:>10.2f}{unsafe.J:>10.2f}{safe.rho['safety']:>9.2f}{unsafe.rho['safety']:>11.2f}   {parts}")
+        parts = " ".join(f"{n[:-2]} {getattr(t, n):.3f}" for n in ("boxes_s", "compile_s", "lp_relaxation_s", "solve_s", "simulate_s"))
+        print(f"{name:<10}{safe.sizes.horizon:>5}{safe.sizes.binaries:>6}{safe.sizes.windows:>5}{ts:>9.3f}{tu:>10.3f}"
+              f"{ts / tu:>7.1f}{safe.J:>10.2f}{unsafe.J:>10.2f}{safe.rho.safety:>9.2f}{unsafe.rho.safety:>11.2f}   {parts}")
     sc, _, _, load_s = scen["berlin"]
     tr, res = median_time(pipeline.run, rep, sc)
     print(f"\npipeline.run Berlin 3 goals (warm): median {tr:.3f} s (ltl {res.timings['ltl_s']:.3f}, milp "

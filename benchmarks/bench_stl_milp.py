@@ -67,10 +67,10 @@ def two_stage(sc):
     tr = res.tracking
     task = ltl_to_stl(sc.spec, sc.regions)
     rho_task = robustness(task, stl_signals(tr.positions, sc.regions))
-    return dict(approach="two-stage", H=int(tr.sizes["horizon"]), variables=tr.sizes["variables"],
-                binaries=tr.sizes["binaries"], constraints=tr.sizes["constraints"], status=tr.status, gap=None,
+    return dict(approach="two-stage", H=int(tr.sizes.horizon), variables=tr.sizes.variables,
+                binaries=tr.sizes.binaries, constraints=tr.sizes.constraints, status=tr.status, gap=None,
                 time_s=wall, J_u=float(sc.controller.q1) * tr.sum_u1, J=tr.J, rho_task=rho_task,
-                clearance=tr.rho["safety"])
+                clearance=tr.rho.safety)
 
 
 def monolithic(sc, H: int, time_limit: float):

@@ -61,7 +61,7 @@ def main() -> None:
         t_mono = time.perf_counter() - t0
         r2 = robustness(spec, stl_signals(two.tracking.positions, s.regions))
         rm = robustness(spec, stl_signals(mono.positions, s.regions)) if mono.solved else float("nan")
-        print(f"{spec:32s} {t_two:11.2f} {t_mono:8.2f} {t_mono / t_two:6.1f} {two.tracking.sizes['binaries']:6d} "
+        print(f"{spec:32s} {t_two:11.2f} {t_mono:8.2f} {t_mono / t_two:6.1f} {two.tracking.sizes.binaries:6d} "
               f"{mono.sizes['binaries']:8d} {r2:7.3f} {rm:8.3f} {mono.status}")
     if args.skip_complex:
         return

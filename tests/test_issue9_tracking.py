@@ -122,7 +122,7 @@ def test_issue9_map_edge_counts_in_rho_and_in_the_error():
     res = run(ok)
     d = wall_distance(ok.grid_map, dense(res.tracking))
     assert d.min() >= 0.6 - 1e-6
-    assert res.rho["safety"] == pytest.approx(wall_distance(ok.grid_map, res.tracking.positions).min(), abs=1e-9)
+    assert res.rho.safety == pytest.approx(wall_distance(ok.grid_map, res.tracking.positions).min(), abs=1e-9)
 
 
 # ---- 7. re-routing around a passage too narrow for rho_min ---------------------------------------

@@ -101,26 +101,26 @@ def simple_result(simple):
 def test_simple_solution_is_safe_and_feasible(simple, simple_result):
     sc, ref, goals = simple
     check_solution(simple_result, sc.grid_map, goals, sc.start, sc.controller)
-    assert simple_result.rho["margin"] >= 0
-    assert simple_result.rho["goal"] > 0
+    assert simple_result.rho.margin >= 0
+    assert simple_result.rho.goal > 0
     b = goals[0][1]
     P = simple_result.positions
     depth = np.min([P[:, 0] - b.x_min, b.x_max - P[:, 0], P[:, 1] - b.y_min, b.y_max - P[:, 1]], axis=0)
-    assert math.isclose(simple_result.rho["goal"], depth.max(), abs_tol=1e-9)  # F g1: deepest sample
+    assert math.isclose(simple_result.rho.goal, depth.max(), abs_tol=1e-9)  # F g1: deepest sample
 
 
 def test_complex_solution_is_safe_and_feasible(complex_):
     sc, ref, goals = complex_
     res = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller)
     check_solution(res, sc.grid_map, goals, sc.start, sc.controller)
-    assert res.sizes["horizon"] == len(ref) - 1
+    assert res.sizes.horizon == len(ref) - 1
     # rho["goal"] = robustness of F(g1 & F(g2 & F g3)) with box-depth predicates, by brute force:
     # the best split i <= j <= l of the samples, depth = distance to the nearest box edge
     P = res.positions
     d = [np.min([P[:, 0] - b.x_min, b.x_max - P[:, 0], P[:, 1] - b.y_min, b.y_max - P[:, 1]], axis=0) for _, b, _ in goals]
     best = max(min(d[0][: j + 1].max(), d[1][j], d[2][j:].max()) for j in range(len(P)))
     assert best > 0
-    assert math.isclose(res.rho["goal"], best, abs_tol=1e-9)
+    assert math.isclose(res.rho.goal, best, abs_tol=1e-9)
 
 
 def test_lp_bound_below_milp(simple_result):
@@ -132,7 +132,7 @@ def test_unsafe_lp_is_cheaper_but_the_milp_keeps_distance(simple, simple_result)
     sc, ref, goals = simple
     lp = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
                settings=MilpSettings(safety=False, simulate=False))
-    assert lp.sizes["binaries"] == 0
+    assert lp.sizes.binaries == 0
     assert lp.J <= simple_result.J + 1e-6
     # brute-force distance of the authors' LP trajectory: it does touch the rho_min band
     assert brute_wall_distance(sc.grid_map, lp.positions).min() < sc.controller.rho_min
@@ -141,11 +141,11 @@ def test_unsafe_lp_is_cheaper_but_the_milp_keeps_distance(simple, simple_result)
 def test_rho_reported_matches_brute_force(simple, simple_result):
     sc, _, _ = simple
     d = brute_wall_distance(sc.grid_map, simple_result.positions)
-    assert math.isclose(simple_result.rho["safety"], d.min(), abs_tol=1e-9)
+    assert math.isclose(simple_result.rho.safety, d.min(), abs_tol=1e-9)
     uni = simple_result.unicycle
     assert uni is not None
     du = brute_wall_distance(sc.grid_map, np.stack([uni.x, uni.y], axis=1)[::5])
-    assert simple_result.rho["unicycle_safety"] <= du.min() + 1e-9
+    assert simple_result.rho.unicycle_safety <= du.min() + 1e-9
 
 
 def test_boxes_are_free_and_chosen_boxes_hold_segments(simple, simple_result):
@@ -273,7 +273,7 @@ def test_long_horizon_in_windows_is_continuous_and_safe():
     ctrl = ControllerSettings()
     st = MilpSettings(simulate=False, max_horizon_steps=10, window_steps_commit=6, lookahead_steps=4, lp_bound=True)
     res = track(g, ref, goals=goals, start=tuple(ref[0]), controller=ctrl, settings=st)
-    assert res.sizes["windows"] >= 3
+    assert res.sizes.windows >= 3
     check_solution(res, g, goals, tuple(ref[0]), ctrl)  # dynamics hold across window seams
     assert res.lp_bound <= res.J + 1e-6
     assert len(res.box_of_segment) == len(ref) - 1
@@ -323,7 +323,7 @@ def test_goals_are_entered_by_the_goal_margin(simple, simple_result):
     last = goals[-1][1]
     x, y = P[-1]
     assert min(x - last.x_min, last.x_max - x, y - last.y_min, last.y_max - y) >= margin - 1e-6
-    assert simple_result.rho["goal"] >= margin - 1e-6
+    assert simple_result.rho.goal >= margin - 1e-6
 
 
 def test_algorithm_1_tightens_when_the_simulated_unicycle_comes_too_close(simple):

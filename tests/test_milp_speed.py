@@ -48,10 +48,10 @@ def test_windows_against_one_window_on_a_generated_snake(budget):
     if budget:
         plain = track(g, ref, goals=goals, start=start, controller=ctrl,
                       settings=dataclasses.replace(short, window_max_choices=0))
-        assert win.sizes["windows"] > plain.sizes["windows"]  # the budget did shorten windows
+        assert win.sizes.windows > plain.sizes.windows  # the budget did shorten windows
     one = track(g, ref, goals=goals, start=start, controller=ctrl,
                 settings=MilpSettings(simulate=False, max_horizon_steps=10_000))
-    assert win.sizes["windows"] > 1 and one.sizes["windows"] == 1
+    assert win.sizes.windows > 1 and one.sizes.windows == 1
     check_solution(win, g, goals, start, ctrl)
     check_solution(one, g, goals, start, ctrl)
     assert win.J <= one.J * 1.05
@@ -74,7 +74,7 @@ def test_tracker_resolve_equals_a_fresh_solve(simple, change):
     assert abs(J - again.J) <= 1e-9 * max(1.0, J)
     check_solution(again, sc.grid_map, goals, sc.start, ctrl)
     if "rho_min" not in change:
-        assert again.timings["compile_s"] < first.timings["compile_s"]  # the compiled problem was re-used
+        assert again.timings.compile_s < first.timings.compile_s  # the compiled problem was re-used
     back = tr.track(sc.controller)  # and back: the first problem again
     assert abs(back.J - first.J) <= 1e-2 * first.J
     assert brute_wall_distance(sc.grid_map, back.positions).min() >= sc.controller.rho_min
@@ -132,7 +132,7 @@ def test_pipeline_with_a_tracker_cache_gives_the_results_of_a_fresh_run():
     again = pipeline.run(sc2, trackers=cache, reference=first.plan)
     fresh = pipeline.run(sc2, reference=first.plan)
     assert len(cache) == 1
-    assert again.tracking.timings["compile_s"] < first.tracking.timings["compile_s"]
+    assert again.tracking.timings.compile_s < first.tracking.timings.compile_s
     assert abs(again.tracking.J - fresh.tracking.J) <= 1e-2 * fresh.tracking.J
     assert again.spec_satisfied and fresh.spec_satisfied
     assert brute_wall_distance(sc.grid_map, again.tracking.positions).min() >= sc.controller.rho_min

@@ -30,8 +30,8 @@ def test_ltl_stage_only(simple):
     assert np.all(np.abs(np.diff(cells, axis=0)).sum(axis=1) == 1)  # 4-connected moves
     assert simple.regions["g1"].box.contains(res.plan.path[-1])[0]
     d = brute_force_wall_distance(simple.grid_map, res.plan.path)
-    assert math.isclose(res.rho["safety"], d.min(), abs_tol=1e-9)
-    assert math.isclose(res.rho["margin"], d.min() - simple.controller.rho_min, abs_tol=1e-9)
+    assert math.isclose(res.rho.safety, d.min(), abs_tol=1e-9)
+    assert math.isclose(res.rho.margin, d.min() - simple.controller.rho_min, abs_tol=1e-9)
     out = res.to_json()
     assert out["trajectory"] is None and out["J"] is None and out["milp"] is None
 
@@ -40,7 +40,7 @@ def test_full_pipeline_is_safe_and_reaches_goal(simple, full):
     pos = full.tracking.positions
     d = brute_force_wall_distance(simple.grid_map, pos)
     assert d.min() >= simple.controller.rho_min - 1e-6
-    assert math.isclose(full.rho["safety"], d.min(), abs_tol=1e-6)
+    assert math.isclose(full.rho.safety, d.min(), abs_tol=1e-6)
     assert simple.regions["g1"].box.contains(pos[-1])[0]
     assert np.allclose(pos[0], simple.start)
     assert full.timings["total_s"] >= full.timings["ltl_s"] + full.timings["milp_s"] - 1e-9

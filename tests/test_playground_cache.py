@@ -30,7 +30,7 @@ def same_plan(got, want) -> None:
     # the same MILP on the same data: the same trajectory (HiGHS is deterministic, 1 thread)
     assert got.tracking.J == pytest.approx(want.tracking.J, rel=1e-6, abs=1e-6)
     np.testing.assert_allclose(got.tracking.positions, want.tracking.positions, atol=1e-6)
-    assert got.rho == pytest.approx(float(want.rho["safety"]), abs=1e-9)
+    assert got.rho == pytest.approx(float(want.rho.safety), abs=1e-9)
 
 
 @pytest.fixture
@@ -172,4 +172,4 @@ def test_unicycle_curve_is_exact_at_its_samples():
     pts = np.column_stack([uni.x[idx], uni.y[idx]])
     want = np.minimum(brute_force_wall_distance(c.grid_map, pts), edge_distance(c.grid_map, pts))
     np.testing.assert_allclose(d, want, atol=1e-9)
-    assert d.min() >= r.tracking.rho["unicycle_safety"] - 1e-12
+    assert d.min() >= r.tracking.rho.unicycle_safety - 1e-12

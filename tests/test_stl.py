@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import itertools
 
 import numpy as np
@@ -295,11 +296,18 @@ def test_phi_robustness_and_map_signals():
     goal = Box(5.0, 7.0, 1.0, 3.0)
     xy = np.array([[1.0, 1.0], [2.0, 5.0], [5.0, 4.5], [6.0, 2.0]])
     comps = phi_robustness(gm, xy, [goal], rho_min=0.5)
-    assert set(comps) == {"safety", "margin", "goal"}
-    assert comps["goal"] == pytest.approx(1.0)
-    assert comps["margin"] == pytest.approx(comps["safety"] - 0.5)
+    brute = np.array([_brute_wall_distance(gm.occupied, p) for p in xy])
+    np.testing.assert_allclose(comps.distances, brute, atol=1e-12)
+    assert comps.safety == pytest.approx(brute.min(), abs=1e-12)
+    assert comps.goal == pytest.approx(1.0)  # (6, 2) is 1 m deep in the goal box
+    assert comps.margin == pytest.approx(comps.safety - 0.5)
+    assert comps.rho_min == 0.5 and math.isnan(comps.unicycle_safety) and math.isnan(comps.unicycle_margin)
     signals = map_signals(gm, xy, {"g1": goal})
-    assert robustness("alw (d > 0.5) & ev g1", signals) == pytest.approx(min(comps["margin"], comps["goal"]))
+    assert robustness("alw (d > 0.5) & ev g1", signals) == pytest.approx(min(comps.margin, comps.goal))
+    # the JSON "rho" object: the three numbers, None where not finite (no goal: +inf)
+    assert comps.to_json() == {"safety": comps.safety, "margin": comps.margin, "goal": comps.goal}
+    assert phi_robustness(gm, xy, [], rho_min=0.5).to_json()["goal"] is None
+    assert phi_robustness(gm, xy, [], rho_min=0.5, unicycle_safety=0.7).unicycle_margin == pytest.approx(0.2)
 
 
 # ---------------------------------------------------------------------------- box margin (the MILP's box robustness)

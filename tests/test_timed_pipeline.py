@@ -263,7 +263,7 @@ def test_long_timed_reference_is_tracked_in_one_horizon():
     s = room()
     r = run(s, spec="F[0,40] b & F d", milp_settings=MilpSettings(max_horizon_steps=20, window_steps_commit=10,
                                                                   lookahead_steps=5))
-    assert r.tracking.sizes["windows"] == 1 and r.tracking.sizes["horizon"] > 20
+    assert r.tracking.sizes.windows == 1 and r.tracking.sizes.horizon > 20
     assert any("one MILP horizon" in w for w in r.warnings)
     assert inside(r.tracking.positions[:41], "b", 0.05).any()
     check_motion(s, r.tracking)

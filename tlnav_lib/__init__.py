@@ -55,7 +55,7 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
         simulate_unicycle,
         zoh_double_integrator,
     )
-    from .labels import LabelBounds, label_bounds
+    from .labels import Goal, LabelBounds, label_bounds
     from .ltl import Formula, atom, is_syntactically_cosafe, parse_ltl, to_nnf
     from .maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map, parse_text_map, save_text_map
     from .metrics import evaluate_planners, table1
@@ -79,6 +79,7 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
     )
     from .spec_check import LabelWord, SpecVerdict, check_spec, holds, label_word, verify_trajectory
     from .stl import (
+        Robustness,
         SafetyRobustness,
         goal_robustness,
         parse_stl,
@@ -103,11 +104,11 @@ _MODULES = {
     "dynamics": ("zoh_double_integrator", "continuous_double_integrator", "feedback_linearize",
                  "accelerations_from_unicycle", "linear_rollout", "simulate_unicycle", "UnicycleTrajectory"),
     "stl": ("parse_stl", "robustness", "robustness_signal", "safety_robustness", "SafetyRobustness",
-            "goal_robustness", "phi_robustness"),
+            "goal_robustness", "phi_robustness", "Robustness"),
     "milp": ("track", "MilpSettings", "TrackingResult"),
     "pipeline": ("run", "PipelineResult"),
     "spec_check": ("check_spec", "verify_trajectory", "label_word", "holds", "SpecVerdict", "LabelWord"),
-    "labels": ("label_bounds", "LabelBounds"),
+    "labels": ("label_bounds", "LabelBounds", "Goal"),
     "reproduce": ("run_all",),
     "plotting": ("plot_map",),
     "baselines": ("plan_astar", "rrt_star", "RRTStarSettings"),
@@ -133,8 +134,8 @@ __all__ = [
     "run_nusmv", "zoh_double_integrator", "continuous_double_integrator", "feedback_linearize",
     "accelerations_from_unicycle", "linear_rollout", "simulate_unicycle", "UnicycleTrajectory", "parse_stl",
     "robustness", "robustness_signal", "safety_robustness", "SafetyRobustness", "goal_robustness",
-    "phi_robustness", "track", "MilpSettings", "TrackingResult", "run", "PipelineResult", "check_spec",
-    "verify_trajectory", "label_word", "holds", "SpecVerdict", "LabelWord", "label_bounds", "LabelBounds",
+    "phi_robustness", "Robustness", "track", "MilpSettings", "TrackingResult", "run", "PipelineResult", "check_spec",
+    "verify_trajectory", "label_word", "holds", "SpecVerdict", "LabelWord", "label_bounds", "LabelBounds", "Goal",
     "run_all", "plot_map", "plan_astar", "rrt_star", "RRTStarSettings", "evaluate_planners", "table1",
     "PlaygroundController", "SpecFeedback",
 ]

@@ -49,6 +49,8 @@ if TYPE_CHECKING:
     import pandas as pd
     from numpy.typing import ArrayLike
     from .maps import GridMap
+    from .milp import TrackingResult
+    from .stl_milp import StlMilpResult
 
 __all__ = [
     "PLANNERS", "SPEC_KINDS", "RESULT_COLUMNS", "SUMMARY_COLUMNS", "Task", "Job", "BenchError",
@@ -713,7 +715,7 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     dt = float(scenario.controller.dt)
     t0 = time.perf_counter()
     planner = job.planner
-    tracking: Any = None  # a TrackingResult, or the STL MILP's result
+    tracking: TrackingResult | StlMilpResult | None = None
     if planner in ("ltl", "ltl-milp"):
         ts = build_transition_system(scenario)
         res = pipeline.run(scenario, stage="full" if planner == "ltl-milp" else "ltl", ts=ts, milp_settings=settings)
@@ -721,8 +723,10 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         row["track_s"] = float(res.timings.get("milp_s", 0.0))
         row["spec_satisfied"] = res.spec_satisfied
         tracking = res.tracking
-        path = tracking.positions if tracking is not None else res.reference
-        row["rho_safety"], row["rho_margin"] = float(res.rho["safety"]), float(res.rho["margin"])
+        path = res.tracking.positions if res.tracking is not None else res.reference
+        row["rho_safety"], row["rho_margin"] = float(res.rho.safety), float(res.rho.margin)
+        if res.tracking is not None:
+            row["horizon"], row["binaries"] = int(res.tracking.sizes.horizon), int(res.tracking.sizes.binaries)
     elif planner == "stl-milp":
         from .product import plan_reference
         from .stl_milp import StlMilpSettings, synthesize_scenario
@@ -740,6 +744,7 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         v = pipeline.verify_result(scenario, scenario.spec, path, mono, None)
         row["spec_satisfied"] = bool(v.satisfied)
         row["rho_safety"], row["rho_margin"] = float(mono.rho["safety"]), float(mono.rho["margin"])
+        row["horizon"], row["binaries"] = int(mono.sizes.get("horizon", len(mono.ax))), int(mono.sizes.get("binaries", 0))
     else:
         if planner == "astar" or task.kind == "ordered" or len(task.regions) == 1:
             order = [n for n, _ in task.regions]
@@ -754,24 +759,24 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         if planner == "astar":
             path = base.path
             row["track_s"] = 0.0
+            sr = safety_robustness(scenario.grid_map, path, rho_min)
+            row["rho_safety"], row["rho_margin"] = float(sr.rho_safety), float(sr.margin)
         else:
-            ref, tracking = track_baseline(scenario, base, milp_settings=settings)
-            row["track_s"] = float(tracking.timings["milp_s"])
-            path = tracking.positions
-            v = pipeline.verify_result(scenario, scenario.spec, ref, tracking, None)
+            ref, tr = track_baseline(scenario, base, milp_settings=settings)
+            tracking = tr
+            row["track_s"] = float(tr.timings.milp_s)
+            row["horizon"], row["binaries"] = int(tr.sizes.horizon), int(tr.sizes.binaries)
+            path = tr.positions
+            v = pipeline.verify_result(scenario, scenario.spec, ref, tr, None)
             row["spec_satisfied"] = bool(v.satisfied)
             if not v.satisfied:
                 row["message"] = " ".join(f"spec not satisfied: {v.describe()}".split())
-        sr = safety_robustness(scenario.grid_map, path, rho_min)
-        row["rho_safety"] = float(sr.rho_safety)
-        row["rho_margin"] = float(sr.rho_safety) - rho_min
+            row["rho_safety"], row["rho_margin"] = float(tr.rho.safety), float(tr.rho.margin)
     row["total_s"] = row["plan_s"] + row["track_s"]  # planning + tracking, as T in Table 1
     row["path_length"] = float(path_length(path))
     row["heading_changes"] = int(heading_changes(path))
     if tracking is not None:
         row["J"] = float(tracking.J)
-        row["horizon"] = int(tracking.sizes.get("horizon", len(tracking.ax)))
-        row["binaries"] = int(tracking.sizes.get("binaries", 0))
         row["rho_exact"] = exact_clearance(scenario.grid_map, _arc_points(tracking, dt))
     elif planner == "ltl":
         row["horizon"] = int(len(path))

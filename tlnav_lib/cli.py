@@ -33,7 +33,7 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,6 +50,9 @@ from .errors import (
     TlnavError,
 )
 from .ltl import parse_ltl
+
+if TYPE_CHECKING:
+    from .pipeline import PipelineTimings
 
 __all__ = ["EXIT_OK", "EXIT_NO_PLAN", "EXIT_BAD_INPUT", "EXIT_SPEC_VIOLATED", "SUBCOMMANDS", "plan_to_json",
            "build_parser", "main"]
@@ -196,9 +199,12 @@ def _cmd_plan(args) -> int:
     return EXIT_OK
 
 
-def _stage_parts(timings: dict) -> dict:
+def _stage_parts(timings: PipelineTimings) -> dict[str, float]:
     """The pipeline's disjoint stage times (its ``total_s`` also counts the bookkeeping between them)."""
-    return {k: float(timings[k]) for k in ("ltl_s", "milp_s", "check_s") if k in timings}
+    parts = {"ltl_s": float(timings["ltl_s"]), "milp_s": float(timings["milp_s"])}
+    if "check_s" in timings:
+        parts["check_s"] = float(timings["check_s"])
+    return parts
 
 
 def _ltl_timings(plan) -> dict:

@@ -30,7 +30,10 @@ Examples
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "TlnavError",
@@ -111,7 +114,24 @@ class NoPlanError(NoSolutionError):
 
 
 class InfeasibleError(NoSolutionError):
-    """The tracking MILP has no solution; the message names the cause the user can act on."""
+    """The tracking MILP has no solution; the message names the cause the user can act on.
+
+    Attributes
+    ----------
+    kind : str
+        ``"passage"`` (the safe corridor breaks at ``step``: a passage too narrow for rho_min),
+        ``"dynamics"`` (the geometry passed its checks; more time steps may help), or ``""``.
+    step : int or None
+        The MILP step where a ``"passage"`` breaks.
+    steps_per_move, waypoint_of_step : int, ndarray or None
+        Set by :func:`tlnav_lib.pipeline.run`: MILP steps per grid move, and the reference
+        waypoint of each MILP step, to find the grid cell of ``step``.
+    """
+
+    kind: str = ""
+    step: int | None = None
+    steps_per_move: int = 1
+    waypoint_of_step: np.ndarray | None = None
 
 
 class TimingError(InfeasibleError):

@@ -41,7 +41,7 @@ MILP as variable bounds (samples) and one block of inequalities (control points)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, TYPE_CHECKING
+from typing import Mapping, NamedTuple, TYPE_CHECKING
 
 import numpy as np
 
@@ -52,7 +52,7 @@ from .stl import box_margin
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["LabelBounds", "deepest_in_visit", "label_bounds", "labels_of"]
+__all__ = ["Goal", "LabelBounds", "deepest_in_visit", "label_bounds", "labels_of"]
 
 
 @dataclass(frozen=True)
@@ -103,6 +103,21 @@ class LabelBounds:
         sl = slice(offset, offset + steps + 1)
         return LabelBounds(self.names, self.labels[sl], self.sample[sl], self.control[offset : offset + steps],
                            self.changes[offset : offset + steps])
+
+
+class Goal(NamedTuple):
+    """One visit of a goal region along a reference path, as the tracking MILP takes it.
+
+    A tuple, so ``name, box, step = goal`` works and a plain ``(name, Box, step)`` triple can be
+    passed wherever a Goal is asked for.
+    """
+
+    #: The region's name in the scenario (e.g. ``"g1"``).
+    name: str
+    #: The region's box (metres).
+    box: Box
+    #: Index of the reference waypoint (the MILP's time step) where the visit begins.
+    step: int
 
 
 def _boxes(regions: Mapping[str, Box]) -> tuple[tuple, np.ndarray]:

@@ -8,7 +8,8 @@ For each planner the path whose numbers are reported is:
   per time step ("MILP + A*", "MILP + RRT*"), as the authors reported them.
 
 ρ is ``min_k d(p_k)``, the smallest distance (m) of the path's samples to the walls of the
-**non-inflated** map (:func:`tlnav_lib.stl.safety_robustness`); T is planning + tracking time (s);
+**non-inflated** map: the ``safety`` of the :class:`~tlnav_lib.stl.Robustness` that the MILP (or,
+for ``"LTL"``, :func:`tlnav_lib.pipeline.run`) measured; T is planning + tracking time (s);
 J the MILP cost ``q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁``.
 """
 
@@ -16,14 +17,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, TYPE_CHECKING
+from typing import Callable, TYPE_CHECKING
 
 import numpy as np
 
 from . import pipeline
 from .baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
+from .labels import Goal
 from .scenario import data_path
-from .stl import safety_robustness
 from .transition_system import build_transition_system
 
 if TYPE_CHECKING:
@@ -32,6 +33,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
     from .milp import MilpSettings, TrackingResult
     from .scenario import Scenario
+    from .stl import Robustness
     from .transition_system import TransitionSystem
 
 __all__ = [
@@ -115,7 +117,8 @@ class PlannerRun:
         alias.
     tracking : TrackingResult or None
     details : dict
-        Extra numbers (planner iterations, MILP sizes...).
+        Extra numbers (planner iterations, ``sizes``: the MILP's
+        :class:`~tlnav_lib.milp.TrackingSizes`...).
     """
 
     planner: str
@@ -131,7 +134,7 @@ class PlannerRun:
     J: float
     length: float
     heading_changes: int
-    tracking: object = None
+    tracking: TrackingResult | None = None
     details: dict = field(default_factory=dict)
 
     @property
@@ -145,12 +148,13 @@ class PlannerRun:
         return self.heading_changes
 
 
-def _run(planner, key, raw, path, grid_map, rho_min, planning_s, tracking, details) -> PlannerRun:
-    sr = safety_robustness(grid_map, path, rho_min)
-    tracking_s = float(tracking.timings["milp_s"]) if tracking is not None else 0.0
+def _run(planner: str, key: str, raw: ArrayLike, path: ArrayLike, rho: Robustness, planning_s: float,
+         tracking: TrackingResult | None, details: dict) -> PlannerRun:
+    """A PlannerRun of ``path`` with the robustness ``rho`` measured on it (no second measurement)."""
+    tracking_s = float(tracking.timings.milp_s) if tracking is not None else 0.0
     return PlannerRun(
         planner=planner, scenario=key, raw_path=np.asarray(raw, float), path=np.asarray(path, float),
-        distances=sr.distances, rho=sr.rho_safety, rho_min=float(rho_min), planning_s=float(planning_s),
+        distances=rho.distances, rho=rho.safety, rho_min=rho.rho_min, planning_s=float(planning_s),
         tracking_s=tracking_s, total_s=float(planning_s) + tracking_s,
         J=float(tracking.J) if tracking is not None else math.nan, length=path_length(path),
         heading_changes=heading_changes(path), tracking=tracking, details=details,
@@ -180,7 +184,7 @@ def track_baseline(scenario: Scenario, base: BaselinePath, *, milp_settings: Mil
     from .milp import track  # cvxpy: only when a baseline is tracked
 
     ref, idx = resample_path(base.path, scenario.inflated_map.cell_size, base.goal_indices)
-    goals = [(n, scenario.regions[n].box, i) for n, i in zip(base.goals, idx)]
+    goals = [Goal(n, scenario.regions[n].box, i) for n, i in zip(base.goals, idx)]
     tr = track(scenario.grid_map, ref, goals=goals, start=scenario.start, controller=scenario.controller,
                settings=milp_settings)
     return ref, tr
@@ -209,34 +213,34 @@ def evaluate_planners(scenario: Scenario, key: str | None = None, *, ts: Transit
 
     key = key or scenario.name
     note = progress or (lambda _text: None)
-    rho_min = scenario.controller.rho_min
     note(f"{key}: LTL")
     # building the transition system is part of the LTL stage's time (NuSMV reads the model too)
     ts = ts if ts is not None else build_transition_system(scenario)
     ts_s = float(ts.build_s)
     ltl = pipeline.run(scenario, stage="ltl", ts=ts)
-    plan: Any = ltl.plan  # a ReferencePlan
+    plan = ltl.plan
     ltl_s = ltl.timings["ltl_s"] + ts_s
     note(f"{key}: LTL + MILP")
     full = pipeline.run(scenario, stage="full", reference=plan, milp_settings=milp_settings)
-    tracking: Any = full.tracking  # a TrackingResult
-    order = [g[0] for g in ltl.goals]
+    tracking = full.tracking
+    assert tracking is not None  # stage "full" always tracks
+    order = [g.name for g in ltl.goals]
     runs = {
-        "LTL": _run("LTL", key, ltl.reference, ltl.reference, scenario.grid_map, rho_min, ltl_s, None,
+        "LTL": _run("LTL", key, ltl.reference, ltl.reference, ltl.rho, ltl_s, None,
                     {"cells": len(plan.cells), "product_states_explored": plan.product_states_explored}),
-        "LTL + MILP": _run("LTL + MILP", key, ltl.reference, tracking.positions, scenario.grid_map, rho_min,
-                           ltl_s, tracking, {"sizes": dict(tracking.sizes)}),
+        "LTL + MILP": _run("LTL + MILP", key, ltl.reference, tracking.positions, tracking.rho,
+                           ltl_s, tracking, {"sizes": tracking.sizes}),
     }
     note(f"{key}: A*")
     astar = plan_astar(scenario, order)
     _, tr = track_baseline(scenario, astar, milp_settings=milp_settings)
-    runs["A*"] = _run("A*", key, astar.path, tr.positions, scenario.grid_map, rho_min, astar.planning_s, tr,
-                      dict(astar.details, raw_length=astar.length, sizes=dict(tr.sizes)))
+    runs["A*"] = _run("A*", key, astar.path, tr.positions, tr.rho, astar.planning_s, tr,
+                      dict(astar.details, raw_length=astar.length, sizes=tr.sizes))
     note(f"{key}: RRT*")
     rrt = rrt_star(scenario, order, settings=rrt_settings)
     _, tr = track_baseline(scenario, rrt, milp_settings=milp_settings)
-    runs["RRT*"] = _run("RRT*", key, rrt.path, tr.positions, scenario.grid_map, rho_min, rrt.planning_s, tr,
-                        dict(rrt.details, raw_length=rrt.length, sizes=dict(tr.sizes)))
+    runs["RRT*"] = _run("RRT*", key, rrt.path, tr.positions, tr.rho, rrt.planning_s, tr,
+                        dict(rrt.details, raw_length=rrt.length, sizes=tr.sizes))
     return {p: runs[p] for p in PLANNERS}
 
 

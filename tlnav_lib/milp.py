@@ -75,9 +75,10 @@ from .errors import ConfigError, InfeasibleError, SolverError, TimeLimitError, T
 from .labels import deepest_in_visit, label_bounds, labels_of
 from .maps import Box, GridMap
 from .scenario import controller_settings
-from .stl import goal_robustness
+from .stl import Robustness, phi_robustness
 
-__all__ = ["HIGHS_DEFAULTS", "MODES", "MilpSettings", "TrackingResult", "Tracker", "track", "ctrl_attr"]
+__all__ = ["HIGHS_DEFAULTS", "MODES", "MilpSettings", "TrackingResult", "TrackingSizes", "TrackingTimings", "Tracker",
+           "track", "ctrl_attr"]
 
 
 #: HiGHS options used unless :attr:`MilpSettings.highs_options` overrides them. The sub-MIP
@@ -204,6 +205,73 @@ class MilpSettings:
 
 
 @dataclass(frozen=True)
+class TrackingSizes:
+    """Sizes of the tracking MILP (:attr:`TrackingResult.sizes`).
+
+    Attributes
+    ----------
+    variables : int
+        Scalar variables (the largest window's).
+    binaries : int
+        Binary variables (the largest window's).
+    constraints : int
+        Scalar constraint rows, equalities and inequalities (the largest window's).
+    horizon : int
+        Steps ``H`` of the whole trajectory.
+    boxes : int
+        Safe boxes offered to the MILP in the last round (0 with safety off).
+    pairs : int
+        (segment, candidate box) pairs, summed over the windows.
+    windows : int
+        MILPs solved per round: 1 unless the horizon is longer than
+        ``MilpSettings.max_horizon_steps`` (0 for a task already done at the start).
+    """
+
+    variables: int
+    binaries: int
+    constraints: int
+    horizon: int
+    boxes: int
+    pairs: int
+    windows: int
+
+
+@dataclass(frozen=True)
+class TrackingTimings:
+    """Where the time of one :func:`track` went (:attr:`TrackingResult.timings`), seconds.
+
+    Summed over Algorithm 1's rounds and the windows of a long horizon; the parts overlap
+    nothing, and ``milp_s`` is the wall clock of the whole call (the parts plus bookkeeping).
+
+    Attributes
+    ----------
+    boxes_s : float
+        Free boxes along the reference and the candidate boxes of each segment.
+    compile_s : float
+        cvxpy to HiGHS (near 0 on a :class:`Tracker` re-solve after a change of q1, q2).
+    lp_relaxation_s : float
+        The LP relaxation solved for the MIP start and the LP bound.
+    solve_s : float
+        HiGHS on the MILP.
+    simulate_s : float
+        The unicycle simulation (and its distance to the walls).
+    lp_bound_s : float
+        The whole-horizon LP relaxation solved for ``MilpSettings.lp_bound`` when the horizon was
+        windowed; 0 otherwise.
+    milp_s : float
+        Wall clock of the whole call.
+    """
+
+    boxes_s: float = 0.0
+    compile_s: float = 0.0
+    lp_relaxation_s: float = 0.0
+    solve_s: float = 0.0
+    simulate_s: float = 0.0
+    lp_bound_s: float = 0.0
+    milp_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class TrackingResult:
     """The tracked trajectory and how it was found.
 
@@ -225,28 +293,20 @@ class TrackingResult:
         ``Σ_k ‖y_k − τ_k‖₁`` (m).
     max_tracking_error : float
         ``max_k ‖y_k − τ_k‖₂`` (m).
-    rho : dict
-        ``safety``: min distance (m) of the samples to the raw map's walls; ``margin``: safety − rho_min;
-        ``goal``: :func:`tlnav_lib.stl.goal_robustness` of the samples, the robustness of the
-        sequenced reach ``F(g1 ∧ F(g2 ∧ …))`` with box-depth predicates (m; +inf without goals);
-        ``unicycle_safety`` / ``unicycle_margin``: the same for the simulated unicycle (NaN when not
-        simulated).
-    sizes : dict
-        ``variables``, ``binaries``, ``constraints`` (scalar rows; the largest window's),
-        ``horizon`` (steps H), ``boxes`` (safe boxes offered), ``pairs`` ((segment, candidate box)
-        pairs, summed over windows), ``windows`` (MILPs solved per round: 1 unless the horizon is
-        longer than ``MilpSettings.max_horizon_steps``).
+    rho : Robustness
+        :func:`tlnav_lib.stl.phi_robustness` of the samples on the raw map (``safety``: min
+        distance (m) to the walls, ``margin``: safety − rho_min, ``goal``: the robustness of the
+        sequenced reach ``F(g1 ∧ F(g2 ∧ …))``, m, +inf without goals), with ``unicycle_safety`` /
+        ``unicycle_margin`` of the simulated unicycle (NaN when not simulated).
+    sizes : TrackingSizes
+        Variables, binaries and constraints of the MILP, horizon, boxes, pairs, windows.
     status : str
         Solver status of the last round (``"optimal"``...), plus a note if ρ stayed below rho_min.
     iterations : int
         Rounds of Algorithm 1 performed.
-    timings : dict
-        Seconds, summed over rounds and windows: ``boxes_s`` (free boxes and candidates),
-        ``compile_s`` (cvxpy to HiGHS; near 0 on a :class:`Tracker` re-solve after a change of q1,
-        q2), ``lp_relaxation_s`` (the LP relaxation for the MIP start and the bound), ``solve_s``
-        (HiGHS on the MILP), ``simulate_s`` (the unicycle), ``lp_bound_s`` (the whole-horizon LP
-        relaxation solved for ``MilpSettings.lp_bound`` when the horizon was windowed; 0 otherwise),
-        ``milp_s`` (wall clock of the whole call).
+    timings : TrackingTimings
+        Seconds, summed over rounds and windows: free boxes, compilation, LP relaxation, HiGHS,
+        unicycle, LP bound, and ``milp_s``, the wall clock of the whole call.
     unicycle : object or None
         The :class:`~tlnav_lib.dynamics.UnicycleTrajectory` of the last round.
     boxes : tuple of Box
@@ -280,11 +340,11 @@ class TrackingResult:
     sum_u1: float
     tracking_error: float
     max_tracking_error: float
-    rho: dict
-    sizes: dict
+    rho: Robustness
+    sizes: TrackingSizes
     status: str
     iterations: int
-    timings: dict
+    timings: TrackingTimings
     unicycle: Any = None
     boxes: tuple = ()
     box_of_segment: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
@@ -1731,14 +1791,7 @@ class Tracker:
         q1, q2 = float(controller.q1), float(controller.q2)
         sum_u1 = float(np.abs(U).sum())
         err = float(np.abs(pos - ref).sum())
-        d = gm.signed_distance(pos)
-        rho = dict(
-            safety=float(d.min()),
-            margin=float(d.min()) - rho_min,
-            goal=goal_robustness(pos, [g.box for g in r.goals]) if r.goals else math.inf,
-            unicycle_safety=r.uni_d,
-            unicycle_margin=r.uni_d - rho_min,
-        )
+        rho = phi_robustness(gm, pos, r.goals, rho_min, unicycle_safety=r.uni_d)
         if s.safety:
             shr = r.ctx.shr
             box_of_segment = np.concatenate([p.box_of_segment for p in parts])
@@ -1750,7 +1803,7 @@ class Tracker:
         else:
             boxes, box_of_segment = (), np.full(H, -1)
         size = [p.built.problem.size_metrics for p in parts]
-        sizes = dict(
+        sizes = TrackingSizes(
             variables=max(int(m.num_scalar_variables) for m in size),
             binaries=max(int(p.built.num_binaries) for p in parts),
             constraints=max(int(m.num_scalar_eq_constr + m.num_scalar_leq_constr) for m in size),
@@ -1781,7 +1834,7 @@ class Tracker:
             sizes=sizes,
             status=status,
             iterations=r.rounds,
-            timings=timings,
+            timings=TrackingTimings(**timings),
             unicycle=r.uni,
             boxes=boxes,
             box_of_segment=box_of_segment,
@@ -1821,8 +1874,9 @@ def track(
     reference : array_like, shape (N, 2)
         Reference waypoints ``τ_k`` in metres, one per time step (``N >= 1``; a single waypoint
         is a task already done at the start: the vehicle stays at rest).
-    goals : iterable of (name, Box, index)
-        Goal region visits in the plan's order with the path index where each visit begins. The
+    goals : iterable of Goal
+        Goal region visits (:class:`~tlnav_lib.labels.Goal`, or plain ``(name, Box, step)``
+        triples) in the plan's order with the path index where each visit begins. The
         sample where the reference is deepest in the visit is held ``goal_margin_m`` deep (less
         where the safe part of the region is smaller, and relaxed to the solver tolerance with a
         warning when that is infeasible); if the last goal holds the end of the reference it must
@@ -1917,13 +1971,10 @@ def _at_rest(grid_map, ref, start, goals, controller, rho_min, t_all) -> Trackin
         t=z.copy(), x=pos[:, 0].copy(), y=pos[:, 1].copy(), vx=z.copy(), vy=z.copy(), ax=e, ay=e.copy(),
         reference=np.asarray(ref, float).copy(), J=0.0, sum_u1=0.0,
         tracking_error=float(np.abs(pos - ref).sum()), max_tracking_error=float(np.linalg.norm(pos - ref, axis=1).max()),
-        rho=dict(safety=d, margin=d - rho_min,
-                 goal=goal_robustness(pos, [g.box for g in goals]) if goals else math.inf,
-                 unicycle_safety=d, unicycle_margin=d - rho_min),
-        sizes=dict(variables=0, binaries=0, constraints=0, horizon=0, boxes=0, pairs=0, windows=0),
+        rho=phi_robustness(grid_map, pos, goals, rho_min, unicycle_safety=d),
+        sizes=TrackingSizes(variables=0, binaries=0, constraints=0, horizon=0, boxes=0, pairs=0, windows=0),
         status="at rest (the task holds at the start)", iterations=0,
-        timings=dict(boxes_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0, lp_relaxation_s=0.0, lp_bound_s=0.0,
-                     milp_s=time.perf_counter() - t_all),
+        timings=TrackingTimings(milp_s=time.perf_counter() - t_all),
         warnings=("the spec already holds at the start: the vehicle stays at rest",),
     )
 
@@ -1937,7 +1988,7 @@ def _mip_bound(built: _Built) -> float | None:
 
 
 def ctrl_attr(controller, name):
-    """Attribute ``name`` of the controller settings, or a TlnavError naming the missing setting.
+    """Attribute ``name`` of the controller settings, or a ConfigError naming the missing setting.
 
     Parameters
     ----------

@@ -14,16 +14,28 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Mapping, NotRequired, TypedDict, cast, overload
 
 import numpy as np
 
 from .errors import ConfigError, InfeasibleError, NoPlanError, SpecViolationError
-from .maps import GridMap
-from .scenario import OBSTACLE, Scenario
+from .labels import Goal, deepest_in_visit, labels_of
+from .maps import Box, GridMap
+from .scenario import OBSTACLE, ControllerSettings, Scenario
+from .stl import Robustness, phi_robustness
 from .transition_system import TransitionSystem, build_transition_system
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from .ltl import Formula
+    from .milp import MilpSettings, Tracker, TrackingResult
+    from .product import ReferencePlan
+    from .spec_check import LabelWord, SpecVerdict
+    from .stl_milp import StlMilpResult
+
 __all__ = [
-    "STAGES", "RHO_DEFINITIONS", "PipelineResult", "spec_regions", "milp_goals", "reference_word",
+    "STAGES", "RHO_DEFINITIONS", "PipelineTimings", "PipelineResult", "spec_regions", "milp_goals", "reference_word",
     "rest_instead_of_cycle", "retime", "steps_per_move", "MAX_REROUTES", "run", "preview", "verify_result",
 ]
 
@@ -37,6 +49,23 @@ RHO_DEFINITIONS = {
     "goal": "min over the goals, in the plan's order, of how deep (L-infinity, m) the path gets into each "
             "goal box (the last one at the final sample); > 0 means every goal is reached in order",
 }
+
+
+class PipelineTimings(TypedDict):
+    """Where the time of one :func:`run` went, seconds (the ``timings`` of :meth:`PipelineResult.to_json`).
+
+    A TypedDict, not a dataclass: these keys are the JSON output's ``timings`` object, and
+    ``tlnav plan`` merges them with its own parts (imports, loading, transition system).
+    """
+
+    #: The LTL stage (the transition system's build too, if :func:`run` built it).
+    ltl_s: float
+    #: The MILP stage (0 for ``stage="ltl"``).
+    milp_s: float
+    #: The independent spec check (only when ``verify``).
+    check_s: NotRequired[float]
+    #: The whole call.
+    total_s: float
 
 
 @dataclass(frozen=True)
@@ -53,13 +82,15 @@ class PipelineResult:
         The MILP stage's result (None for ``stage="ltl"``).
     reference : ndarray, shape (N, 2)
         The waypoints given to the MILP (metres), one per time step.
-    goals : tuple of (str, Box, int)
-        Goal regions with the reference index where the plan enters them.
-    rho : dict
-        ``safety``, ``margin``, ``goal`` in metres (see :data:`RHO_DEFINITIONS`).
+    goals : tuple of Goal
+        Goal region visits (:class:`~tlnav_lib.labels.Goal`) with the reference step where each
+        visit begins.
+    rho : Robustness
+        ``safety``, ``margin``, ``goal`` in metres (see :data:`RHO_DEFINITIONS`) of the tracked
+        samples (``tracking.rho`` itself), or of the reference path for ``stage="ltl"``.
     rho_min : float
         Required clearance (m).
-    timings : dict
+    timings : PipelineTimings
         Seconds: ``ltl_s`` (transition system build if done here + LTL stage), ``milp_s``,
         ``check_s`` (the independent spec check), ``total_s``.
     warnings : tuple of str
@@ -79,15 +110,15 @@ class PipelineResult:
     """
 
     scenario: str
-    plan: object
-    tracking: object | None
+    plan: ReferencePlan
+    tracking: TrackingResult | None
     reference: np.ndarray
-    goals: tuple
-    rho: dict
+    goals: tuple[Goal, ...]
+    rho: Robustness
     rho_min: float
-    timings: dict = field(default_factory=dict)
-    warnings: tuple = ()
-    verdict: object = None
+    timings: PipelineTimings = field(default_factory=lambda: PipelineTimings(ltl_s=0.0, milp_s=0.0, total_s=0.0))
+    warnings: tuple[str, ...] = ()
+    verdict: SpecVerdict | None = None
     loop_start: int | None = None
     timed: dict | None = None
 
@@ -105,8 +136,8 @@ class PipelineResult:
             u = tr.unicycle
             if u is not None:
                 uni = {k: _list(getattr(u, k)) for k in ("t", "x", "y", "theta", "v", "omega")}
-            milp = {"variables": int(tr.sizes.get("variables", 0)), "binaries": int(tr.sizes.get("binaries", 0)),
-                    "constraints": int(tr.sizes.get("constraints", 0)), "status": str(tr.status),
+            milp = {"variables": int(tr.sizes.variables), "binaries": int(tr.sizes.binaries),
+                    "constraints": int(tr.sizes.constraints), "status": str(tr.status),
                     "iterations": int(tr.iterations)}
         return {
             "scenario": self.scenario,
@@ -121,11 +152,11 @@ class PipelineResult:
             "warnings": list(self.warnings),
             "trajectory": traj,
             "unicycle": uni,
-            "rho": {k: _num(v) for k, v in self.rho.items()},
+            "rho": self.rho.to_json(),
             "rho_min": self.rho_min,
             "rho_definitions": dict(RHO_DEFINITIONS),
             "J": None if tr is None else _num(tr.J),
-            "timings": {k: _num(v) for k, v in self.timings.items()},
+            "timings": {k: _num(v) for k, v in cast("Mapping[str, float]", self.timings).items()},
             "milp": milp,
             "spec_satisfied": self.spec_satisfied,
             "verdict": None if self.verdict is None else self.verdict.to_json(),
@@ -134,16 +165,16 @@ class PipelineResult:
         }
 
 
-def _num(v):
+def _num(v: float) -> float | None:
     v = float(v)
     return v if math.isfinite(v) else None
 
 
-def _list(a):
+def _list(a: ArrayLike) -> list:
     return np.asarray(a, dtype=float).tolist()
 
 
-def spec_regions(scenario: Scenario, spec: str) -> dict:
+def spec_regions(scenario: Scenario, spec: str) -> dict[str, Box]:
     """The scenario's regions that ``spec`` names (``{name: Box}``, scenario order; no ``obstacle``).
 
     Parameters
@@ -160,8 +191,9 @@ def spec_regions(scenario: Scenario, spec: str) -> dict:
     return {n: r.box for n, r in scenario.regions.items() if n in names and n != OBSTACLE}
 
 
-def milp_goals(scenario: Scenario, plan, regions: dict | None = None) -> tuple[np.ndarray, tuple, tuple]:
-    """Reference waypoints and ``(name, Box, index)`` goal visits for the MILP from a reference plan.
+def milp_goals(scenario: Scenario, plan: ReferencePlan,
+               regions: dict[str, Box] | None = None) -> tuple[np.ndarray, tuple[Goal, ...], tuple[str, ...]]:
+    """Reference waypoints and the goal visits (:class:`~tlnav_lib.labels.Goal`) for the MILP from a reference plan.
 
     Every visit counts, not only the first: each maximal run of waypoints inside a region the spec
     names (``regions``, default :func:`spec_regions`) is one visit, with the index where it begins,
@@ -183,11 +215,9 @@ def milp_goals(scenario: Scenario, plan, regions: dict | None = None) -> tuple[n
     Returns
     -------
     reference : ndarray, shape (N, 2)
-    goals : tuple of (str, Box, int)
+    goals : tuple of Goal
     warnings : tuple of str
     """
-    from .labels import labels_of
-
     ref = np.asarray(plan.path, dtype=float).reshape(-1, 2)
     regions = spec_regions(scenario, plan.spec) if regions is None else regions
     goals = []
@@ -196,19 +226,17 @@ def milp_goals(scenario: Scenario, plan, regions: dict | None = None) -> tuple[n
         starts = inside & ~np.vstack([np.zeros((1, inside.shape[1]), bool), inside[:-1]])
         for k, r in zip(*np.nonzero(starts)):
             name = list(regions)[r]
-            goals.append((name, regions[name], int(k)))
+            goals.append(Goal(name, regions[name], int(k)))
     return ref, tuple(goals), ()
 
 
-def _letters(ref: np.ndarray, regions: dict) -> list:
-    from .labels import labels_of
-
+def _letters(ref: np.ndarray, regions: dict[str, Box]) -> list[frozenset[str]]:
     names = list(regions)
     inside = labels_of(ref, regions) if names else np.zeros((len(ref), 0), bool)
     return [frozenset(n for n, b in zip(names, row) if b) for row in inside]
 
 
-def reference_word(ref: np.ndarray, regions: dict, loop_start: int | None):
+def reference_word(ref: np.ndarray, regions: dict[str, Box], loop_start: int | None) -> LabelWord:
     """The reference's label word (a :class:`~tlnav_lib.spec_check.LabelWord`); it rests at its end if not a lasso.
 
     Parameters
@@ -230,7 +258,7 @@ def reference_word(ref: np.ndarray, regions: dict, loop_start: int | None):
     return LabelWord(prefix=tuple(letters[:loop_start]), loop=tuple(letters[loop_start:-1]) or (letters[-1],))
 
 
-def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict, loop_start: int | None) -> bool:
+def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict[str, Box], loop_start: int | None) -> bool:
     """Whether stopping at the lasso's loop point for ever satisfies ``spec`` as well as its cycle does.
 
     The grid has no self-loops, so a reach-avoid lasso closes with a 2-cycle; a vehicle can stay.
@@ -255,7 +283,12 @@ def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict, loop_start:
     return holds(spec, LabelWord(prefix=tuple(letters[:loop_start]), loop=(letters[loop_start],)))
 
 
-def retime(ref: np.ndarray, steps_per_move: int, labels=None):
+@overload
+def retime(ref: np.ndarray, steps_per_move: int, labels: None = None) -> np.ndarray: ...
+@overload
+def retime(ref: np.ndarray, steps_per_move: int, labels: ArrayLike) -> tuple[np.ndarray, np.ndarray]: ...
+def retime(ref: np.ndarray, steps_per_move: int,
+           labels: ArrayLike | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The reference with every move split into ``steps_per_move`` equal steps (m, one per MILP step).
 
     With ``labels`` ((N, R) bool, one row per waypoint) also returns the re-timed waypoints'
@@ -291,7 +324,7 @@ def retime(ref: np.ndarray, steps_per_move: int, labels=None):
     return out, np.vstack([lab[src.ravel()], lab[-1:]])
 
 
-def steps_per_move(ref: np.ndarray, controller) -> int:
+def steps_per_move(ref: np.ndarray, controller: ControllerSettings) -> int:
     """MILP steps per reference move so that the reference asks for at most half of ``v_max``.
 
     One waypoint per step (the paper's setting) moves one cell per ``dt``: 1 m/s on a 1 m grid
@@ -317,7 +350,7 @@ def steps_per_move(ref: np.ndarray, controller) -> int:
     return max(1, int(math.ceil(move / (speed * float(controller.dt)) - 1e-9)))
 
 
-def _has_next(f) -> bool:
+def _has_next(f: str | Formula) -> bool:
     from .ltl import parse_ltl
 
     stack = [parse_ltl(f) if isinstance(f, str) else f]
@@ -334,12 +367,12 @@ def _has_next(f) -> bool:
 MAX_REROUTES = 5
 
 
-def _passage_cell(err, plan):
+def _passage_cell(err: InfeasibleError, plan: ReferencePlan) -> tuple[int, ...] | None:
     """The grid cell of the reference where the safe corridor broke (``err.kind == "passage"``), or None."""
-    if getattr(err, "kind", "") != "passage" or not len(plan.cells):
+    if err.kind != "passage" or err.step is None or not len(plan.cells):
         return None
-    n = max(1, int(getattr(err, "steps_per_move", 1)))
-    of_step = getattr(err, "waypoint_of_step", None)
+    n = max(1, int(err.steps_per_move))
+    of_step = err.waypoint_of_step
     step = int(err.step)
     k = (int(of_step[min(step, len(of_step) - 1)]) if of_step is not None else step) // n
     k = min(k, len(plan.cells) - 1)
@@ -347,8 +380,9 @@ def _passage_cell(err, plan):
     return None if cell == tuple(plan.cells[0]) else cell
 
 
-def _tracker(trackers: dict, scenario: Scenario, ref, goals, loop_start, labels, regions, milp_settings,
-             create: bool = True):
+def _tracker(trackers: dict, scenario: Scenario, ref: np.ndarray, goals: tuple[Goal, ...], loop_start: int | None,
+             labels: np.ndarray | None, regions: dict[str, Box], milp_settings: MilpSettings | None,
+             create: bool = True) -> Tracker | None:
     """The caller's :class:`~tlnav_lib.milp.Tracker` for this re-timed reference (a new one if none;
     None if none and not ``create``)."""
     from .milp import Tracker
@@ -369,7 +403,9 @@ def _tracker(trackers: dict, scenario: Scenario, ref, goals, loop_start, labels,
     return tr
 
 
-def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings, trackers=None, preview: bool = False):
+def _track_plan(scenario: Scenario, plan: ReferencePlan, regions: dict[str, Box], milp_settings: MilpSettings | None,
+                trackers: dict | None = None, preview: bool = False
+                ) -> tuple[TrackingResult, np.ndarray, tuple[Goal, ...], int | None, tuple[str, ...]] | None:
     """The MILP stage for one reference plan: returns (tracking, ref, goals, loop_start, notes).
 
     ``preview``: the kept Tracker's :meth:`~tlnav_lib.milp.Tracker.preview` instead (None if none)."""
@@ -377,9 +413,9 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings, trackers
 
     ref, goals, notes = milp_goals(scenario, plan, regions)
     loop_start = plan.loop_start
-    if rest_instead_of_cycle(plan.spec, ref, regions, loop_start):
+    if loop_start is not None and rest_instead_of_cycle(plan.spec, ref, regions, loop_start):
         ref = ref[: loop_start + 1]
-        goals = tuple(g for g in goals if g[2] <= loop_start)
+        goals = tuple(g for g in goals if g.step <= loop_start)
         notes += (f"the lasso's cycle is not flown: staying at rest at {tuple(np.round(ref[-1], 3).tolist())} "
                   "after the prefix satisfies the spec as well",)
         loop_start = None
@@ -390,8 +426,6 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings, trackers
     # point is held instead of the end, which must come back to it at rest).
     hold = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
     n = steps_per_move(ref, c)
-    from .labels import deepest_in_visit, labels_of
-
     lab0 = labels_of(ref, regions) if regions else np.zeros((len(ref), 0), bool)
     for attempt in range(2):
         tref, tlab = retime(ref, n, lab0)
@@ -400,24 +434,26 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings, trackers
         extra = np.zeros(len(tref), dtype=int)
         if len(tref) > 1:
             extra[0] += hold
-            for _, box, k in goals:
-                extra[deepest_in_visit(ref, box, k) * n] += hold
+            for g in goals:
+                extra[deepest_in_visit(ref, g.box, g.step) * n] += hold
             if loop_start is None:
                 extra[-1] += hold
         idx = np.repeat(np.arange(len(tref)), 1 + extra)
         first = np.concatenate([[0], np.cumsum(1 + extra)[:-1]])  # new index of each waypoint's first copy
         last = first + extra  # ... and of its last copy
         tref, tlab = tref[idx], tlab[idx]
-        tgoals = tuple((a, b, int(first[k * n])) for a, b, k in goals)
+        tgoals = tuple(g._replace(step=int(first[g.step * n])) for g in goals)
         tloop = None if loop_start is None else int(last[loop_start * n])
         if preview:
+            assert trackers is not None  # pipeline.preview requires them
             # the re-timing the last full run solved: the first, or the doubled one if the first failed
             tr = _tracker(trackers, scenario, tref, tgoals, tloop, tlab if regions else None, regions,
                           milp_settings, create=False)
             if tr is not None and tr.has_solution:
-                tracking = tr.preview(c)
-                if tracking is None:
+                shown = tr.preview(c)
+                if shown is None:
                     return None
+                tracking = shown
                 break
             if attempt:
                 return None
@@ -429,8 +465,10 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings, trackers
                                  settings=milp_settings, regions=regions, loop_start=tloop,
                                  reference_labels=tlab if regions else None)
             else:
-                tracking = _tracker(trackers, scenario, tref, tgoals, tloop, tlab if regions else None, regions,
-                                    milp_settings).track(c)
+                kept = _tracker(trackers, scenario, tref, tgoals, tloop, tlab if regions else None, regions,
+                                milp_settings)
+                assert kept is not None  # created when missing
+                tracking = kept.track(c)
             break
         except InfeasibleError as e:
             e.steps_per_move, e.waypoint_of_step = n, idx
@@ -443,19 +481,21 @@ def _track_plan(scenario: Scenario, plan, regions: dict, milp_settings, trackers
     return tracking, tref, tgoals, tloop, notes + tuple(tracking.warnings)
 
 
-def _verify_and_time(scenario: Scenario, spec, ref, tracking, loop_start, verify: bool, timings: dict, t0: float):
-    """:func:`verify_result` when ``verify`` (its time in ``timings["check_s"]``), then ``timings["total_s"]``."""
-    verdict = None
-    if verify:
-        t2 = time.perf_counter()
-        verdict = verify_result(scenario, spec, ref, tracking, loop_start)
-        timings["check_s"] = time.perf_counter() - t2
-    timings["total_s"] = time.perf_counter() - t0
-    return verdict
+def _verify_and_time(scenario: Scenario, spec: str, ref: np.ndarray, tracking: TrackingResult | None,
+                     loop_start: int | None, verify: bool, t_ltl: float, t_milp: float,
+                     t0: float) -> tuple[SpecVerdict | None, PipelineTimings]:
+    """:func:`verify_result` when ``verify``, and the timings (the check's in ``check_s``, ``total_s`` since ``t0``)."""
+    if not verify:
+        return None, {"ltl_s": t_ltl, "milp_s": t_milp, "total_s": time.perf_counter() - t0}
+    t2 = time.perf_counter()
+    verdict = verify_result(scenario, spec, ref, tracking, loop_start)
+    check_s = time.perf_counter() - t2
+    return verdict, {"ltl_s": t_ltl, "milp_s": t_milp, "check_s": check_s, "total_s": time.perf_counter() - t0}
 
 
 def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None = None,
-        milp_settings=None, reference=None, spec: str | None = None, verify: bool = True,
+        milp_settings: MilpSettings | None = None, reference: ReferencePlan | None = None, spec: str | None = None,
+        verify: bool = True,
         trackers: dict | None = None, reroute: bool | None = None) -> PipelineResult:
     """Plan with the LTL stage, then (``stage="full"``) track the path with the safe MILP.
 
@@ -510,8 +550,9 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     return result
 
 
-def preview(scenario: Scenario, *, trackers: dict, ts: TransitionSystem | None = None, milp_settings=None,
-            reference=None, spec: str | None = None, verify: bool = True) -> PipelineResult | None:
+def preview(scenario: Scenario, *, trackers: dict, ts: TransitionSystem | None = None,
+            milp_settings: MilpSettings | None = None, reference: ReferencePlan | None = None, spec: str | None = None,
+            verify: bool = True) -> PipelineResult | None:
     """A live preview of :func:`run` after a q1, q2 or rho_min change, or None when there is none.
 
     Instead of the MILP, :meth:`tlnav_lib.milp.Tracker.preview` of the Tracker that an earlier
@@ -542,8 +583,8 @@ def preview(scenario: Scenario, *, trackers: dict, ts: TransitionSystem | None =
                 verify=verify, trackers=trackers, reroute=False, preview=True)
 
 
-def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_settings, reference,
-         spec: str | None, verify: bool, trackers: dict | None, reroute: bool | None,
+def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_settings: MilpSettings | None,
+         reference: ReferencePlan | None, spec: str | None, verify: bool, trackers: dict | None, reroute: bool | None,
          preview: bool) -> PipelineResult | None:
     """:func:`run` (``preview=False``, never None) and :func:`preview`."""
     if stage not in STAGES:
@@ -569,7 +610,7 @@ def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_se
         plan = reference
     t_ltl = time.perf_counter() - t0
     regions = spec_regions(scenario, plan.spec)
-    notes = ()
+    notes: tuple[str, ...] = ()
     uses_next = _has_next(plan.spec)
     if uses_next:
         notes += ("the spec uses X (next): the trajectory is checked on its label word with repeats removed, "
@@ -579,7 +620,7 @@ def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_se
     t_milp = 0.0
     if stage == "full":
         t1 = time.perf_counter()
-        blocked = []
+        blocked: list[tuple[int, ...]] = []
         while True:
             try:
                 out = _track_plan(scenario, plan, regions, milp_settings, trackers, preview)
@@ -609,19 +650,13 @@ def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_se
                       f"(rho_min = {rho_min:g} m) could not follow the reference (a passage too narrow, or a region "
                       "edge too close to a wall), so they were blocked on the planning grid",)
         t_milp = time.perf_counter() - t1
-        # the MILP already measured these on its samples, with the same definitions
-        rho = {k: float(tracking.rho[k]) for k in ("safety", "margin", "goal")}
+        rho = tracking.rho  # measured by the MILP stage on its samples (stl.phi_robustness)
     else:
-        from .stl import goal_robustness
-
         ref, goals, more = milp_goals(scenario, plan, regions)
         loop_start = plan.loop_start
         notes += more
-        d = scenario.grid_map.signed_distance(ref)
-        rho = {"safety": float(d.min()), "margin": float(d.min()) - rho_min,
-               "goal": float(goal_robustness(ref, [b for _, b, _ in goals])) if goals else math.inf}
-    timings = {"ltl_s": t_ltl, "milp_s": t_milp}
-    verdict = _verify_and_time(scenario, plan.spec, ref, tracking, loop_start, verify, timings, t0)
+        rho = phi_robustness(scenario.grid_map, ref, goals, rho_min)
+    verdict, timings = _verify_and_time(scenario, plan.spec, ref, tracking, loop_start, verify, t_ltl, t_milp, t0)
     result = PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=goals,
                             rho=rho, rho_min=rho_min, timings=timings,
                             warnings=tuple(plan.warnings) + notes, verdict=verdict, loop_start=loop_start)
@@ -644,7 +679,8 @@ def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_se
     return result
 
 
-def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking, loop_start: int | None):
+def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking: TrackingResult | StlMilpResult | None,
+                  loop_start: int | None) -> SpecVerdict:
     """The independent verdict on a result: the spec evaluated on the flown label word.
 
     With a tracking result, the word of its exact ZOH arcs (``obstacle`` where the motion comes
@@ -659,8 +695,8 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking, loop
         The LTL spec to check.
     ref : ndarray, shape (N, 2)
         The reference waypoints in metres (used only when ``tracking`` is None).
-    tracking : TrackingResult or None
-        The MILP's result (anything with ``x, y, vx, vy, ax, ay``, see
+    tracking : TrackingResult, StlMilpResult or None
+        The MILP's result (its ``x, y, vx, vy, ax, ay``, see
         :func:`tlnav_lib.spec_check.verify_trajectory`), or None for the LTL stage.
     loop_start : int or None
         Where the repeated cycle starts: a sample index of ``tracking``, or an index into ``ref``
@@ -680,7 +716,8 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking, loop
     return check_spec(spec, reference_word(ref, regions, loop_start))
 
 
-def _run_timed(scenario: Scenario, text: str, *, stage, ts, milp_settings, verify, t0) -> PipelineResult:
+def _run_timed(scenario: Scenario, text: str, *, stage: str, ts: TransitionSystem | None,
+               milp_settings: MilpSettings | None, verify: bool, t0: float) -> PipelineResult:
     """:func:`run` for a timed spec (:mod:`tlnav_lib.timed`): route, schedule, MILP with the timing, evidence."""
     from .errors import TimingError
     from .labels import label_bounds, labels_of
@@ -702,13 +739,13 @@ def _run_timed(scenario: Scenario, text: str, *, stage, ts, milp_settings, verif
     # (a lasso whose loop point can be a resting place was cut there by choose_route; a real
     # recurrence was refused)
     t_ltl = time.perf_counter() - t0
-    notes = (choice.note,)
+    notes: tuple[str, ...] = (choice.note,)
     settings = milp_settings or MilpSettings()
     path = np.asarray(plan.path, float)
     lab_path = labels_of(path, regions) if regions else np.zeros((len(path), 0), bool)
     tracking = None
     t1 = time.perf_counter()
-    errors = []
+    errors: list[str] = []
     sc = choice.schedules[0]
     if stage == "full":
         from .milp import track
@@ -716,7 +753,7 @@ def _run_timed(scenario: Scenario, text: str, *, stage, ts, milp_settings, verif
         for sc in choice.schedules:
             tref, tlab = sc.reference, lab_path[sc.source]
             H = len(tref) - 1
-            tgoals = tuple((n, regions[n], k) for n, _, k in sc.goals if n in regions)
+            tgoals = tuple(g._replace(box=regions[g.name]) for g in sc.goals if g.name in regions)
             # one MILP over the whole horizon: the windows are absolute times (no receding windows)
             st = replace(settings, max_horizon_steps=max(settings.max_horizon_steps, H))
             bounds = label_bounds(tref, regions, tol=st.tolerance_m * 1e-3, labels=tlab).sample.copy() if regions \
@@ -747,16 +784,11 @@ def _run_timed(scenario: Scenario, text: str, *, stage, ts, milp_settings, verif
             notes += (f"slower schedules could not be tracked ({'; '.join(errors)})",)
         ref = tref
         pos = tracking.positions
-        rho = {k: float(tracking.rho[k]) for k in ("safety", "margin", "goal")}
+        rho = tracking.rho
     else:
-        from .stl import goal_robustness
-
         ref = pos = sc.reference
-        d = scenario.grid_map.signed_distance(ref)
-        goals_ref = [regions[n] for n, _, _ in sc.goals if n in regions]
-        rho = {"safety": float(d.min()), "margin": float(d.min()) - rho_min,
-               "goal": float(goal_robustness(ref, goals_ref)) if goals_ref else math.inf}
-        tgoals = tuple((n, regions[n], k) for n, _, k in sc.goals if n in regions)
+        tgoals = tuple(g._replace(box=regions[g.name]) for g in sc.goals if g.name in regions)
+        rho = phi_robustness(scenario.grid_map, ref, tgoals, rho_min)
     t_milp = time.perf_counter() - t1
     sig = timed_signals(pos, all_boxes, scenario.grid_map, rho_min)
     from .stl import robustness
@@ -767,9 +799,8 @@ def _run_timed(scenario: Scenario, text: str, *, stage, ts, milp_settings, verif
                  operators=[{k: (_num(v) if k == "robustness" else v) for k, v in o.items()} for o in ops],
                  route=choice.note, order=list(choice.order), candidates=[dict(x) for x in choice.candidates],
                  speed_fraction=sc.speed_fraction, horizon_s=(len(ref) - 1) * dt)
-    timings = {"ltl_s": t_ltl, "milp_s": t_milp}
     # the user's task (its untimed abstraction), not the visiting order chosen for it
-    verdict = _verify_and_time(scenario, tspec.untimed, ref, tracking, None, verify, timings, t0)
+    verdict, timings = _verify_and_time(scenario, tspec.untimed, ref, tracking, None, verify, t_ltl, t_milp, t0)
     result = PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=tgoals,
                             rho=rho, rho_min=rho_min, timings=timings, warnings=tuple(plan.warnings) + notes,
                             verdict=verdict, loop_start=None, timed=timed)

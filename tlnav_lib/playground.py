@@ -32,8 +32,9 @@ import math
 import os
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
@@ -53,6 +54,7 @@ from .errors import (
 from .maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map, save_text_map
 from .scenario import (
     OBSTACLE,
+    ControllerSettings,
     Region,
     Scenario,
     paper_scenario,
@@ -60,6 +62,13 @@ from .scenario import (
     scenario_to_toml,
     validate_scenario,
 )
+
+if TYPE_CHECKING:
+    from .milp import MilpSettings, TrackingResult
+    from .pipeline import PipelineResult
+    from .product import ReferencePlan
+    from .spec_check import SpecVerdict
+    from .transition_system import TransitionSystem
 
 #: Stages :meth:`PlaygroundController.plan` can run.
 STAGES = ("ltl", "full")  # the pipeline's words (pipeline.STAGES); "milp" is read as "full"
@@ -82,7 +91,7 @@ PARAM_LABELS = {"rho_min": ("ρ_min", "m"), "q1": ("q1", ""), "q2": ("q2", ""), 
 
 
 # -- numbers for people ------------------------------------------------------------------------
-def format_number(value, digits: int = 3, unit: str = "") -> str:
+def format_number(value: object, digits: int = 3, unit: str = "") -> str:
     """``value`` for a person: ``digits`` significant digits, no exponent for everyday sizes.
 
     Integers (Python or numpy) print as integers, booleans as ``yes``/``no``, NaN as ``–`` and
@@ -143,7 +152,7 @@ def format_seconds(seconds: float) -> str:
     return format_number(s, 3, "s")
 
 
-def format_point(p, unit: str = "m") -> str:
+def format_point(p: Sequence[float], unit: str = "m") -> str:
     """``(14.5, 3.5) m``.
 
     Parameters
@@ -156,7 +165,7 @@ def format_point(p, unit: str = "m") -> str:
     return f"({format_number(p[0])}, {format_number(p[1])}) {unit}".rstrip()
 
 
-def format_box(box) -> str:
+def format_box(box: Box | Sequence[float]) -> str:
     """A box as ``x 3–9, y 9–11 m`` (Box or ``[x0, x1, y0, y1]`` metres).
 
     Parameters
@@ -168,7 +177,7 @@ def format_box(box) -> str:
     return f"x {format_number(x0)}–{format_number(x1)}, y {format_number(y0)}–{format_number(y1)} m"
 
 
-def display_path(path, start=None) -> str:
+def display_path(path: str | os.PathLike, start: str | os.PathLike | None = None) -> str:
     """``path`` relative to ``start`` (default: the working directory, i.e. the notebook's folder).
 
     Parameters
@@ -276,26 +285,26 @@ class PlaygroundResult:
     unicycle_curve : (ndarray, ndarray) or None
         ``(t, d)``: times (s) and signed distances (m) to the raw map's walls of the simulated
         unicycle, for the robustness plot: at most ``CURVE_SAMPLES`` samples (every k-th
-        and the last; its exact minimum over all samples is ``tracking.rho["unicycle_safety"]``).
+        and the last; its exact minimum over all samples is ``tracking.rho.unicycle_safety``).
         None without a unicycle.
     """
 
     stage: str
     scenario: Scenario
-    reference: object
-    tracking: object | None
+    reference: ReferencePlan
+    tracking: TrackingResult | None
     trajectory: np.ndarray
     distances: np.ndarray
     rho: float
     metrics: dict = field(default_factory=dict)
-    pipeline: object = None
+    pipeline: PipelineResult | None = None
     state: dict = field(default_factory=dict)
-    unicycle_curve: tuple | None = None
+    unicycle_curve: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
-    def verdict(self):
+    def verdict(self) -> SpecVerdict | None:
         """The independent spec check (:class:`~tlnav_lib.spec_check.SpecVerdict`) or None."""
-        return getattr(self.pipeline, "verdict", None)
+        return None if self.pipeline is None else self.pipeline.verdict
 
     @property
     def spec_satisfied(self) -> bool | None:
@@ -304,15 +313,15 @@ class PlaygroundResult:
         return None if v is None else bool(v.satisfied)
 
     @property
-    def warnings(self) -> tuple:
+    def warnings(self) -> tuple[str, ...]:
         """The pipeline's warnings (vacuity, re-timing, re-routing, relaxed goal margins, ...)."""
-        return tuple(getattr(self.pipeline, "warnings", ()) or ())
+        return () if self.pipeline is None else tuple(self.pipeline.warnings)
 
     @property
     def preview(self) -> bool:
         """Whether this is a live preview (:meth:`PlaygroundController.run_plan` with ``preview=True``):
         safe and checked, J certified within ``tracking.lp_gap`` of the optimum, the full MILP to follow."""
-        return bool(getattr(self.tracking, "preview", False))
+        return self.tracking is not None and self.tracking.preview
 
 
 @dataclass(frozen=True)
@@ -338,9 +347,9 @@ class PlanJob:
 
     stage: str
     scenario: Scenario
-    ts: object
+    ts: TransitionSystem
     state: dict
-    milp_settings: object = None
+    milp_settings: MilpSettings | None = None
     t0: float = 0.0
     ts_s: float = 0.0
 
@@ -480,7 +489,7 @@ class PlaygroundController:
             validate_scenario(s, f"playground scenario '{self.name}'")
         return s
 
-    def transition_system(self):
+    def transition_system(self) -> TransitionSystem:
         """The transition system of the current scenario (cached until map, start or regions change)."""
         from .transition_system import build_transition_system
 
@@ -607,7 +616,7 @@ class PlaygroundController:
         return inf.cell_center(i, j)
 
     # -- edits ---------------------------------------------------------------------------------
-    def paint(self, cell, wall: bool = True) -> bool:
+    def paint(self, cell: tuple[int, int], wall: bool = True) -> bool:
         """Set cell ``(i, j)`` to wall (or free with ``wall=False``); returns whether it changed.
 
         Parameters
@@ -626,7 +635,7 @@ class PlaygroundController:
         self._occupied[i, j] = wall
         return True
 
-    def paint_segment(self, p0, p1, wall: bool = True) -> int:
+    def paint_segment(self, p0: tuple[float, float], p1: tuple[float, float], wall: bool = True) -> int:
         """Paint every cell the segment ``p0 -> p1`` (metres) crosses; returns how many changed.
 
         Mouse drags report sparse positions, so a stroke is drawn as segments between them.
@@ -638,9 +647,9 @@ class PlaygroundController:
         wall : bool, optional
             True (default) paints walls, False erases them.
         """
-        p0, p1 = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
-        n = max(2, int(math.ceil(np.abs(p1 - p0).max() / (0.25 * self.cell_size))) + 1)
-        pts = p0 + np.linspace(0.0, 1.0, n)[:, None] * (p1 - p0)
+        a, b = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+        n = max(2, int(math.ceil(np.abs(b - a).max() / (0.25 * self.cell_size))) + 1)
+        pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
         gm = self.grid_map
         inside = (pts[:, 0] >= 0) & (pts[:, 1] >= 0) & (pts[:, 0] < gm.width) & (pts[:, 1] < gm.height)
         cells = {tuple(c) for c in gm.cells_of(pts[inside]).tolist()}
@@ -660,7 +669,7 @@ class PlaygroundController:
             raise MapError(f"start ({x:g}, {y:g}) m is inside a wall (cell [{i}, {j}])")
         self.start = (float(x), float(y))
 
-    def add_region(self, name: str, box) -> Region:
+    def add_region(self, name: str, box: Box | Sequence[float]) -> Region:
         """Add (or replace) the goal region ``name`` covering ``box`` (Box or [x0, x1, y0, y1] m).
 
         Parameters
@@ -689,7 +698,7 @@ class PlaygroundController:
         self.regions[name] = Region(name, box)
         return self.regions[name]
 
-    def add_region_cells(self, name: str, cell_a, cell_b) -> Region:
+    def add_region_cells(self, name: str, cell_a: tuple[int, int], cell_b: tuple[int, int]) -> Region:
         """Add region ``name`` spanning the cells ``cell_a`` to ``cell_b`` (corners, inclusive).
 
         Parameters
@@ -750,7 +759,8 @@ class PlaygroundController:
         if name == "inflate_radius":
             self.inflate_radius = value
         else:
-            self.controller = replace(self.controller, **{name: value})
+            # (through the constructor, as dataclasses.replace does: the settings are validated again)
+            self.controller = ControllerSettings(**(asdict(self.controller) | {name: value}))
 
     def get_param(self, name: str) -> float:
         """Current value of a parameter of :data:`PARAMS` (or ``inflation``).
@@ -821,7 +831,7 @@ class PlaygroundController:
             vac = ltl.vacuous_propositions(f)
         except TlnavError as exc:  # the check is advice only
             vac, warnings = (), [f"vacuity check failed: {exc}"]
-        seen = {}
+        seen: dict[str, list[str]] = {}
         for name, value in vac:
             seen.setdefault(name, []).append(value)
         for name, values in seen.items():
@@ -832,7 +842,7 @@ class PlaygroundController:
         warnings += self._reachability_warnings(f.atoms())
         return SpecFeedback(text, True, formula=str(f), warnings=tuple(warnings))
 
-    def _reachability_warnings(self, atoms) -> list[str]:
+    def _reachability_warnings(self, atoms: Iterable[str]) -> list[str]:
         from scipy.sparse import csgraph
 
         try:
@@ -854,7 +864,7 @@ class PlaygroundController:
         return out
 
     # -- planning ------------------------------------------------------------------------------
-    def reference_plan(self, ts=None, spec: str | None = None):
+    def reference_plan(self, ts: TransitionSystem | None = None, spec: str | None = None) -> ReferencePlan:
         """The LTL stage's reference plan of ``spec`` on ``ts`` (default: the current ones), cached.
 
         The reference depends only on the transition system (inflated map, start cell, regions)
@@ -874,18 +884,18 @@ class PlaygroundController:
         """
         from .product import plan_reference
 
-        ts = self.transition_system() if ts is None else ts
+        system = self.transition_system() if ts is None else ts
         spec = self.spec if spec is None else spec
         cache = self._reference_cache
-        if cache.get("ts") is not ts:
+        if cache.get("ts") is not system:
             cache.clear()
-            cache["ts"] = ts
+            cache["ts"] = system
         plans = cache.setdefault("plans", {})
         if spec not in plans:
-            plans[spec] = plan_reference(ts, spec)
+            plans[spec] = plan_reference(system, spec)
         return plans[spec]
 
-    def start_plan(self, stage: str | None = None, milp_settings=None) -> PlanJob:
+    def start_plan(self, stage: str | None = None, milp_settings: MilpSettings | None = None) -> PlanJob:
         """Take what a plan needs from the current state (call from the thread that edits it).
 
         The returned :class:`PlanJob` holds immutable values only (the validated scenario, the
@@ -961,12 +971,12 @@ class PlaygroundController:
             timed = is_timed(scen.spec)  # a timed spec's route depends on the speeds: not cached
             cached = not timed and "plans" in self._reference_cache and self._reference_cache.get("ts") is job.ts \
                 and scen.spec in self._reference_cache["plans"]
-            ref = None if timed else self.reference_plan(job.ts, scen.spec)
+            known = None if timed else self.reference_plan(job.ts, scen.spec)
             ref_s = time.perf_counter() - t_ref
             try:
                 # the MILP stage keeps its compiled problems in self._trackers: a q1, q2 or rho_min
                 # change re-solves them instead of building and compiling again
-                pr = pipeline.run(scen, stage=stage, ts=job.ts, milp_settings=job.milp_settings, reference=ref,
+                pr = pipeline.run(scen, stage=stage, ts=job.ts, milp_settings=job.milp_settings, reference=known,
                                   reroute=True, trackers=self._trackers)
             except SpecViolationError as exc:
                 res = None if exc.result is None else self._result(job, exc.result, cached, ref_s)
@@ -994,13 +1004,14 @@ class PlaygroundController:
             self._failed_state = job.state
             self.status = self._error_status("plan", outcome.error)
         else:
+            assert outcome.result is not None  # an outcome without an error has a result
             self._failed_state = None
             if not outcome.result.preview:
                 self.plans_done += 1
             self.status = self.result_status(outcome.result)
         return self.status
 
-    def plan(self, stage: str | None = None, milp_settings=None) -> PlaygroundResult:
+    def plan(self, stage: str | None = None, milp_settings: MilpSettings | None = None) -> PlaygroundResult:
         """Run the pipeline on the current scenario up to ``stage`` (``"ltl"`` or ``"full"``).
 
         Calls :func:`tlnav_lib.pipeline.run` with the cached transition system and the cached
@@ -1029,21 +1040,23 @@ class PlaygroundController:
         """
         job = self.start_plan(stage, milp_settings)
         outcome = self.run_plan(job)
+        assert outcome is not None  # only a preview may have no outcome
         if outcome.error is not None:
             if outcome.result is not None:
                 self.last_result = outcome.result
             self._failed_state = job.state
             raise outcome.error
+        assert outcome.result is not None  # an outcome without an error has a result
         self._failed_state = None
         self.plans_done += 1
         self.last_result = outcome.result
-        return self.last_result
+        return outcome.result
 
-    def _result(self, job, pr, cached: bool = False, ref_s: float = 0.0) -> PlaygroundResult:
+    def _result(self, job: PlanJob, pr: PipelineResult, cached: bool = False, ref_s: float = 0.0) -> PlaygroundResult:
         stage, scen, ts = job.stage, job.scenario, job.ts
         reference, tracking = pr.plan, pr.tracking
         xy = tracking.positions if tracking is not None else np.asarray(pr.reference, dtype=float)
-        d = scen.grid_map.signed_distance(xy)
+        d = pr.rho.distances  # of xy, measured once by the pipeline (stl.phi_robustness)
         uni = getattr(tracking, "unicycle", None)
         curve = None
         if uni is not None and len(uni.t):
@@ -1051,7 +1064,7 @@ class PlaygroundController:
             k = np.unique(np.r_[np.arange(0, len(uni.t), max(1, -(-len(uni.t) // CURVE_SAMPLES))), len(uni.t) - 1])
             curve = (np.asarray(uni.t, float)[k],
                      scen.grid_map.signed_distance(np.column_stack([np.asarray(uni.x)[k], np.asarray(uni.y)[k]])))
-        metrics = {"ρ [m]": float(pr.rho["safety"]), "ρ_min [m]": float(scen.controller.rho_min),
+        metrics: dict[str, float | int | str | bool | None] = {"ρ [m]": float(pr.rho.safety), "ρ_min [m]": float(scen.controller.rho_min),
                    "spec satisfied": pr.spec_satisfied,
                    "path length [m]": float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0,
                    "path moves": reference.num_moves, "automaton states": reference.automaton_states,
@@ -1063,7 +1076,7 @@ class PlaygroundController:
         if tracking is not None:
             metrics.update(_tracking_metrics(tracking))
         metrics["total time [s]"] = time.perf_counter() - job.t0
-        return PlaygroundResult(stage, scen, reference, tracking, xy, d, float(d.min()), metrics,
+        return PlaygroundResult(stage, scen, reference, tracking, xy, d, float(pr.rho.safety), metrics,
                                 pipeline=pr, state=job.state, unicycle_curve=curve)
 
     def set_stage(self, stage: str) -> None:
@@ -1238,9 +1251,10 @@ class PlaygroundController:
             return Status("no plan yet: press Plan")
         rho_min = r.scenario.controller.rho_min
         safe = r.rho >= rho_min - 1e-6
+        gap = None if r.tracking is None else r.tracking.lp_gap
         if r.preview:
-            first = (f"preview (J within {format_number(100 * r.tracking.lp_gap, 2)} % of the bound) in "
-                     f"{format_seconds(r.metrics['total time [s]'])}")
+            bound = "no bound on J" if gap is None else f"J within {format_number(100 * gap, 2)} % of the bound"
+            first = f"preview ({bound}) in {format_seconds(r.metrics['total time [s]'])}"
         else:
             first = f"plan #{self.plans_done} ({STAGE_LABELS[r.stage]}) done in {format_seconds(r.metrics['total time [s]'])}"
         parts = [first,
@@ -1260,7 +1274,7 @@ class PlaygroundController:
         return Status(": ".join(parts[:2]) + (", " + ", ".join(parts[2:]) if len(parts) > 2 else ""), kind, "plan")
 
     # -- export --------------------------------------------------------------------------------
-    def save_toml(self, path) -> tuple[Path, Path]:
+    def save_toml(self, path: str | os.PathLike) -> tuple[Path, Path]:
         """Write the scenario as TOML at ``path`` and its map beside it (``<stem>_map.txt``).
 
         Returns the two paths; :func:`tlnav_lib.scenario.load_scenario` reads the TOML back.
@@ -1302,7 +1316,7 @@ class PlaygroundController:
                                 f"scenario: {fb.errors[0].splitlines()[0]}")
         return to_smv(self.transition_system(), self.spec)
 
-    def save_smv(self, path) -> Path:
+    def save_smv(self, path: str | os.PathLike) -> Path:
         """Write :meth:`export_smv` to ``path`` (folders created); returns the path.
 
         Parameters
@@ -1317,18 +1331,19 @@ class PlaygroundController:
         return path
 
 
-def _param_status(c, _out, name, value) -> Status:
+def _param_status(c: PlaygroundController, _out: object, name: str, value: float) -> Status:
     name = "inflate_radius" if name == "inflation" else name
     label, unit = PARAM_LABELS[name]
     return Status(f"{label} = {format_number(c.get_param(name), unit=unit)}", "info", "set_param")
 
 
-def _spec_status(c, fb, *_a, **_k) -> Status:
+def _spec_status(c: PlaygroundController, fb: SpecFeedback, *_a: object, **_k: object) -> Status:
     # the spec box shows the details; the status line only clears what came before
     return Status("", "info", "set_spec")
 
 
-_ACTIONS = {
+#: Action name -> the status line it leaves: ``f(controller, action's return value, *args, **kwargs)``.
+_ACTIONS: dict[str, Callable[..., Status]] = {
     "plan": lambda c, r, *a, **k: c.result_status(r),
     "paint": lambda c, changed, cell, wall=True: Status(
         f"cell ({int(cell[0])}, {int(cell[1])}) is now {'a wall' if wall else 'free'}" if changed
@@ -1354,30 +1369,24 @@ _ACTIONS = {
 }
 
 
-def _tracking_metrics(tr) -> dict:
+def _tracking_metrics(tr: TrackingResult) -> dict[str, float | int | str]:
     """The MILP result's numbers for the metrics table."""
-    rho = dict(getattr(tr, "rho", {}) or {})
-    out = {"J": tr.J, "Σ‖u‖₁ [m/s²]": tr.sum_u1, "Σ‖y−τ‖₁ [m]": tr.tracking_error}
-    if getattr(tr, "preview", False) and tr.lp_gap is not None:
+    out: dict[str, float | int | str] = {"J": tr.J, "Σ‖u‖₁ [m/s²]": tr.sum_u1, "Σ‖y−τ‖₁ [m]": tr.tracking_error}
+    if tr.preview and tr.lp_gap is not None:
         out["preview gap [%]"] = 100 * tr.lp_gap
-    if "unicycle_safety" in rho:
-        out["ρ unicycle [m]"] = rho["unicycle_safety"]
-    if "goal" in rho:
-        out["ρ goal [m]"] = rho["goal"]
+    out["ρ unicycle [m]"] = tr.rho.unicycle_safety
+    out["ρ goal [m]"] = tr.rho.goal
     out["MILP status"] = tr.status
     out["Algorithm 1 rounds"] = tr.iterations
-    sizes = dict(getattr(tr, "sizes", {}) or {})
-    for k in ("variables", "binaries", "constraints", "horizon"):
-        if k in sizes:
-            out[f"MILP {k}"] = sizes[k]
-    timings = dict(getattr(tr, "timings", {}) or {})
-    for k in ("compile_s", "solve_s", "milp_s"):
-        if k in timings:
-            out[f"{k[:-2]} time [s]"] = timings[k]
+    size = tr.sizes
+    out.update({"MILP variables": size.variables, "MILP binaries": size.binaries,
+                "MILP constraints": size.constraints, "MILP horizon": size.horizon})
+    t = tr.timings
+    out.update({"compile time [s]": t.compile_s, "solve time [s]": t.solve_s, "milp time [s]": t.milp_s})
     return out
 
 
-def _when(t, k) -> str:
+def _when(t: float | None, k: int | None) -> str:
     if t is not None:
         return f"t = {format_number(float(t), 3)} s"
     if k is not None:
@@ -1385,7 +1394,7 @@ def _when(t, k) -> str:
     return "never"
 
 
-def verdict_text(verdict) -> str:
+def verdict_text(verdict: SpecVerdict | None) -> str:
     """The independent spec check in one short line: yes/no and the witnesses.
 
     ``spec satisfied: yes (F g1 at t = 42 s)`` or
@@ -1474,6 +1483,12 @@ def result_details(result: PlaygroundResult) -> list[tuple[str, str]]:
     return [(label, fmt(m[key])) for key, label, fmt in _DETAILS if key in m]
 
 
+class _Cancellable(Protocol):
+    """What a scheduler's ``call_later`` returns (e.g. an ``asyncio.TimerHandle``)."""
+
+    def cancel(self) -> object: ...
+
+
 class Debouncer:
     """Coalesce bursts of requests into one call of the last one, ``delay_s`` after the burst.
 
@@ -1497,14 +1512,14 @@ class Debouncer:
     [1]
     """
 
-    def __init__(self, delay_s: float, call_later=None):
+    def __init__(self, delay_s: float, call_later: Callable[[float, Callable[[], None]], _Cancellable] | None = None):
         self.delay_s = float(delay_s)
         self._call_later = call_later
-        self._handle = None
-        self._fn = None
+        self._handle: _Cancellable | None = None  # what the scheduler returned (an asyncio.TimerHandle)
+        self._fn: Callable[[], object] | None = None
         self.calls = 0  # calls actually run, for tests and the UI
 
-    def _scheduler(self):
+    def _scheduler(self) -> Callable[[float, Callable[[], None]], _Cancellable] | None:
         if self._call_later is not None:
             return self._call_later
         import asyncio
@@ -1519,7 +1534,7 @@ class Debouncer:
         """Whether a call is waiting."""
         return self._fn is not None
 
-    def request(self, fn) -> None:
+    def request(self, fn: Callable[[], object]) -> None:
         """Ask for ``fn()``: it replaces any waiting call and runs after ``delay_s`` of quiet.
 
         Parameters

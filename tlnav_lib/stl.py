@@ -46,6 +46,7 @@ robustness of :mod:`tlnav_lib.stl_milp`); the paper's robustness numbers come fr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass
@@ -64,7 +65,7 @@ __all__ = [
     "Var", "Num", "Arith", "Negate", "Expr", "Const", "Predicate", "Not", "And", "Or", "Implies", "Always",
     "Eventually", "Until", "Formula", "parse_stl", "SignalValue", "robustness_signal", "robustness",
     "wall_distance", "box_depth", "box_margin", "map_signals", "SafetyRobustness", "safety_robustness",
-    "sequenced_reach_formula", "goal_robustness", "phi_robustness",
+    "sequenced_reach_formula", "goal_robustness", "Robustness", "phi_robustness",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -935,9 +936,57 @@ def goal_robustness(xy: ArrayLike, boxes: Sequence, *, ordered: bool = True) -> 
     return robustness(formula, signals)
 
 
+@dataclass(frozen=True)
+class Robustness:
+    """The paper's φ robustness of one trajectory (or reference path), in metres.
+
+    Made by :func:`phi_robustness` (the one place these numbers are computed:
+    :attr:`tlnav_lib.milp.TrackingResult.rho`, :attr:`tlnav_lib.pipeline.PipelineResult.rho` and
+    the Table 1 metrics of :mod:`tlnav_lib.metrics` are all this value).
+
+    Attributes
+    ----------
+    safety : float
+        ``min_k d(p_k)``: the closest approach of the samples to the walls of the **non-inflated**
+        map, metres; the robustness of ``alw(d > 0)`` and Table 1's "ρ(φ)" column.
+    margin : float
+        ``safety - rho_min`` (m): the robustness of Breach's ``alw(d > rho_min)``; ``>= 0`` means
+        the MILP's safety constraint holds on the samples.
+    goal : float
+        :func:`goal_robustness` of the samples (m): the sequenced reach ``F(g1 ∧ F(g2 ∧ …))`` with
+        :func:`box_depth` predicates, or ``∧_i F g_i`` when not ordered; ``> 0`` means every goal
+        box is entered (that deep at the worst one); ``+inf`` without goals.
+    rho_min : float
+        The required clearance to the walls, metres.
+    distances : ndarray, shape (N,)
+        ``d(p_k)`` per sample, metres (Figures 4 and 5).
+    unicycle_safety : float
+        ``min d`` over the simulated unicycle's fine samples (m), measured by Algorithm 1's loop
+        of :mod:`tlnav_lib.milp`; NaN when no unicycle was simulated.
+    """
+
+    safety: float
+    margin: float
+    goal: float
+    rho_min: float
+    distances: np.ndarray = dataclasses.field(repr=False, compare=False)
+    unicycle_safety: float = math.nan
+
+    @property
+    def unicycle_margin(self) -> float:
+        """``unicycle_safety - rho_min`` (m); NaN when no unicycle was simulated."""
+        return self.unicycle_safety - self.rho_min
+
+    def to_json(self) -> dict[str, float | None]:
+        """``safety``, ``margin`` and ``goal`` (the ``rho`` object of ``tlnav plan``'s JSON), None where
+        not finite."""
+        return {k: (v if math.isfinite(v) else None)
+                for k, v in (("safety", self.safety), ("margin", self.margin), ("goal", self.goal))}
+
+
 def phi_robustness(grid_map: GridMap, xy: ArrayLike, boxes: Sequence, rho_min: float, *,
-                   ordered: bool = True) -> dict[str, float]:
-    """The paper's φ robustness components for a trajectory, as a dict.
+                   ordered: bool = True, unicycle_safety: float = math.nan) -> Robustness:
+    """The paper's φ robustness components of a trajectory.
 
     Parameters
     ----------
@@ -945,23 +994,34 @@ def phi_robustness(grid_map: GridMap, xy: ArrayLike, boxes: Sequence, rho_min: f
         The raw (non-inflated) map.
     xy : array_like, shape (N, 2)
         Positions in metres, one per time step.
-    boxes : sequence of Box (or objects with ``.box``)
+    boxes : sequence of Box (or objects with ``.box``, e.g. :class:`~tlnav_lib.labels.Goal`)
         The goal regions, in visiting order.
     rho_min : float
         Required clearance to the walls, metres.
     ordered : bool, optional
         True (default): the goals are reached in the given order; False: in any order (see
         :func:`goal_robustness`).
+    unicycle_safety : float, optional
+        The simulated unicycle's closest approach to the walls (m), if one was measured: stored
+        as :attr:`Robustness.unicycle_safety` (default NaN: none).
 
     Returns
     -------
-    dict
-        ``"safety"``: ``min_k d(x_k)`` in metres on the non-inflated map (robustness of
-        ``alw(d > 0)``; the number in Table 1);
-        ``"margin"``: ``safety - rho_min`` (robustness of Breach's ``alw(d > rho_min)``);
-        ``"goal"``: :func:`goal_robustness` (sequenced reach ``F(g1 ∧ F(g2 ∧ …))`` when
-        ``ordered``, else ``∧_i F g_i``), metres of depth inside the worst goal box.
+    Robustness
+        ``safety = min_k d(x_k)`` in metres on the non-inflated map (robustness of ``alw(d > 0)``;
+        the number in Table 1), ``margin = safety - rho_min`` (robustness of Breach's
+        ``alw(d > rho_min)``), ``goal``: :func:`goal_robustness`, the per-sample distances.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from tlnav_lib.maps import Box, GridMap
+    >>> gm = GridMap(np.zeros((10, 10), dtype=bool), 1.0)
+    >>> rho = phi_robustness(gm, [[2.0, 2.0], [5.0, 5.0]], [Box(4, 6, 4, 6)], rho_min=1.0)
+    >>> float(rho.safety), float(rho.margin), float(rho.goal)
+    (2.0, 1.0, 1.0)
     """
     safety = safety_robustness(grid_map, xy, rho_min)
-    return {"safety": safety.rho_safety, "margin": safety.margin,
-            "goal": goal_robustness(xy, boxes, ordered=ordered)}
+    return Robustness(safety=safety.rho_safety, margin=safety.margin,
+                      goal=float(goal_robustness(xy, boxes, ordered=ordered)), rho_min=safety.rho_min,
+                      distances=safety.distances, unicycle_safety=float(unicycle_safety))

@@ -52,6 +52,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .errors import SpecError, SpecSyntaxError, TimingError, TlnavError
+from .labels import Goal
 from .stl import (Always, And, Const, Eventually, Formula, Implies, Not, Num, Or, Predicate, Until, Var, box_margin,
                   parse_stl, robustness, robustness_signal)
 
@@ -640,8 +641,8 @@ class Schedule:
     names : tuple of str
     source : int ndarray, shape (K,)
         The route waypoint each sample is nearest to.
-    goals : tuple of (str, Box, int)
-        Region visits with the sample where each begins.
+    goals : tuple of Goal
+        Region visits (:class:`~tlnav_lib.labels.Goal`) with the sample where each begins.
     stops : dict
         Route waypoint -> hold (samples) at it.
     speed : float
@@ -656,7 +657,7 @@ class Schedule:
     labels: np.ndarray
     names: tuple
     source: np.ndarray
-    goals: tuple
+    goals: tuple[Goal, ...]
     stops: dict
     speed: float
     speed_fraction: float
@@ -854,7 +855,7 @@ def schedule(path, regions: Mapping, spec: TimedSpec, controller, *,
     goals = []
     vis = []
     for name, s, e in runs:
-        goals.append((name, regions[name], int(s)))
+        goals.append(Goal(name, regions[name], int(s)))
         wp = next((vv[3] for vv in visits if vv[0] == name and vv[1] <= src[s] <= vv[2] + 1), int(src[s]))
         h = held.get(wp, (s, s))
         vis.append((name, int(s), int(e), int(h[0]), int(h[1])))

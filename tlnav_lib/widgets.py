@@ -22,6 +22,7 @@ import html
 import io
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
 
 import matplotlib
 import numpy as np
@@ -43,6 +44,19 @@ from .playground import (
     result_summary,
 )
 from .scenario import figures_path
+
+if TYPE_CHECKING:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from matplotlib.artist import Artist
+    from matplotlib.backend_bases import DrawEvent, MouseEvent, RendererBase
+    from matplotlib.image import AxesImage
+
+    from .maps import Box, GridMap
+    from .playground import PlanJob, PlanOutcome, PlaygroundResult, _Cancellable
+
+#: A mouse stroke while the button is down: (mode, first point, last point, cells changed so far).
+_Drag = tuple[str, tuple[float, float], tuple[float, float], int]
 
 #: Slider ranges: name -> (label, min, max, step).
 SLIDERS = {
@@ -101,7 +115,7 @@ def status_html(status: Status) -> str:
     return f"<span class='tlnav-status-{status.kind}' style='color:{color}'>{spin}{body}</span>"
 
 
-def metrics_html(rows, columns: int = 2) -> str:
+def metrics_html(rows: Iterable[tuple] | dict[str, object], columns: int = 2) -> str:
     """A compact HTML table of ``rows``: ``(name, text)`` or ``(name, text, kind)``, or a dict.
 
     Parameters
@@ -194,23 +208,25 @@ class PlaygroundApp:
     """
 
     def __init__(self, controller: PlaygroundController | None = None, stage: str = "full",
-                 out_dir=None, debounce_s: float = 0.3, call_later=None, background: bool | None = None,
-                 post=None, replan_delay_s: float = 0.15):
+                 out_dir: str | Path | None = None, debounce_s: float = 0.3,
+                 call_later: Callable[[float, Callable[[], None]], _Cancellable] | None = None,
+                 background: bool | None = None, post: Callable[[Callable[[], object]], object] | None = None,
+                 replan_delay_s: float = 0.15) -> None:
         import ipywidgets as W
 
         self.ctl = controller if controller is not None else PlaygroundController()
         self.ctl.set_stage(stage)
         self.out_dir = Path(out_dir) if out_dir is not None else figures_path().parent / "playground"
-        self._drag = None  # (mode, first point, last point, cells changed) while the button is down
-        self._map_image = None  # the artists are made by _init_artists on the first redraw
+        self._drag: _Drag | None = None  # while the button is down
+        self._map_image: AxesImage | None = None  # the artists are made by _init_artists on the first redraw
         self._syncing = False
         self.busy = False
         self.spec_debounce = Debouncer(debounce_s, call_later)
         self.replan_debounce = Debouncer(replan_delay_s, call_later)
         self.background = _interactive_backend() if background is None else bool(background)
         self._post = post
-        self._executor = None
-        self._job = None  # the PlanJob running in the worker
+        self._executor: ThreadPoolExecutor | None = None
+        self._job: PlanJob | None = None  # running in the worker
         self._replan_pending = False
         self._epoch = 0  # bumped when another map is loaded: a plan for the old one is dropped
         self.plans_superseded = 0
@@ -272,7 +288,7 @@ class PlaygroundApp:
                                       layout=W.Layout(width="190px"))
         self.plan_button = W.Button(description="Plan", button_style="primary", icon="play")
         self.plan_button.on_click(lambda _: self.request_plan())
-        self.auto_replan.observe(lambda ch: ch["new"] and self._after_edit(redraw=False), names="value")
+        self.auto_replan.observe(self._auto_replan_toggled, names="value")
         self.status = W.HTML()
         self.busy_indicator = W.HTML(layout=W.Layout(width="150px"))
         self.stale_badge = W.HTML()
@@ -293,6 +309,10 @@ class PlaygroundApp:
         self.save_fig_button.on_click(lambda _: self.save_figure())
 
         # -- figure -------------------------------------------------------------------------
+        # ipympl's Canvas (an ipywidget and a FigureCanvas; ipympl ships no type information) or
+        # matplotlib's FigureCanvasAgg, whose PNG goes into an ipywidgets Image
+        self.canvas: Any
+        self.figure_widget: Any
         self.interactive = _interactive_backend()
         if self.interactive:
             import matplotlib.pyplot as plt
@@ -311,10 +331,10 @@ class PlaygroundApp:
             for ev, fn in (("button_press_event", self.on_press), ("motion_notify_event", self.on_motion),
                            ("button_release_event", self.on_release)):
                 self.canvas.mpl_connect(ev, fn)
-            toolbar = getattr(self.canvas, "toolbar", None)
-            if getattr(toolbar, "_id_drag", None) is not None:
+            drag_id = getattr(getattr(self.canvas, "toolbar", None), "_id_drag", None)
+            if drag_id is not None:
                 # the toolbar is hidden: its coordinate read-out would send one more message per mouse move
-                self.canvas.mpl_disconnect(toolbar._id_drag)
+                self.canvas.mpl_disconnect(drag_id)
         else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -356,6 +376,10 @@ class PlaygroundApp:
         self.widget.add_class("tlnav-playground")
         self._sync_from_controller()
 
+    def _auto_replan_toggled(self, change: dict) -> None:
+        if change["new"]:
+            self._after_edit(redraw=False)
+
     # -- state -> widgets -----------------------------------------------------------------------
     @property
     def status_message(self) -> str:
@@ -390,7 +414,7 @@ class PlaygroundApp:
         parts += [f"<div style='color:#05a'>→ {html.escape(h)}</div>" for h in fb.hints]
         parts += [f"<div style='color:#a60'>⚠ {html.escape(w)}</div>" for w in fb.warnings]
         if fb.ok and not fb.warnings:
-            parts.append(f"<div style='color:#070'>✓ {html.escape(fb.formula)}</div>")
+            parts.append(f"<div style='color:#070'>✓ {html.escape(fb.formula or '')}</div>")
         self.spec_feedback.value = "".join(parts)
 
     def _recheck_spec(self) -> None:
@@ -561,7 +585,7 @@ class PlaygroundApp:
         # a preview only after a change (Plan pressed again on the same settings: the MILP at once)
         want_preview = last is None or last.state != job.state
 
-        def work():
+        def work() -> None:
             early = self.ctl.run_plan(job, preview=True) if want_preview else None
             if early is not None:
                 post(lambda: self._preview_finished(job, early, epoch))
@@ -573,7 +597,7 @@ class PlaygroundApp:
 
         self._worker().submit(work)
 
-    def _preview_finished(self, job, outcome, epoch) -> None:
+    def _preview_finished(self, job: PlanJob, outcome: PlanOutcome, epoch: int) -> None:
         """Back on the kernel's thread: draw a preview while its full MILP runs (unless already out of date)."""
         if epoch != self._epoch or self._job is not job or (self._replan_pending and self.ctl.state() != job.state):
             return
@@ -582,7 +606,7 @@ class PlaygroundApp:
         self._refresh_state()
         self.redraw(now=True)
 
-    def _plan_finished(self, job, outcome, epoch) -> None:
+    def _plan_finished(self, job: PlanJob, outcome: PlanOutcome | None, epoch: int) -> None:
         """Back on the kernel's thread: show the result, or drop it for a newer request.
 
         ``outcome`` None: the refinement of a preview was skipped for a newer request."""
@@ -603,7 +627,7 @@ class PlaygroundApp:
         self._refresh_state()
         self.redraw(now=True)
 
-    def _poster(self):
+    def _poster(self) -> Callable[[Callable[[], object]], object] | None:
         """``post(fn)`` that runs ``fn`` on the kernel's event loop from a worker, or None (plan synchronously)."""
         if self._post is not None:
             return self._post
@@ -617,7 +641,7 @@ class PlaygroundApp:
             return None
         return loop.call_soon_threadsafe
 
-    def _worker(self):
+    def _worker(self) -> ThreadPoolExecutor:
         if self._executor is None:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -641,17 +665,17 @@ class PlaygroundApp:
         else:
             self.busy_indicator.value = ""
 
-    def save_toml(self):
+    def save_toml(self) -> None:
         """Save the edited scenario as TOML (and its map as a text grid) in ``out_dir``."""
         self.ctl.act("save_toml", self.out_dir / f"{self.save_name.value or 'scenario'}.toml")
         self._show_status()
 
-    def save_smv(self):
+    def save_smv(self) -> None:
         """Write the scenario's NuSMV model (the paper's Figure 1 format) to ``out_dir``."""
         self.ctl.act("save_smv", self.out_dir / f"{self.save_name.value or 'scenario'}.smv")
         self._show_status()
 
-    def save_figure(self, path=None) -> Path:
+    def save_figure(self, path: str | Path | None = None) -> Path:
         """Save the current figure as PNG (default ``<out_dir>/<file name>.png``).
 
         Parameters
@@ -669,7 +693,7 @@ class PlaygroundApp:
         return path
 
     # -- mouse ----------------------------------------------------------------------------------
-    def on_press(self, event) -> None:
+    def on_press(self, event: MouseEvent) -> None:
         """Mouse press on the map: start painting, erasing, placing the start or drawing a region.
 
         Parameters
@@ -678,7 +702,8 @@ class PlaygroundApp:
             The canvas event (``inaxes``, ``xdata``, ``ydata`` in metres, ``button``: only the left one acts); events outside
             the map axes are ignored.
         """
-        if event.inaxes is not self.ax_map or event.xdata is None or getattr(event, "button", 1) not in (1, None):
+        if event.inaxes is not self.ax_map or event.xdata is None or event.ydata is None \
+                or getattr(event, "button", 1) not in (1, None):
             return
         p = (float(event.xdata), float(event.ydata))
         mode = self.mode.value
@@ -694,7 +719,7 @@ class PlaygroundApp:
         else:
             self._drag = (mode, p, p, 0)
 
-    def on_motion(self, event) -> None:
+    def on_motion(self, event: MouseEvent) -> None:
         """Mouse drag on the map: continue the current stroke or region box.
 
         Parameters
@@ -703,7 +728,7 @@ class PlaygroundApp:
             The canvas event (``inaxes``, ``xdata``, ``ydata`` in metres); events outside
             the map axes are ignored.
         """
-        if self._drag is None or event.inaxes is not self.ax_map or event.xdata is None:
+        if self._drag is None or event.inaxes is not self.ax_map or event.xdata is None or event.ydata is None:
             return
         mode, p0, last, n = self._drag
         p = (float(event.xdata), float(event.ydata))
@@ -716,7 +741,7 @@ class PlaygroundApp:
             self._drag = (mode, p0, p, n)
             self._draw_rubber_band(p0, p)
 
-    def on_release(self, event) -> None:
+    def on_release(self, event: MouseEvent) -> None:
         """Mouse release: finish the stroke (region: add the dragged box) and redraw everything.
 
         Parameters
@@ -729,7 +754,7 @@ class PlaygroundApp:
             return
         mode, p0, last, n = self._drag
         self._drag = None
-        if event.xdata is not None and event.inaxes is self.ax_map:
+        if event.xdata is not None and event.ydata is not None and event.inaxes is self.ax_map:
             p = (float(event.xdata), float(event.ydata))
             if mode in ("paint", "erase"):
                 n += self.ctl.paint_segment(last, p, wall=(mode == "paint"))
@@ -769,8 +794,9 @@ class PlaygroundApp:
         self._map_image = ax.imshow(np.zeros(gm.occupied.T.shape), origin="lower", extent=gm.extent,
                                     cmap=ListedColormap(["white", "#c8c8c8", "black"]), vmin=0, vmax=1,
                                     interpolation="nearest", zorder=0)
-        self._map_key = None
-        self._region_artists, self._region_key = [], None
+        self._map_key: tuple[GridMap, float] | None = None
+        self._region_artists: list[Artist] = []
+        self._region_key: tuple[tuple[str, Box], ...] | None = None
         (self._start_dot,) = ax.plot([], [], "o", color="tab:blue", markersize=7, zorder=6)
         (self._ref_line,) = ax.plot([], [], "-", color="tab:blue", lw=1.2, label="LTL path", zorder=3)
         (self._milp_line,) = ax.plot([], [], ".-", color="tab:red", lw=1.2, ms=3, label="MILP trajectory", zorder=4)
@@ -794,8 +820,8 @@ class PlaygroundApp:
                                        transform=axis.transAxes, fontsize=13, color="#a60", zorder=10,
                                        bbox={"boxstyle": "round", "fc": "#fff3cd", "ec": "#e0b84c", "alpha": 0.9})
                              for axis in (ax, r)]
-        self._legend_key = None
-        self._band = None
+        self._legend_key: tuple | None = None
+        self._band: Rectangle | None = None
         self._window_artists: list = []  # a timed spec's windows on the robustness plot (mark_time_windows)
         self._window_key: tuple | None = None  # (result, alpha) the window marks were drawn for
         # What changes with every plan is "animated": the result lines and the stale label on the
@@ -804,24 +830,25 @@ class PlaygroundApp:
         for art in (self._ref_line, self._milp_line, self._uni_line, self._stale_texts[0], self.ax_rho):
             art.set_animated(True)
         self._static_version = 0  # bumped whenever the background (map layer) changes
-        self._background = None  # (pixels, static version, (width, height))
+        self._background: tuple[object, int, tuple[float, float]] | None = None  # (pixels, static version, size)
         self.fast_frames = 0  # frames sent by the fast path (tests, benchmark)
         self.canvas.mpl_connect("draw_event", self._on_draw)
 
-    def _animated_map_artists(self) -> list:
-        arts = [self._ref_line, self._milp_line, self._uni_line, self._stale_texts[0]]
-        if self.ax_map.get_legend() is not None:
-            arts.append(self.ax_map.get_legend())
+    def _animated_map_artists(self) -> list[Artist]:
+        arts: list[Artist] = [self._ref_line, self._milp_line, self._uni_line, self._stale_texts[0]]
+        legend = self.ax_map.get_legend()
+        if legend is not None:
+            arts.append(legend)
         return sorted(arts, key=lambda a: a.get_zorder())
 
-    def _draw_animated(self, renderer, map_artists: bool = True) -> None:
+    def _draw_animated(self, renderer: RendererBase, map_artists: bool = True) -> None:
         if map_artists:
             for art in self._animated_map_artists():
                 if art.get_visible():
                     art.draw(renderer)
         self.ax_rho.draw(renderer)
 
-    def _on_draw(self, event) -> None:
+    def _on_draw(self, event: DrawEvent) -> None:
         """After every full render: keep the background, then draw the animated artists on top."""
         renderer = event.renderer
         saving = self.canvas.is_saving()  # savefig: the map axes draw their animated artists themselves
@@ -862,12 +889,14 @@ class PlaygroundApp:
         """Map picture, regions and start: only what changed since the last call."""
         ax, gm = self.ax_map, self.ctl.grid_map
         key = (gm, self.ctl.inflate_radius)
+        image = self._map_image
+        assert image is not None  # made by _init_artists
         if key != self._map_key:
             if self._map_key is None or self._map_key[0].shape != gm.shape or self._map_key[0].cell_size != gm.cell_size:
-                self._map_image.set_extent(gm.extent)
+                image.set_extent(gm.extent)
                 ax.set_xlim(0, gm.width)
                 ax.set_ylim(0, gm.height)
-            self._map_image.set_data(self._map_picture())
+            image.set_data(self._map_picture())
             self._map_key = key
             self._static_version += 1
         regions = tuple((n, reg.box) for n, reg in self.ctl.regions.items())
@@ -898,14 +927,16 @@ class PlaygroundApp:
         blitted (no full-figure render per mouse move), at most every :attr:`STROKE_FRAME_S`.
         """
         gm = self.ctl.grid_map
-        if self._map_image is None or self._map_image.get_array().shape != gm.occupied.T.shape:
+        image = self._map_image
+        shown = None if image is None else image.get_array()
+        if image is None or shown is None or shown.shape != gm.occupied.T.shape:
             self.redraw()
             return
-        old = np.asarray(self._map_image.get_array())
+        old = np.asarray(shown)
         img = np.where(gm.occupied.T, 1.0, np.where(old == 1.0, 0.0, old))
         if self.ctl.inflate_radius <= 0:
             img = gm.occupied.T.astype(float)
-        self._map_image.set_data(img)
+        image.set_data(img)
         self._map_key = None  # the inflation is redrawn on release
         self._static_version += 1
         # counted from the end of the last frame, so queued mouse moves are handled between frames
@@ -920,9 +951,11 @@ class PlaygroundApp:
         """Draw the map axes' artists onto the canvas's last frame and send only that part."""
         try:
             ax = self.ax_map
-            artists = [self._map_image, *ax.patches, *ax.lines, *ax.texts]
-            if ax.get_legend() is not None:
-                artists.append(ax.get_legend())
+            artists: list[Artist] = [a for a in (self._map_image,) if a is not None]
+            artists += [*ax.patches, *ax.lines, *ax.texts]
+            legend = ax.get_legend()
+            if legend is not None:
+                artists.append(legend)
             self.canvas.get_renderer()
             for a in sorted(artists, key=lambda a: a.get_zorder()):
                 if a.get_visible():
@@ -935,12 +968,13 @@ class PlaygroundApp:
         except Exception:  # a backend without blitting: fall back to a full draw
             return False
 
-    def _draw_rubber_band(self, p0, p1) -> None:
-        if self._band is None:
-            self._band = self.ax_map.add_patch(Rectangle((0, 0), 0, 0, fill=False, ls="--", ec="tab:orange",
-                                                         lw=1.5, zorder=7))
-        self._band.set_bounds(min(p0[0], p1[0]), min(p0[1], p1[1]), abs(p1[0] - p0[0]), abs(p1[1] - p0[1]))
-        self._band.set_visible(True)
+    def _draw_rubber_band(self, p0: tuple[float, float], p1: tuple[float, float]) -> None:
+        band = self._band
+        if band is None:
+            band = self._band = Rectangle((0, 0), 0, 0, fill=False, ls="--", ec="tab:orange", lw=1.5, zorder=7)
+            self.ax_map.add_patch(band)
+        band.set_bounds(min(p0[0], p1[0]), min(p0[1], p1[1]), abs(p1[0] - p0[0]), abs(p1[1] - p0[1]))
+        band.set_visible(True)
         self._static_version += 1
         self._show()
 
@@ -976,12 +1010,14 @@ class PlaygroundApp:
         if not shown:
             for art in result_artists:
                 art.set_visible(False)
-            for t in self._stale_texts:
-                t.set_visible(False)
+            for text in self._stale_texts:
+                text.set_visible(False)
             self._press_plan.set_visible(True)
             self._set_legends(())
-            self._fast_frame() or self._show(now)
+            if not self._fast_frame():
+                self._show(now)
             return
+        assert res is not None  # shown
         self._press_plan.set_visible(False)
         ref = np.asarray(res.reference.path)
         self._ref_line.set_data(ref[:, 0], ref[:, 1])
@@ -1020,7 +1056,7 @@ class PlaygroundApp:
         lab.xy = (t[k], res.distances[k])
         lab.set_text(f"ρ = {format_number(res.rho)} m")
         lab.set_position((-8 if right else 8, -16))
-        lab.set_ha("right" if right else "left")
+        lab.set_horizontalalignment("right" if right else "left")
         for art in (self._milp_line, self._uni_line, self._d_uni, self._d_samples, self._d_min,
                     self._rho_min_line, lab):
             art.set_alpha(a)
@@ -1040,9 +1076,10 @@ class PlaygroundApp:
             text.set_visible(stale)
         self._set_legends([art for art in (self._ref_line, self._milp_line, self._uni_line) if art.get_visible()],
                           [art for art in (self._d_uni, self._d_samples, self._rho_min_line) if art.get_visible()])
-        self._fast_frame() or self._show(now)
+        if not self._fast_frame():
+            self._show(now)
 
-    def _mark_windows(self, res, alpha: float) -> None:
+    def _mark_windows(self, res: PlaygroundResult | None, alpha: float) -> None:
         """Shade a timed spec's time windows on the robustness plot (and where each is satisfied)."""
         key = (res, alpha)  # the result itself (not its id, which a new result could reuse)
         if self._window_key is not None and key[0] is self._window_key[0] and alpha == self._window_key[1]:
@@ -1052,7 +1089,7 @@ class PlaygroundApp:
             art.remove()
         self._window_artists = []
         timed = None if res is None or res.pipeline is None else res.pipeline.timed
-        if not timed or res.tracking is None:
+        if not timed or res is None or res.tracking is None:
             return
         r = self.ax_rho
         before = set(r.get_children())
@@ -1061,7 +1098,7 @@ class PlaygroundApp:
         for art in self._window_artists:
             art.set_alpha(alpha * (art.get_alpha() if art.get_alpha() is not None else 1.0))
 
-    def _set_legends(self, map_artists, rho_artists=()) -> None:
+    def _set_legends(self, map_artists: Sequence[Artist], rho_artists: Sequence[Artist] = ()) -> None:
         """Legends of both axes, rebuilt only when their entries change."""
         key = (tuple(a.get_label() for a in map_artists), tuple(a.get_label() for a in rho_artists),
                tuple(round(float(a.get_alpha() or 1.0), 2) for a in map_artists))
@@ -1073,7 +1110,7 @@ class PlaygroundApp:
             if old is not None:
                 old.remove()
             if arts:
-                leg = axis.legend(arts, [x.get_label() for x in arts], fontsize=7, loc="best", **kw)
+                leg = axis.legend(arts, [str(x.get_label()) for x in arts], fontsize=7, loc="best", **kw)
                 if axis is self.ax_map:
                     leg.set_animated(True)
 
