@@ -53,6 +53,8 @@ from .ltl import parse_ltl
 
 if TYPE_CHECKING:
     from .pipeline import PipelineTimings
+    from .product import ReferencePlan
+    from .scenario import Scenario
 
 __all__ = ["EXIT_OK", "EXIT_NO_PLAN", "EXIT_BAD_INPUT", "EXIT_SPEC_VIOLATED", "SUBCOMMANDS", "plan_to_json",
            "build_parser", "main"]
@@ -60,7 +62,7 @@ __all__ = ["EXIT_OK", "EXIT_NO_PLAN", "EXIT_BAD_INPUT", "EXIT_SPEC_VIOLATED", "S
 EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT, EXIT_SPEC_VIOLATED = 0, 1, 2, 3
 
 
-def plan_to_json(scenario: Any, plan: Any) -> dict:
+def plan_to_json(scenario: Scenario, plan: ReferencePlan) -> dict:
     """JSON-serialisable dictionary of an LTL-stage result (``tlnav plan --stage ltl``).
 
     Parameters
