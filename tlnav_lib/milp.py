@@ -567,6 +567,10 @@ def _box_str(b: Box) -> str:
 MODES = ("track", "elastic")
 
 
+class _Restructure(Exception):
+    """Internal: a kept problem's constants (big-M, goal windows) differ for the new rho_min: build anew."""
+
+
 class _EmptyStep(Exception):
     """Internal: the bounds of sample ``step`` (of the window being built) leave no point."""
 
@@ -602,6 +606,7 @@ class _Window:
     cands: list | None = None
     offset: int = 0
     timing: Any = None
+    raw: np.ndarray | None = None
 
 
 @dataclass
@@ -622,7 +627,11 @@ class _Built:
     q1: cp.Parameter | None = None
     q2: cp.Parameter | None = None
     compiled: Any = None  # _Compiled, once compiled
-    relaxed: Any = None  # ((q1, q2), LP value, MIP start) a preview solved, for the MILP that follows it
+    relaxed: Any = None  # ((q1, q2, values), LP value, MIP start) a preview solved, for the MILP that follows it
+    shrink: cp.Parameter | None = None  # a kept problem's box margin (m): its box data are constant ± shrink
+    values: Any = None  # (margin, goal margins) the problem's box data and state bounds are for
+    x_bounds: Any = None  # (lower, upper) (H+1, 4) state bounds of a kept problem, written into its compiled data
+    kept: dict = field(default_factory=dict)  # what a new margin must leave the same (see _Builder.numbers)
 
 
 class _Builder:
@@ -636,10 +645,15 @@ class _Builder:
     """
 
     def __init__(self, win: _Window, ctrl, settings: MilpSettings, mode: str = "track", width: float = 0.0,
-                 height: float = 0.0):
+                 height: float = 0.0, margin: float | None = None):
         if mode not in MODES:
             raise ValueError(f"unknown build mode {mode!r}")
         self.win, self.settings, self.mode = win, settings, mode
+        # ``margin``: the boxes of ``win`` are shrunk by it (m) and the box data are written as a
+        # constant ± a Parameter ``shrink`` holding it, so a kept problem whose candidate boxes stay
+        # the same re-solves after a rho_min change under DPP (see numbers())
+        self.shrink = cp.Parameter(name="shrink", value=float(margin)) if margin is not None and mode == "track" else None
+        self.kept: dict = {}  # the margin-free numbers of a kept problem (see numbers())
         self.elastic = mode == "elastic"
         self.width, self.height = float(width), float(height)
         self.H = H = len(win.ref) - 1
@@ -694,7 +708,26 @@ class _Builder:
         problem = cp.Problem(cp.Minimize(self.objective), self.cons)
         return _Built(problem, self.x, self.u, self.z, self.zg, self.pair_seg, self.pair_box, self.choice_of_pair,
                       self.slack, self.goal_slack, self.nbin, self.goal_windows, self.goal_centres,
-                      getattr(self, "q1", None), getattr(self, "q2", None))
+                      getattr(self, "q1", None), getattr(self, "q2", None), shrink=self.shrink,
+                      x_bounds=self.x_bounds if self.shrink is not None else None, kept=self.kept)
+
+    def numbers(self, kept: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The state bounds (H+1, 4) of this window, if a kept problem (built for the same candidate
+        boxes with another margin; its :attr:`_Built.kept` is ``kept``) fits it once its ``shrink``
+        is set to this window's margin: the same margin-free box data and big-M (exactly) and goal
+        constants; raises _Restructure if not (and _EmptyStep as :meth:`build` does). Nothing is
+        built: this is what a ``rho_min`` change costs when the candidates stay."""
+        self.bound_safe_hull()
+        self.bound_map_extent()
+        self.bound_goals()
+        self.bound_labels()
+        self.bound_loop_point()
+        bounds = self._state_bounds()
+        new = self._box_numbers() if self.safety else {}
+        new.update(self._goal_numbers())
+        if new.keys() != kept.keys() or not all(np.array_equal(v, kept[k]) for k, v in new.items()):
+            raise _Restructure("the box data or goal constants changed")
+        return bounds
 
     # ---- bounds of the samples ----------------------------------------------------------------
     def bound_safe_hull(self):
@@ -742,8 +775,8 @@ class _Builder:
             self.hi[self.H] = np.minimum(self.hi[self.H], loop[1])
 
     # ---- constraint families ------------------------------------------------------------------
-    def add_dynamics_and_bounds(self):
-        """States and inputs with their bounds, the ZOH dynamics, start, rest and the loop closure."""
+    def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds (H+1, 4) of the states (from the sample bounds, start, rest)."""
         H, win = self.H, self.win
         lo, hi = self.lo, self.hi
         empty = np.flatnonzero((lo[1:] > hi[1:] + 1e-9).any(axis=1))
@@ -760,7 +793,22 @@ class _Builder:
         loop = win.loop
         if loop is not None and loop[0] is not None:
             xlb[loop[0], 2:] = xub[loop[0], 2:] = 0.0  # the cycle starts at rest, as it ends
-        self.x = cp.Variable((H + 1, 4), name="x", bounds=[xlb, xub])
+        return xlb, xub
+
+    def add_dynamics_and_bounds(self):
+        """States and inputs with their bounds, the ZOH dynamics, start, rest and the loop closure."""
+        H, win = self.H, self.win
+        xlb, xub = self._state_bounds()
+        loop = win.loop
+        self.x_bounds = (xlb, xub)
+        if self.shrink is None:
+            self.x = cp.Variable((H + 1, 4), name="x", bounds=[xlb, xub])
+        else:
+            # a kept problem: the bounds move with rho_min, and are written into the compiled data
+            # (_Compiled.refresh), not given to cvxpy: Parameter bounds would make q1, q2 * x non-DPP
+            # (cvxpy 1.9), and constant ones would also bound cvxpy's auxiliary variables of |y - τ|
+            # for the first margin only
+            self.x = cp.Variable((H + 1, 4), name="x")
         self.u = cp.Variable((H, 2), name="u", bounds=[np.full((H, 2), -self.u_max), np.full((H, 2), self.u_max)])
         self.pos = self.x[:, 0:2]
         A_d, B_d = zoh_double_integrator(self.dt)
@@ -784,22 +832,73 @@ class _Builder:
                     e = q[rows, dim]
                     self.cons.append(e >= bound[rows] if sense > 0 else e <= bound[rows])
 
-    def add_safe_boxes(self):
-        """Each segment's samples (and Bézier control point) in one of its candidate boxes."""
-        s, win, H = self.settings, self.win, self.H
+    def _box_numbers(self) -> dict:
+        """The (segment, candidate box) pairs and the numbers of their constraints.
+
+        Big-M with tight per-box constants ``m_lo``, ``m_hi`` (P, 2): the distance of the box to the hull
+        of its segment's candidates; the right-hand sides ``rhs_lo<i>``, ``rhs_hi<i>`` of point ``i``
+        (sample k, sample k+1, control point) and the hull of the control points ``ctl_lo``,
+        ``ctl_hi``. A kept problem (``shrink``) takes them from the raw boxes (``win.raw``), margin-free:
+        a uniform shrink leaves the big-M as it is and moves each right-hand side by ``± shrink``.
+        """
+        win = self.win
         shr, cands = win.shr, win.cands
-        x, pos = self.x, self.pos
         self.pair_seg = pair_seg = np.concatenate([np.full(len(c), k) for k, c in enumerate(cands)])
         self.pair_box = pair_box = np.concatenate(cands)
         P = len(pair_seg)
-        counts = np.array([len(c) for c in cands])
-        choice = counts[pair_seg] > 1
+        self.counts = counts = np.array([len(c) for c in cands])
+        self.choice = choice = counts[pair_seg] > 1
         self.choice_of_pair = np.full(P, -1)
         self.choice_of_pair[choice] = np.arange(int(choice.sum()))
-        nz = int(choice.sum())
-        self.nbin += nz
         self.bl = shr[pair_box][:, [0, 2]]  # (P, 2) box lower corner
         self.bh = shr[pair_box][:, [1, 3]]
+        bl, bh, hull = self.bl, self.bh, self.seg_hull
+        if self.shrink is not None:
+            raw = win.raw
+            bl, bh = raw[pair_box][:, [0, 2]], raw[pair_box][:, [1, 3]]
+            starts = np.r_[0, np.cumsum(counts)[:-1]]
+            hull = np.stack([np.minimum.reduceat(bl[:, 0], starts), np.maximum.reduceat(bh[:, 0], starts),
+                             np.minimum.reduceat(bl[:, 1], starts), np.maximum.reduceat(bh[:, 1], starts)], axis=1)
+        if self.elastic:
+            hl = np.zeros((P, 2)) - self.v_max * self.dt
+            hh = np.tile([self.width, self.height], (P, 1)).astype(float) + self.v_max * self.dt
+        else:
+            hl = hull[pair_seg][:, [0, 2]]
+            hh = hull[pair_seg][:, [1, 3]]
+        m_lo = np.where(choice[:, None], np.maximum(bl - hl, 0.0), 0.0)
+        m_hi = np.where(choice[:, None], np.maximum(hh - bh, 0.0), 0.0)
+        out = dict(m_lo=m_lo, m_hi=m_hi)
+        npt = 3 if self.settings.continuous_safety else 2
+        # y_0 is the given start, at rest (so is the first control point): it was checked to lie in
+        # its box shrunk by rho_min exactly, which keeps the first chord and arc safe; the solver
+        # tolerance is for points the solver computes
+        keep = np.flatnonzero(pair_seg != 0) if self.free_start else np.arange(P)
+        self.rows_of = []
+        for which in range(npt):
+            rows = keep if which != 1 else np.arange(P)
+            self.rows_of.append(rows)
+            if len(rows):
+                out[f"rhs_lo{which}"] = (bl - m_lo)[rows]
+                out[f"rhs_hi{which}"] = (bh + m_hi)[rows]
+        if self.settings.continuous_safety and not self.elastic:
+            first = 1 if self.free_start else 0
+            out["ctl_lo"] = hull[first:, [0, 2]]
+            out["ctl_hi"] = hull[first:, [1, 3]]
+        return out
+
+    def add_safe_boxes(self):
+        """Each segment's samples (and Bézier control point) in one of its candidate boxes."""
+        s, H = self.settings, self.H
+        x, pos = self.x, self.pos
+        num = self._box_numbers()
+        self.kept.update(num)
+        if self.shrink is not None:  # box lower sides move up with the margin, upper sides down
+            num = {k: v if k.startswith("m_") else v + (1.0 if "_lo" in k else -1.0) * self.shrink for k, v in num.items()}
+        self.box_data = num
+        pair_seg, counts, choice = self.pair_seg, self.counts, self.choice
+        P = len(pair_seg)
+        nz = int(choice.sum())
+        self.nbin += nz
         rows = np.arange(P)
         S0 = sp.csr_matrix((np.ones(P), (rows, pair_seg)), shape=(P, H + 1))
         S1 = sp.csr_matrix((np.ones(P), (rows, pair_seg + 1)), shape=(P, H + 1))
@@ -810,13 +909,12 @@ class _Builder:
             if not self.elastic:
                 q = x[:-1] @ self.C
                 first = 1 if self.free_start else 0
-                h = self.seg_hull
-                self.cons += [q[first:] >= h[first:, [0, 2]], q[first:] <= h[first:, [1, 3]]]
-        self.off = np.zeros((P, 1))
+                self.cons += [q[first:] >= self.box_data["ctl_lo"], q[first:] <= self.box_data["ctl_hi"]]
+        self.zpair = None
         if nz:
             self.z = z = cp.Variable(nz, name="z", boolean=True)
             Zm = sp.csr_matrix((np.ones(nz), (np.flatnonzero(choice), np.arange(nz))), shape=(P, nz))
-            self.off = cp.reshape(1 - Zm @ z, (P, 1), order="F")  # 1 − z (0 for forced pairs)
+            self.zpair = cp.reshape(Zm @ z, (P, 1), order="F")  # z of each pair (0 for forced pairs)
             G = sp.csr_matrix((np.ones(nz), (pair_seg[choice], np.arange(nz))), shape=(H, nz))
             self.cons.append((G @ z)[np.flatnonzero(counts > 1)] == 1)
         if nz and s.formulation == "hull" and not self.elastic:
@@ -825,37 +923,24 @@ class _Builder:
             self._boxes_bigm(pts, choice, nz)
 
     def _boxes_bigm(self, pts, choice, nz):
-        """Big-M with tight per-box constants: the distance of the box to the hull of its segment's candidates."""
-        pair_seg, P = self.pair_seg, len(self.pair_seg)
-        bl, bh = self.bl, self.bh
-        if self.elastic:
-            hl = np.zeros((P, 2)) - self.v_max * self.dt
-            hh = np.tile([self.width, self.height], (P, 1)).astype(float) + self.v_max * self.dt
-        else:
-            hl = self.seg_hull[pair_seg][:, [0, 2]]
-            hh = self.seg_hull[pair_seg][:, [1, 3]]
-        m_lo = np.where(choice[:, None], np.maximum(bl - hl, 0.0), 0.0)
-        m_hi = np.where(choice[:, None], np.maximum(hh - bh, 0.0), 0.0)
+        """Big-M with tight per-box constants: ``bl - m_lo (1 - z) <= point <= bh + m_hi (1 - z)``."""
+        pair_seg, d = self.pair_seg, self.box_data
         samples = [pair_seg, pair_seg + 1, pair_seg]
         for which, e in enumerate(pts):
-            lo_rhs = bl - cp.multiply(m_lo, self.off) if nz else bl
-            hi_rhs = bh + cp.multiply(m_hi, self.off) if nz else bh
-            if self.free_start and which != 1:
-                # y_0 is the given start, at rest (so is the first control point): it was checked
-                # to lie in its box shrunk by rho_min exactly, which keeps the first chord and arc
-                # safe; the solver tolerance is for points the solver computes
-                keep = np.flatnonzero(pair_seg != 0)
-                if not len(keep):
-                    continue
-                e, lo_rhs, hi_rhs = e[keep], lo_rhs[keep], hi_rhs[keep]
-                rows_of = samples[which][keep]
-            else:
-                rows_of = samples[which]
+            rows = self.rows_of[which]
+            if not len(rows):
+                continue
+            lo, hi = e, e
+            if nz:  # written with the constant on the right: a Parameter there keeps DPP cheap
+                lo = e - cp.multiply(d["m_lo"], self.zpair)
+                hi = e + cp.multiply(d["m_hi"], self.zpair)
+            if len(rows) < len(pair_seg):
+                lo, hi = lo[rows], hi[rows]
             if self.elastic:
-                sl = cp.reshape(self.slack[rows_of], (len(rows_of), 1), order="F")
-                self.cons += [e >= lo_rhs - sl, e <= hi_rhs + sl]
+                sl = cp.reshape(self.slack[samples[which][rows]], (len(rows), 1), order="F")
+                self.cons += [lo + sl >= d[f"rhs_lo{which}"], hi - sl <= d[f"rhs_hi{which}"]]
             else:
-                self.cons += [e >= lo_rhs, e <= hi_rhs]
+                self.cons += [lo >= d[f"rhs_lo{which}"], hi <= d[f"rhs_hi{which}"]]
 
     def _boxes_hull(self, choice, counts):
         """Disaggregated (convex-hull) form: each point of a choice segment is the sum of one copy per
@@ -895,27 +980,14 @@ class _Builder:
         s = self.settings
         if inter:
             w = s.goal_window_steps
-            for g in inter:
-                c = _visit_step(g, self.win.ref)
-                ks = np.arange(max(1, c - w), min(H - 1, c + w) + 1)
-                if len(ks) == 0:
-                    ks = np.array([min(max(c, 1), H)])
-                self.goal_windows.append(ks)
-                self.goal_centres.append(int(ks[np.argmin(np.abs(ks - c))]))
+            num = self._goal_numbers()
+            self.kept.update(num)
+            glo, ghi, mg_lo, mg_hi = num["goal_lo"], num["goal_hi"], num["goal_m_lo"], num["goal_m_hi"]
             ng = sum(len(ks) for ks in self.goal_windows)
             self.nbin += ng
             self.zg = zg = cp.Variable(ng, name="zg", boolean=True)
             gk = np.concatenate(self.goal_windows)
             gid = np.concatenate([np.full(len(ks), n) for n, ks in enumerate(self.goal_windows)])
-            glo = np.array([[inter[n].box.x_min, inter[n].box.y_min] for n in gid])
-            ghi = np.array([[inter[n].box.x_max, inter[n].box.y_max] for n in gid])
-            if self.elastic:
-                plo, phi = np.zeros((ng, 2)), np.tile([self.width, self.height], (ng, 1))
-            else:
-                plo = np.where(np.isfinite(self.lo[gk]), self.lo[gk], 0.0)
-                phi = np.where(np.isfinite(self.hi[gk]), self.hi[gk], [self.width, self.height])
-            mg_lo = np.maximum(glo - plo, 0.0)
-            mg_hi = np.maximum(phi - ghi, 0.0)
             Sg = sp.csr_matrix((np.ones(ng), (np.arange(ng), gk)), shape=(ng, H + 1))
             goff = cp.reshape(1 - zg, (ng, 1), order="F")
             eg = Sg @ pos
@@ -940,6 +1012,32 @@ class _Builder:
                 pos[H] >= np.array([f.box.x_min, f.box.y_min]) - fs,
                 pos[H] <= np.array([f.box.x_max, f.box.y_max]) + fs,
             ]
+
+    def _goal_numbers(self) -> dict:
+        """The intermediate goals' sample windows and the numbers of their constraints (box corners, big-M)."""
+        inter, H = self.inter, self.H
+        if not inter:
+            return {}
+        w = self.settings.goal_window_steps
+        self.goal_windows, self.goal_centres = [], []
+        for g in inter:
+            c = _visit_step(g, self.win.ref)
+            ks = np.arange(max(1, c - w), min(H - 1, c + w) + 1)
+            if len(ks) == 0:
+                ks = np.array([min(max(c, 1), H)])
+            self.goal_windows.append(ks)
+            self.goal_centres.append(int(ks[np.argmin(np.abs(ks - c))]))
+        ng = sum(len(ks) for ks in self.goal_windows)
+        gk = np.concatenate(self.goal_windows)
+        gid = np.concatenate([np.full(len(ks), n) for n, ks in enumerate(self.goal_windows)])
+        glo = np.array([[inter[n].box.x_min, inter[n].box.y_min] for n in gid])
+        ghi = np.array([[inter[n].box.x_max, inter[n].box.y_max] for n in gid])
+        if self.elastic:
+            plo, phi = np.zeros((ng, 2)), np.tile([self.width, self.height], (ng, 1))
+        else:
+            plo = np.where(np.isfinite(self.lo[gk]), self.lo[gk], 0.0)
+            phi = np.where(np.isfinite(self.hi[gk]), self.hi[gk], [self.width, self.height])
+        return dict(goal_lo=glo, goal_hi=ghi, goal_m_lo=np.maximum(glo - plo, 0.0), goal_m_hi=np.maximum(phi - ghi, 0.0))
 
     def add_timed_spec(self):
         """The timed spec's constraints on the states (``track(timing=...)``; not in the elastic mode,
@@ -969,9 +1067,10 @@ class _Builder:
 
 
 def _build(win: _Window, ctrl, settings: MilpSettings, mode: str = "track", width: float = 0.0,
-           height: float = 0.0) -> _Built:
-    """The cvxpy problem of window ``win`` in ``mode`` (see :data:`MODES` and :class:`_Builder`)."""
-    return _Builder(win, ctrl, settings, mode, width, height).build()
+           height: float = 0.0, margin: float | None = None) -> _Built:
+    """The cvxpy problem of window ``win`` in ``mode`` (see :data:`MODES` and :class:`_Builder`); with
+    ``margin`` (the boxes' shrink, m) its box data move with a Parameter (:meth:`_Builder.numbers`)."""
+    return _Builder(win, ctrl, settings, mode, width, height, margin).build()
 
 
 def _rounded_boxes(relaxed: _Built, shr: np.ndarray, chain: np.ndarray, dt: float) -> np.ndarray:
@@ -1046,8 +1145,15 @@ class _Compiled:
         """(Re-)compile: after q1, q2 changed only the parameters are applied again."""
         t0 = time.perf_counter()
         self.data, self.chain, self.inverse = self.built.problem.get_problem_data(cp.HIGHS)
-        self.compile_s = time.perf_counter() - t0
         self.col = self.data[cps.PARAM_PROB].var_id_to_col
+        if self.built.x_bounds is not None:  # a kept problem: the state bounds of its current parameters
+            x, c0 = self.built.x, self.col[self.built.x.id]
+            for k, b, inf in zip((cps.LOWER_BOUNDS, cps.UPPER_BOUNDS), self.built.x_bounds, (-np.inf, np.inf)):
+                n = self.data["c"].shape[0]
+                arr = np.full(n, inf) if self.data.get(k) is None else np.array(self.data[k], float)
+                arr[c0 : c0 + x.size] = np.ravel(b, order="F")
+                self.data[k] = arr
+        self.compile_s = time.perf_counter() - t0
 
     def _start_vector(self, start: dict) -> np.ndarray:
         values = np.zeros(self.data["c"].shape[0])
@@ -1174,6 +1280,7 @@ class _Context:
     margin: float
     rho_min: float
     timings: dict
+    raw: np.ndarray | None = None  # the obstacle-free boxes before shrinking (B, 4), with shr
     labels: Any = None  # LabelBounds of the whole horizon, or None
     loop_start: int | None = None
     notes: list = field(default_factory=list)
@@ -1234,7 +1341,7 @@ def _window(ctx: _Context, ref, start, v0, goals, terminal, offset) -> _Window:
         labels=ctx.labels.window(offset, n_seg) if ctx.labels is not None else None,
         loop=_window_loop(ctx, offset, n_seg), free_start=offset == 0,
         shr=ctx.shr, cands=ctx.cands[sl] if ctx.cands is not None else None, offset=offset,
-        timing=ctx.timing,
+        timing=ctx.timing, raw=ctx.raw,
     )
 
 
@@ -1242,18 +1349,41 @@ def _window(ctx: _Context, ref, start, v0, goals, terminal, offset) -> _Window:
 _KEEP_COMPILED = 8
 
 
+def _structure(win: _Window) -> tuple:
+    """What a kept problem's cvxpy structure depends on beyond its parameters: the candidate boxes of
+    every segment (a box shrunk to nothing by a larger rho_min leaves them) and the goals' visits."""
+    cands = () if win.cands is None else (tuple(len(c) for c in win.cands), np.concatenate(win.cands).tobytes())
+    return (win.free_start, tuple((g.name, g.index) for g in win.goals), cands)
+
+
 def _built_for(ctx: _Context, win: _Window) -> _Built:
-    """The problem of ``win``: the Tracker's compiled one when only q1, q2 changed, else a new build."""
+    """The problem of ``win``: the Tracker's compiled one when the candidate boxes stay the same (q1, q2,
+    rho_min or Algorithm 1's margin changed: new parameter values, re-applied under DPP), else a new build."""
     gm = ctx.grid_map
     key = None
-    if ctx.reuse is not None and win.offset == 0 and win.terminal:
-        key = (round(ctx.margin, 12), ctx.rho_min, tuple(g.margin for g in win.goals), win.free_start)
-        hit = ctx.reuse.get(key)
-        if hit is not None:
-            hit.q1.value, hit.q2.value = float(ctx.controller.q1), float(ctx.controller.q2)
-            return hit
+    values = (round(ctx.margin, 12), tuple(g.margin for g in win.goals))
+    # the box data move with the margin in the big-M form with safety; otherwise a kept problem is
+    # re-used only for the very same margins
+    params = ctx.settings.formulation == "bigm" and win.shr is not None and win.raw is not None
     try:
-        built = _build(win, ctx.controller, ctx.settings, "track", gm.width, gm.height)
+        if ctx.reuse is not None and win.offset == 0 and win.terminal:
+            key = _structure(win) if params else (_structure(win), values)
+            hit = ctx.reuse.get(key)
+            if hit is not None:
+                try:
+                    if hit.values != values:
+                        hit.x_bounds = _Builder(win, ctx.controller, ctx.settings, "track", gm.width, gm.height,
+                                                margin=ctx.margin).numbers(hit.kept)
+                        hit.shrink.value = float(ctx.margin)
+                        hit.values = values
+                    hit.q1.value, hit.q2.value = float(ctx.controller.q1), float(ctx.controller.q2)
+                    ctx.reuse[key] = ctx.reuse.pop(key)  # the most recently used last
+                    return hit
+                except _Restructure:
+                    del ctx.reuse[key]
+        built = _build(win, ctx.controller, ctx.settings, "track", gm.width, gm.height,
+                       margin=ctx.margin if key is not None and params else None)
+        built.values = values
     except _EmptyStep as e:
         k = win.offset + e.step
         lab = sorted(ctx.labels.label(k)) if ctx.labels is not None else []
@@ -1319,7 +1449,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     settings = ctx.settings
     start_vals, lp = {}, None
     hit, built.relaxed = built.relaxed, None
-    if hit is not None and hit[0] == (float(built.q1.value), float(built.q2.value)):
+    if hit is not None and hit[0] == (float(built.q1.value), float(built.q2.value), built.values):
         _, lp, start_vals = hit  # the preview just solved this relaxation (HiGHS is deterministic)
     elif built.num_binaries and (settings.mip_start or settings.lp_bound):
         # The LP relaxation (the same compiled problem without integrality): its optimum is a lower
@@ -1408,7 +1538,7 @@ def _solve_fixed(ctx: _Context, built: _Built, comp: _Compiled, opts: dict) -> f
     s = ctx.settings
     start = (_start_binaries(built, _rounded_boxes(built, ctx.shr, ctx.chain, float(ctx.controller.dt)))
              if s.mip_start and ctx.chain is not None else {})
-    built.relaxed = ((float(built.q1.value), float(built.q2.value)), lp, start)
+    built.relaxed = ((float(built.q1.value), float(built.q2.value), built.values), lp, start)
     st, s_s = comp.solve(opts, fix=fix)
     ctx.timings["solve_s"] += s_s
     if st not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or built.x.value is None:
@@ -1674,7 +1804,7 @@ class Tracker:
                 timings["boxes_s"] += time.perf_counter() - t0
             ctx = _Context(gm, controller, s, shr, cands, chain, margin, rho_min, timings,
                            labels=self.labels, loop_start=self.loop_start, reuse=self._problems, timing=self.timing,
-                           fixed=fixed)
+                           fixed=fixed, raw=self._free.bounds if s.safety else None)
             if s.safety and self.H > s.max_horizon_steps:
                 if fixed is not None:
                     raise _NoPreview("a windowed long horizon")
