@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
+from tlnav_lib.milp import MilpSettings
 from tlnav_lib.pipeline import run
 
 
@@ -73,6 +74,15 @@ def app(tmp_path):
         a._executor.shutdown(wait=True)
 
 
+def within_gap(got, want):
+    """A re-plan (the playground's MILP starts from the previous solution, MilpSettings.warm_start)
+    and a run without cache: each J above the other's proven bound, each bound within the MIP gap
+    of its own J, so both are within the gap of the optimum."""
+    gap = MilpSettings().mip_gap
+    for a, b in ((got, want), (want, got)):
+        assert a.J >= b.mip_bound - 1e-6 * a.J and a.J * (1 - gap) <= a.mip_bound + 1e-6 * a.J
+
+
 def test_plan_button_runs_in_a_worker_and_shows_busy(app):
     app.plan_button.click()
     # the click returned at once: the plan is running, the button is off, the spinner is shown
@@ -105,8 +115,7 @@ def test_setting_changes_during_a_plan_supersede_it(app):
     res = app.ctl.last_result
     assert res is not None and res.scenario.controller.q1 == 2.5 and not app.ctl.is_stale
     assert app.ctl.plans_done == 1 and not app.busy and not app.posted.queue
-    want = run(app.ctl.scenario())
-    assert res.tracking.J == pytest.approx(want.tracking.J, rel=1e-6)
+    within_gap(res.tracking, run(app.ctl.scenario()).tracking)
 
 
 def test_a_plan_for_a_map_no_longer_shown_is_dropped(app):
@@ -153,8 +162,7 @@ def test_a_slider_move_shows_a_preview_then_the_refined_plan(app):
     res = app.ctl.last_result
     assert not res.preview and not app.busy and app.ctl.plans_done == 2 and "plan #2" in app.status.value
     want = run(app.ctl.scenario())
-    assert res.tracking.J == pytest.approx(want.tracking.J, rel=1e-6)
-    np.testing.assert_allclose(res.tracking.positions, want.tracking.positions, atol=1e-6)
+    within_gap(res.tracking, want.tracking)
     assert pre.tracking.J >= want.tracking.mip_bound - 1e-6 * want.tracking.J
     app.plan_button.click()  # Plan again on the same settings: nothing to preview, the MILP at once
     app.posted.run_next()
@@ -193,5 +201,4 @@ def test_a_newer_move_supersedes_the_refinement_of_a_preview(app):
     res = app.ctl.last_result
     assert not res.preview and res.scenario.controller.q1 == 4.0 and not app.busy and not app.posted.queue
     assert full_runs == [4.0]  # no MILP ran for q1 = 3
-    want = run(app.ctl.scenario())
-    assert res.tracking.J == pytest.approx(want.tracking.J, rel=1e-6)
+    within_gap(res.tracking, run(app.ctl.scenario()).tracking)

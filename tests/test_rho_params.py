@@ -90,15 +90,16 @@ def test_rho_change_on_the_paper_maps_re_solves_the_kept_problem(name, rho1):
     """The paper's maps keep their candidate boxes over this range: one compiled problem serves both
     values (its compile time a re-apply of parameters), with the trajectory of a run without cache."""
     sc = paper_scenario(name)
+    exact = MilpSettings()
     trackers: dict = {}
-    first = run(sc, trackers=trackers)
+    first = run(sc, trackers=trackers, milp_settings=exact)
     tracker = next(iter(trackers.values()))
     before = kept_problems(tracker)
     sc1 = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, rho_min=rho1))
-    again = run(sc1, reference=first.plan, trackers=trackers)
+    again = run(sc1, reference=first.plan, trackers=trackers, milp_settings=exact)
     assert kept_problems(tracker) == before  # no new build
     assert again.tracking.timings["compile_s"] < first.tracking.timings["compile_s"]
-    fresh = run(sc1, reference=first.plan)
+    fresh = run(sc1, reference=first.plan, milp_settings=exact)
     assert_same(again.tracking, fresh.tracking)
     assert again.spec_satisfied
     assert_safe(again.tracking, sc.grid_map, sc1.controller)
@@ -133,3 +134,41 @@ def test_pipeline_preview_after_a_rho_change_uses_the_kept_problem():
     assert kept_problems(tracker) == before
     assert pre.tracking.timings["compile_s"] < first.tracking.timings["compile_s"]
     assert_safe(pre.tracking, sc.grid_map, sc1.controller)
+
+
+@pytest.mark.parametrize("task, change", [
+    ("random4", {"rho_min": 0.3}),  # the candidates stay: the previous boxes are the start
+    ("random4", {"rho_min": 0.4}),  # they change: the previous boxes may not fit (then the LP relaxation)
+    ("random9", {"q1": 9.0}),
+    ("simple", {"q2": 0.3}),
+    ("complex", {"rho_min": 1.2}),
+])
+def test_warm_re_solve_is_safe_and_within_the_gap(task, change):
+    """With ``warm_start`` (the playground's) a re-solve starts from the previous solution's boxes (no
+    LP relaxation): as safe, and within the MIP gap of the optimum (the same MILP to a 1e-6 gap)."""
+    if task.startswith("random"):
+        g, ref, goals = random_task(int(task[6:]))
+        settings = dataclasses.replace(SETTINGS, warm_start=True)
+        ctrl0 = ControllerSettings(rho_min=0.25)
+        ctrl1 = dataclasses.replace(ctrl0, **change)
+        tr = Tracker(g, ref, goals=goals, start=tuple(ref[0]), settings=settings)
+        tr.track(ctrl0)
+        again = tr.track(ctrl1)
+        tight = Tracker(g, ref, goals=goals, start=tuple(ref[0]),
+                        settings=dataclasses.replace(settings, mip_gap=1e-6)).track(ctrl1)
+    else:  # the pipeline's Tracker (labels, re-timed reference), the oracle a run without cache
+        sc = paper_scenario(task)
+        settings, g = MilpSettings(warm_start=True), sc.grid_map
+        trackers: dict = {}
+        first = run(sc, trackers=trackers, milp_settings=settings)
+        sc1 = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, **change))
+        ctrl1 = sc1.controller
+        again = next(iter(trackers.values())).track(ctrl1)
+        tight = run(sc1, reference=first.plan, milp_settings=MilpSettings(mip_gap=1e-6)).tracking
+    warm = again.timings["lp_relaxation_s"] == 0.0
+    assert warm or change.get("rho_min") == 0.4  # the warm path where the boxes fit
+    assert warm == (again.lp_bound is None)
+    assert_safe(again, g, ctrl1)
+    gap = settings.mip_gap
+    assert tight.J * (1 - 1e-6) - 1e-9 <= again.J <= tight.J / (1 - gap) + 1e-9
+    assert again.mip_bound <= tight.J * (1 + 1e-6) + 1e-9

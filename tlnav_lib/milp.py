@@ -154,6 +154,12 @@ class MilpSettings:
         at most this many segments with a choice of box (two or more binaries each): HiGHS's time
         per window grows faster than its number of binaries (measured on the Paris and Berlin
         street maps). 0 turns it off.
+    warm_start : bool
+        A :class:`Tracker` re-solve starts its MILP from the previous solution (the preview's, or
+        the boxes of the last :meth:`Tracker.track` where they fit) instead of the rounded LP
+        relaxation, and skips the LP relaxation (unless ``lp_bound``): faster re-plans (the
+        playground's), J within ``mip_gap`` of the optimum as always, but a re-solve's trajectory
+        then depends on the one before (it may differ from a fresh :func:`track`'s within the gap).
     """
 
     time_limit_s: float = 30.0
@@ -177,6 +183,7 @@ class MilpSettings:
     window_steps_commit: int = 100
     lookahead_steps: int = 50
     window_max_choices: int = 30
+    warm_start: bool = False
 
     def __post_init__(self):
         opts = self.highs_options
@@ -1155,7 +1162,9 @@ class _Compiled:
                 self.data[k] = arr
         self.compile_s = time.perf_counter() - t0
 
-    def _start_vector(self, start: dict) -> np.ndarray:
+    def _start_vector(self, start) -> np.ndarray:
+        if isinstance(start, np.ndarray):  # every column's value (a solution of this compiled problem)
+            return start
         values = np.zeros(self.data["c"].shape[0])
         for var, val in start.items():
             values[self.col[var.id] : self.col[var.id] + var.size] = np.ravel(val, order="F")
@@ -1165,7 +1174,8 @@ class _Compiled:
               fix: dict | None = None) -> tuple[str, float]:
         """Solve with HiGHS (the LP relaxation if ``relax``); returns (cvxpy status, seconds in HiGHS).
 
-        ``start`` maps variables to start values (HiGHS completes a partial start with an LP).
+        ``start`` maps variables to start values (HiGHS completes a partial start with an LP), or is
+        the value of every column (:attr:`col_value` of an earlier solve of the same compiled problem).
         ``fix`` maps binary variables to 0/1 values: their columns are fixed there and integrality
         is dropped, so the solve is an LP (every binary must be fixed: see :meth:`Tracker.preview`).
         """
@@ -1187,7 +1197,8 @@ class _Compiled:
             opts = {k: v for k, v in opts.items() if not k.startswith("mip_")}
         solver = self.chain.solver
         cache = None
-        if start:
+        start = start if start is not None and len(start) else None
+        if start is not None:
             sol = highspy.HighsSolution()
             sol.col_value = self._start_vector(start).tolist()
             sol.value_valid = True
@@ -1195,13 +1206,15 @@ class _Compiled:
         t0 = time.perf_counter()
         with _highs_session():
             try:
-                raw = solver.solve_via_data(data, bool(start), False, dict(opts), solver_cache=cache)
+                raw = solver.solve_via_data(data, start is not None, False, dict(opts), solver_cache=cache)
             except cp.error.SolverError as exc:
                 raise SolverError(f"HiGHS failed on the tracking MILP: {exc}") from None
             except ValueError as exc:
                 raise ConfigError(f"bad HiGHS option in MilpSettings.highs_options: {exc}") from None
         solve_s = time.perf_counter() - t0
         self.built.problem.unpack_results(raw, self.chain, self.inverse)
+        sol = raw.get("solution") if isinstance(raw, dict) else None
+        self.col_value = np.asarray(sol.col_value, float) if sol is not None and sol.value_valid else None
         return self.built.problem.status, solve_s
 
 
@@ -1288,6 +1301,7 @@ class _Context:
     reuse: dict | None = None  # Tracker's compiled whole-horizon problems, by structure
     timing: Any = None  # track(timing=...): extra constraints of a timed spec, or None
     fixed: Any = None  # Tracker.preview: (box per segment, goal binaries or None) to fix, else None
+    warm: Any = None  # the same, of the previous solution: the MILP's start where it fits (no LP relaxation)
 
 
 @dataclass
@@ -1445,12 +1459,23 @@ def _solve_window_once(ctx: _Context, ref, start, v0, goals, terminal, offset):
 
 def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain, infeasible, offset: int,
                 n_seg: int) -> float | None:
-    """The MILP of one window, from the rounded LP relaxation's MIP start; returns the LP bound or None."""
+    """The MILP of one window; returns the LP bound or None.
+
+    Its MIP start: the preview's solution of this very MILP (same q1, q2 and margin), else the
+    previous solution's boxes (``ctx.warm``, where they fit and ``lp_bound`` is not asked for: no LP
+    relaxation), else the rounded LP relaxation's boxes."""
     settings = ctx.settings
     start_vals, lp = {}, None
     hit, built.relaxed = built.relaxed, None
+    previous = False  # the start comes from a previous solution
     if hit is not None and hit[0] == (float(built.q1.value), float(built.q2.value), built.values):
-        _, lp, start_vals = hit  # the preview just solved this relaxation (HiGHS is deterministic)
+        # the preview just solved this relaxation (HiGHS is deterministic): its rounded boxes, or
+        # (warm_start) its solution of this very MILP (every column given, no completion LP)
+        _, lp, start_vals = hit
+        previous = isinstance(start_vals, np.ndarray)
+    elif (built.num_binaries and settings.mip_start and settings.warm_start and not settings.lp_bound and ctx.warm is not None
+          and (start_vals := _warm_start(built, ctx.warm))):
+        previous = True  # the previous solution's boxes: no LP relaxation (its bound is not asked for)
     elif built.num_binaries and (settings.mip_start or settings.lp_bound):
         # The LP relaxation (the same compiled problem without integrality): its optimum is a lower
         # bound on J, and rounding its box weights geometrically gives the MIP start.
@@ -1463,6 +1488,10 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             lp = float(built.problem.value)
             if settings.mip_start and chain is not None:
                 start_vals = _start_binaries(built, _rounded_boxes(built, ctx.shr, chain, float(ctx.controller.dt)))
+    if previous:
+        # from a previous solution HiGHS fixes columns by reduced cost and restarts its root, which
+        # costs more than it saves on these problems (measured on the paper's maps, issue 10)
+        opts = {"mip_allow_restart": False, **opts}
     status, s_s = comp.solve(opts, start_vals)
     ctx.timings["solve_s"] += s_s
     if status in (cp.INFEASIBLE, cps.INFEASIBLE_OR_UNBOUNDED):
@@ -1484,6 +1513,15 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             "raise the time limit (tlnav plan --time-limit, MilpSettings.time_limit_s) or lower switch_steps / candidates_per_step"
         )
     return lp
+
+
+def _warm_start(built: _Built, warm) -> dict:
+    """MIP start {variable: 0/1 values} from the previous solution's binaries ``warm`` (see
+    :func:`_fixed_binaries`), or {} where they do not fit this problem."""
+    try:
+        return _fixed_binaries(built, warm)
+    except _NoPreview:
+        return {}
 
 
 class _NoPreview(Exception):
@@ -1536,13 +1574,17 @@ def _solve_fixed(ctx: _Context, built: _Built, comp: _Compiled, opts: dict) -> f
         raise _NoPreview(f"the LP relaxation ended '{st}'")
     lp = float(built.problem.value)
     s = ctx.settings
+    # the full MILP that follows starts from the relaxation's rounded boxes, as a fresh solve does,
+    # or (warm_start) from the fixed LP's solution, feasible for it (the same constraints)
     start = (_start_binaries(built, _rounded_boxes(built, ctx.shr, ctx.chain, float(ctx.controller.dt)))
-             if s.mip_start and ctx.chain is not None else {})
-    built.relaxed = ((float(built.q1.value), float(built.q2.value), built.values), lp, start)
+             if s.mip_start and not s.warm_start and ctx.chain is not None else {})
     st, s_s = comp.solve(opts, fix=fix)
     ctx.timings["solve_s"] += s_s
     if st not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or built.x.value is None:
         raise _NoPreview(f"the LP with the previous boxes ended '{st}'")
+    if s.mip_start and s.warm_start and comp.col_value is not None:
+        start = comp.col_value.copy()
+    built.relaxed = ((float(built.q1.value), float(built.q2.value), built.values), lp, start)
     return lp
 
 
@@ -1710,8 +1752,8 @@ class Tracker:
         if self.settings.safety and self._free is None:
             self._free = free_boxes_along(self.grid_map, np.vstack([self.start[None], self.ref]))
         timings["boxes_s"] += time.perf_counter() - t0
-        self._assignment = None
-        r = self._algorithm_1(controller, rho_min, timings)
+        warm, self._assignment = self._assignment, None
+        r = self._algorithm_1(controller, rho_min, timings, warm=warm)
         if _previewable(self.settings, r):
             zg = r.parts[0].built.zg
             self._assignment = (r.parts[0].box_of_segment.copy(),
@@ -1785,10 +1827,13 @@ class Tracker:
             self._corridors.pop(next(iter(self._corridors)))
         return shr, cands, chain, goals
 
-    def _algorithm_1(self, controller, rho_min: float, timings: dict, fixed=None) -> _Rounds:
+    def _algorithm_1(self, controller, rho_min: float, timings: dict, fixed=None, warm=None) -> _Rounds:
         """Solve, simulate the unicycle, tighten by the violation; at most ``max_rounds`` rounds.
 
-        ``fixed``: :meth:`preview`'s binaries to fix (each round solves LPs instead of the MILP)."""
+        ``fixed``: :meth:`preview`'s binaries to fix (each round solves LPs instead of the MILP).
+        ``warm``: the previous solution's binaries, the MILP's start where they fit (then, without
+        ``MilpSettings.lp_bound``, the LP relaxation is not solved); a later round starts from the
+        round before."""
         s, gm = self.settings, self.grid_map
         extra = 0.0
         warnings: list[str] = []
@@ -1804,7 +1849,7 @@ class Tracker:
                 timings["boxes_s"] += time.perf_counter() - t0
             ctx = _Context(gm, controller, s, shr, cands, chain, margin, rho_min, timings,
                            labels=self.labels, loop_start=self.loop_start, reuse=self._problems, timing=self.timing,
-                           fixed=fixed, raw=self._free.bounds if s.safety else None)
+                           fixed=fixed, raw=self._free.bounds if s.safety else None, warm=warm)
             if s.safety and self.H > s.max_horizon_steps:
                 if fixed is not None:
                     raise _NoPreview("a windowed long horizon")
@@ -1827,6 +1872,9 @@ class Tracker:
                     )
                 break
             extra += (rho_min - uni_d) + s.tolerance_m  # Algorithm 1: tighten by the violation
+            if fixed is None and _previewable(s, _Rounds(X, U, parts, lp_bound, ctx, goals, uni, uni_d, rounds, [])):
+                zg = parts[0].built.zg
+                warm = (parts[0].box_of_segment.copy(), None if zg is None else np.round(np.asarray(zg.value, float)))
         warnings += [n for n in ctx.notes if n not in warnings]
         return _Rounds(X, U, parts, lp_bound, ctx, goals, uni, uni_d, rounds, warnings)
 

@@ -897,13 +897,19 @@ class PlaygroundController:
         stage : {"ltl", "full"}, optional
             What the plan runs (as :meth:`set_stage`); default the current stage.
         milp_settings : MilpSettings, optional
-            Options of the tracking MILP, passed to :func:`tlnav_lib.pipeline.run`.
+            Options of the tracking MILP, passed to :func:`tlnav_lib.pipeline.run`; default
+            ``MilpSettings(warm_start=True)``: a re-plan starts from the previous solution (J within
+            the MIP gap as always; the trajectory may differ from a fresh run's within it).
 
         Raises
         ------
         ScenarioError
             The start is inside a (possibly inflated) wall, a region is off the map or walled in.
         """
+        if milp_settings is None:
+            from .milp import MilpSettings
+
+            milp_settings = MilpSettings(warm_start=True)
         if stage is not None:
             self.set_stage(stage)
         t0 = time.perf_counter()
