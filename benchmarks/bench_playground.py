@@ -13,7 +13,8 @@ Part 1b (always): the live preview the playground's background plans show first
 (:meth:`PlaygroundController.run_plan` with ``preview=True``: the last solution's boxes
 re-optimised as an LP, spec-checked) and the refined result after it (the full MILP): the
 latency of each from the slider move, the preview's certified gap to the LP bound, and how far
-its J was from the refined J in fact.
+its J was from the refined J in fact. The controller plans with ``MilpSettings(warm_start=True)``:
+a re-plan's MILP starts from the previous solution (the preview's) and skips the LP relaxation.
 
 Part 2 (``--browser``): JupyterLab + headless Chromium on notebook 07 (the harness of
 ``tests/test_browser.py``), timed in the page: Plan click -> new plot on Complex, slider key press
@@ -131,8 +132,9 @@ def preview_table(repeat: int) -> None:
             print(f"{name:8} {param:8} {ms(med):>10} {TARGET_MS[name]:>5}{ok:>2} {ms(statistics.median(t_fin)):>9} "
                   f"{ms(statistics.median(t_plan)):>9} | {stats}  {shown}/{len(t_fin)}")
     print("   preview ms: slider move -> preview result (LP relaxation for the bound + LP with the old boxes +")
-    print("   unicycle + spec check); final ms: -> refined result (preview + full MILP, which re-uses the preview's")
-    print("   LP relaxation); plan() ms: the same full MILP once more alone (compiled already; part 1: the first re-plan).")
+    print("   unicycle + spec check); final ms: -> refined result (preview + full MILP, which starts from the preview's")
+    print("   solution, MilpSettings.warm_start); plan() ms: the same full MILP once more alone (compiled already,")
+    print("   started from the last solution; part 1: the first re-plan).")
     print("   gap cert: (J_preview - LP bound) / J_preview; J prev/final: the preview's J against the refined J")
     print("   (negative: the preview was better, both within the MILP's 1 % gap of the optimum)")
     print(f"   {load()}")

@@ -8,8 +8,11 @@ with the safe MILP and with the authors' unsafe LP (``MilpSettings(safety=False)
 reference; the ratio is the issue's "price of safety" (median of --repeat runs each). Then
 ``pipeline.run`` on Berlin (warm: imports and the map load excluded, printed apart), and the
 :class:`tlnav_lib.milp.Tracker` re-solve after a q1, q2 or rho_min change on Simple and Complex
-(the playground's path), against a fresh ``track`` call. The machine's 2 cores are shared: the
-load average is printed with the numbers; prefer the ratios.
+(the playground's path), against a fresh ``track`` call: with the default settings (a re-solve
+equals a fresh solve; a rho_min change re-solves the kept compiled problem when the candidate boxes
+stay) and with ``MilpSettings(warm_start=True)`` (the playground's: the MILP starts from the
+previous solution, no LP relaxation). The machine's 2 cores are shared: the load average is
+printed with the numbers; prefer the ratios.
 """
 
 from __future__ import annotations
@@ -87,24 +90,31 @@ def main():
     print(f"\npipeline.run Berlin 3 goals (warm): median {tr:.3f} s (ltl {res.timings['ltl_s']:.3f}, milp "
           f"{res.timings['milp_s']:.3f}); loading the scenario and map {load_s:.3f} s")
     print("\nTracker re-solve (the playground's path) vs a fresh track(), median of --repeat:")
-    print(f"{'case':<10}{'change':<16}{'re-solve s':>11}{'fresh s':>9}{'J re-solve':>12}{'J fresh':>10}")
+    print(f"{'case':<10}{'change':<16}{'re-solve s':>11}{'warm s':>8}{'fresh s':>9}{'J re-solve':>12}{'J warm':>9}"
+          f"{'J fresh':>10}   re-solve / warm parts (s)")
     for name in ("simple", "complex"):
         sc, a, k, _ = scen[name]
         kk = dict(k)
         ctrl = kk.pop("controller")
-        tracker = Tracker(*a, **kk)
-        tracker.track(ctrl)
+        base = kk.get("settings") or MilpSettings()
+        trackers = [Tracker(*a, **kk), Tracker(*a, **dict(kk, settings=dataclasses.replace(base, warm_start=True)))]
+        for tracker in trackers:
+            tracker.track(ctrl)
         for change in ({"q1": 2 * ctrl.q1}, {"q2": 2 * ctrl.q2}, {"rho_min": ctrl.rho_min + 0.2}):
             c2 = dataclasses.replace(ctrl, **change)
-            rs = []
+            rs, out = [[], []], [None, None]
             for _ in range(rep):  # alternate: every re-solve follows a change
-                tracker.track(ctrl)
-                t0 = time.perf_counter()
-                r = tracker.track(c2)
-                rs.append(time.perf_counter() - t0)
+                for n, tracker in enumerate(trackers):
+                    tracker.track(ctrl)
+                    t0 = time.perf_counter()
+                    out[n] = tracker.track(c2)
+                    rs[n].append(time.perf_counter() - t0)
             tf, fresh = median_time(milp_module.track, rep, *a, **dict(k, controller=c2))
             label = ", ".join(f"{n}={v:g}" for n, v in change.items())
-            print(f"{name:<10}{label:<16}{statistics.median(rs):>11.3f}{tf:>9.3f}{r.J:>12.2f}{fresh.J:>10.2f}")
+            parts = " / ".join(" ".join(f"{p[:-2]} {r.timings[p]:.3f}" for p in ("boxes_s", "compile_s", "lp_relaxation_s", "solve_s"))
+                               for r in out)
+            print(f"{name:<10}{label:<16}{statistics.median(rs[0]):>11.3f}{statistics.median(rs[1]):>8.3f}{tf:>9.3f}"
+                  f"{out[0].J:>12.2f}{out[1].J:>9.2f}{fresh.J:>10.2f}   {parts}")
     print("\nload average:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 
