@@ -116,7 +116,7 @@ def main():
               f"{t.compile_s:>9.3f}{t.solve_s:>8.3f}{t.milp_s - t.lp_bound_s:>8.3f}{r.J:>9.2f}{r.rho.safety:>7.2f}{'':>8}{r.iterations:>4}"
               f"  windows {s.windows}, LP bound {r.lp_bound:.2f} ({100 * (r.J - r.lp_bound) / r.J:.2f} % below J)")
         hs.append(s.horizon)
-        times.append(t["milp_s"] - t["lp_bound_s"])
+        times.append(t.milp_s - t.lp_bound_s)
         h *= 2
     if len(hs) >= 2:
         slope = np.polyfit(np.log(hs), np.log(times), 1)[0]

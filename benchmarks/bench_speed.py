@@ -111,7 +111,7 @@ def main():
                     rs[n].append(time.perf_counter() - t0)
             tf, fresh = median_time(milp_module.track, rep, *a, **dict(k, controller=c2))
             label = ", ".join(f"{n}={v:g}" for n, v in change.items())
-            parts = " / ".join(" ".join(f"{p[:-2]} {r.timings[p]:.3f}" for p in ("boxes_s", "compile_s", "lp_relaxation_s", "solve_s"))
+            parts = " / ".join(" ".join(f"{p[:-2]} {getattr(r.timings, p):.3f}" for p in ("boxes_s", "compile_s", "lp_relaxation_s", "solve_s"))
                                for r in out)
             print(f"{name:<10}{label:<16}{statistics.median(rs[0]):>11.3f}{statistics.median(rs[1]):>8.3f}{tf:>9.3f}"
                   f"{out[0].J:>12.2f}{out[1].J:>9.2f}{fresh.J:>10.2f}   {parts}")

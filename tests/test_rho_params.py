@@ -98,7 +98,7 @@ def test_rho_change_on_the_paper_maps_re_solves_the_kept_problem(name, rho1):
     sc1 = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, rho_min=rho1))
     again = run(sc1, reference=first.plan, trackers=trackers, milp_settings=exact)
     assert kept_problems(tracker) == before  # no new build
-    assert again.tracking.timings["compile_s"] < first.tracking.timings["compile_s"]
+    assert again.tracking.timings.compile_s < first.tracking.timings.compile_s
     fresh = run(sc1, reference=first.plan, milp_settings=exact)
     assert_same(again.tracking, fresh.tracking)
     assert again.spec_satisfied
@@ -132,7 +132,7 @@ def test_pipeline_preview_after_a_rho_change_uses_the_kept_problem():
     pre = preview(sc1, reference=first.plan, trackers=trackers)
     assert pre is not None and pre.spec_satisfied
     assert kept_problems(tracker) == before
-    assert pre.tracking.timings["compile_s"] < first.tracking.timings["compile_s"]
+    assert pre.tracking.timings.compile_s < first.tracking.timings.compile_s
     assert_safe(pre.tracking, sc.grid_map, sc1.controller)
 
 
@@ -165,7 +165,7 @@ def test_warm_re_solve_is_safe_and_within_the_gap(task, change):
         ctrl1 = sc1.controller
         again = next(iter(trackers.values())).track(ctrl1)
         tight = run(sc1, reference=first.plan, milp_settings=MilpSettings(mip_gap=1e-6)).tracking
-    warm = again.timings["lp_relaxation_s"] == 0.0
+    warm = again.timings.lp_relaxation_s == 0.0
     assert warm or change.get("rho_min") == 0.4  # the warm path where the boxes fit
     assert warm == (again.lp_bound is None)
     assert_safe(again, g, ctrl1)
