@@ -24,6 +24,7 @@ import argparse
 import contextlib
 import io
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -280,6 +281,8 @@ def main_fuzz(argv=None):
     ap.add_argument("--subprocess", type=int, default=3, help="cases also run as a subprocess (default 3)")
     ap.add_argument("--time-limit", type=float, default=20.0, help="HiGHS time limit per solve (s)")
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="copy each exit-1 case's folder (scenario.toml, map) here, as case<N>")
     args = ap.parse_args(argv)
 
     rng = np.random.default_rng(args.seed)
@@ -324,6 +327,9 @@ def main_fuzz(argv=None):
                 if "MILP is infeasible" in reason and first_move_changes_label(toml, folder, doc):
                     reason += " [label changes on the reference's first move]"
                 reasons[reason] += 1
+                if args.keep is not None:
+                    shutil.copytree(folder, args.keep / f"case{done}", dirs_exist_ok=True)
+                    (args.keep / f"case{done}" / "reason.txt").write_text(f"{where}\n{err}\n")
             if label not in (0, 1):
                 bad.append((where, doc, [f"exit {code}: {err}"]))
             if done < args.subprocess:

@@ -52,7 +52,7 @@ from .stl import box_margin
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["LabelBounds", "deepest_in_visit", "label_bounds", "labels_of"]
+__all__ = ["LabelBounds", "LabelChanges", "deepest_in_visit", "label_bounds", "label_changes", "labels_of"]
 
 
 @dataclass(frozen=True)
@@ -180,7 +180,48 @@ def _apply_outside(b: np.ndarray, mask: np.ndarray, side: np.ndarray, r: np.ndar
         b[:, col] = fn(b[:, col], red)
 
 
-def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float = 1e-6, labels: ArrayLike | None=None) -> LabelBounds:
+def _pair_bounds(pa: np.ndarray, pb: np.ndarray, la: np.ndarray, lb: np.ndarray, r: np.ndarray,
+                 tol: float) -> tuple:
+    """The bounds one step puts on its two samples and its control point, vectorised over M steps.
+
+    ``pa``, ``pb`` (M, 2) are the step's waypoints, ``la``, ``lb`` (M, R) the labels its two samples
+    must have, ``r`` (R, 4) the region boxes. Returns ``(start, end, control, thin)``: the bounds
+    (M, 4) of the first sample, the second sample and the control point (see the module
+    docstring), and ``thin`` (M, R), a region in neither label that no common side keeps the two
+    waypoints out of (the bound is kept, on the side they are least inside of).
+    """
+    m = len(pa)
+    free = np.tile([-np.inf, np.inf, -np.inf, np.inf], (m, 1)).astype(float)
+    out_a, out_b = _outside(pa, r), _outside(pb, r)  # (M, R, 4)
+    side_a, side_b = np.argmax(out_a, axis=-1), np.argmax(out_b, axis=-1)
+    both, neither, change = la & lb, ~la & ~lb, la != lb
+    # the segment: regions held at both ends, and one common side of regions held at neither end
+    seg = free.copy()
+    _apply_inside(seg, both, r, tol)
+    common = np.minimum(out_a, out_b)
+    side = np.argmax(common, axis=-1)
+    gap = np.take_along_axis(common, side[..., None], axis=-1)[..., 0]
+    thin = neither & (gap < -1e-9)
+    _apply_outside(seg, neither, side, r, tol)
+    # the control point: the segment's bounds, and inside every changing region but on its crossing side
+    control = seg.copy()
+    cross = np.where(~la & lb, side_a, side_b)
+    _apply_inside(control, change, r, tol, open_side=cross)
+    # the samples: inside their own regions, outside the changing regions they are not in (beyond
+    # the side their waypoint is furthest outside of, the crossing side), and in the segment's bounds
+    ends = []
+    for lab, far in ((la, side_a), (lb, side_b)):
+        e = free.copy()
+        _apply_inside(e, lab, r, tol)
+        _apply_outside(e, change & ~lab, far, r, tol)
+        e[:, [0, 2]] = np.maximum(e[:, [0, 2]], seg[:, [0, 2]])
+        e[:, [1, 3]] = np.minimum(e[:, [1, 3]], seg[:, [1, 3]])
+        ends.append(e)
+    return ends[0], ends[1], control, thin
+
+
+def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float = 1e-6, labels: ArrayLike | None=None,
+                 strict: bool = True) -> LabelBounds:
     """The label-preserving bounds of a reference path (see the module docstring).
 
     Parameters
@@ -194,6 +235,9 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
     labels : bool array_like, shape (N, R), optional
         The waypoints' labels, if not the closed boxes holding them (e.g. in-between waypoints of a
         re-timed path take the nearer grid cell's label, not both labels of a shared edge).
+    strict : bool
+        Refuse a region thinner than the grid between two waypoints (below). False keeps the
+        bounds instead (for labels moved off their waypoints, see :func:`retimed_labels`).
 
     Returns
     -------
@@ -214,18 +258,8 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
     control = free[:-1].copy()
     if len(names) == 0 or n == 0:
         return LabelBounds(names, inside, sample, control, np.zeros(max(n - 1, 0), dtype=np.int64))
-    out = _outside(ref, r)  # (N, R, 4)
-    far_side = np.argmax(out, axis=-1)  # (N, R) the side each waypoint is furthest outside of
-    a, b = inside[:-1], inside[1:]
-    both, neither, change = a & b, ~a & ~b, a != b
-    # segments: regions held at both ends, and one common side of regions held at neither end
-    seg = free[:-1].copy()
-    _apply_inside(seg, both, r, tol)
-    common = np.minimum(out[:-1], out[1:])  # (H, R, 4)
-    side = np.argmax(common, axis=-1)
-    gap = np.take_along_axis(common, side[..., None], axis=-1)[..., 0]
-    thin = neither & (gap < -1e-9)
-    if thin.any():
+    start, end, control, thin = _pair_bounds(ref[:-1], ref[1:], inside[:-1], inside[1:], r, tol)
+    if strict and thin.any():
         k, q = np.argwhere(thin)[0]
         raise InfeasibleError(
             f"region '{names[q]}' {list(map(float, r[q]))} lies between reference waypoints {k} "
@@ -233,20 +267,145 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
             "is in it: it is thinner than a grid cell, so the planner's labels miss it; make it at least one "
             "cell wide and aligned with the cells"
         )
-    _apply_outside(seg, neither, side, r, tol)
-    # control points: the segment's bounds, and inside every changing region but on its crossing side
-    control = seg.copy()
-    enter = ~a & b
-    cross = np.where(enter, far_side[:-1], far_side[1:])
-    _apply_inside(control, change, r, tol, open_side=cross)
-    # samples: inside their own regions, outside the changing regions they are not in, and in both
-    # adjacent segments' bounds
+    # y_k starts step k and ends step k - 1: both steps' bounds
     _apply_inside(sample, inside, r, tol)
-    near = np.zeros_like(inside)
-    near[:-1] |= change
-    near[1:] |= change
-    _apply_outside(sample, near & ~inside, far_side, r, tol)
-    for rows in (slice(None, -1), slice(1, None)):  # y_k ends segment k - 1 and starts segment k
-        sample[rows, [0, 2]] = np.maximum(sample[rows, [0, 2]], seg[:, [0, 2]])
-        sample[rows, [1, 3]] = np.minimum(sample[rows, [1, 3]], seg[:, [1, 3]])
+    for rows, b in ((slice(None, -1), start), (slice(1, None), end)):
+        sample[rows, [0, 2]] = np.maximum(sample[rows, [0, 2]], b[:, [0, 2]])
+        sample[rows, [1, 3]] = np.minimum(sample[rows, [1, 3]], b[:, [1, 3]])
+    change = inside[:-1] != inside[1:]
     return LabelBounds(names, inside, sample, control, change.sum(axis=1).astype(np.int64))
+
+
+@dataclass(frozen=True)
+class LabelChanges:
+    """The reference's label changes and the steps each may move to (see :func:`label_changes`).
+
+    The reference's label word, with repeats removed, is ``λ_0 λ_1 … λ_m``; change ``j`` (from
+    ``λ_j`` to ``λ_{j+1}``) happens on step ``steps[j]`` (between waypoints ``steps[j]`` and
+    ``steps[j] + 1``). A tracked motion whose change ``j`` happens on any step ``s_j`` of
+    ``lo[j] .. hi[j]``, with ``s_0 < s_1 < …``, passes the same labels in the same order, so the
+    module's bounds, written for the moved labels (:meth:`bounds`), keep the guarantee.
+
+    Attributes
+    ----------
+    reference : ndarray, shape (N, 2)
+        The reference waypoints (m).
+    regions : mapping of str to Box
+        The regions, in the order of the label columns.
+    labels : bool ndarray, shape (N, R)
+        The reference's labels.
+    steps, lo, hi : int ndarray, shape (m,)
+        The step of each change in the reference, and the first and last step it may move to.
+    tol : float
+        As for :func:`label_bounds` (m).
+    phase_step, phase_from, phase_to : int ndarray, shape (M,)
+        Every admissible (step ``k``, block of sample ``k``, block of sample ``k + 1``); the two
+        blocks are equal (the step keeps its label) or consecutive (the step makes that change).
+    phase_start, phase_end : ndarray, shape (M, 4)
+        The bounds ``[x_lo, x_hi, y_lo, y_hi]`` (m) that phase puts on its step's first and second
+        sample (:func:`label_bounds`' bounds of one step).
+    """
+
+    reference: np.ndarray
+    regions: Mapping
+    labels: np.ndarray
+    steps: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    tol: float
+    phase_step: np.ndarray
+    phase_from: np.ndarray
+    phase_to: np.ndarray
+    phase_start: np.ndarray
+    phase_end: np.ndarray
+
+    def letters(self) -> np.ndarray:
+        """``(m + 1, R)`` bool: the labels ``λ_0 … λ_m`` of the blocks."""
+        return self.labels[np.concatenate([[0], self.steps + 1]).astype(int)]
+
+    def retimed(self, switch_steps: ArrayLike) -> np.ndarray:
+        """``(N, R)`` bool: the labels with change ``j`` on step ``switch_steps[j]``.
+
+        Parameters
+        ----------
+        switch_steps : int array_like, shape (m,)
+            Strictly increasing steps, each within ``lo[j] .. hi[j]``.
+        """
+        s = np.asarray(switch_steps, dtype=np.int64).reshape(len(self.steps))
+        if len(s) and ((s < self.lo).any() or (s > self.hi).any() or (np.diff(s) < 1).any()):
+            raise ValueError(f"switch steps {s.tolist()} are not increasing inside their windows")
+        block = np.searchsorted(s, np.arange(len(self.labels)), side="left")  # changes before each sample
+        return self.letters()[block]
+
+    def bounds(self, switch_steps: ArrayLike) -> LabelBounds:
+        """The :class:`LabelBounds` of the labels with the changes on ``switch_steps`` (see :meth:`retimed`).
+
+        Parameters
+        ----------
+        switch_steps : int array_like, shape (m,)
+            As for :meth:`retimed`.
+        """
+        return label_bounds(self.reference, self.regions, tol=self.tol, labels=self.retimed(switch_steps),
+                            strict=False)
+
+
+def label_changes(reference: ArrayLike, regions: Mapping[str, Box], labels: ArrayLike, *, shift: int,
+                  pins: ArrayLike = (), tol: float = 1e-6) -> LabelChanges:
+    """The label changes of a reference and the phases of each step when each may move ``shift`` steps.
+
+    Parameters
+    ----------
+    reference : array_like, shape (N, 2)
+        Reference waypoints (m).
+    regions : mapping of str to Box
+        The regions (the columns of ``labels``).
+    labels : bool array_like, shape (N, R)
+        The waypoints' labels (e.g. :attr:`LabelBounds.labels`).
+    shift : int
+        How many steps before or after the reference's step a change may happen (0: none).
+    pins : int array_like
+        Samples whose label must stay the reference's (a goal's visit, the lasso's loop point): no
+        change moves across them.
+    tol : float
+        As for :func:`label_bounds` (m).
+
+    Returns
+    -------
+    LabelChanges
+    """
+    ref = np.asarray(reference, dtype=float).reshape(-1, 2)
+    lab = np.asarray(labels, dtype=bool).reshape(len(ref), -1)
+    H = len(ref) - 1
+    steps = np.flatnonzero((lab[:-1] != lab[1:]).any(axis=1)).astype(np.int64)
+    lo = np.maximum(steps - int(shift), 0)
+    hi = np.minimum(steps + int(shift), H - 1)
+    for p in np.unique(np.asarray(pins, dtype=np.int64)):
+        before = steps < p  # a change before the pinned sample stays before it, one after stays after it
+        hi = np.where(before, np.minimum(hi, p - 1), hi)
+        lo = np.where(before, lo, np.maximum(lo, p))
+    # changes j < j' keep at least j' - j steps apart: tighten the windows to what an increasing
+    # sequence can reach
+    m = len(steps)
+    idx = np.arange(m)
+    lo = np.maximum.accumulate(lo - idx) + idx if m else lo
+    hi = (np.minimum.accumulate((hi - idx)[::-1])[::-1] + idx) if m else hi
+    i = np.arange(H + 1)
+    jmin = np.searchsorted(hi, i, side="left")  # changes that must have happened before sample i
+    jmax = np.searchsorted(lo, i, side="left")  # changes that may have happened before sample i
+    ks, a, b = [], [], []
+    for k in range(H):
+        for j in range(max(jmin[k], jmin[k + 1]), min(jmax[k], jmax[k + 1]) + 1):
+            ks.append(k), a.append(j), b.append(j)
+    for j in range(m):
+        for k in range(int(lo[j]), int(hi[j]) + 1):
+            ks.append(k), a.append(j), b.append(j + 1)
+    ks, a, b = (np.asarray(v, dtype=np.int64) for v in (ks, a, b))
+    order = np.lexsort((b, a, ks))
+    ks, a, b = ks[order], a[order], b[order]
+    _, r = _boxes(regions)
+    letters = lab[np.concatenate([[0], steps + 1]).astype(int)]
+    if len(r) and len(ks):
+        start, end, _, _ = _pair_bounds(ref[ks], ref[ks + 1], letters[a], letters[b], r, tol)
+    else:
+        start = end = np.tile([-np.inf, np.inf, -np.inf, np.inf], (len(ks), 1)).astype(float)
+    return LabelChanges(ref, regions, lab, steps, lo, hi, float(tol), ks, a, b, start, end)

@@ -72,7 +72,7 @@ import scipy.sparse as sp
 from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import simulate_unicycle, zoh_double_integrator
 from .errors import ConfigError, InfeasibleError, SolverError, TimeLimitError, TlnavError
-from .labels import deepest_in_visit, label_bounds, labels_of
+from .labels import deepest_in_visit, label_bounds, label_changes, labels_of
 from .maps import Box, GridMap
 from .scenario import controller_settings
 from .stl import goal_robustness
@@ -154,6 +154,13 @@ class MilpSettings:
         at most this many segments with a choice of box (two or more binaries each): HiGHS's time
         per window grows faster than its number of binaries (measured on the Paris and Berlin
         street maps). 0 turns it off.
+    label_shift_steps : int
+        Where the safe corridor does not reach the reference's label at the step the reference
+        changes it (a region's edge closer than ``rho_min`` to a wall), each label change may move
+        up to this many steps earlier or later, in order, and never across a goal's visit or the
+        lasso's loop point: the motion passes the same labels in the same order, so the guarantee
+        is kept. The steps are chosen with the box sequence (no binaries); 0 keeps every change
+        on the reference's step.
     """
 
     time_limit_s: float = 30.0
@@ -177,6 +184,7 @@ class MilpSettings:
     window_steps_commit: int = 100
     lookahead_steps: int = 50
     window_max_choices: int = 30
+    label_shift_steps: int = 6
 
     def __post_init__(self):
         opts = self.highs_options
@@ -197,7 +205,8 @@ class MilpSettings:
                 raise ConfigError(f"MilpSettings.{name} must be a positive integer, got {v!r}")
         if self.formulation not in ("hull", "bigm"):
             raise ConfigError(f"MilpSettings.formulation must be 'hull' or 'bigm', got {self.formulation!r}")
-        for name in ("window_steps", "goal_window_steps", "switch_steps", "lookahead_steps", "window_max_choices"):
+        for name in ("window_steps", "goal_window_steps", "switch_steps", "lookahead_steps", "window_max_choices",
+                     "label_shift_steps"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise ConfigError(f"MilpSettings.{name} must be a non-negative integer, got {v!r}")
@@ -415,10 +424,12 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, labels=None) -> n
         if len(lost):
             k = int(lost[0])
             names = sorted(labels.label(k) | labels.label(k + 1))
-            raise _passage(
+            err = _passage(
                 f"near reference step {k} {_fmt(ref[k])} the safe corridor (rho_min = {rho_min:g} m from the walls) "
                 f"does not reach the part of the map with the reference's label there (regions {names or 'none'}): "
                 "a region's edge runs closer than rho_min to a wall; move the region or lower rho_min", k)
+            err.label_step = k  # Tracker._corridor may move the label changes and try again
+            raise err
         cover = lab_cover
     need = {}  # segment -> (goal, boxes meeting it)
     ends = _ends_in(goals, ref)
@@ -491,6 +502,95 @@ def _chain(fb, shr, valid, ref, start, goals, margin, rho_min, labels=None) -> n
         b = int(opts[np.argmax(area[opts])])
         chain[k - 1] = b
     return chain
+
+
+def _shrunk_valid(fb, margin) -> tuple[np.ndarray, np.ndarray]:
+    """The free boxes shrunk by ``margin`` (B, 4), and which of them are not empty (B,)."""
+    shr = fb.shrunk(margin)
+    return shr, (shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])
+
+
+def _label_shift(fb, margin, ref, start, goals, changes, rho_min) -> tuple[np.ndarray | None, int]:
+    """Steps (m,) for the label changes of ``changes`` (a :class:`~tlnav_lib.labels.LabelChanges`) on
+    which a chain of overlapping safe boxes follows the labels, or None when none does; and the
+    first step no such chain reaches (-1 when one does).
+
+    :func:`_chain`'s dynamic programme over (segment, box), with each segment's phase (which
+    block of the label word its two samples are in, :attr:`LabelChanges.phase_step`) as a third
+    coordinate: a segment may use a box holding its waypoints that meets the bounds its phase
+    puts on both samples, consecutive phases share the middle sample's block, and the cost is the
+    number of box changes plus ``H + 1`` per step a change moves (so the fewest steps moved win).
+    A goal's visit sample keeps a label whose bounds meet the goal's box.
+    """
+    H = len(ref) - 1
+    shr, valid = _shrunk_valid(fb, margin)
+    inside = _points_in(fb.bounds, ref)
+    cover = inside[:, :-1] & inside[:, 1:] & valid[:, None]
+    weak = ~cover.any(axis=0)
+    cover[:, weak] = ((inside[:, :-1] | inside[:, 1:]) & valid[:, None])[:, weak]
+    ks, a, b = changes.phase_step, changes.phase_from, changes.phase_to
+    m, B = len(changes.steps), len(shr)
+    inf = np.array([-1e18, 1e18, -1e18, 1e18])
+    ok = (cover[:, ks] & _overlap(shr, np.where(np.isfinite(changes.phase_start), changes.phase_start, inf))
+          & _overlap(shr, np.where(np.isfinite(changes.phase_end), changes.phase_end, inf)))  # (B, M)
+    ok[:, ks == 0] &= _in_box(fb.shrunk(rho_min), start)[:, None]
+    ends = _ends_in(goals, ref)
+    for n, g in enumerate(goals):
+        c = H if (ends and n == len(goals) - 1) else min(_visit_step(g, ref), H)
+        gb = np.array([[g.box.x_min, g.box.x_max, g.box.y_min, g.box.y_max]])
+        for rows, bounds in ((ks == c, changes.phase_start), (ks == c - 1, changes.phase_end)):
+            ok[:, rows] &= _overlap(gb, np.where(np.isfinite(bounds[rows]), bounds[rows], inf))
+    moved = np.where(a != b, (H + 1) * np.abs(ks - changes.steps[np.minimum(a, max(m - 1, 0))]), 0) if m else 0 * ks
+    ovl = _overlap(shr, shr) & valid[:, None] & valid[None, :]
+    big = np.iinfo(np.int64).max // 4
+    first = np.searchsorted(ks, np.arange(H + 1))  # phases of step k: first[k] .. first[k + 1] - 1
+    cost = np.full((len(ks), B), big, dtype=np.int64)
+    for k in range(H):
+        for p in range(first[k], first[k + 1]):
+            if k == 0:
+                if a[p] != 0:
+                    continue
+                base = np.zeros(B, dtype=np.int64)
+            else:
+                prev = np.arange(first[k - 1], first[k])
+                prev = prev[b[prev] == a[p]]
+                if not len(prev):
+                    continue
+                pmin = cost[prev].min(axis=0)
+                live = np.flatnonzero(pmin < big)
+                if not len(live):
+                    continue
+                base = np.minimum(pmin, np.where(ovl[live], pmin[live, None], big).min(axis=0) + 1)
+            cost[p] = np.where(ok[:, p], np.minimum(base + moved[p], big), big)
+        if cost[first[k] : first[k + 1]].min() >= big:
+            return None, k
+    last = np.arange(first[H - 1], first[H])
+    last = last[b[last] == m]
+    if not len(last) or cost[last].min() >= big:
+        return None, H - 1
+    p, box = np.unravel_index(np.argmin(cost[last]), (len(last), B))
+    p, box = int(last[p]), int(box)
+    steps = changes.steps.copy()
+    for k in range(H - 1, -1, -1):
+        if a[p] != b[p]:
+            steps[a[p]] = k
+        if k == 0:
+            break
+        want = cost[p, box] - moved[p]
+        prev = np.arange(first[k - 1], first[k])
+        prev = prev[b[prev] == a[p]]
+        stay = prev[cost[prev, box] == want]
+        if len(stay):
+            p = int(stay[0])
+            continue
+        for q in prev:
+            opts = np.flatnonzero(ovl[:, box] & (cost[q] == want - 1))
+            if len(opts):
+                p, box = int(q), int(opts[0])
+                break
+        else:  # cannot happen: every finite cost has a predecessor
+            raise RuntimeError(f"internal error (please report): the label-shift backtrack broke at step {k}")
+    return steps, -1
 
 
 def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: MilpSettings, labels=None) -> tuple:
@@ -1532,6 +1632,7 @@ class Tracker:
         self.simulator = simulator
         self.timing = timing
         self.labels = None
+        self._changes = None  # LabelChanges: where the label changes may move (label_shift_steps)
         if regions:
             self.labels = label_bounds(ref, regions, tol=settings.tolerance_m * 1e-3, labels=reference_labels)
             here = labels_of(self.start, regions)[0]
@@ -1543,6 +1644,10 @@ class Tracker:
                     f"{_fmt(ref[0])} (its cell's centre, which the LTL stage labelled) is in {want or 'none'}: "
                     "move the start or the region edge so the start's cell is wholly in or out of each region"
                 )
+            if settings.label_shift_steps and H:
+                self._changes = label_changes(ref, regions, self.labels.labels, shift=settings.label_shift_steps,
+                                              pins=[] if loop_start is None else [loop_start],
+                                              tol=settings.tolerance_m * 1e-3)
         self._free = None  # FreeBoxes along the reference (safety only)
         self._corridors: dict = {}  # margin -> (shr, cands, chain, goals with margins)
         self._problems: dict = {}  # compiled whole-horizon problems
@@ -1634,11 +1739,16 @@ class Tracker:
 
     # ---- Algorithm 1 ------------------------------------------------------------------------
     def _corridor(self, margin: float, rho_min: float):
-        """Candidate boxes for ``margin`` (cached): (shrunk boxes, candidates, chain, goals with margins)."""
+        """Candidate boxes for ``margin`` (cached): (shrunk boxes, candidates, chain, goals with margins,
+        label bounds, note or None).
+
+        Where the corridor does not reach the reference's label at the reference's step, the label
+        changes move (:attr:`MilpSettings.label_shift_steps`, :func:`_label_shift`), and the label
+        bounds returned are the moved labels' (the note says which changes moved)."""
         key = round(margin, 12)
         hit = self._corridors.get(key)
         if hit is not None and hit[4] == rho_min:
-            return hit[:4]
+            return hit[:4] + hit[5:]
         gm, start = self.grid_map, self.start
         d_start = float(gm.signed_distance(start[None])[0])
         if d_start < margin:
@@ -1646,14 +1756,64 @@ class Tracker:
                 f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall or the map's edge (the edge "
                 f"counts as a wall), less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
             )
-        shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
-                                           self.labels)
+        labels, note = self.labels, None
+        try:
+            shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
+                                               labels)
+        except InfeasibleError as err:
+            if getattr(err, "label_step", None) is None or self._changes is None:
+                raise
+            labels, note = self._moved_labels(err, margin, rho_min)
+            shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
+                                               labels)
         _check_geometry(shr, cands, start)
-        goals = _goal_margins(self.goals, self.ref, shr, cands, self.labels, self.settings)
-        self._corridors[key] = (shr, cands, chain, goals, rho_min)
+        goals = _goal_margins(self.goals, self.ref, shr, cands, labels, self.settings)
+        self._corridors[key] = (shr, cands, chain, goals, rho_min, labels, note)
         while len(self._corridors) > _KEEP_COMPILED:
             self._corridors.pop(next(iter(self._corridors)))
-        return shr, cands, chain, goals
+        return shr, cands, chain, goals, labels, note
+
+    def _moved_labels(self, err: InfeasibleError, margin: float, rho_min: float):
+        """(LabelBounds, note) with the label changes moved so the corridor reaches every label, or
+        ``err`` (re-raised, saying that moving did not help)."""
+        ch, w = self._changes, self.settings.label_shift_steps
+        steps, k = _label_shift(self._free, margin, self.ref, self.start, self.goals, ch, rho_min)
+        names = self.labels.names
+        letters = ch.letters()
+
+        def word(j):
+            return "{" + ", ".join(n for n, x in zip(names, letters[j]) if x) + "}"
+
+        if steps is None:
+            # the real cause may be no label at all: a passage too narrow, a goal out of reach
+            _chain(self._free, *_shrunk_valid(self._free, margin), self.ref, self.start, self.goals, margin, rho_min)
+            shr = self._free.shrunk(margin)
+            shr = shr[(shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])]
+            boxes = np.array([[b.x_min, b.x_max, b.y_min, b.y_max] for b in ch.regions.values()]).reshape(-1, 4)
+            unsafe = [n for n, used, hit in zip(names, letters.any(axis=0), _overlap(boxes, shr).any(axis=1))
+                      if used and not hit]
+            if unsafe:
+                out = _passage(
+                    f"the reference passes through region(s) {', '.join(repr(n) for n in unsafe)} but no safe box along it "
+                    f"(obstacle-free, shrunk by rho_min = {rho_min:g} m + tolerance) meets them: no point of "
+                    f"{'that region' if len(unsafe) == 1 else 'those regions'} near the path is rho_min from the walls; "
+                    "move or enlarge the region or lower rho_min", err.step)
+                out.label_step = err.label_step
+                raise out from None
+            blocks = sorted(set(ch.phase_from[ch.phase_step == k]) | set(ch.phase_to[ch.phase_step == k]))
+            out = _passage(
+                f"near reference step {k} {_fmt(self.ref[k])} the safe corridor (rho_min = {rho_min:g} m from the walls) "
+                f"does not reach the part of the map with the reference's label there ({' or '.join(map(word, blocks))}), "
+                f"even with each label change moved up to {w} steps earlier or later (MilpSettings.label_shift_steps): "
+                "a region's edge runs closer than rho_min to a wall; move the region or lower rho_min", k)
+            out.label_step = k
+            raise out from None
+        moved = np.flatnonzero(steps != ch.steps)
+        parts = [f"{word(j)} -> {word(j + 1)} from step {ch.steps[j]} to {steps[j]}" for j in moved[:5]]
+        note = ("the safe corridor does not reach the reference's labels on its own steps, so "
+                f"{len(moved)} label change(s) moved (same labels, same order): " + "; ".join(parts)
+                + ("; ..." if len(moved) > 5 else ""))
+        return ch.bounds(steps), note
 
     def _algorithm_1(self, controller, rho_min: float, timings: dict, fixed=None) -> _Rounds:
         """Solve, simulate the unicycle, tighten by the violation; at most ``max_rounds`` rounds.
@@ -1667,14 +1827,17 @@ class Tracker:
         while True:
             rounds += 1
             margin = rho_min + s.tolerance_m + extra
-            shr = cands = chain = None
+            shr = cands = chain = note = None
+            labels = self.labels
             if s.safety:
                 t0 = time.perf_counter()
-                shr, cands, chain, goals = self._corridor(margin, rho_min)
+                shr, cands, chain, goals, labels, note = self._corridor(margin, rho_min)
                 timings["boxes_s"] += time.perf_counter() - t0
             ctx = _Context(gm, controller, s, shr, cands, chain, margin, rho_min, timings,
-                           labels=self.labels, loop_start=self.loop_start, reuse=self._problems, timing=self.timing,
+                           labels=labels, loop_start=self.loop_start, reuse=self._problems, timing=self.timing,
                            fixed=fixed)
+            if note is not None:
+                ctx.notes.append(note)
             if s.safety and self.H > s.max_horizon_steps:
                 if fixed is not None:
                     raise _NoPreview("a windowed long horizon")
@@ -1709,7 +1872,7 @@ class Tracker:
         if len(r.parts) > 1:
             # windows: the bound of the whole horizon comes from its own LP relaxation (an LP scales)
             t0 = time.perf_counter()
-            win = _Window(self.ref, self.start, list(r.goals), labels=self.labels, timing=self.timing,
+            win = _Window(self.ref, self.start, list(r.goals), labels=r.ctx.labels, timing=self.timing,
                           loop=None if self.loop_start is None else (self.loop_start, None),
                           shr=r.ctx.shr, cands=r.ctx.cands)
             built = _build(win, r.ctx.controller, s, "track", gm.width, gm.height)
