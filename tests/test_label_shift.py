@@ -133,3 +133,93 @@ def test_moved_labels_bounds_keep_every_arc_in_its_labels(seed):
                 assert (flips <= (moved[k] != moved[k + 1])).all()
                 checked += 1
     assert checked > 500
+
+
+# ---- whole plans ---------------------------------------------------------------------------------
+# Found by a random search (15 x 23 map, inflation 0.5 m < rho_min = 1.2 m): the reference enters
+# g1 at a cell whose safe boxes, shrunk by rho_min, do not reach into g1; two steps earlier they do.
+SHIFT_WALLS = [(0, 0), (0, 1), (1, 0), (1, 1), (1, 8), (1, 9), (2, 0), (2, 1), (2, 8), (2, 9), (3, 0), (3, 1),
+               (3, 10), (3, 11), (3, 12), (3, 13), (4, 12), (4, 13), (4, 14), (4, 15), (5, 12), (5, 13), (5, 14),
+               (5, 15), (6, 1), (6, 2), (6, 3), (6, 4), (6, 5), (7, 1), (7, 2), (7, 3), (7, 4), (7, 5), (7, 13),
+               (7, 14), (7, 15), (7, 16), (7, 17), (8, 1), (8, 2), (8, 3), (8, 4), (8, 5), (8, 9), (8, 10), (9, 1),
+               (9, 2), (9, 3), (9, 4), (9, 5), (9, 21), (9, 22), (10, 21), (10, 22), (11, 15), (11, 21), (11, 22),
+               (12, 15), (12, 21), (12, 22), (13, 15), (13, 20), (13, 21), (13, 22), (14, 15)]
+
+
+def _shift_scenario(spec="F g1", regions=None):
+    from oracles import make_scenario
+
+    occ = np.zeros((15, 23), bool)
+    occ[tuple(np.array(SHIFT_WALLS).T)] = True
+    return make_scenario(occ, (3.5, 5.5), regions or {"g1": [10, 15, 12, 14]}, spec, rho_min=1.2, inflate=0.5)
+
+
+def _flown_runs(res, regions):
+    """The flown label word with repeats removed, from densely resampled ZOH arcs (plain numpy)."""
+    from oracles import dense_zoh
+
+    tr = res.tracking
+    pts, _ = dense_zoh(tr, float(tr.t[1] - tr.t[0]), per_step=50)
+    return pts, _runs(labels_of(pts, regions))
+
+
+def test_label_change_moved_where_the_corridor_misses_the_label():
+    from oracles import brute_force_wall_distance, edge_distance, spot_holds
+
+    from tlnav_lib.errors import InfeasibleError
+    from tlnav_lib.milp import MilpSettings
+    from tlnav_lib.pipeline import run
+
+    sc = _shift_scenario()
+    with pytest.raises(InfeasibleError, match="reference's label there"):
+        run(sc, milp_settings=MilpSettings(label_shift_steps=0))  # the time-locked labels are refused
+    res = run(sc)
+    assert res.spec_satisfied
+    assert any("label change(s) moved" in w for w in res.tracking.warnings)
+    regions = {n: r.box for n, r in sc.regions.items()}
+    pts, runs = _flown_runs(res, regions)
+    assert runs == [(False,), (True,)]  # outside g1, then inside it for good: the reference's word
+    assert spot_holds(sc.spec, res.verdict.word, ["g1"])
+    d = np.minimum(brute_force_wall_distance(sc.grid_map, pts), edge_distance(sc.grid_map, pts))
+    assert d.min() >= sc.controller.rho_min - 1e-6
+
+
+def test_ordered_visits_keep_their_order_when_a_change_moves():
+    """Two regions in order (g0 first, on the way): the moved change keeps g0 before g1, and the
+    flown word (dense) is the reference's with repeats."""
+    from oracles import brute_force_wall_distance, edge_distance, spot_holds
+
+    from tlnav_lib.pipeline import run
+
+    regions = {"g0": [2, 6, 6, 9], "g1": [10, 15, 12, 14]}
+    sc = _shift_scenario("F(g0 & F g1)", regions)
+    res = run(sc)
+    assert res.spec_satisfied
+    boxes = {n: r.box for n, r in sc.regions.items()}
+    pts, runs = _flown_runs(res, boxes)
+    ref_runs = _runs(labels_of(res.reference if hasattr(res, "reference") else res.tracking.reference, boxes))
+    assert runs == ref_runs
+    assert spot_holds(sc.spec, res.verdict.word, ["g0", "g1"])
+    d = np.minimum(brute_force_wall_distance(sc.grid_map, pts), edge_distance(sc.grid_map, pts))
+    assert d.min() >= sc.controller.rho_min - 1e-6
+
+
+def test_a_shift_too_short_is_refused_with_the_window_named():
+    from tlnav_lib.errors import InfeasibleError
+    from tlnav_lib.milp import MilpSettings
+    from tlnav_lib.pipeline import run
+
+    with pytest.raises(InfeasibleError, match=r"even with each label change moved up to 1 steps .*label_shift_steps"):
+        run(_shift_scenario(), milp_settings=MilpSettings(label_shift_steps=1))
+
+
+def test_a_region_with_no_safe_point_is_refused_by_name():
+    """g2 (every point within 1 m of the wall cells left of it, so none rho_min = 1.2 m away) must be visited first: no
+    move of the label changes helps. Time-locked, this read "the corridor does not reach the part
+    of the map with the reference's label"; now the refusal names the region that cannot be entered."""
+    from tlnav_lib.errors import InfeasibleError
+    from tlnav_lib.pipeline import run
+
+    sc = _shift_scenario("F(g2 & F g1)", {"g1": [10, 15, 12, 14], "g2": [3, 4, 8, 10]})
+    with pytest.raises(InfeasibleError, match=r"goal 'g2' \[3, 4\] x \[8, 10\] has no point 1.2 m \(rho_min\) away from the walls"):
+        run(sc)

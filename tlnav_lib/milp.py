@@ -1785,8 +1785,17 @@ class Tracker:
             return "{" + ", ".join(n for n, x in zip(names, letters[j]) if x) + "}"
 
         if steps is None:
-            # the real cause may be no label at all: a passage too narrow, a goal out of reach
-            _chain(self._free, *_shrunk_valid(self._free, margin), self.ref, self.start, self.goals, margin, rho_min)
+            # the real cause may be no label at all: a passage too narrow, a goal out of reach (raised
+            # as a passage, so the pipeline still blocks the place and re-plans, as for the label)
+            try:
+                _chain(self._free, *_shrunk_valid(self._free, margin), self.ref, self.start, self.goals, margin,
+                       rho_min)
+            except InfeasibleError as cause:
+                if getattr(cause, "kind", "") == "passage":
+                    raise
+                out = _passage(str(cause), err.step)
+                out.label_step = err.label_step
+                raise out from None
             shr = self._free.shrunk(margin)
             shr = shr[(shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])]
             boxes = np.array([[b.x_min, b.x_max, b.y_min, b.y_max] for b in ch.regions.values()]).reshape(-1, 4)
