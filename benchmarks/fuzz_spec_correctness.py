@@ -105,14 +105,16 @@ def outside_regions(i, j, regions):
     return not any(b[0] <= i + 0.5 <= b[1] and b[2] <= j + 0.5 <= b[3] for b in regions.values())
 
 
-def random_map_case(rng, folder: Path):
+def random_map_case(rng, folder: Path, tight: bool = False):
+    """A random grid case; ``tight``: inflation 0.5 m below rho_min (0.8..1.2 m), where the planner's
+    cells come closer to the walls than the MILP may (the label changes must then move)."""
     nx, ny = (int(x) for x in rng.integers(12, 21, 2))
     occ = np.zeros((nx, ny), bool)
     for _ in range(int(rng.integers(0, 7))):
         i, j = rng.integers(0, nx), rng.integers(0, ny)
         w, h = rng.integers(1, 5, 2)
         occ[i:i + w, j:j + h] = True
-    inflate = float(rng.choice([0.0, 0.5]))
+    inflate = 0.5 if tight else float(rng.choice([0.0, 0.5]))
     inflated = load_grid(occ).inflate(inflate).occupied
     if (~inflated).sum() < 10:
         occ[:] = False
@@ -127,7 +129,8 @@ def random_map_case(rng, folder: Path):
     spec, kind, ab = pick_spec(rng, sorted(regions))
     doc = {"name": "fuzz", "map": {"grid": "map.txt", "cell_size": 1.0, "inflate": inflate},
            "start": {"position": [float(i) + 0.5, float(j) + 0.5]}, "regions": regions, "spec": {"ltl": spec},
-           "controller": {"rho_min": float(rng.choice([0.1, 0.2, 0.3])), "dt": float(rng.choice([1.0, 1.0, 0.5]))}}
+           "controller": {"rho_min": float(rng.choice([0.8, 1.0, 1.2] if tight else [0.1, 0.2, 0.3])),
+                          "dt": float(rng.choice([1.0, 1.0, 0.5]))}}
     return doc, kind, ab, f"random {nx}x{ny} inflate {inflate}"
 
 
@@ -281,6 +284,8 @@ def main_fuzz(argv=None):
     ap.add_argument("--subprocess", type=int, default=3, help="cases also run as a subprocess (default 3)")
     ap.add_argument("--time-limit", type=float, default=20.0, help="HiGHS time limit per solve (s)")
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--tight", action="store_true",
+                    help="random maps with inflation 0.5 m below rho_min 0.8..1.2 m (use with --real 0)")
     ap.add_argument("--keep", type=Path, default=None,
                     help="copy each exit-1 case's folder (scenario.toml, map) here, as case<N>")
     args = ap.parse_args(argv)
@@ -305,7 +310,7 @@ def main_fuzz(argv=None):
                 src = (real + movingai)[int(rng.integers(len(real) + len(movingai)))]
                 case = real_map_case(rng, src, folder)
             else:
-                case = random_map_case(rng, folder)
+                case = random_map_case(rng, folder, args.tight)
             if case is None:
                 continue
             doc, kind, ab, where = case
