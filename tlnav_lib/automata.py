@@ -800,9 +800,9 @@ def _tableau(nnf: Formula, local: tuple[str, ...]) -> _RawGraph:
         if op == "false":
             return []
         if op == "ap":
-            return [(bit[g.name], 0, frozenset(), 0)]
+            return [(bit[str(g.name)], 0, frozenset(), 0)]
         if op == "!":
-            return [(0, bit[ch[0].name], frozenset(), 0)]
+            return [(0, bit[str(ch[0].name)], frozenset(), 0)]
         if op == "X":
             return [(0, 0, _conjuncts(ch[0]), 0)]
         later = [(0, 0, frozenset({g}), 1 << eventualities[g] if op in ("U", "F", "M") else 0)]
@@ -824,7 +824,7 @@ def _tableau(nnf: Formula, local: tuple[str, ...]) -> _RawGraph:
 
     def expand(obligations: frozenset) -> list[tuple[int, int, frozenset, int]]:
         """All ways to meet `obligations`: (positive lits, negative lits, next, acc mask)."""
-        out = [(0, 0, frozenset(), 0)]
+        out: list = [(0, 0, frozenset(), 0)]
         for g in obligations:
             out = both(out, _bottom_up(g, lambda h: h.children if h.op != "X" else (), options, memo))
         return [(p, n_, x, all_acc & ~d) for p, n_, x, d in out]

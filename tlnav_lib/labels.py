@@ -392,16 +392,10 @@ def label_changes(reference: ArrayLike, regions: Mapping[str, Box], labels: Arra
     i = np.arange(H + 1)
     jmin = np.searchsorted(hi, i, side="left")  # changes that must have happened before sample i
     jmax = np.searchsorted(lo, i, side="left")  # changes that may have happened before sample i
-    ks, a, b = [], [], []
-    for k in range(H):
-        for j in range(max(jmin[k], jmin[k + 1]), min(jmax[k], jmax[k + 1]) + 1):
-            ks.append(k), a.append(j), b.append(j)
-    for j in range(m):
-        for k in range(int(lo[j]), int(hi[j]) + 1):
-            ks.append(k), a.append(j), b.append(j + 1)
-    ks, a, b = (np.asarray(v, dtype=np.int64) for v in (ks, a, b))
-    order = np.lexsort((b, a, ks))
-    ks, a, b = ks[order], a[order], b[order]
+    phases = [(k, j, j) for k in range(H)  # steps that keep block j's label
+              for j in range(max(jmin[k], jmin[k + 1]), min(jmax[k], jmax[k + 1]) + 1)]
+    phases += [(k, j, j + 1) for j in range(m) for k in range(int(lo[j]), int(hi[j]) + 1)]  # change j on step k
+    ks, a, b = np.array(sorted(phases), dtype=np.int64).reshape(-1, 3).T
     _, r = _boxes(regions)
     letters = lab[np.concatenate([[0], steps + 1]).astype(int)]
     if len(r) and len(ks):
