@@ -34,6 +34,13 @@ once, but their order inside the step is not fixed: an intermediate label (e.g. 
 edge of two closed boxes, in both) may appear; the independent check of the result
 (:mod:`tlnav_lib.spec_check`) judges the word actually flown.
 
+**Moved changes.** Nothing above needs a label to be its waypoint's own: the bounds hold for any
+labels ``L_k`` whose word with repeats removed is the reference's. Where the safe corridor does not
+reach a label on the step the reference changes it (a region's edge closer than ``rho_min`` to a
+wall), :func:`label_changes` lists how each change may move a few steps (in order, never across the
+lasso's loop point) and :meth:`LabelChanges.bounds` gives the bounds of the moved labels; the
+tracking MILP picks the steps with its box sequence (``MilpSettings.label_shift_steps``).
+
 Everything is vectorised over waypoints and regions; the bounds are plain arrays, added to the
 MILP as variable bounds (samples) and one block of inequalities (control points).
 """
@@ -237,7 +244,7 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
         re-timed path take the nearer grid cell's label, not both labels of a shared edge).
     strict : bool
         Refuse a region thinner than the grid between two waypoints (below). False keeps the
-        bounds instead (for labels moved off their waypoints, see :func:`retimed_labels`).
+        bounds instead (for labels moved off their waypoints, see :meth:`LabelChanges.bounds`).
 
     Returns
     -------
@@ -284,7 +291,7 @@ class LabelChanges:
     ``λ_j`` to ``λ_{j+1}``) happens on step ``steps[j]`` (between waypoints ``steps[j]`` and
     ``steps[j] + 1``). A tracked motion whose change ``j`` happens on any step ``s_j`` of
     ``lo[j] .. hi[j]``, with ``s_0 < s_1 < …``, passes the same labels in the same order, so the
-    module's bounds, written for the moved labels (:meth:`bounds`), keep the guarantee.
+    module's bounds, written for the moved labels (:meth:`LabelChanges.bounds`), keep the guarantee.
 
     Attributes
     ----------
@@ -343,7 +350,7 @@ class LabelChanges:
         Parameters
         ----------
         switch_steps : int array_like, shape (m,)
-            As for :meth:`retimed`.
+            As for :meth:`LabelChanges.retimed`.
         """
         return label_bounds(self.reference, self.regions, tol=self.tol, labels=self.retimed(switch_steps),
                             strict=False)
@@ -360,7 +367,7 @@ def label_changes(reference: ArrayLike, regions: Mapping[str, Box], labels: Arra
     regions : mapping of str to Box
         The regions (the columns of ``labels``).
     labels : bool array_like, shape (N, R)
-        The waypoints' labels (e.g. :attr:`LabelBounds.labels`).
+        The waypoints' labels (e.g. ``LabelBounds.labels``).
     shift : int
         How many steps before or after the reference's step a change may happen (0: none).
     pins : int array_like
