@@ -120,7 +120,10 @@ def random_map_case(rng, folder: Path, tight: bool = False):
         occ[:] = False
         inflated = occ
     regions = random_regions(rng, inflated, (0, nx, 0, ny), (1, 3))
-    starts = [(i, j) for i, j in np.argwhere(~inflated) if outside_regions(i, j, regions)]
+    # tight: rho_min first, and a start rho_min from the walls (else the case is refused at once)
+    rho_min = float(rng.choice([0.8, 1.0, 1.2])) if tight else None
+    room = load_grid(occ).inflate(rho_min + 0.01).occupied if tight else inflated
+    starts = [(i, j) for i, j in np.argwhere(~inflated & ~room) if outside_regions(i, j, regions)]
     if not starts:
         return None
     i, j = starts[int(rng.integers(len(starts)))]
@@ -129,7 +132,7 @@ def random_map_case(rng, folder: Path, tight: bool = False):
     spec, kind, ab = pick_spec(rng, sorted(regions))
     doc = {"name": "fuzz", "map": {"grid": "map.txt", "cell_size": 1.0, "inflate": inflate},
            "start": {"position": [float(i) + 0.5, float(j) + 0.5]}, "regions": regions, "spec": {"ltl": spec},
-           "controller": {"rho_min": float(rng.choice([0.8, 1.0, 1.2] if tight else [0.1, 0.2, 0.3])),
+           "controller": {"rho_min": rho_min if tight else float(rng.choice([0.1, 0.2, 0.3])),
                           "dt": float(rng.choice([1.0, 1.0, 0.5]))}}
     return doc, kind, ab, f"random {nx}x{ny} inflate {inflate}"
 
