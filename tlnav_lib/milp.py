@@ -1632,7 +1632,8 @@ class Tracker:
         self.simulator = simulator
         self.timing = timing
         self.labels = None
-        self._changes = None  # LabelChanges: where the label changes may move (label_shift_steps)
+        self._changes = None  # LabelChanges: where the label changes may move (label_shift_steps), once needed
+        self._regions = None
         if regions:
             self.labels = label_bounds(ref, regions, tol=settings.tolerance_m * 1e-3, labels=reference_labels)
             here = labels_of(self.start, regions)[0]
@@ -1644,10 +1645,7 @@ class Tracker:
                     f"{_fmt(ref[0])} (its cell's centre, which the LTL stage labelled) is in {want or 'none'}: "
                     "move the start or the region edge so the start's cell is wholly in or out of each region"
                 )
-            if settings.label_shift_steps and H:
-                self._changes = label_changes(ref, regions, self.labels.labels, shift=settings.label_shift_steps,
-                                              pins=[] if loop_start is None else [loop_start],
-                                              tol=settings.tolerance_m * 1e-3)
+            self._regions = regions
         self._free = None  # FreeBoxes along the reference (safety only)
         self._corridors: dict = {}  # margin -> (shr, cands, chain, goals with margins)
         self._problems: dict = {}  # compiled whole-horizon problems
@@ -1761,7 +1759,7 @@ class Tracker:
             shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
                                                labels)
         except InfeasibleError as err:
-            if getattr(err, "label_step", None) is None or self._changes is None:
+            if getattr(err, "label_step", None) is None or not self.settings.label_shift_steps:
                 raise
             labels, note = self._moved_labels(err, margin, rho_min)
             shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
@@ -1776,7 +1774,12 @@ class Tracker:
     def _moved_labels(self, err: InfeasibleError, margin: float, rho_min: float):
         """(LabelBounds, note) with the label changes moved so the corridor reaches every label, or
         ``err`` (re-raised, saying that moving did not help)."""
-        ch, w = self._changes, self.settings.label_shift_steps
+        w = self.settings.label_shift_steps
+        if self._changes is None:
+            self._changes = label_changes(self.ref, self._regions, self.labels.labels, shift=w,
+                                          pins=[] if self.loop_start is None else [self.loop_start],
+                                          tol=self.settings.tolerance_m * 1e-3)
+        ch = self._changes
         steps, k = _label_shift(self._free, margin, self.ref, self.start, self.goals, ch, rho_min)
         names = self.labels.names
         letters = ch.letters()
