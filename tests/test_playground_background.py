@@ -89,6 +89,7 @@ def test_plan_button_runs_in_a_worker_and_shows_busy(app):
 
 
 def test_setting_changes_during_a_plan_supersede_it(app):
+    app.interrupt = False  # the running plan finishes first (its MILP solution then gives the preview)
     app.auto_replan.value = True  # plans at once (nothing shown yet) ...
     app.loop.fire()
     assert app.busy
@@ -195,3 +196,52 @@ def test_a_newer_move_supersedes_the_refinement_of_a_preview(app):
     assert full_runs == [4.0]  # no MILP ran for q1 = 3
     want = run(app.ctl.scenario())
     assert res.tracking.J == pytest.approx(want.tracking.J, rel=1e-6)
+
+
+def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(app):
+    """With ``interrupt`` (the default) the running MILP is stopped (HiGHS kInterrupt), its plan is
+    dropped without an error, and the latest settings are planned at once."""
+    from tlnav_lib.errors import SolveCancelledError
+
+    app.map_choice.value = "complex"
+    real, outcomes = app.ctl.run_plan, []
+
+    def run_plan(job, preview=False):
+        out = real(job, preview=preview)
+        outcomes.append((job.state["q1"], preview, out))
+        return out
+
+    app.ctl.run_plan = run_plan
+    q1_old = app.ctl.get_param("q1")
+    app.plan_button.click()
+    token = app._cancel
+    deadline = time.monotonic() + 120
+    while not (token.started >= 2 and token._running):  # the MILP (after its LP relaxation) is running
+        assert time.monotonic() < deadline and not app.posted.queue, "the plan ended before its MILP"
+        time.sleep(0.002)
+    app.sliders["q1"].value = q1_old + 2.0
+    app.plan_button.click()  # supersedes the running plan: its solve is stopped
+    assert token.cancelled and app._replan_pending
+    app.posted.run_next()  # the stopped plan ends: dropped, and the new settings start at once
+    assert app.plans_superseded == 1 and app.solves_interrupted == 1 and app.busy
+    assert app.ctl.last_result is None and app.ctl.status.kind == "busy" and app.ctl.plans_done == 0
+    (first,) = [out for q1, pre, out in outcomes if q1 == q1_old and not pre]
+    assert isinstance(first.error, SolveCancelledError) and first.result is None
+    assert app._job is not None and app._job.state["q1"] == q1_old + 2.0 and not app._cancel.cancelled
+    app.posted.run_next()
+    res = app.ctl.last_result
+    assert res is not None and not res.preview and res.scenario.controller.q1 == q1_old + 2.0
+    assert app.ctl.status.kind == "ok" and not app.busy and not app.posted.queue and app.ctl.plans_done == 1
+    want = run(app.ctl.scenario())
+    assert res.tracking.J == pytest.approx(want.tracking.J, rel=1e-6)
+    np.testing.assert_allclose(res.tracking.positions, want.tracking.positions, atol=1e-6)
+
+
+def test_a_move_that_changes_nothing_does_not_stop_the_running_plan(app):
+    app.plan_button.click()
+    token = app._cancel
+    app.plan_button.click()  # Plan again on the same settings: coalesced, nothing is cancelled
+    assert app._replan_pending and not token.cancelled
+    app.posted.run_next()
+    assert app.ctl.last_result is not None and app.plans_superseded == 0 and app.solves_interrupted == 0
+    assert not app.busy and app.ctl.plans_done == 1

@@ -22,6 +22,8 @@ The hierarchy (as networkx and python-control do it)::
     │   └── TimeLimitError
     └── SpecViolationError                   a result failed its own check (a bug)
 
+    SolveCancelledError (not a TlnavError)   a solve stopped on request (tlnav_lib._highs)
+
 Examples
 --------
 >>> issubclass(ConfigError, ValueError), issubclass(NoPlanError, NoSolutionError)
@@ -48,6 +50,7 @@ __all__ = [
     "TimingError",
     "SpecViolationError",
     "NuSMVError",
+    "SolveCancelledError",
 ]
 
 
@@ -140,6 +143,20 @@ class SpecViolationError(TlnavError):
 
 class NuSMVError(TlnavError):
     """NuSMV is not installed, failed, or printed something that is not a counterexample."""
+
+
+class SolveCancelledError(Exception):
+    """A HiGHS solve was stopped because its plan was superseded (:class:`tlnav_lib._highs.CancelToken`).
+
+    Neither a result nor an answer: not a :class:`TlnavError`, so no ``except TlnavError`` fallback
+    (a diagnosis re-solve, a re-route, a skipped preview) takes it for infeasibility or bad input.
+    ``model_status`` is HiGHS's status of the stopped solve (``"kInterrupt"`` when it stopped
+    mid-run), None when the solve was cancelled before it started.
+    """
+
+    def __init__(self, message: str, model_status: str | None = None):
+        super().__init__(message)
+        self.model_status = model_status
 
 
 def _with_caret(message: str, text: str, line: int, column: int) -> str:

@@ -69,9 +69,10 @@ from cvxpy import settings as cps
 import numpy as np
 import scipy.sparse as sp
 
+from . import _highs
 from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import simulate_unicycle, zoh_double_integrator
-from .errors import ConfigError, InfeasibleError, SolverError, TimeLimitError, TlnavError
+from .errors import ConfigError, InfeasibleError, SolveCancelledError, SolverError, TimeLimitError, TlnavError
 from .labels import deepest_in_visit, label_bounds, labels_of
 from .maps import Box, GridMap
 from .scenario import controller_settings
@@ -1089,7 +1090,7 @@ class _Compiled:
         t0 = time.perf_counter()
         with _highs_session():
             try:
-                raw = solver.solve_via_data(data, bool(start), False, dict(opts), solver_cache=cache)
+                raw = _highs.solve_via_data(solver, data, bool(start), False, dict(opts), solver_cache=cache)
             except cp.error.SolverError as exc:
                 raise SolverError(f"HiGHS failed on the tracking MILP: {exc}") from None
             except ValueError as exc:
@@ -1580,8 +1581,12 @@ class Tracker:
         if self.settings.safety and self._free is None:
             self._free = free_boxes_along(self.grid_map, np.vstack([self.start[None], self.ref]))
         timings["boxes_s"] += time.perf_counter() - t0
-        self._assignment = None
-        r = self._algorithm_1(controller, rho_min, timings)
+        prev, self._assignment = self._assignment, None
+        try:
+            r = self._algorithm_1(controller, rho_min, timings)
+        except SolveCancelledError:  # a cancelled track is no answer: the last solution's boxes still hold
+            self._assignment = prev
+            raise
         if _previewable(self.settings, r):
             zg = r.parts[0].built.zg
             self._assignment = (r.parts[0].box_of_segment.copy(),

@@ -43,6 +43,7 @@ from .errors import (
     MapError,
     NoPlanError,
     ScenarioError,
+    SolveCancelledError,
     SolverError,
     SpecSyntaxError,
     SpecViolationError,
@@ -931,8 +932,9 @@ class PlaygroundController:
             (:func:`tlnav_lib.pipeline.preview`: the last MILP solution's boxes
             re-optimised as an LP, safe and spec-checked, not proven optimal). Returns None when
             there is no preview (nothing solved before for this reference, another change, an
-            LTL-only stage, a timed spec, or the old boxes do not fit); the caller then runs the
-            full plan, as it does after a preview.
+            LTL-only stage, a timed spec, the old boxes do not fit, or its solve was cancelled:
+            :mod:`tlnav_lib._highs`); the caller then runs the full plan, as it does after a preview.
+            A cancelled full plan's outcome carries :class:`~tlnav_lib.errors.SolveCancelledError`.
         """
         from . import pipeline
         from .errors import TlnavError
@@ -950,7 +952,7 @@ class PlaygroundController:
             except SpecViolationError as exc:  # the preview failed its independent check: show it
                 res = None if exc.result is None else self._result(job, exc.result, True, ref_s)
                 return PlanOutcome(res, exc)
-            except TlnavError:  # the full plan reports it
+            except (TlnavError, SolveCancelledError):  # the full plan reports it (or is cancelled too)
                 return None
             return None if pr is None else PlanOutcome(self._result(job, pr, True, ref_s), None)
 

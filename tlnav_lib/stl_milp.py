@@ -47,6 +47,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
+from . import _highs
 from .dynamics import zoh_double_integrator
 from .errors import ConfigError, InfeasibleError, SolverError, SpecError
 from .maps import Box, GridMap
@@ -872,7 +873,7 @@ def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
     t0 = time.perf_counter()
     try:
         with _highs_session():
-            raw = chain.solver.solve_via_data(data, False, False, dict(opts))
+            raw = _highs.solve_via_data(chain.solver, data, False, False, dict(opts))
     except cp.error.SolverError as exc:
         raise SolverError(f"HiGHS failed on the STL MILP: {exc}") from None
     solve_s = time.perf_counter() - t0

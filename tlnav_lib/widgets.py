@@ -28,11 +28,13 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from .errors import TlnavError
+from ._highs import CancelToken, cancel_scope
+from .errors import SolveCancelledError, TlnavError
 from .plotting import mark_time_windows
 from .playground import (
     STAGE_LABELS,
     Debouncer,
+    PlanOutcome,
     PlaygroundController,
     PlaygroundResult,
     Status,
@@ -177,6 +179,9 @@ class PlaygroundApp:
     replan_delay_s : float
         Quiet time (s) after a setting change before the automatic re-plan starts (a burst of
         slider steps plans once, with the last value).
+    interrupt : bool
+        Stop a running plan's HiGHS solve when newer settings supersede it (default True; False
+        lets it finish first, as before: for measuring the difference).
 
     Attributes
     ----------
@@ -187,6 +192,8 @@ class PlaygroundApp:
         the parts, for scripts and tests.
     plans_superseded : int
         Plans whose result was dropped because the settings changed while they ran.
+    solves_interrupted : int
+        HiGHS solves stopped mid-run because their plan was superseded.
     previews_shown : int
         Live previews drawn before their full MILP (see :meth:`request_plan`).
     fast_frames : int
@@ -195,7 +202,7 @@ class PlaygroundApp:
 
     def __init__(self, controller: PlaygroundController | None = None, stage: str = "full",
                  out_dir=None, debounce_s: float = 0.3, call_later=None, background: bool | None = None,
-                 post=None, replan_delay_s: float = 0.15):
+                 post=None, replan_delay_s: float = 0.15, interrupt: bool = True):
         import ipywidgets as W
 
         self.ctl = controller if controller is not None else PlaygroundController()
@@ -211,6 +218,9 @@ class PlaygroundApp:
         self._post = post
         self._executor = None
         self._job = None  # the PlanJob running in the worker
+        self._cancel = None  # its CancelToken: a superseding request stops its HiGHS solve
+        self.interrupt = bool(interrupt)
+        self.solves_interrupted = 0
         self._replan_pending = False
         self._epoch = 0  # bumped when another map is loaded: a plan for the old one is dropped
         self.plans_superseded = 0
@@ -402,6 +412,7 @@ class PlaygroundApp:
     def _sync_from_controller(self) -> None:
         """Refresh every widget from the controller's state (after loading a map)."""
         self._epoch += 1
+        self._cancel_running()
         self._syncing = True
         try:
             for name, sl in self.sliders.items():
@@ -519,9 +530,9 @@ class PlaygroundApp:
         and the result is drawn when it is done, so the kernel keeps taking slider moves and mouse
         events. A request while a plan is running is coalesced: when the running plan finishes
         and the settings have changed since it started, its result is dropped (superseded, never
-        drawn) and one plan with the latest settings starts. HiGHS cannot be interrupted from
-        here, so the running plan always finishes first. Without ``background`` this is
-        :meth:`plan`.
+        drawn) and one plan with the latest settings starts. With ``interrupt`` the superseded
+        plan's running HiGHS solve is stopped at once (:mod:`tlnav_lib._highs`), so the new plan
+        starts without waiting for it. Without ``background`` this is :meth:`plan`.
 
         In the worker, a change of q1, q2 or ρ_min is first answered by a live preview
         (:meth:`~tlnav_lib.playground.PlaygroundController.run_plan` with ``preview=True``: the last solution's boxes
@@ -534,6 +545,8 @@ class PlaygroundApp:
             self.spec_debounce.flush()
         if self._job is not None:
             self._replan_pending = True
+            if self.ctl.state() != self._job.state:
+                self._cancel_running()
             self._show_busy("newer settings queued")
             return
         post = self._poster()
@@ -553,6 +566,7 @@ class PlaygroundApp:
             self.redraw()
             return
         self._job, self._replan_pending = job, False
+        token = self._cancel = CancelToken()
         self.busy = True
         self.plan_button.disabled = True
         self._show_busy()
@@ -562,13 +576,18 @@ class PlaygroundApp:
         want_preview = last is None or last.state != job.state
 
         def work():
-            early = self.ctl.run_plan(job, preview=True) if want_preview else None
-            if early is not None:
-                post(lambda: self._preview_finished(job, early, epoch))
-                if self._replan_pending:  # newer settings already: the refinement would be dropped
-                    post(lambda: self._plan_finished(job, None, epoch))
-                    return
-            outcome = self.ctl.run_plan(job)
+            try:
+                with cancel_scope(token):  # the solves below stop when token.cancel() is called
+                    early = self.ctl.run_plan(job, preview=True) if want_preview else None
+                    if early is not None:
+                        post(lambda: self._preview_finished(job, early, epoch))
+                    if token.cancelled or (early is not None and self._replan_pending):
+                        # newer settings already: the refinement would be dropped
+                        post(lambda: self._plan_finished(job, None, epoch))
+                        return
+                    outcome = self.ctl.run_plan(job)
+            except Exception as exc:  # noqa: BLE001 - a bug: show it rather than stay busy for ever
+                outcome = PlanOutcome(None, exc)
             post(lambda: self._plan_finished(job, outcome, epoch))
 
         self._worker().submit(work)
@@ -585,9 +604,16 @@ class PlaygroundApp:
     def _plan_finished(self, job, outcome, epoch) -> None:
         """Back on the kernel's thread: show the result, or drop it for a newer request.
 
-        ``outcome`` None: the refinement of a preview was skipped for a newer request."""
+        ``outcome`` None: the refinement of a preview was skipped for a newer request. An outcome
+        whose solve was cancelled (:class:`~tlnav_lib.errors.SolveCancelledError`) is never shown:
+        it is superseded too."""
         self._job = None
         self.busy = False
+        if self._cancel is not None:
+            self.solves_interrupted += self._cancel.interrupted
+            self._cancel = None
+        if outcome is not None and isinstance(outcome.error, SolveCancelledError):
+            outcome = None
         if epoch != self._epoch:  # another map was loaded meanwhile: nothing to show
             self._replan_pending = False
             self.plans_superseded += 1
@@ -602,6 +628,11 @@ class PlaygroundApp:
         self.ctl.finish_plan(job, outcome)
         self._refresh_state()
         self.redraw(now=True)
+
+    def _cancel_running(self) -> None:
+        """Stop the running plan's HiGHS solve (with ``interrupt``); it then finishes as superseded."""
+        if self.interrupt and self._cancel is not None:
+            self._cancel.cancel()
 
     def _poster(self):
         """``post(fn)`` that runs ``fn`` on the kernel's event loop from a worker, or None (plan synchronously)."""
