@@ -15,6 +15,12 @@ re-optimised as an LP, spec-checked) and the refined result after it (the full M
 latency of each from the slider move, the preview's certified gap to the LP bound, and how far
 its J was from the refined J in fact.
 
+Part 1c (``--supersede``): a plan superseded while its MILP runs (the playground's worker thread,
+a setting change 0.2 s into the first MILP solve), on Complex and Berlin (three goals, windows):
+seconds from the superseding request to the new plan starting in the worker and to its result,
+with ``interrupt=False`` (the running plan finishes first, as before) and ``interrupt=True``
+(its HiGHS solve is stopped: :mod:`tlnav_lib._highs`).
+
 Part 2 (``--browser``): JupyterLab + headless Chromium on notebook 07 (the harness of
 ``tests/test_browser.py``), timed in the page: Plan click -> new plot on Complex, slider key press
 (automatic re-plan on) -> new plot on Complex, and paint stroke (mouse-up) -> stroke on the canvas.
@@ -33,7 +39,7 @@ from pathlib import Path
 
 from tlnav_lib.pipeline import run
 from tlnav_lib.playground import PlaygroundController
-from tlnav_lib.scenario import paper_scenario
+from tlnav_lib.scenario import load_scenario, paper_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 #: Slider values visited (each a change from the one before); the default is restored after each parameter.
@@ -138,6 +144,55 @@ def preview_table(repeat: int) -> None:
     print(f"   {load()}")
 
 
+def _supersede_once(scenario, interrupt: bool) -> tuple[float, float, int]:
+    """(s to the new plan's start, s to its result, solves interrupted) for one superseded plan."""
+    from tlnav_lib.widgets import PlaygroundApp
+
+    queue: list = []
+    app = PlaygroundApp(PlaygroundController(scenario), stage="milp", background=True, post=queue.append,
+                        call_later=lambda delay, fn: None, interrupt=interrupt)
+    starts: dict = {}
+    real = app.ctl.run_plan
+
+    def run_plan(job, preview=False):
+        starts.setdefault(id(job), time.perf_counter())
+        return real(job, preview=preview)
+
+    app.ctl.run_plan = run_plan
+    try:
+        app.request_plan()
+        token, first = app._cancel, app._job
+        while not (token.started >= 2 and token._running):  # the first MILP (after its LP relaxation) runs
+            time.sleep(0.002)
+        time.sleep(0.2)
+        app.ctl.set_param("q1", app.ctl.get_param("q1") + 1.0)
+        t0 = time.perf_counter()
+        app.request_plan()
+        while app.busy or queue:
+            if queue:
+                queue.pop(0)()
+            else:
+                time.sleep(0.002)
+        t_start = min(t for k, t in starts.items() if k != id(first))
+        return t_start - t0, time.perf_counter() - t0, app.solves_interrupted
+    finally:
+        app._executor.shutdown(wait=True)
+
+
+def supersede_table(repeat: int) -> None:
+    print(f"== a plan superseded while its MILP runs (worker thread), median of {repeat} ==")
+    print(f"   {load()}")
+    print(f"{'map':9} {'interrupt':>9} {'to new start s':>14} {'to new result s':>15}  interrupted  (each start)")
+    for name, scen in (("complex", paper_scenario("complex")),
+                       ("berlin", load_scenario(REPO / "data" / "scenarios" / "berlin_3goals.toml"))):
+        for interrupt in (False, True):
+            runs = [_supersede_once(scen, interrupt) for _ in range(repeat)]
+            print(f"{name:9} {str(interrupt):>9} {statistics.median(r[0] for r in runs):14.3f} "
+                  f"{statistics.median(r[1] for r in runs):15.2f}  {sum(r[2] for r in runs):>4}/{len(runs)}"
+                  f"        ({', '.join(f'{r[0]:.3f}' for r in runs)})")
+    print(f"   {load()}")
+
+
 def _harness():
     spec = importlib.util.spec_from_file_location("tlnav_browser_harness", REPO / "tests" / "test_browser.py")
     mod = importlib.util.module_from_spec(spec)
@@ -227,6 +282,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="changes per parameter (median)")
     ap.add_argument("--browser", action="store_true", help="also time the notebook in headless Chromium")
+    ap.add_argument("--supersede", action="store_true", help="also time a superseded plan (part 1c)")
     ap.add_argument("--no-replan", action="store_true", help="skip part 1 (the controller's re-plans)")
     ap.add_argument("--no-preview", action="store_true", help="skip part 1b (live preview, then the full MILP)")
     args = ap.parse_args(argv)
@@ -234,6 +290,8 @@ def main(argv=None) -> None:
         replan_table(max(1, min(args.repeat, len(CHANGES["q1"]))))
     if not args.no_preview:
         preview_table(max(1, min(args.repeat, len(CHANGES["q1"]))))
+    if args.supersede:
+        supersede_table(max(1, args.repeat))
     if args.browser:
         browser_table(max(1, args.repeat))
 
