@@ -154,6 +154,46 @@ def result_html(result: PlaygroundResult | None, stale: bool = False) -> str:
     return f"<div class='{cls}'>{out}</div>"
 
 
+class _OwnerThread:
+    """The thread (and asyncio loop) that built the app: every widget callback runs there.
+
+    With ipykernel 7 and JupyterLab 4.4+, each widget's comm messages are handled on its own
+    subshell thread, so a slider move, a mouse event on the canvas and a finished plan could run
+    at the same time: matplotlib's figure is not thread-safe (a full render on one thread and a
+    blit on another mix two frames, or keep a background of an older map), and the plan
+    bookkeeping is check-then-act (a request could be queued just after the running plan looked,
+    and never run). A callback arriving on another thread is posted to the owner's loop
+    (``call_soon_threadsafe``: in arrival order), as ipykernel 6 ran them all on the main thread.
+    Without a running loop (scripts, tests) callbacks run where they are called.
+    """
+
+    def __init__(self):
+        import asyncio
+        import threading
+
+        self.ident = threading.get_ident()
+        try:
+            self.loop = asyncio.get_running_loop()
+        except RuntimeError:
+            self.loop = None
+        self.posted = 0  # callbacks that arrived on another thread
+
+    def call(self, fn, *args, **kwargs):
+        import threading
+
+        if self.loop is None or threading.get_ident() == self.ident or self.loop.is_closed():
+            return fn(*args, **kwargs)
+        self.posted += 1
+        self.loop.call_soon_threadsafe(lambda: fn(*args, **kwargs))
+        return None
+
+    def wrap(self, fn):
+        def on_owner(*args, **kwargs):
+            return self.call(fn, *args, **kwargs)
+
+        return on_owner
+
+
 class PlaygroundApp:
     """The playground: map editor, spec box, settings, Plan button, figure and result panel.
 
@@ -205,6 +245,7 @@ class PlaygroundApp:
                  post=None, replan_delay_s: float = 0.15, interrupt: bool = True):
         import ipywidgets as W
 
+        self._owner = _OwnerThread()
         self.ctl = controller if controller is not None else PlaygroundController()
         self.ctl.set_stage(stage)
         self.out_dir = Path(out_dir) if out_dir is not None else figures_path().parent / "playground"
@@ -240,9 +281,9 @@ class PlaygroundApp:
         self.upload = W.FileUpload(accept=".png,.jpg,.jpeg,.bmp,.txt,.map,.grid", multiple=False,
                                    description="Upload map",
                                    tooltip="a picture (dark = wall), a text grid (# wall) or a MovingAI .map")
-        self.map_choice.observe(lambda ch: self._load_choice(), names="value")
-        self.load_button.on_click(lambda _: self._load_choice())
-        self.upload.observe(lambda ch: self._load_upload(), names="value")
+        self.map_choice.observe(self._owned(lambda ch: self._load_choice()), names="value")
+        self.load_button.on_click(self._owned(lambda _: self._load_choice()))
+        self.upload.observe(self._owned(lambda ch: self._load_upload()), names="value")
 
         # -- editing ------------------------------------------------------------------------
         # labels as separate widgets: a ToggleButtons' own description sits on a row of its own
@@ -256,14 +297,14 @@ class PlaygroundApp:
                                         style={"description_width": "initial"}, layout=W.Layout(width="150px"))
         self.region_remove_button = W.Button(description="Remove", icon="trash",
                                              layout=W.Layout(width="90px"), tooltip="delete the chosen region")
-        self.region_remove_button.on_click(lambda _: self._remove_region())
+        self.region_remove_button.on_click(self._owned(lambda _: self._remove_region()))
 
         # -- spec ---------------------------------------------------------------------------
         self.spec_text = W.Textarea(value=self.ctl.spec, description="LTL spec",
                                     continuous_update=True, layout=W.Layout(width="620px", height="48px"))
         # a fixed height, so a multi-line error does not push the settings down while typing
         self.spec_feedback = W.HTML(layout=W.Layout(height="5.4em", overflow="auto", width="720px"))
-        self.spec_text.observe(lambda ch: self._spec_typed(), names="value")
+        self.spec_text.observe(self._owned(lambda ch: self._spec_typed()), names="value")
 
         # -- settings -----------------------------------------------------------------------
         self.sliders = {}
@@ -273,16 +314,16 @@ class PlaygroundApp:
                                continuous_update=False, readout_format=".2f",
                                style={"description_width": "100px"}, layout=W.Layout(width="380px"))
             sl.add_class(f"tlnav-{name}")
-            sl.observe(lambda ch, name=name: self._param_changed(name, ch["new"]), names="value")
+            sl.observe(self._owned(lambda ch, name=name: self._param_changed(name, ch["new"])), names="value")
             self.sliders[name] = sl
         self.stage = W.ToggleButtons(options=tuple((v, k) for k, v in STAGE_LABELS.items()), value=self.ctl.stage,
                                      style={"button_width": "96px"}, layout=W.Layout(width="auto"))
-        self.stage.observe(lambda ch: self._stage_changed(), names="value")
+        self.stage.observe(self._owned(lambda ch: self._stage_changed()), names="value")
         self.auto_replan = W.Checkbox(value=False, description="re-plan automatically", indent=False,
                                       layout=W.Layout(width="190px"))
         self.plan_button = W.Button(description="Plan", button_style="primary", icon="play")
-        self.plan_button.on_click(lambda _: self.request_plan())
-        self.auto_replan.observe(lambda ch: ch["new"] and self._after_edit(redraw=False), names="value")
+        self.plan_button.on_click(self._owned(lambda _: self.request_plan()))
+        self.auto_replan.observe(self._owned(lambda ch: ch["new"] and self._after_edit(redraw=False)), names="value")
         self.status = W.HTML()
         self.busy_indicator = W.HTML(layout=W.Layout(width="150px"))
         self.stale_badge = W.HTML()
@@ -298,9 +339,9 @@ class PlaygroundApp:
         self.save_toml_button = W.Button(description="Save TOML", icon="save")
         self.save_smv_button = W.Button(description="Export NuSMV", icon="file-code")
         self.save_fig_button = W.Button(description="Save figure", icon="image")
-        self.save_toml_button.on_click(lambda _: self.save_toml())
-        self.save_smv_button.on_click(lambda _: self.save_smv())
-        self.save_fig_button.on_click(lambda _: self.save_figure())
+        self.save_toml_button.on_click(self._owned(lambda _: self.save_toml()))
+        self.save_smv_button.on_click(self._owned(lambda _: self.save_smv()))
+        self.save_fig_button.on_click(self._owned(lambda _: self.save_figure()))
 
         # -- figure -------------------------------------------------------------------------
         self.interactive = _interactive_backend()
@@ -321,6 +362,12 @@ class PlaygroundApp:
             for ev, fn in (("button_press_event", self.on_press), ("motion_notify_event", self.on_motion),
                            ("button_release_event", self.on_release)):
                 self.canvas.mpl_connect(ev, fn)
+            # The front end's canvas messages (mouse events, and "draw" after draw_idle: a full render)
+            # are handled on the app's thread too, never beside a frame it is drawing.
+            for comm in (self.canvas, getattr(self.canvas, "toolbar", None)):
+                if hasattr(comm, "on_msg") and hasattr(self.canvas, "_handle_message"):
+                    comm.on_msg(self.canvas._handle_message, remove=True)
+                    comm.on_msg(self._owned(self.canvas._handle_message))
             toolbar = getattr(self.canvas, "toolbar", None)
             if getattr(toolbar, "_id_drag", None) is not None:
                 # the toolbar is hidden: its coordinate read-out would send one more message per mouse move
@@ -640,6 +687,8 @@ class PlaygroundApp:
             return self._post
         if not self.background:
             return None
+        if self._owner.loop is not None:
+            return self._owner.loop.call_soon_threadsafe
         import asyncio
 
         try:
@@ -647,6 +696,10 @@ class PlaygroundApp:
         except RuntimeError:
             return None
         return loop.call_soon_threadsafe
+
+    def _owned(self, fn):
+        """``fn`` as a widget callback that runs on the app's thread (see :class:`_OwnerThread`)."""
+        return self._owner.wrap(fn)
 
     def _worker(self):
         if self._executor is None:
