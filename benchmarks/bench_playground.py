@@ -25,6 +25,12 @@ Part 2 (``--browser``): JupyterLab + headless Chromium on notebook 07 (the harne
 ``tests/test_browser.py``), timed in the page: Plan click -> new plot on Complex, slider key press
 (automatic re-plan on) -> new plot on Complex, and paint stroke (mouse-up) -> stroke on the canvas.
 
+Part 2b (``--breakdown``): the same notebook in the browser, with the kernel's side timed too
+(probes wrapped around the app's methods from a second kernel client, benchmark-only): where the
+time from a key press or a Plan click to the final plot goes: debounce, plan compute (preview and
+full MILP) in the worker, waiting for the kernel's loop, rendering, PNG encoding and sending, and
+the rest (websocket both ways, the front end's decoding and drawing).
+
 The machine's cores are shared: the load average is printed with the numbers.
 """
 
@@ -278,11 +284,151 @@ def browser_table(repeat: int) -> None:
     print(f"   {load()}")
 
 
+#: Kernel-side probes for part 2b, run in the notebook's kernel (``app`` is the notebook's playground).
+KERNEL_PROBE = r"""
+import time as _t, threading as _th
+_tl_log = []
+def _tl_wrap(obj, name, tag):
+    real = getattr(obj, name)
+    def timed(*a, **k):
+        t0 = _t.perf_counter()
+        try:
+            return real(*a, **k)
+        finally:
+            _tl_log.append((tag + ("-preview" if k.get("preview") else ""), t0, _t.perf_counter()))
+    setattr(obj, name, timed)
+for _n, _tag in (("_param_changed", "input"), ("request_plan", "request"), ("_preview_finished", "show-preview"),
+                 ("_plan_finished", "show-final"), ("redraw", "redraw"), ("_refresh_state", "widgets"),
+                 ("_fast_frame", "fast frame"), ("_after_edit", "after edit")):
+    _tl_wrap(app, _n, _tag)
+_tl_wrap(app.ctl, "run_plan", "compute")
+_tl_wrap(app.canvas, "draw", "render")
+_tl_wrap(app.canvas, "get_diff_image", "png")
+_tl_wrap(app.canvas.manager, "refresh_all", "send")
+print("probes on")
+"""
+
+
+def _kernel_client(base: str, token: str):
+    """A second client of the notebook's kernel (its connection file, from the server's REST API)."""
+    import json
+    import urllib.request
+
+    from jupyter_client import BlockingKernelClient
+    from jupyter_core.paths import jupyter_runtime_dir
+
+    with urllib.request.urlopen(f"{base}/api/kernels?token={token}", timeout=5) as r:
+        (kernel,) = json.load(r)
+    kc = BlockingKernelClient(connection_file=str(Path(jupyter_runtime_dir()) / f"kernel-{kernel['id']}.json"))
+    kc.load_connection_file()
+    kc.start_channels()
+    kc.wait_for_ready(timeout=60)
+    return kc
+
+
+def _kernel_eval(kc, code: str) -> str:
+    out: list = []
+
+    def hook(msg):
+        if msg["msg_type"] == "stream":
+            out.append(msg["content"]["text"])
+        elif msg["msg_type"] == "error":
+            out.append("\n".join(msg["content"]["traceback"]))
+
+    kc.execute_interactive(code, output_hook=hook, timeout=120)
+    return "".join(out)
+
+
+def _split(log: list) -> dict:
+    """Seconds of each part of one re-plan, from the kernel's probe log (entries after one input)."""
+    log = sorted(log, key=lambda e: e[1])
+    t0 = log[0][1]
+
+    def first(tag):
+        return next((e for e in log if e[0] == tag), None)
+
+    def total(tag, inside=None):
+        return sum(e[2] - e[1] for e in log if e[0] == tag and (inside is None or inside[1] <= e[1] <= inside[2]))
+
+    req, pre, full = first("request"), first("compute-preview"), first("compute")
+    show_p, show_f = first("show-preview"), [e for e in log if e[0] == "show-final"][-1:]
+    show_f = show_f[0] if show_f else None
+    out = {"input handled": log[0][2] - t0,
+           "  input redraw": total("redraw", log[0]),
+           "  input widgets": total("widgets", log[0]),
+           "debounce (after input)": (req[1] - log[0][2]) if req else float("nan"),
+           "preview compute": (pre[2] - pre[1]) if pre else 0.0,
+           "full compute": (full[2] - full[1]) if full else float("nan"),
+           "wait for loop": (show_f[1] - full[2]) if (full and show_f) else float("nan"),
+           "final frame": (show_f[2] - show_f[1]) if show_f else float("nan"),
+           "  widgets": total("widgets", show_f) if show_f else float("nan"),
+           "  redraw": total("redraw", show_f) if show_f else float("nan"),
+           "  fast frame": total("fast frame", show_f) if show_f else float("nan"),
+           "  render": total("render", show_f) if show_f else float("nan"),
+           "  png": total("png", show_f) if show_f else float("nan"),
+           "  send": total("send", show_f) if show_f else float("nan"),
+           "kernel input -> sent": (show_f[2] - t0) if show_f else float("nan"),
+           "preview frame sent": (show_p[2] - t0) if show_p else float("nan"),
+           "renders": sum(e[0] == "render" for e in log), "frames": sum(e[0] == "send" for e in log)}
+    return out
+
+
+def browser_breakdown(repeat: int) -> None:
+    from playwright import sync_api
+
+    h = _harness()
+    print(f"== browser breakdown (JupyterLab + headless Chromium + kernel probes), median of {repeat} ==")
+    print(f"   {load()}")
+    rows = []
+    with h.jupyterlab_server() as (base, token), sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(h.CHROMIUM), args=h.CHROMIUM_ARGS)
+        kc = None
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1700})
+            page.set_default_timeout(120_000)
+            h.open_playground(page, base, token, sync_api)
+            h.instrument(page)
+            page.select_option(".tlnav-map select", label="Complex (paper, Example B)")
+            page.wait_for_function("() => document.querySelector('.tlnav-status').innerText.includes('loaded Complex')")
+            page.locator(".tlnav-figure").scroll_into_view_if_needed()
+            kc = _kernel_client(base, token)
+            assert "probes on" in _kernel_eval(kc, KERNEL_PROBE)
+            h.plot_latency(page, lambda: page.click(".tlnav-plan"))  # warm
+            page.click(".tlnav-auto-replan input")
+            page.wait_for_timeout(3000)
+            handle = page.locator(".tlnav-q1 .noUi-handle")
+            handle.scroll_into_view_if_needed()
+            for k in range(repeat):
+                handle.focus()
+                n = int(_kernel_eval(kc, "print(len(_tl_log))"))
+                step = "ArrowRight" if k % 2 == 0 else "ArrowLeft"
+                lat = h.plot_latency(page, lambda step=step: page.keyboard.press(step))
+                log = eval(_kernel_eval(kc, f"print([e for e in _tl_log[{n}:]])"))  # noqa: S307 - our own repr
+                t_in = next(e[1] for e in log if e[0] == "input")
+                log = [e for e in log if e[1] >= t_in]
+                part = _split(log)
+                part["browser key -> plot"] = lat["plot_s"]
+                part["rest (websocket, front end)"] = lat["plot_s"] - part["kernel input -> sent"]
+                rows.append(part)
+                page.wait_for_timeout(1500)
+        finally:
+            if kc is not None:
+                kc.stop_channels()
+            browser.close()
+    print(f"{'q1 slider key -> final plot, Complex':38} {'median s':>9}   (each)")
+    for key in rows[0]:
+        vals = [r[key] for r in rows]
+        med = statistics.median(vals)
+        print(f"{key:38} {med:9.3f}   ({', '.join(f'{v:.3f}' for v in vals)})")
+    print(f"   {load()}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="changes per parameter (median)")
     ap.add_argument("--browser", action="store_true", help="also time the notebook in headless Chromium")
     ap.add_argument("--supersede", action="store_true", help="also time a superseded plan (part 1c)")
+    ap.add_argument("--breakdown", action="store_true", help="also split the browser latency with kernel probes (2b)")
     ap.add_argument("--no-replan", action="store_true", help="skip part 1 (the controller's re-plans)")
     ap.add_argument("--no-preview", action="store_true", help="skip part 1b (live preview, then the full MILP)")
     args = ap.parse_args(argv)
@@ -294,6 +440,8 @@ def main(argv=None) -> None:
         supersede_table(max(1, args.repeat))
     if args.browser:
         browser_table(max(1, args.repeat))
+    if args.breakdown:
+        browser_breakdown(max(1, args.repeat))
 
 
 if __name__ == "__main__":

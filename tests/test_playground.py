@@ -384,7 +384,7 @@ class FakeLoop:
         self.handles = []
 
     def call_later(self, delay, fn):
-        assert delay in (pytest.approx(0.3), pytest.approx(0.15))  # spec check, auto re-plan
+        assert delay in (pytest.approx(0.3), pytest.approx(0.05))  # spec check or out-of-date frame, auto re-plan
         h = self.Handle(fn)
         self.handles.append(h)
         return h

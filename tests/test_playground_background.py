@@ -245,3 +245,37 @@ def test_a_move_that_changes_nothing_does_not_stop_the_running_plan(app):
     app.posted.run_next()
     assert app.ctl.last_result is not None and app.plans_superseded == 0 and app.solves_interrupted == 0
     assert not app.busy and app.ctl.plans_done == 1
+
+
+def _fire(loop, debouncer):
+    """Run only ``debouncer``'s waiting call from the manual loop."""
+    for h, fn in list(loop.due):
+        if getattr(fn, "__self__", None) is debouncer and not h.cancelled:
+            loop.due.remove((h, fn))
+            fn()
+
+
+def test_with_auto_replan_a_slider_move_dims_the_plot_only_if_no_result_comes_first(app):
+    app.auto_replan.value = True
+    app.loop.fire()
+    app.posted.run_next()
+    assert app.ctl.last_result is not None and "out of date" not in app.ax_rho.get_title()
+    app.sliders["q1"].value = 3.0
+    # the badge says it at once; the plot keeps the old result undimmed while the re-plan starts
+    assert app.ctl.is_stale and app.stale_badge.value and "out of date" not in app.ax_rho.get_title()
+    assert app.stale_redraw.pending and app.replan_debounce.pending
+    _fire(app.loop, app.replan_debounce)
+    assert app.busy
+    app.posted.run_next()  # the preview comes first: drawn, and the dimmed frame is dropped
+    assert app.ctl.last_result.preview and not app.stale_redraw.pending
+    assert "out of date" not in app.ax_rho.get_title()
+    app.posted.run_next()
+    assert not app.busy and not app.ctl.last_result.preview
+    app.sliders["q1"].value = 4.0
+    _fire(app.loop, app.replan_debounce)
+    _fire(app.loop, app.stale_redraw)  # no result within stale_delay_s: the old one is dimmed
+    assert "out of date" in app.ax_rho.get_title() and app.busy
+    app.posted.run_next()
+    app.posted.run_next()
+    res = app.ctl.last_result
+    assert res.scenario.controller.q1 == 4.0 and not res.preview and "out of date" not in app.ax_rho.get_title()

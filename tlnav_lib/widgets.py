@@ -218,7 +218,12 @@ class PlaygroundApp:
         (default: the kernel's asyncio loop's ``call_soon_threadsafe``).
     replan_delay_s : float
         Quiet time (s) after a setting change before the automatic re-plan starts (a burst of
-        slider steps plans once, with the last value).
+        slider steps plans once, with the last value; a plan started too early is stopped by the
+        next step, see ``interrupt``).
+    stale_delay_s : float
+        With automatic re-plan on, how long (s) the shown result may stay undimmed after a change
+        before it is redrawn as out of date: the re-plan's preview usually replaces it first, so
+        no frame is spent (and no flicker shown) on dimming it.
     interrupt : bool
         Stop a running plan's HiGHS solve when newer settings supersede it (default True; False
         lets it finish first, as before: for measuring the difference).
@@ -242,7 +247,7 @@ class PlaygroundApp:
 
     def __init__(self, controller: PlaygroundController | None = None, stage: str = "full",
                  out_dir=None, debounce_s: float = 0.3, call_later=None, background: bool | None = None,
-                 post=None, replan_delay_s: float = 0.15, interrupt: bool = True):
+                 post=None, replan_delay_s: float = 0.05, interrupt: bool = True, stale_delay_s: float = 0.3):
         import ipywidgets as W
 
         self._owner = _OwnerThread()
@@ -255,6 +260,7 @@ class PlaygroundApp:
         self.busy = False
         self.spec_debounce = Debouncer(debounce_s, call_later)
         self.replan_debounce = Debouncer(replan_delay_s, call_later)
+        self.stale_redraw = Debouncer(stale_delay_s, call_later)  # the out-of-date frame, while a re-plan runs
         self.background = _interactive_backend() if background is None else bool(background)
         self._post = post
         self._executor = None
@@ -482,14 +488,24 @@ class PlaygroundApp:
         self.region_remove.options = list(self.ctl.regions)
         self.region_name.value = self.ctl.next_region_name()
 
-    def _after_edit(self, redraw: bool = True) -> None:
-        """Every edit ends here: stale marker, Plan button, figure, and the automatic re-plan."""
+    def _after_edit(self, redraw: bool = True, defer_stale: bool = False) -> None:
+        """Every edit ends here: stale marker, Plan button, figure, and the automatic re-plan.
+
+        ``defer_stale`` (a setting that leaves the map as drawn): with an automatic re-plan coming,
+        the re-plan is asked for first and the shown result is dimmed only if no new one is drawn
+        within ``stale_delay_s`` (the badge says it at once).
+        """
         self._refresh_state()
-        if redraw:
-            self.redraw()
-        if self.auto_replan.value and (self.ctl.is_stale or self.ctl.last_result is None) \
-                and self.ctl.plan_blocker() is None:
+        replan = self.auto_replan.value and (self.ctl.is_stale or self.ctl.last_result is None) \
+            and self.ctl.plan_blocker() is None
+        if replan:
             self.replan_debounce.request(self.request_plan)
+        if redraw:
+            if defer_stale and replan and self.ctl.last_result is not None \
+                    and getattr(self, "_map_key", None) == self._map_layer_key():
+                self.stale_redraw.request(self.redraw)
+            else:
+                self.redraw()
 
     # -- actions --------------------------------------------------------------------------------
     def _load_choice(self) -> None:
@@ -539,7 +555,7 @@ class PlaygroundApp:
         st = self.ctl.act("set_param", name, float(value))
         if st.kind != "error" and name == "inflate_radius":
             self._recheck_spec()
-        self._after_edit()
+        self._after_edit(defer_stale=True)
 
     def _stage_changed(self) -> None:
         if self._syncing:
@@ -942,10 +958,13 @@ class PlaygroundApp:
         self._settle()
         return True
 
+    def _map_layer_key(self) -> tuple:
+        return (self.ctl.grid_map, self.ctl.inflate_radius)
+
     def _update_map_layer(self) -> None:
         """Map picture, regions and start: only what changed since the last call."""
         ax, gm = self.ax_map, self.ctl.grid_map
-        key = (gm, self.ctl.inflate_radius)
+        key = self._map_layer_key()
         if key != self._map_key:
             if self._map_key is None or self._map_key[0].shape != gm.shape or self._map_key[0].cell_size != gm.cell_size:
                 self._map_image.set_extent(gm.extent)
@@ -1039,6 +1058,7 @@ class PlaygroundApp:
             Render and send the frame at once (after a plan) instead of asking the front end for a
             draw.
         """
+        self.stale_redraw.cancel()  # this frame shows the state: no deferred out-of-date frame after it
         if getattr(self, "_map_image", None) is None:
             self._init_artists()
         self._update_map_layer()
