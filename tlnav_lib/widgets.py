@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import html
 import io
+import math
 import time
 from pathlib import Path
 
@@ -152,6 +153,15 @@ def result_html(result: PlaygroundResult | None, stale: bool = False) -> str:
                 f"<ul style='margin:0;padding-left:18px'>{items}</ul></div>")
     cls = "tlnav-result tlnav-result-stale" if stale else "tlnav-result"
     return f"<div class='{cls}'>{out}</div>"
+
+
+def _nice_top(value: float) -> float:
+    """``value`` rounded up to a quarter of its decade (2.3 -> 2.5, 37 -> 37.5): an axis top that
+    a re-plan with a slightly different maximum keeps."""
+    if not value > 0:
+        return 1.0
+    step = 10.0 ** math.floor(math.log10(value)) / 4
+    return math.ceil(value / step - 1e-9) * step
 
 
 class _OwnerThread:
@@ -898,11 +908,15 @@ class PlaygroundApp:
         self._band = None
         self._window_artists: list = []  # a timed spec's windows on the robustness plot (mark_time_windows)
         self._window_key: tuple | None = None  # (result, alpha) the window marks were drawn for
-        # What changes with every plan is "animated": the result lines and the stale label on the
-        # map, and the whole robustness axes. A full render draws the rest once and keeps it as the
-        # background (_on_draw); a new result restores it and draws only these (redraw's fast path).
-        for art in (self._ref_line, self._milp_line, self._uni_line, self._stale_texts[0], self.ax_rho):
+        # What changes with every plan is "animated": the result lines, curves, labels and legends of
+        # both axes and the robustness plot's title. A full render draws the rest (map, axes, ticks)
+        # once and keeps it as the background (_on_draw); a new result restores it and draws only
+        # these (redraw's fast path). The robustness axes' limits are rounded up (_nice_top), so a
+        # re-plan usually keeps them and with them the background.
+        for art in (self._ref_line, self._milp_line, self._uni_line, *self._stale_texts, self._d_uni,
+                    self._d_samples, self._d_min, self._rho_min_line, self._rho_label, r.title):
             art.set_animated(True)
+        self._rho_limits = None
         self._static_version = 0  # bumped whenever the background (map layer) changes
         self._background = None  # (pixels, static version, (width, height))
         self.fast_frames = 0  # frames sent by the fast path (tests, benchmark)
@@ -914,21 +928,29 @@ class PlaygroundApp:
             arts.append(self.ax_map.get_legend())
         return sorted(arts, key=lambda a: a.get_zorder())
 
-    def _draw_animated(self, renderer, map_artists: bool = True) -> None:
-        if map_artists:
-            for art in self._animated_map_artists():
-                if art.get_visible():
-                    art.draw(renderer)
-        self.ax_rho.draw(renderer)
+    def _animated_rho_artists(self) -> list:
+        r = self.ax_rho
+        arts = [self._d_uni, self._d_samples, self._d_min, self._rho_min_line, self._rho_label, self._stale_texts[1],
+                *self._window_artists, r.title]
+        if r.get_legend() is not None:
+            arts.append(r.get_legend())
+        return sorted(arts, key=lambda a: a.get_zorder())
+
+    def _draw_animated(self, renderer) -> None:
+        for art in (*self._animated_map_artists(), *self._animated_rho_artists()):
+            if art.get_visible():
+                art.draw(renderer)
 
     def _on_draw(self, event) -> None:
         """After every full render: keep the background, then draw the animated artists on top."""
         renderer = event.renderer
-        saving = self.canvas.is_saving()  # savefig: the map axes draw their animated artists themselves
-        if not saving and renderer is getattr(self.canvas, "renderer", None) and hasattr(self.canvas, "copy_from_bbox"):
+        if self.canvas.is_saving():  # savefig: the axes draw their animated artists themselves
+            self._settle()
+            return
+        if renderer is getattr(self.canvas, "renderer", None) and hasattr(self.canvas, "copy_from_bbox"):
             self._background = (self.canvas.copy_from_bbox(self.figure.bbox), self._static_version,
                                 (renderer.width, renderer.height))
-        self._draw_animated(renderer, map_artists=not saving)
+        self._draw_animated(renderer)
         self._settle()
 
     def _settle(self) -> None:
@@ -1082,11 +1104,11 @@ class PlaygroundApp:
                 art.set_visible(False)
             for t in self._stale_texts:
                 t.set_visible(False)
-            self._press_plan.set_visible(True)
+            self._set_static_visible(self._press_plan, True)
             self._set_legends(())
             self._fast_frame() or self._show(now)
             return
-        self._press_plan.set_visible(False)
+        self._set_static_visible(self._press_plan, False)
         ref = np.asarray(res.reference.path)
         self._ref_line.set_data(ref[:, 0], ref[:, 1])
         self._ref_line.set_alpha(0.8 * a)
@@ -1135,16 +1157,26 @@ class PlaygroundApp:
         # limits from the data (the robustness curve's time axis changes with dt and the plan)
         t_end = float(max(t[-1], uni.t[-1] if uni is not None else 0.0, 1.0))
         d_top = float(max(np.max(res.distances), rho_min, np.max(du) if uni is not None else 0.0))
-        r.set_xlim(-0.02 * t_end, 1.02 * t_end)
-        r.set_ylim(0.0, 1.08 * d_top + 0.05)
+        limits = ((-0.02 * t_end, 1.02 * t_end), (0.0, _nice_top(1.08 * d_top + 0.05)))
+        if limits != self._rho_limits:  # new ticks: the background is drawn again
+            r.set_xlim(*limits[0])
+            r.set_ylim(*limits[1])
+            self._rho_limits = limits
+            self._static_version += 1
         xlabel = "time [s]" if tr is not None else "path step"
         if r.get_xlabel() != xlabel:
             r.set_xlabel(xlabel, fontsize=9)
+            self._static_version += 1
         for text in self._stale_texts:
             text.set_visible(stale)
         self._set_legends([art for art in (self._ref_line, self._milp_line, self._uni_line) if art.get_visible()],
                           [art for art in (self._d_uni, self._d_samples, self._rho_min_line) if art.get_visible()])
         self._fast_frame() or self._show(now)
+
+    def _set_static_visible(self, art, visible: bool) -> None:
+        if art.get_visible() != visible:
+            art.set_visible(visible)
+            self._static_version += 1
 
     def _mark_windows(self, res, alpha: float) -> None:
         """Shade a timed spec's time windows on the robustness plot (and where each is satisfied)."""
@@ -1164,6 +1196,7 @@ class PlaygroundApp:
         self._window_artists = [c for c in r.get_children() if c not in before]
         for art in self._window_artists:
             art.set_alpha(alpha * (art.get_alpha() if art.get_alpha() is not None else 1.0))
+            art.set_animated(True)
 
     def _set_legends(self, map_artists, rho_artists=()) -> None:
         """Legends of both axes, rebuilt only when their entries change."""
@@ -1178,8 +1211,7 @@ class PlaygroundApp:
                 old.remove()
             if arts:
                 leg = axis.legend(arts, [x.get_label() for x in arts], fontsize=7, loc="best", **kw)
-                if axis is self.ax_map:
-                    leg.set_animated(True)
+                leg.set_animated(True)
 
     def _show(self, now: bool = False) -> None:
         if self.interactive:
