@@ -384,7 +384,7 @@ class FakeLoop:
         self.handles = []
 
     def call_later(self, delay, fn):
-        assert delay in (pytest.approx(0.3), pytest.approx(0.05))  # spec check or out-of-date frame, auto re-plan
+        assert delay in (pytest.approx(0.3), pytest.approx(0.05), pytest.approx(1.0))  # spec check, auto re-plan, out-of-date frame
         h = self.Handle(fn)
         self.handles.append(h)
         return h

@@ -102,6 +102,15 @@ async def main():
     app.canvas.draw()
     full = np.asarray(app.canvas.get_renderer().buffer_rgba()).copy()
     assert (fast == full).all(), int((fast != full).any(axis=2).sum())
+    # the figure is not pyplot's (not even after the clicks): IPython's post_execute hook, run after
+    # each widget message on its thread, never asks for a render of it in the middle of a frame
+    from matplotlib._pylab_helpers import Gcf
+    assert app.figure not in [m.canvas.figure for m in Gcf.get_all_fig_managers()]
+    asked = []
+    app.canvas.draw_idle = lambda: asked.append(1)
+    app.figure.stale = True
+    Gcf.draw_all()
+    assert asked == []
     app._executor.shutdown(wait=True)
     print("ok", app._owner.posted, len(seen))
 

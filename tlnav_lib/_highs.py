@@ -216,7 +216,7 @@ def solve_via_data(solver, data: dict, warm_start: bool, verbose: bool, solver_o
             "run_time": h.getRunTime(),
         }
         if results["model_status"] == "kInfeasible":
-            results["dual_ray"] = h.getDualRay()
+            results["dual_ray"] = h.getDualRay()  # type: ignore[attr-defined]  # in highspy, not in its stubs
     if solver_cache is not None:
         solver_cache[name] = (h, data, results)
     return results

@@ -257,7 +257,7 @@ class PlaygroundApp:
 
     def __init__(self, controller: PlaygroundController | None = None, stage: str = "full",
                  out_dir=None, debounce_s: float = 0.3, call_later=None, background: bool | None = None,
-                 post=None, replan_delay_s: float = 0.05, interrupt: bool = True, stale_delay_s: float = 0.3):
+                 post=None, replan_delay_s: float = 0.05, interrupt: bool = True, stale_delay_s: float = 1.0):
         import ipywidgets as W
 
         self._owner = _OwnerThread()
@@ -366,8 +366,17 @@ class PlaygroundApp:
 
             with plt.ioff():
                 self.figure = plt.figure(figsize=(8.6, 4.0))
-            # The app sends (or asks for) every frame itself; see _settle.
+            # The app sends (or asks for) every frame itself; see _settle. The figure leaves
+            # pyplot's list (as ipympl's own show() does outside interactive mode): IPython's
+            # post_execute hook, run after every widget message on that message's thread, would
+            # otherwise find it stale while this app's thread is drawing and ask for a full render.
             self.figure.stale_callback = None
+            from matplotlib._pylab_helpers import Gcf
+
+            manager = self.figure.canvas.manager
+            Gcf.figs.pop(manager.num, None)
+            if getattr(manager, "_cidgcf", None) is not None:  # a click would make it pyplot's active figure again
+                self.figure.canvas.mpl_disconnect(manager._cidgcf)
             self.canvas = self.figure.canvas
             self.canvas.header_visible = False
             self.canvas.toolbar_visible = False
