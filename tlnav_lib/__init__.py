@@ -33,6 +33,7 @@ from .errors import (
     NoSolutionError,
     NuSMVError,
     ScenarioError,
+    SolveCancelledError,
     SolverError,
     SpecError,
     SpecSyntaxError,
@@ -123,7 +124,7 @@ __version__ = "0.2.0.dev0"
 #: Spelled out (not built from _LAZY) so that static tools read it; a test keeps the two equal.
 __all__ = [
     "ConfigError", "InfeasibleError", "MapError", "NoPlanError", "NoSolutionError", "NuSMVError",
-    "ScenarioError", "SolverError", "SpecError", "SpecSyntaxError", "SpecViolationError", "TimeLimitError",
+    "ScenarioError", "SolveCancelledError", "SolverError", "SpecError", "SpecSyntaxError", "SpecViolationError", "TimeLimitError",
     "TimingError",    "TlnavError", "UnknownPropositionError", "Box", "GridMap", "load_image_map", "load_movingai_map",
     "load_text_map", "parse_text_map", "save_text_map", "ControllerSettings", "Region", "Scenario",
     "data_path", "figures_path", "load_scenario", "paper_scenario", "scenario_from_dict",

@@ -80,7 +80,13 @@ class CancelToken:
             h.cancelSolve()
 
     def check(self, model_status: str | None = None) -> None:
-        """Raise :class:`~tlnav_lib.errors.SolveCancelledError` if cancelled (``model_status``: the stopped solve's)."""
+        """Raise :class:`~tlnav_lib.errors.SolveCancelledError` if cancelled.
+
+        Parameters
+        ----------
+        model_status : str, optional
+            HiGHS's status of the solve that stopped (None: it had not started), for the error.
+        """
         if self._cancelled:
             where = "before it started" if model_status is None else f"HiGHS status {model_status}"
             raise SolveCancelledError(f"the HiGHS solve was cancelled ({where})", model_status)
