@@ -144,8 +144,9 @@ def solve_via_data(solver, data: dict, warm_start: bool, verbose: bool, solver_o
     ------
     SolveCancelledError
         The scope's token was cancelled before the solve started or while it ran.
-    ValueError, cvxpy.error.SolverError
-        As cvxpy's: a HiGHS option was refused, HiGHS failed.
+    ValueError, SolverError
+        As cvxpy's: a HiGHS option was refused; HiGHS failed (cvxpy's own ``SolverError``, which
+        the callers turn into :class:`~tlnav_lib.errors.SolverError`).
     """
     token = _TOKEN.get()
     if token is None:
