@@ -162,3 +162,23 @@ def test_cancel_from_another_thread_stops_a_running_berlin_milp():
     assert err.model_status == "kInterrupt"  # HiGHS says it stopped mid-solve
     assert token.interrupted == 1 and token.started == started  # no solve started after the cancel
     assert "result" not in out
+
+
+def test_a_cancelled_track_keeps_the_last_solution_for_the_preview():
+    from tlnav_lib.playground import PlaygroundController
+    from tlnav_lib.scenario import paper_scenario
+
+    ctl = PlaygroundController(paper_scenario("complex"), stage="full")
+    ctl.plan()
+    ctl.set_param("q1", ctl.get_param("q1") + 2.0)
+    job = ctl.start_plan()
+    want = ctl.run_plan(job, preview=True)  # the preview from the last solution's boxes
+    assert want is not None and want.result.preview
+    token = _highs.CancelToken()
+    token.cancel()
+    with _highs.cancel_scope(token):
+        cancelled = ctl.run_plan(job)  # the full plan, stopped before its first solve
+    assert isinstance(cancelled.error, SolveCancelledError) and cancelled.result is None
+    again = ctl.run_plan(job, preview=True)  # still there: the cancelled track did not drop the boxes
+    assert again is not None and again.result.tracking.J == want.result.tracking.J
+    assert np.array_equal(again.result.tracking.positions, want.result.tracking.positions)
