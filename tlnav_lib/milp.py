@@ -69,9 +69,10 @@ from cvxpy import settings as cps
 import numpy as np
 import scipy.sparse as sp
 
+from . import _highs
 from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import simulate_unicycle, zoh_double_integrator
-from .errors import ConfigError, InfeasibleError, SolverError, TimeLimitError, TlnavError
+from .errors import ConfigError, InfeasibleError, SolveCancelledError, SolverError, TimeLimitError, TlnavError
 from .labels import deepest_in_visit, label_bounds, label_changes, labels_of
 from .maps import Box, GridMap
 from .scenario import controller_settings
@@ -1366,7 +1367,7 @@ class _Compiled:
         t0 = time.perf_counter()
         with _highs_session():
             try:
-                raw = solver.solve_via_data(data, start is not None, False, dict(opts), solver_cache=cache)
+                raw = _highs.solve_via_data(solver, data, start is not None, False, dict(opts), solver_cache=cache)
             except cp.error.SolverError as exc:
                 raise SolverError(f"HiGHS failed on the tracking MILP: {exc}") from None
             except ValueError as exc:
@@ -1919,7 +1920,11 @@ class Tracker:
             self._free = free_boxes_along(self.grid_map, np.vstack([self.start[None], self.ref]))
         timings["boxes_s"] += time.perf_counter() - t0
         warm, self._assignment = self._assignment, None
-        r = self._algorithm_1(controller, rho_min, timings, warm=warm)
+        try:
+            r = self._algorithm_1(controller, rho_min, timings, warm=warm)
+        except SolveCancelledError:  # a cancelled track is no answer: the last solution's boxes still hold
+            self._assignment = warm
+            raise
         if _previewable(self.settings, r):
             zg = r.parts[0].built.zg
             self._assignment = (r.parts[0].box_of_segment.copy(),

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import html
 import io
+import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
@@ -29,11 +30,13 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from .errors import TlnavError
+from ._highs import CancelToken, cancel_scope
+from .errors import SolveCancelledError, TlnavError
 from .plotting import mark_time_windows
 from .playground import (
     STAGE_LABELS,
     Debouncer,
+    PlanOutcome,
     PlaygroundController,
     PlaygroundResult,
     Status,
@@ -53,7 +56,7 @@ if TYPE_CHECKING:
     from matplotlib.image import AxesImage
 
     from .maps import Box, GridMap
-    from .playground import PlanJob, PlanOutcome, PlaygroundResult, _Cancellable
+    from .playground import PlanJob, _Cancellable
 
 #: A mouse stroke while the button is down: (mode, first point, last point, cells changed so far).
 _Drag = tuple[str, tuple[float, float], tuple[float, float], int]
@@ -166,6 +169,55 @@ def result_html(result: PlaygroundResult | None, stale: bool = False) -> str:
     return f"<div class='{cls}'>{out}</div>"
 
 
+def _nice_top(value: float) -> float:
+    """``value`` rounded up to a quarter of its decade (2.3 -> 2.5, 37 -> 37.5): an axis top that
+    a re-plan with a slightly different maximum keeps."""
+    if not value > 0:
+        return 1.0
+    step = 10.0 ** math.floor(math.log10(value)) / 4
+    return math.ceil(value / step - 1e-9) * step
+
+
+class _OwnerThread:
+    """The thread (and asyncio loop) that built the app: every widget callback runs there.
+
+    With ipykernel 7 and JupyterLab 4.4+, each widget's comm messages are handled on its own
+    subshell thread, so a slider move, a mouse event on the canvas and a finished plan could run
+    at the same time: matplotlib's figure is not thread-safe (a full render on one thread and a
+    blit on another mix two frames, or keep a background of an older map), and the plan
+    bookkeeping is check-then-act (a request could be queued just after the running plan looked,
+    and never run). A callback arriving on another thread is posted to the owner's loop
+    (``call_soon_threadsafe``: in arrival order), as ipykernel 6 ran them all on the main thread.
+    Without a running loop (scripts, tests) callbacks run where they are called.
+    """
+
+    def __init__(self):
+        import asyncio
+        import threading
+
+        self.ident = threading.get_ident()
+        try:
+            self.loop = asyncio.get_running_loop()
+        except RuntimeError:
+            self.loop = None
+        self.posted = 0  # callbacks that arrived on another thread
+
+    def call(self, fn, *args, **kwargs):
+        import threading
+
+        if self.loop is None or threading.get_ident() == self.ident or self.loop.is_closed():
+            return fn(*args, **kwargs)
+        self.posted += 1
+        self.loop.call_soon_threadsafe(lambda: fn(*args, **kwargs))
+        return None
+
+    def wrap(self, fn):
+        def on_owner(*args, **kwargs):
+            return self.call(fn, *args, **kwargs)
+
+        return on_owner
+
+
 class PlaygroundApp:
     """The playground: map editor, spec box, settings, Plan button, figure and result panel.
 
@@ -190,7 +242,15 @@ class PlaygroundApp:
         (default: the kernel's asyncio loop's ``call_soon_threadsafe``).
     replan_delay_s : float
         Quiet time (s) after a setting change before the automatic re-plan starts (a burst of
-        slider steps plans once, with the last value).
+        slider steps plans once, with the last value; a plan started too early is stopped by the
+        next step, see ``interrupt``).
+    stale_delay_s : float
+        With automatic re-plan on, how long (s) the shown result may stay undimmed after a change
+        before it is redrawn as out of date: the re-plan's preview usually replaces it first, so
+        no frame is spent (and no flicker shown) on dimming it.
+    interrupt : bool
+        Stop a running plan's HiGHS solve when newer settings supersede it (default True; False
+        lets it finish first, as before: for measuring the difference).
 
     Attributes
     ----------
@@ -201,6 +261,8 @@ class PlaygroundApp:
         the parts, for scripts and tests.
     plans_superseded : int
         Plans whose result was dropped because the settings changed while they ran.
+    solves_interrupted : int
+        HiGHS solves stopped mid-run because their plan was superseded.
     previews_shown : int
         Live previews drawn before their full MILP (see :meth:`request_plan`).
     fast_frames : int
@@ -211,9 +273,10 @@ class PlaygroundApp:
                  out_dir: str | Path | None = None, debounce_s: float = 0.3,
                  call_later: Callable[[float, Callable[[], None]], _Cancellable] | None = None,
                  background: bool | None = None, post: Callable[[Callable[[], object]], object] | None = None,
-                 replan_delay_s: float = 0.15) -> None:
+                 replan_delay_s: float = 0.05, interrupt: bool = True, stale_delay_s: float = 1.0) -> None:
         import ipywidgets as W
 
+        self._owner = _OwnerThread()
         self.ctl = controller if controller is not None else PlaygroundController()
         self.ctl.set_stage(stage)
         self.out_dir = Path(out_dir) if out_dir is not None else figures_path().parent / "playground"
@@ -223,10 +286,14 @@ class PlaygroundApp:
         self.busy = False
         self.spec_debounce = Debouncer(debounce_s, call_later)
         self.replan_debounce = Debouncer(replan_delay_s, call_later)
+        self.stale_redraw = Debouncer(stale_delay_s, call_later)  # the out-of-date frame, while a re-plan runs
         self.background = _interactive_backend() if background is None else bool(background)
         self._post = post
         self._executor: ThreadPoolExecutor | None = None
         self._job: PlanJob | None = None  # running in the worker
+        self._cancel: CancelToken | None = None  # its token: a superseding request stops its HiGHS solve
+        self.interrupt = bool(interrupt)
+        self.solves_interrupted = 0
         self._replan_pending = False
         self._epoch = 0  # bumped when another map is loaded: a plan for the old one is dropped
         self.plans_superseded = 0
@@ -246,9 +313,9 @@ class PlaygroundApp:
         self.upload = W.FileUpload(accept=".png,.jpg,.jpeg,.bmp,.txt,.map,.grid", multiple=False,
                                    description="Upload map",
                                    tooltip="a picture (dark = wall), a text grid (# wall) or a MovingAI .map")
-        self.map_choice.observe(lambda ch: self._load_choice(), names="value")
-        self.load_button.on_click(lambda _: self._load_choice())
-        self.upload.observe(lambda ch: self._load_upload(), names="value")
+        self.map_choice.observe(self._owned(lambda ch: self._load_choice()), names="value")
+        self.load_button.on_click(self._owned(lambda _: self._load_choice()))
+        self.upload.observe(self._owned(lambda ch: self._load_upload()), names="value")
 
         # -- editing ------------------------------------------------------------------------
         # labels as separate widgets: a ToggleButtons' own description sits on a row of its own
@@ -262,14 +329,14 @@ class PlaygroundApp:
                                         style={"description_width": "initial"}, layout=W.Layout(width="150px"))
         self.region_remove_button = W.Button(description="Remove", icon="trash",
                                              layout=W.Layout(width="90px"), tooltip="delete the chosen region")
-        self.region_remove_button.on_click(lambda _: self._remove_region())
+        self.region_remove_button.on_click(self._owned(lambda _: self._remove_region()))
 
         # -- spec ---------------------------------------------------------------------------
         self.spec_text = W.Textarea(value=self.ctl.spec, description="LTL spec",
                                     continuous_update=True, layout=W.Layout(width="620px", height="48px"))
         # a fixed height, so a multi-line error does not push the settings down while typing
         self.spec_feedback = W.HTML(layout=W.Layout(height="5.4em", overflow="auto", width="720px"))
-        self.spec_text.observe(lambda ch: self._spec_typed(), names="value")
+        self.spec_text.observe(self._owned(lambda ch: self._spec_typed()), names="value")
 
         # -- settings -----------------------------------------------------------------------
         self.sliders = {}
@@ -279,16 +346,16 @@ class PlaygroundApp:
                                continuous_update=False, readout_format=".2f",
                                style={"description_width": "100px"}, layout=W.Layout(width="380px"))
             sl.add_class(f"tlnav-{name}")
-            sl.observe(lambda ch, name=name: self._param_changed(name, ch["new"]), names="value")
+            sl.observe(self._owned(lambda ch, name=name: self._param_changed(name, ch["new"])), names="value")
             self.sliders[name] = sl
         self.stage = W.ToggleButtons(options=tuple((v, k) for k, v in STAGE_LABELS.items()), value=self.ctl.stage,
                                      style={"button_width": "96px"}, layout=W.Layout(width="auto"))
-        self.stage.observe(lambda ch: self._stage_changed(), names="value")
+        self.stage.observe(self._owned(lambda ch: self._stage_changed()), names="value")
         self.auto_replan = W.Checkbox(value=False, description="re-plan automatically", indent=False,
                                       layout=W.Layout(width="190px"))
         self.plan_button = W.Button(description="Plan", button_style="primary", icon="play")
-        self.plan_button.on_click(lambda _: self.request_plan())
-        self.auto_replan.observe(self._auto_replan_toggled, names="value")
+        self.plan_button.on_click(self._owned(lambda _: self.request_plan()))
+        self.auto_replan.observe(self._owned(self._auto_replan_toggled), names="value")
         self.status = W.HTML()
         self.busy_indicator = W.HTML(layout=W.Layout(width="150px"))
         self.stale_badge = W.HTML()
@@ -304,9 +371,9 @@ class PlaygroundApp:
         self.save_toml_button = W.Button(description="Save TOML", icon="save")
         self.save_smv_button = W.Button(description="Export NuSMV", icon="file-code")
         self.save_fig_button = W.Button(description="Save figure", icon="image")
-        self.save_toml_button.on_click(lambda _: self.save_toml())
-        self.save_smv_button.on_click(lambda _: self.save_smv())
-        self.save_fig_button.on_click(lambda _: self.save_figure())
+        self.save_toml_button.on_click(self._owned(lambda _: self.save_toml()))
+        self.save_smv_button.on_click(self._owned(lambda _: self.save_smv()))
+        self.save_fig_button.on_click(self._owned(lambda _: self.save_figure()))
 
         # -- figure -------------------------------------------------------------------------
         # ipympl's Canvas (an ipywidget and a FigureCanvas; ipympl ships no type information) or
@@ -319,8 +386,19 @@ class PlaygroundApp:
 
             with plt.ioff():
                 self.figure = plt.figure(figsize=(8.6, 4.0))
-            # The app sends (or asks for) every frame itself; see _settle.
+            # The app sends (or asks for) every frame itself; see _settle. The figure leaves
+            # pyplot's list (as ipympl's own show() does outside interactive mode): IPython's
+            # post_execute hook, run after every widget message on that message's thread, would
+            # otherwise find it stale while this app's thread is drawing and ask for a full render.
             self.figure.stale_callback = None
+            from matplotlib._pylab_helpers import Gcf
+
+            manager = self.figure.canvas.manager
+            if manager is not None:
+                Gcf.figs.pop(int(manager.num), None)
+                cid = getattr(manager, "_cidgcf", None)
+                if cid is not None:  # a click would make it pyplot's active figure again
+                    self.figure.canvas.mpl_disconnect(cid)
             self.canvas = self.figure.canvas
             self.canvas.header_visible = False
             self.canvas.toolbar_visible = False
@@ -331,6 +409,12 @@ class PlaygroundApp:
             for ev, fn in (("button_press_event", self.on_press), ("motion_notify_event", self.on_motion),
                            ("button_release_event", self.on_release)):
                 self.canvas.mpl_connect(ev, fn)
+            # The front end's canvas messages (mouse events, and "draw" after draw_idle: a full render)
+            # are handled on the app's thread too, never beside a frame it is drawing.
+            for comm in (self.canvas, getattr(self.canvas, "toolbar", None)):
+                if comm is not None and hasattr(comm, "on_msg") and hasattr(self.canvas, "_handle_message"):
+                    comm.on_msg(self.canvas._handle_message, remove=True)
+                    comm.on_msg(self._owned(self.canvas._handle_message))
             drag_id = getattr(getattr(self.canvas, "toolbar", None), "_id_drag", None)
             if drag_id is not None:
                 # the toolbar is hidden: its coordinate read-out would send one more message per mouse move
@@ -426,6 +510,7 @@ class PlaygroundApp:
     def _sync_from_controller(self) -> None:
         """Refresh every widget from the controller's state (after loading a map)."""
         self._epoch += 1
+        self._cancel_running()
         self._syncing = True
         try:
             for name, sl in self.sliders.items():
@@ -448,14 +533,24 @@ class PlaygroundApp:
         self.region_remove.options = list(self.ctl.regions)
         self.region_name.value = self.ctl.next_region_name()
 
-    def _after_edit(self, redraw: bool = True) -> None:
-        """Every edit ends here: stale marker, Plan button, figure, and the automatic re-plan."""
+    def _after_edit(self, redraw: bool = True, defer_stale: bool = False) -> None:
+        """Every edit ends here: stale marker, Plan button, figure, and the automatic re-plan.
+
+        ``defer_stale`` (a setting that leaves the map as drawn): with an automatic re-plan coming,
+        the re-plan is asked for first and the shown result is dimmed only if no new one is drawn
+        within ``stale_delay_s`` (the badge says it at once).
+        """
         self._refresh_state()
-        if redraw:
-            self.redraw()
-        if self.auto_replan.value and (self.ctl.is_stale or self.ctl.last_result is None) \
-                and self.ctl.plan_blocker() is None:
+        replan = self.auto_replan.value and (self.ctl.is_stale or self.ctl.last_result is None) \
+            and self.ctl.plan_blocker() is None
+        if replan:
             self.replan_debounce.request(self.request_plan)
+        if redraw:
+            if defer_stale and replan and self.ctl.last_result is not None \
+                    and getattr(self, "_map_key", None) == self._map_layer_key():
+                self.stale_redraw.request(self.redraw)
+            else:
+                self.redraw()
 
     # -- actions --------------------------------------------------------------------------------
     def _load_choice(self) -> None:
@@ -505,7 +600,7 @@ class PlaygroundApp:
         st = self.ctl.act("set_param", name, float(value))
         if st.kind != "error" and name == "inflate_radius":
             self._recheck_spec()
-        self._after_edit()
+        self._after_edit(defer_stale=True)
 
     def _stage_changed(self) -> None:
         if self._syncing:
@@ -543,9 +638,9 @@ class PlaygroundApp:
         and the result is drawn when it is done, so the kernel keeps taking slider moves and mouse
         events. A request while a plan is running is coalesced: when the running plan finishes
         and the settings have changed since it started, its result is dropped (superseded, never
-        drawn) and one plan with the latest settings starts. HiGHS cannot be interrupted from
-        here, so the running plan always finishes first. Without ``background`` this is
-        :meth:`plan`.
+        drawn) and one plan with the latest settings starts. With ``interrupt`` the superseded
+        plan's running HiGHS solve is stopped at once (:mod:`tlnav_lib._highs`), so the new plan
+        starts without waiting for it. Without ``background`` this is :meth:`plan`.
 
         In the worker, a change of q1, q2 or ρ_min is first answered by a live preview
         (:meth:`~tlnav_lib.playground.PlaygroundController.run_plan` with ``preview=True``: the last solution's boxes
@@ -558,6 +653,8 @@ class PlaygroundApp:
             self.spec_debounce.flush()
         if self._job is not None:
             self._replan_pending = True
+            if self.ctl.state() != self._job.state:
+                self._cancel_running()
             self._show_busy("newer settings queued")
             return
         post = self._poster()
@@ -577,6 +674,7 @@ class PlaygroundApp:
             self.redraw()
             return
         self._job, self._replan_pending = job, False
+        token = self._cancel = CancelToken()
         self.busy = True
         self.plan_button.disabled = True
         self._show_busy()
@@ -586,13 +684,18 @@ class PlaygroundApp:
         want_preview = last is None or last.state != job.state
 
         def work() -> None:
-            early = self.ctl.run_plan(job, preview=True) if want_preview else None
-            if early is not None:
-                post(lambda: self._preview_finished(job, early, epoch))
-                if self._replan_pending:  # newer settings already: the refinement would be dropped
-                    post(lambda: self._plan_finished(job, None, epoch))
-                    return
-            outcome = self.ctl.run_plan(job)
+            try:
+                with cancel_scope(token):  # the solves below stop when token.cancel() is called
+                    early = self.ctl.run_plan(job, preview=True) if want_preview else None
+                    if early is not None:
+                        post(lambda: self._preview_finished(job, early, epoch))
+                    if token.cancelled or (early is not None and self._replan_pending):
+                        # newer settings already: the refinement would be dropped
+                        post(lambda: self._plan_finished(job, None, epoch))
+                        return
+                    outcome = self.ctl.run_plan(job)
+            except Exception as exc:  # noqa: BLE001 - a bug: show it rather than stay busy for ever
+                outcome = PlanOutcome(None, exc)
             post(lambda: self._plan_finished(job, outcome, epoch))
 
         self._worker().submit(work)
@@ -609,9 +712,16 @@ class PlaygroundApp:
     def _plan_finished(self, job: PlanJob, outcome: PlanOutcome | None, epoch: int) -> None:
         """Back on the kernel's thread: show the result, or drop it for a newer request.
 
-        ``outcome`` None: the refinement of a preview was skipped for a newer request."""
+        ``outcome`` None: the refinement of a preview was skipped for a newer request. An outcome
+        whose solve was cancelled (:class:`~tlnav_lib.errors.SolveCancelledError`) is never shown:
+        it is superseded too."""
         self._job = None
         self.busy = False
+        if self._cancel is not None:
+            self.solves_interrupted += self._cancel.interrupted
+            self._cancel = None
+        if outcome is not None and isinstance(outcome.error, SolveCancelledError):
+            outcome = None
         if epoch != self._epoch:  # another map was loaded meanwhile: nothing to show
             self._replan_pending = False
             self.plans_superseded += 1
@@ -627,12 +737,19 @@ class PlaygroundApp:
         self._refresh_state()
         self.redraw(now=True)
 
+    def _cancel_running(self) -> None:
+        """Stop the running plan's HiGHS solve (with ``interrupt``); it then finishes as superseded."""
+        if self.interrupt and self._cancel is not None:
+            self._cancel.cancel()
+
     def _poster(self) -> Callable[[Callable[[], object]], object] | None:
         """``post(fn)`` that runs ``fn`` on the kernel's event loop from a worker, or None (plan synchronously)."""
         if self._post is not None:
             return self._post
         if not self.background:
             return None
+        if self._owner.loop is not None:
+            return self._owner.loop.call_soon_threadsafe
         import asyncio
 
         try:
@@ -640,6 +757,10 @@ class PlaygroundApp:
         except RuntimeError:
             return None
         return loop.call_soon_threadsafe
+
+    def _owned(self, fn: Callable[..., Any]) -> Callable[..., Any]:
+        """``fn`` as a widget callback that runs on the app's thread (see :class:`_OwnerThread`)."""
+        return self._owner.wrap(fn)
 
     def _worker(self) -> ThreadPoolExecutor:
         if self._executor is None:
@@ -824,11 +945,15 @@ class PlaygroundApp:
         self._band: Rectangle | None = None
         self._window_artists: list = []  # a timed spec's windows on the robustness plot (mark_time_windows)
         self._window_key: tuple | None = None  # (result, alpha) the window marks were drawn for
-        # What changes with every plan is "animated": the result lines and the stale label on the
-        # map, and the whole robustness axes. A full render draws the rest once and keeps it as the
-        # background (_on_draw); a new result restores it and draws only these (redraw's fast path).
-        for art in (self._ref_line, self._milp_line, self._uni_line, self._stale_texts[0], self.ax_rho):
+        # What changes with every plan is "animated": the result lines, curves, labels and legends of
+        # both axes and the robustness plot's title. A full render draws the rest (map, axes, ticks)
+        # once and keeps it as the background (_on_draw); a new result restores it and draws only
+        # these (redraw's fast path). The robustness axes' limits are rounded up (_nice_top), so a
+        # re-plan usually keeps them and with them the background.
+        for art in (self._ref_line, self._milp_line, self._uni_line, *self._stale_texts, self._d_uni,
+                    self._d_samples, self._d_min, self._rho_min_line, self._rho_label, r.title):
             art.set_animated(True)
+        self._rho_limits: tuple[tuple[float, float], tuple[float, float]] | None = None
         self._static_version = 0  # bumped whenever the background (map layer) changes
         self._background: tuple[object, int, tuple[float, float]] | None = None  # (pixels, static version, size)
         self.fast_frames = 0  # frames sent by the fast path (tests, benchmark)
@@ -841,21 +966,29 @@ class PlaygroundApp:
             arts.append(legend)
         return sorted(arts, key=lambda a: a.get_zorder())
 
-    def _draw_animated(self, renderer: RendererBase, map_artists: bool = True) -> None:
-        if map_artists:
-            for art in self._animated_map_artists():
-                if art.get_visible():
-                    art.draw(renderer)
-        self.ax_rho.draw(renderer)
+    def _animated_rho_artists(self) -> list[Artist]:
+        r = self.ax_rho
+        arts = [self._d_uni, self._d_samples, self._d_min, self._rho_min_line, self._rho_label, self._stale_texts[1],
+                *self._window_artists, r.title]
+        if r.get_legend() is not None:
+            arts.append(r.get_legend())
+        return sorted(arts, key=lambda a: a.get_zorder())
+
+    def _draw_animated(self, renderer: RendererBase) -> None:
+        for art in (*self._animated_map_artists(), *self._animated_rho_artists()):
+            if art.get_visible():
+                art.draw(renderer)
 
     def _on_draw(self, event: DrawEvent) -> None:
         """After every full render: keep the background, then draw the animated artists on top."""
         renderer = event.renderer
-        saving = self.canvas.is_saving()  # savefig: the map axes draw their animated artists themselves
-        if not saving and renderer is getattr(self.canvas, "renderer", None) and hasattr(self.canvas, "copy_from_bbox"):
+        if self.canvas.is_saving():  # savefig: the axes draw their animated artists themselves
+            self._settle()
+            return
+        if renderer is getattr(self.canvas, "renderer", None) and hasattr(self.canvas, "copy_from_bbox"):
             self._background = (self.canvas.copy_from_bbox(self.figure.bbox), self._static_version,
                                 (renderer.width, renderer.height))
-        self._draw_animated(renderer, map_artists=not saving)
+        self._draw_animated(renderer)
         self._settle()
 
     def _settle(self) -> None:
@@ -885,10 +1018,13 @@ class PlaygroundApp:
         self._settle()
         return True
 
+    def _map_layer_key(self) -> tuple:
+        return (self.ctl.grid_map, self.ctl.inflate_radius)
+
     def _update_map_layer(self) -> None:
         """Map picture, regions and start: only what changed since the last call."""
         ax, gm = self.ax_map, self.ctl.grid_map
-        key = (gm, self.ctl.inflate_radius)
+        key = self._map_layer_key()
         image = self._map_image
         assert image is not None  # made by _init_artists
         if key != self._map_key:
@@ -989,6 +1125,7 @@ class PlaygroundApp:
             Render and send the frame at once (after a plan) instead of asking the front end for a
             draw.
         """
+        self.stale_redraw.cancel()  # this frame shows the state: no deferred out-of-date frame after it
         if getattr(self, "_map_image", None) is None:
             self._init_artists()
         self._update_map_layer()
@@ -1012,13 +1149,13 @@ class PlaygroundApp:
                 art.set_visible(False)
             for text in self._stale_texts:
                 text.set_visible(False)
-            self._press_plan.set_visible(True)
+            self._set_static_visible(self._press_plan, True)
             self._set_legends(())
             if not self._fast_frame():
                 self._show(now)
             return
         assert res is not None  # shown
-        self._press_plan.set_visible(False)
+        self._set_static_visible(self._press_plan, False)
         ref = np.asarray(res.reference.path)
         self._ref_line.set_data(ref[:, 0], ref[:, 1])
         self._ref_line.set_alpha(0.8 * a)
@@ -1067,17 +1204,27 @@ class PlaygroundApp:
         # limits from the data (the robustness curve's time axis changes with dt and the plan)
         t_end = float(max(t[-1], uni.t[-1] if uni is not None else 0.0, 1.0))
         d_top = float(max(np.max(res.distances), rho_min, np.max(du) if uni is not None else 0.0))
-        r.set_xlim(-0.02 * t_end, 1.02 * t_end)
-        r.set_ylim(0.0, 1.08 * d_top + 0.05)
+        limits = ((-0.02 * t_end, 1.02 * t_end), (0.0, _nice_top(1.08 * d_top + 0.05)))
+        if limits != self._rho_limits:  # new ticks: the background is drawn again
+            r.set_xlim(*limits[0])
+            r.set_ylim(*limits[1])
+            self._rho_limits = limits
+            self._static_version += 1
         xlabel = "time [s]" if tr is not None else "path step"
         if r.get_xlabel() != xlabel:
             r.set_xlabel(xlabel, fontsize=9)
+            self._static_version += 1
         for text in self._stale_texts:
             text.set_visible(stale)
         self._set_legends([art for art in (self._ref_line, self._milp_line, self._uni_line) if art.get_visible()],
                           [art for art in (self._d_uni, self._d_samples, self._rho_min_line) if art.get_visible()])
         if not self._fast_frame():
             self._show(now)
+
+    def _set_static_visible(self, art: Artist, visible: bool) -> None:
+        if art.get_visible() != visible:
+            art.set_visible(visible)
+            self._static_version += 1
 
     def _mark_windows(self, res: PlaygroundResult | None, alpha: float) -> None:
         """Shade a timed spec's time windows on the robustness plot (and where each is satisfied)."""
@@ -1097,6 +1244,7 @@ class PlaygroundApp:
         self._window_artists = [c for c in r.get_children() if c not in before]
         for art in self._window_artists:
             art.set_alpha(alpha * (art.get_alpha() if art.get_alpha() is not None else 1.0))
+            art.set_animated(True)
 
     def _set_legends(self, map_artists: Sequence[Artist], rho_artists: Sequence[Artist] = ()) -> None:
         """Legends of both axes, rebuilt only when their entries change."""
@@ -1111,8 +1259,7 @@ class PlaygroundApp:
                 old.remove()
             if arts:
                 leg = axis.legend(arts, [str(x.get_label()) for x in arts], fontsize=7, loc="best", **kw)
-                if axis is self.ax_map:
-                    leg.set_animated(True)
+                leg.set_animated(True)
 
     def _show(self, now: bool = False) -> None:
         if self.interactive:
