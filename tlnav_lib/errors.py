@@ -129,10 +129,14 @@ class InfeasibleError(NoSolutionError):
     steps_per_move, waypoint_of_step : int, ndarray or None
         Set by :func:`tlnav_lib.pipeline.run`: MILP steps per grid move, and the reference
         waypoint of each MILP step, to find the grid cell of ``step``.
+    label_step : int or None
+        The reference step where the safe corridor misses the reference's label, when that is the
+        cause (the tracker then tries moving the label changes, ``MilpSettings.label_shift_steps``).
     """
 
     kind: str = ""
     step: int | None = None
+    label_step: int | None = None
     steps_per_move: int = 1
     waypoint_of_step: np.ndarray | None = None
 

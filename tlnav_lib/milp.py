@@ -73,7 +73,7 @@ from . import _highs
 from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import simulate_unicycle, zoh_double_integrator
 from .errors import ConfigError, InfeasibleError, SolveCancelledError, SolverError, TimeLimitError, TlnavError
-from .labels import deepest_in_visit, label_bounds, label_changes, labels_of
+from .labels import LabelBounds, LabelChanges, deepest_in_visit, label_bounds, label_changes, labels_of
 from .maps import Box, GridMap
 from .scenario import controller_settings
 from .stl import Robustness, phi_robustness
@@ -636,8 +636,8 @@ def _label_shift(fb, margin, ref, start, goals, changes, rho_min) -> tuple[np.nd
     last = last[b[last] == m]
     if not len(last) or cost[last].min() >= big:
         return None, H - 1
-    p, box = np.unravel_index(np.argmin(cost[last]), (len(last), B))
-    p, box = int(last[p]), int(box)
+    at, where = np.unravel_index(np.argmin(cost[last]), (len(last), B))
+    p, box = int(last[at]), int(where)
     steps = changes.steps.copy()
     for k in range(H - 1, -1, -1):
         if a[p] != b[p]:
@@ -835,9 +835,10 @@ class _Builder:
         self.nbin = 0
         # the Bézier control point y_k + v_k dt/2 of every ZOH arc, as x_k @ C
         self.C = np.array([[1.0, 0.0], [0.0, 1.0], [self.dt / 2, 0.0], [0.0, self.dt / 2]])
-        self.seg_hull = None
+        self.seg_hull: np.ndarray | None = None
         if self.safety:
             shr = win.shr
+            assert shr is not None and win.cands is not None  # a safe window has its boxes
             self.seg_hull = np.array(
                 [[shr[c, 0].min(), shr[c, 1].max(), shr[c, 2].min(), shr[c, 3].max()] for c in win.cands]
             )  # (H, 4) hull of each segment's candidates
@@ -1011,6 +1012,7 @@ class _Builder:
         """
         win = self.win
         shr, cands = win.shr, win.cands
+        assert shr is not None and cands is not None and self.seg_hull is not None  # only with safety
         self.pair_seg = pair_seg = np.concatenate([np.full(len(c), k) for k, c in enumerate(cands)])
         self.pair_box = pair_box = np.concatenate(cands)
         P = len(pair_seg)
@@ -1023,6 +1025,7 @@ class _Builder:
         bl, bh, hull = self.bl, self.bh, self.seg_hull
         if self.shrink is not None:
             raw = win.raw
+            assert raw is not None  # a kept problem is built from the raw boxes
             bl, bh = raw[pair_box][:, [0, 2]], raw[pair_box][:, [1, 3]]
             starts = np.r_[0, np.cumsum(counts)[:-1]]
             hull = np.stack([np.minimum.reduceat(bl[:, 0], starts), np.maximum.reduceat(bh[:, 0], starts),
@@ -1241,13 +1244,20 @@ def _build(win: _Window, ctrl, settings: MilpSettings, mode: str = "track", widt
     return _Builder(win, ctrl, settings, mode, width, height, margin).build()
 
 
-def _rounded_boxes(relaxed: _Built, shr: np.ndarray, chain: np.ndarray, dt: float) -> np.ndarray:
+def _weights(built: _Built) -> tuple[float, float]:
+    """The q1, q2 a problem with weight Parameters was last solved with."""
+    assert built.q1 is not None and built.q2 is not None  # tracking problems have them
+    return float(built.q1.value), float(built.q2.value)  # type: ignore[arg-type]  # scalar Parameters
+
+
+def _rounded_boxes(relaxed: _Built, shr: np.ndarray | None, chain: np.ndarray, dt: float) -> np.ndarray:
     """Box per segment (H,) for the MIP start: the candidate the LP relaxation's points leave least.
 
     For each (segment, candidate box) pair, how far (L∞, m) the relaxed solution's ``y_k``,
     ``y_{k+1}`` and Bézier control point lie outside the box; each segment takes its best box
     (the box sequence's own box on ties).
     """
+    assert shr is not None  # a MIP start is made only with safety, where the boxes exist
     X = np.asarray(relaxed.x.value, float)
     H = len(X) - 1
     ps, pb = relaxed.pair_seg, relaxed.pair_box
@@ -1374,8 +1384,8 @@ class _Compiled:
                 raise ConfigError(f"bad HiGHS option in MilpSettings.highs_options: {exc}") from None
         solve_s = time.perf_counter() - t0
         self.built.problem.unpack_results(raw, self.chain, self.inverse)
-        sol = raw.get("solution") if isinstance(raw, dict) else None
-        self.col_value = np.asarray(sol.col_value, float) if sol is not None and sol.value_valid else None
+        found = raw.get("solution") if isinstance(raw, dict) else None
+        self.col_value = np.asarray(found.col_value, float) if found is not None and found.value_valid else None
         return self.built.problem.status, solve_s
 
 
@@ -1572,6 +1582,7 @@ def _built_for(ctx: _Context, win: _Window) -> _Built:
             + "): a region's edge runs closer than rho_min to a wall, or crosses the corridor where the reference turns",
             k) from None
     if key is not None:
+        assert ctx.reuse is not None  # a key is made only where problems are kept
         ctx.reuse[key] = built
         while len(ctx.reuse) > _KEEP_COMPILED:  # the oldest first (a slider visits many values)
             ctx.reuse.pop(next(iter(ctx.reuse)))
@@ -1603,6 +1614,7 @@ def _solve_window_once(ctx: _Context, ref, start, v0, goals, terminal, offset):
     comp = built.compiled
     ctx.timings["compile_s"] += comp.compile_s
     opts = _highs_options(built, settings)
+    lp: float | None
     if ctx.fixed is not None:
         lp = _solve_fixed(ctx, built, comp, opts)
     else:
@@ -1632,7 +1644,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     start_vals, lp = {}, None
     hit, built.relaxed = built.relaxed, None
     previous = False  # the start comes from a previous solution
-    if hit is not None and hit[0] == (float(built.q1.value), float(built.q2.value), built.values):
+    if hit is not None and hit[0] == (*_weights(built), built.values):
         # the preview just solved this relaxation (HiGHS is deterministic): its rounded boxes, or
         # (warm_start) its solution of this very MILP (every column given, no completion LP)
         _, lp, start_vals = hit
@@ -1740,7 +1752,8 @@ def _solve_fixed(ctx: _Context, built: _Built, comp: _Compiled, opts: dict) -> f
     s = ctx.settings
     # the full MILP that follows starts from the relaxation's rounded boxes, as a fresh solve does,
     # or (warm_start) from the fixed LP's solution, feasible for it (the same constraints)
-    start = (_start_binaries(built, _rounded_boxes(built, ctx.shr, ctx.chain, float(ctx.controller.dt)))
+    start: dict | np.ndarray = (
+        _start_binaries(built, _rounded_boxes(built, ctx.shr, ctx.chain, float(ctx.controller.dt)))
              if s.mip_start and not s.warm_start and ctx.chain is not None else {})
     st, s_s = comp.solve(opts, fix=fix)
     ctx.timings["solve_s"] += s_s
@@ -1748,7 +1761,7 @@ def _solve_fixed(ctx: _Context, built: _Built, comp: _Compiled, opts: dict) -> f
         raise _NoPreview(f"the LP with the previous boxes ended '{st}'")
     if s.mip_start and s.warm_start and comp.col_value is not None:
         start = comp.col_value.copy()
-    built.relaxed = ((float(built.q1.value), float(built.q2.value), built.values), lp, start)
+    built.relaxed = ((*_weights(built), built.values), lp, start)
     return lp
 
 
@@ -1867,9 +1880,9 @@ class Tracker:
         self.loop_start = loop_start
         self.simulator = simulator
         self.timing = timing
-        self.labels = None
-        self._changes = None  # LabelChanges: where the label changes may move (label_shift_steps), once needed
-        self._regions = None
+        self.labels: LabelBounds | None = None
+        self._changes: LabelChanges | None = None  # where the label changes may move (label_shift_steps), once needed
+        self._regions: dict[str, Box] | None = None
         if regions:
             self.labels = label_bounds(ref, regions, tol=settings.tolerance_m * 1e-3, labels=reference_labels)
             here = labels_of(self.start, regions)[0]
@@ -1881,12 +1894,13 @@ class Tracker:
                     f"{_fmt(ref[0])} (its cell's centre, which the LTL stage labelled) is in {want or 'none'}: "
                     "move the start or the region edge so the start's cell is wholly in or out of each region"
                 )
-            self._regions = regions
-        self._free = None  # FreeBoxes along the reference (safety only)
+            self._regions = dict(regions)
+        self._free: FreeBoxes | None = None  # along the reference (safety only)
         self._corridors: dict = {}  # margin -> (shr, cands, chain, goals with margins)
         self._problems: dict = {}  # compiled whole-horizon problems
-        self._limits = None  # (dt, u_max, v_max) the compiled problems were built for
-        self._assignment = None  # (box per segment, goal binaries) of the last track(), for preview()
+        self._limits: tuple[float, ...] | None = None  # (dt, u_max, v_max) the compiled problems were built for
+        # (box per segment, goal binaries) of the last track(), for preview()
+        self._assignment: tuple[np.ndarray, np.ndarray | None] | None = None
 
     def track(self, controller) -> TrackingResult:
         """Track the reference with ``controller``.
@@ -1995,6 +2009,7 @@ class Tracker:
                 f"counts as a wall), less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
             )
         labels, note = self.labels, None
+        assert self._free is not None  # made by track() before the corridor is asked for
         try:
             shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
                                                labels)
@@ -2015,6 +2030,8 @@ class Tracker:
         """(LabelBounds, note) with the label changes moved so the corridor reaches every label, or
         ``err`` (re-raised, saying that moving did not help)."""
         w = self.settings.label_shift_steps
+        assert self._free is not None and self.labels is not None and self._regions is not None  # a label error
+        assert err.label_step is not None and err.step is not None
         if self._changes is None:
             self._changes = label_changes(self.ref, self._regions, self.labels.labels, shift=w,
                                           pins=[] if self.loop_start is None else [self.loop_start],
@@ -2042,7 +2059,7 @@ class Tracker:
             shr = self._free.shrunk(margin)
             shr = shr[(shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])]
             boxes = np.array([[b.x_min, b.x_max, b.y_min, b.y_max] for b in ch.regions.values()]).reshape(-1, 4)
-            unsafe = [n for n, used, hit in zip(names, letters.any(axis=0), _overlap(boxes, shr).any(axis=1))
+            unsafe = [n for n, used, hit in zip(names, np.any(letters, axis=0).tolist(), np.any(_overlap(boxes, shr), axis=1).tolist())
                       if used and not hit]
             if unsafe:
                 out = _passage(
@@ -2090,7 +2107,7 @@ class Tracker:
                 timings["boxes_s"] += time.perf_counter() - t0
             ctx = _Context(gm, controller, s, shr, cands, chain, margin, rho_min, timings,
                            labels=labels, loop_start=self.loop_start, reuse=self._problems, timing=self.timing,
-                           fixed=fixed, raw=self._free.bounds if s.safety else None, warm=warm)
+                           fixed=fixed, raw=self._free.bounds if s.safety and self._free is not None else None, warm=warm)
             if note is not None:
                 ctx.notes.append(note)
             if s.safety and self.H > s.max_horizon_steps:
@@ -2155,6 +2172,7 @@ class Tracker:
         rho = phi_robustness(gm, pos, r.goals, rho_min, unicycle_safety=r.uni_d)
         if s.safety:
             shr = r.ctx.shr
+            assert shr is not None  # a safe track has its boxes
             box_of_segment = np.concatenate([p.box_of_segment for p in parts])
             used = np.unique(np.concatenate([p.built.pair_box for p in parts]))
             remap = np.full(len(shr), -1)
