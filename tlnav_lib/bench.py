@@ -36,7 +36,7 @@ import os
 import time
 import tomllib
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence, TYPE_CHECKING
 
@@ -48,6 +48,7 @@ from .stl import safety_robustness
 if TYPE_CHECKING:
     import pandas as pd
     from numpy.typing import ArrayLike
+    from .baselines import RRTStarSettings
     from .maps import GridMap
 
 __all__ = [
@@ -55,7 +56,7 @@ __all__ = [
     "generate_tasks", "scen_tasks", "read_scen", "task_scenario_doc", "task_to_toml", "write_task_files",
     "make_jobs", "sweep_jobs", "parse_grid", "run_job", "exact_clearance", "open_client", "run_jobs",
     "done_keys", "read_results", "results_frame", "task_from_scenario_file", "summarize", "write_summary",
-    "plot_bench", "plot_sweep", "RunReport", "MILP_PLANNERS",
+    "plot_bench", "plot_sweep", "RunReport", "MILP_PLANNERS", "rrt_settings", "LEGACY_COLUMNS",
 ]
 
 #: Planners a benchmark row can run. ``astar`` is A* alone (no tracking), for ``.scen`` problems;
@@ -72,8 +73,11 @@ SPEC_KINDS = ("any", "ordered", "patrol")
 RESULT_COLUMNS = (
     "map", "task_id", "planner", "setting", "kind", "goals", "success", "spec_satisfied", "error", "message",
     "rho_safety", "rho_margin", "rho_exact", "rho_min", "plan_s", "track_s", "total_s", "J", "path_length",
-    "heading_changes", "horizon", "binaries", "optimal_length", "inflate", "dt", "q1", "q2", "worker",
+    "heading_changes", "horizon", "binaries", "mip_gap", "optimal_length", "inflate_radius", "dt", "q1", "q2",
+    "worker",
 )
+#: Old names of result columns, read as the new ones (``results.csv`` files written before the rename).
+LEGACY_COLUMNS = {"inflate": "inflate_radius"}
 #: Columns of ``summary.csv``.
 SUMMARY_COLUMNS = ("map", "planner", "setting", "tasks", "successes", "success_rate", "time_median_s",
                    "time_q25_s", "time_q75_s", "time_iqr_s", "rho_min_m", "rho_median_m", "J_median",
@@ -106,8 +110,8 @@ class Task:
         LTL spec.
     kind : str
         One of :data:`SPEC_KINDS`.
-    inflate : float
-        Wall inflation for the planner, metres.
+    inflate_radius : float
+        Wall inflation for the symbolic planner (the scenario's ``[map] inflate``), metres.
     controller : tuple of (str, float)
         ``[controller]`` settings of the scenario (``rho_min``, ``q1``...).
     cell_size : float
@@ -122,7 +126,7 @@ class Task:
     regions: tuple
     spec: str
     kind: str = "any"
-    inflate: float = 1.0
+    inflate_radius: float = 1.0
     controller: tuple = ()
     cell_size: float = 1.0
     optimal_length: float | None = None
@@ -154,13 +158,13 @@ def _controller_items(rho_min: float, controller: dict | None) -> tuple:
 
 
 def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 0, kind: str = "any",
-                   region_size: float = 4.0, min_spacing: float = 40.0, inflate: float = 1.0,
+                   region_size: float = 4.0, min_spacing: float = 40.0, inflate_radius: float = 1.0,
                    rho_min: float = 0.5, controller: dict | None = None, cell_size: float = 1.0,
                    max_distance: float | None = None) -> list[Task]:
     """``n`` seeded random tasks on a MovingAI map: a start and ``goals`` goal boxes.
 
     Task ``i`` depends only on ``(seed, i)`` and the map, so a larger ``n`` extends a run with the
-    same first tasks. The start is a free cell of the map inflated by ``inflate``; each goal is a
+    same first tasks. The start is a free cell of the map inflated by ``inflate_radius``; each goal is a
     ``region_size`` x ``region_size`` metre box aligned to the cells whose cells are all free on
     the inflated map and in the start's 4-connected component (the transition system's moves), so
     every task has a plan. Goal centres are at least ``min_spacing`` metres from each other and from
@@ -181,8 +185,8 @@ def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 
         Side of each goal box, metres.
     min_spacing : float
         Smallest distance between goal centres (and from the start), metres.
-    inflate : float
-        Wall inflation of the planner, metres.
+    inflate_radius : float
+        Wall inflation of the symbolic planner, metres.
     rho_min : float
         Required clearance of the MILP, metres.
     controller : dict, optional
@@ -209,11 +213,11 @@ def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 
         raise BenchError(f"unknown spec kind {kind!r}; use one of {', '.join(SPEC_KINDS)}")
     if int(n) < 0 or int(goals) < 1:
         raise BenchError(f"need tasks >= 0 and goals >= 1, got tasks={n}, goals={goals}")
-    if region_size <= 0 or min_spacing < 0 or inflate < 0 or rho_min < 0:
+    if region_size <= 0 or min_spacing < 0 or inflate_radius < 0 or rho_min < 0:
         raise BenchError("region size must be positive; spacing, inflation and rho_min must not be negative")
     path = Path(map_path).resolve()
     gm = load_movingai_map(path, cell_size)
-    inf = gm.inflate(float(inflate))
+    inf = gm.inflate(float(inflate_radius))
     free = ~inf.occupied
     labels, _ = ndimage.label(free)  # 4-connected, as the transition system
     side = max(1, int(round(region_size / cell_size)))
@@ -228,7 +232,7 @@ def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 
     tasks = []
     free_cells = np.argwhere(free)
     if len(free_cells) == 0:
-        raise BenchError(f"{path.name}: no free cell after inflating the walls by {inflate:g} m")
+        raise BenchError(f"{path.name}: no free cell after inflating the walls by {inflate_radius:g} m")
     for idx in range(int(n)):
         rng = np.random.default_rng([int(seed), idx])
         for _attempt in range(200):
@@ -253,7 +257,7 @@ def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 
                             float(c[p, 1] * cell_size), float((c[p, 1] + side) * cell_size)))
                 for k, p in enumerate(picked))
             tasks.append(Task(f"{path.stem}-s{seed}-{idx:04d}", str(path), (float(start[0]), float(start[1])),
-                              regions, spec, kind, float(inflate), ctrl, float(cell_size)))
+                              regions, spec, kind, float(inflate_radius), ctrl, float(cell_size)))
             break
         else:
             raise BenchError(f"{path.name}: found no start with {goals} free {region_size:g} m goal boxes in its "
@@ -320,7 +324,7 @@ def read_scen(path: str | Path) -> list[dict]:
     return rows
 
 
-def scen_tasks(scen_path: str | Path, *, limit: int | None = None, map_path: str | Path | None=None, inflate: float = 0.0,
+def scen_tasks(scen_path: str | Path, *, limit: int | None = None, map_path: str | Path | None=None, inflate_radius: float = 0.0,
                rho_min: float = 0.5, controller: dict | None = None) -> list[Task]:
     """Single-goal tasks from a MovingAI ``.scen`` file (the goal is its one cell, ``F g1``).
 
@@ -331,7 +335,7 @@ def scen_tasks(scen_path: str | Path, *, limit: int | None = None, map_path: str
         Only the first ``limit`` problems.
     map_path : path, optional
         The map file; default the ``.scen`` row's map name beside the ``.scen`` file.
-    inflate : float
+    inflate_radius : float
         Wall inflation (default 0: the ``.scen`` optimal lengths are on the raw map).
     rho_min : float
     controller : dict, optional
@@ -354,7 +358,7 @@ def scen_tasks(scen_path: str | Path, *, limit: int | None = None, map_path: str
         gi, gj = r["goal_x"], h - 1 - r["goal_y"]
         tasks.append(Task(f"{mp.stem}-scen-{k:04d}", str(mp), (si + 0.5, sj + 0.5),
                           (("g1", (float(gi), gi + 1.0, float(gj), gj + 1.0)),), "F g1 & G !obstacle", "any",
-                          float(inflate), ctrl, 1.0, r["optimal_length"]))
+                          float(inflate_radius), ctrl, 1.0, r["optimal_length"]))
     return tasks
 
 
@@ -371,7 +375,7 @@ def task_scenario_doc(task: Task, map_ref: str | None = None) -> dict:
     return {
         "name": task.task_id,
         "map": {"movingai": map_ref or task.map_path, "cell_size": float(task.cell_size),
-                "inflate": float(task.inflate)},
+                "inflate": float(task.inflate_radius)},
         "start": {"position": [float(task.start[0]), float(task.start[1])]},
         "regions": {name: [float(v) for v in box] for name, box in task.regions},
         "spec": {"ltl": task.spec},
@@ -442,13 +446,18 @@ class Job:
     setting : tuple of (str, float)
         Controller overrides (``rho_min``, ``q1``, ``q2``, ``dt``...); empty for a benchmark.
     time_limit_s : float or None
-        Per-task limit: the HiGHS limit per solve, and a row taking longer is recorded ``timeout``.
+        Per-task limit: a row taking longer is recorded ``timeout``; also the HiGHS limit per solve
+        unless ``milp_time_limit_s`` is given.
+    milp_time_limit_s : float or None
+        HiGHS limit per MILP solve, seconds (default ``time_limit_s``). Below ``time_limit_s`` a solve
+        that reaches it returns HiGHS's incumbent (safe, spec-checked, ``mip_gap`` in the row) in time.
     """
 
     task: Task
     planner: str
     setting: tuple = ()
     time_limit_s: float | None = None
+    milp_time_limit_s: float | None = None
 
     @property
     def setting_id(self) -> str:
@@ -461,7 +470,8 @@ class Job:
         return (self.task.task_id, self.planner, self.setting_id)
 
 
-def make_jobs(tasks: Iterable[Task], planners: Sequence[str], time_limit_s: float | None = None) -> list[Job]:
+def make_jobs(tasks: Iterable[Task], planners: Sequence[str], time_limit_s: float | None = None,
+              milp_time_limit_s: float | None = None) -> list[Job]:
     """Every (task, planner) job; patrol tasks get the ``ltl`` planner only (their MILP is not flown).
 
     Parameters
@@ -472,6 +482,8 @@ def make_jobs(tasks: Iterable[Task], planners: Sequence[str], time_limit_s: floa
         Planner names from :data:`PLANNERS`.
     time_limit_s : float, optional
         Per-task time limit, seconds (default: the planners' own).
+    milp_time_limit_s : float, optional
+        HiGHS limit per MILP solve, seconds (default ``time_limit_s``; see :class:`Job`).
     """
     planners = _check_planners(planners)
     jobs = []
@@ -479,7 +491,7 @@ def make_jobs(tasks: Iterable[Task], planners: Sequence[str], time_limit_s: floa
         for p in planners:
             if t.kind == "patrol" and p != "ltl":
                 continue
-            jobs.append(Job(t, p, (), time_limit_s))
+            jobs.append(Job(t, p, (), time_limit_s, milp_time_limit_s))
     return jobs
 
 
@@ -523,7 +535,7 @@ def parse_grid(text: str, name: str) -> list[float]:
 
 
 def sweep_jobs(task: Task, grid: dict, planners: Sequence[str] = ("ltl-milp",),
-               time_limit_s: float | None = None) -> list[Job]:
+               time_limit_s: float | None = None, milp_time_limit_s: float | None = None) -> list[Job]:
     """One job per point of the grid ``{setting: [values]}`` (e.g. ``rho_min``, ``q1``, ``q2``, ``dt``) and planner.
 
     Parameters
@@ -536,6 +548,8 @@ def sweep_jobs(task: Task, grid: dict, planners: Sequence[str] = ("ltl-milp",),
         Planner names from :data:`PLANNERS`.
     time_limit_s : float, optional
         Per-job time limit, seconds.
+    milp_time_limit_s : float, optional
+        HiGHS limit per MILP solve, seconds (default ``time_limit_s``; see :class:`Job`).
     """
     planners = _check_planners(planners)
     known = {"rho_min", "q1", "q2", "dt", "u_max", "v_max"}
@@ -547,7 +561,7 @@ def sweep_jobs(task: Task, grid: dict, planners: Sequence[str] = ("ltl-milp",),
     for values in itertools.product(*(grid[k] for k in names)):
         setting = tuple(zip(names, (float(v) for v in values)))
         for p in planners:
-            jobs.append(Job(task, p, setting, time_limit_s))
+            jobs.append(Job(task, p, setting, time_limit_s, milp_time_limit_s))
     return jobs
 
 
@@ -644,9 +658,32 @@ def _empty_row(job: Job) -> dict:
     c.update(dict(job.setting))
     row: dict[str, Any] = {k: None for k in RESULT_COLUMNS}
     row.update(map=t.map_name, task_id=t.task_id, planner=job.planner, setting=job.setting_id, kind=t.kind,
-               goals=len(t.regions), success=False, rho_min=c.get("rho_min"), inflate=t.inflate, dt=c.get("dt"),
+               goals=len(t.regions), success=False, rho_min=c.get("rho_min"), inflate_radius=t.inflate_radius, dt=c.get("dt"),
                q1=c.get("q1"), q2=c.get("q2"), optimal_length=t.optimal_length, error="", message="")
     return row
+
+
+def rrt_settings(time_limit_s: float | None, legs: int) -> RRTStarSettings:
+    """RRT*'s settings in a benchmark row: the row's time limit shared among its legs.
+
+    RRT*'s own cap (10 s per leg without a solution) was made for the paper's 30 m maps. With a
+    0.5 m range a leg across a 256 m map can need more, and a wall-clock cap makes such a row fail
+    or not depending on the machine's load. So a leg may run until ``time_limit_s / legs``
+    (the row is a ``timeout`` past ``time_limit_s`` anyway); without a limit the default applies.
+
+    Parameters
+    ----------
+    time_limit_s : float or None
+        The row's time limit, seconds.
+    legs : int
+        Goals visited (one RRT* leg each).
+    """
+    from .baselines import RRTStarSettings
+
+    base = RRTStarSettings()
+    if not time_limit_s:
+        return base
+    return replace(base, max_time_s=max(base.max_time_s, float(time_limit_s) / max(1, int(legs))))
 
 
 def _worker_name() -> str:
@@ -705,10 +742,11 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     doc["controller"].update(dict(job.setting))
     scenario = scenario_from_dict(doc, source=f"task {task.task_id}", grid_map=gm)
     settings = None
-    if job.time_limit_s and job.planner in MILP_PLANNERS:
+    highs_limit = job.milp_time_limit_s or job.time_limit_s
+    if highs_limit and job.planner in MILP_PLANNERS:
         from .milp import MilpSettings  # cvxpy is imported only for the MILP planners
 
-        settings = MilpSettings(time_limit_s=float(job.time_limit_s))
+        settings = MilpSettings(time_limit_s=float(highs_limit))
     rho_min = float(scenario.controller.rho_min)
     dt = float(scenario.controller.dt)
     t0 = time.perf_counter()
@@ -749,7 +787,10 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
             plan = plan_reference(build_transition_system(scenario), scenario.spec)
             order = [n for n, _ in plan.region_visits]
         t0 = time.perf_counter()
-        base = plan_astar(scenario, order) if planner in ("astar", "astar-milp") else rrt_star(scenario, order)
+        if planner in ("astar", "astar-milp"):
+            base = plan_astar(scenario, order)
+        else:
+            base = rrt_star(scenario, order, settings=rrt_settings(job.time_limit_s, len(order)))
         row["plan_s"] = float(base.planning_s)
         if planner == "astar":
             path = base.path
@@ -773,12 +814,15 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         row["horizon"] = int(tracking.sizes.get("horizon", len(tracking.ax)))
         row["binaries"] = int(tracking.sizes.get("binaries", 0))
         row["rho_exact"] = exact_clearance(scenario.grid_map, _arc_points(tracking, dt))
+        bound = getattr(tracking, "mip_bound", None)
+        if bound is not None and float(tracking.J) > 0:
+            row["mip_gap"] = max(0.0, (float(tracking.J) - float(bound)) / float(tracking.J))
     elif planner == "ltl":
         row["horizon"] = int(len(path))
         row["rho_exact"] = exact_clearance(scenario.grid_map, _polyline_points(path))
     else:  # A* alone (.scen problems): its cells are free by construction; ρ from rho_safety only
         row["horizon"] = int(len(path))
-    required = rho_min if tracking is not None else float(task.inflate)
+    required = rho_min if tracking is not None else float(task.inflate_radius)
     if row["rho_exact"] is None:
         pass
     elif row["spec_satisfied"] is False:
@@ -845,7 +889,7 @@ def read_results(path: str | Path) -> list[dict]:
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     rows = list(csv.DictReader(text.splitlines()))
-    return [r for r in rows if r.get("worker") is not None]
+    return [{LEGACY_COLUMNS.get(k, k): v for k, v in r.items()} for r in rows if r.get("worker") is not None]
 
 
 def done_keys(path: str | Path) -> set:
@@ -866,6 +910,11 @@ def _open_results(path: Path):
         if text and not text.endswith(b"\n"):
             with open(path, "r+b") as f:
                 f.truncate(text.rfind(b"\n") + 1)
+    if path.is_file() and path.stat().st_size:
+        with open(path, encoding="utf-8") as f:
+            header = f.readline().rstrip("\r\n").split(",")
+        if header != list(RESULT_COLUMNS):  # written by an older version (LEGACY_COLUMNS): new header
+            _rewrite(path, read_results(path))
     new = not path.is_file() or path.stat().st_size == 0
     out = open(path, "a", newline="", encoding="utf-8")
     w = csv.DictWriter(out, fieldnames=RESULT_COLUMNS, extrasaction="ignore")
@@ -879,6 +928,11 @@ def _drop_failed(results: Path, keys: set) -> None:
     """Rewrite ``results.csv`` without the failed rows whose key is in ``keys`` (atomically)."""
     rows = [r for r in read_results(results)
             if r["success"] == "True" or (r["task_id"], r["planner"], r["setting"]) not in keys]
+    _rewrite(results, rows)
+
+
+def _rewrite(results: Path, rows: list) -> None:
+    """Write ``rows`` (dicts as read) as ``results.csv`` with today's header (atomically)."""
     tmp = results.with_suffix(".csv.tmp")
     with open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=RESULT_COLUMNS, extrasaction="ignore")
@@ -1021,14 +1075,18 @@ def results_frame(rows: Any) -> pd.DataFrame:
     """
     import pandas as pd
 
-    df = pd.DataFrame(list(rows), columns=list(RESULT_COLUMNS)) if not hasattr(rows, "columns") else rows.copy()
+    if hasattr(rows, "columns"):
+        df = rows.rename(columns={k: v for k, v in LEGACY_COLUMNS.items() if v not in rows.columns})
+    else:
+        df = pd.DataFrame([{LEGACY_COLUMNS.get(k, k): v for k, v in r.items()} for r in rows],
+                          columns=list(RESULT_COLUMNS))
     for c in ("rho_safety", "rho_margin", "rho_exact", "rho_min", "plan_s", "track_s", "total_s", "J",
-              "path_length", "heading_changes", "horizon", "binaries", "optimal_length", "inflate", "dt", "q1", "q2",
+              "path_length", "heading_changes", "horizon", "binaries", "mip_gap", "optimal_length", "inflate_radius", "dt", "q1", "q2",
               "goals"):
         df[c] = pd.to_numeric(df[c], errors="coerce")
     df["success"] = df["success"].map(lambda v: v is True or str(v).lower() == "true")
     for c in ("error", "message", "setting"):
-        df[c] = df[c].fillna("").astype(str)
+        df[c] = df[c].astype(object).fillna("").astype(str)
     return df
 
 

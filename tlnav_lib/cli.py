@@ -462,6 +462,9 @@ def _run_options(p) -> None:
     p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
     p.add_argument("--time-limit", dest="time_limit", type=float, default=None,
                    help="per-task limit, seconds (HiGHS limit per solve; a longer row is recorded 'timeout')")
+    p.add_argument("--milp-time-limit", dest="milp_time_limit", type=float, default=None,
+                   help="HiGHS limit per MILP solve, seconds (default --time-limit); a solve reaching it "
+                        "returns HiGHS's incumbent, with its gap in the row's mip_gap")
     p.add_argument("--no-plots", dest="no_plots", action="store_true", help="write no figures")
     p.add_argument("--retry-failed", dest="retry_failed", action="store_true",
                    help="run the failed rows of an earlier run again (default: every row found is done)")
@@ -478,13 +481,13 @@ def _cmd_bench(args) -> int:
     for m in args.map or []:
         tasks += bench.generate_tasks(m, args.tasks, goals=args.goals, seed=args.seed, kind=args.kind,
                                       region_size=args.region_size, min_spacing=args.min_spacing,
-                                      inflate=args.inflate if args.inflate is not None else 1.0,
+                                      inflate_radius=args.inflate_radius if args.inflate_radius is not None else 1.0,
                                       rho_min=args.rho_min if args.rho_min is not None else 0.5)
     if args.scen:
         tasks += bench.scen_tasks(args.scen, limit=args.limit,
-                                  inflate=args.inflate if args.inflate is not None else 0.0,
+                                  inflate_radius=args.inflate_radius if args.inflate_radius is not None else 0.0,
                                   rho_min=args.rho_min if args.rho_min is not None else 0.5)
-    jobs = bench.make_jobs(tasks, planners, args.time_limit)
+    jobs = bench.make_jobs(tasks, planners, args.time_limit, args.milp_time_limit)
     bench.write_task_files(tasks, args.out)
     report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
                             progress=_progress("bench"), retry_failed=args.retry_failed)
@@ -506,7 +509,8 @@ def _add_bench(sub) -> None:
                    help="least distance between goal centres and from the start, m (default 40)")
     p.add_argument("--planners", default="ltl-milp,astar-milp,rrtstar-milp,ltl",
                    help=f"comma-separated, from {', '.join(bench.PLANNERS)} (default ltl-milp,astar-milp,rrtstar-milp,ltl)")
-    p.add_argument("--inflate", type=float, default=None, help="wall inflation, m (default 1; 0 for --scen)")
+    p.add_argument("--inflate-radius", "--inflate", dest="inflate_radius", type=float, default=None,
+                   help="walls grown for the symbolic planner, m (default 1; 0 for --scen)")
     p.add_argument("--rho-min", dest="rho_min", type=float, default=None, help="required clearance, m (default 0.5)")
     _run_options(p)
     p.set_defaults(func=_cmd_bench)
@@ -519,7 +523,7 @@ def _cmd_sweep(args) -> int:
     grid = {k: bench.parse_grid(getattr(args, k), k) for k in ("rho_min", "q1", "q2", "dt") if getattr(args, k)}
     if not grid:
         raise bench.BenchError("give at least one of --rho-min, --q1, --q2, --dt to sweep")
-    jobs = bench.sweep_jobs(task, grid, args.planners.split(","), args.time_limit)
+    jobs = bench.sweep_jobs(task, grid, args.planners.split(","), args.time_limit, args.milp_time_limit)
     bench.write_task_files([task], args.out)
     report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
                             progress=_progress("sweep"), retry_failed=args.retry_failed)

@@ -1337,9 +1337,12 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     ctx.timings["solve_s"] += s_s
     if status in (cp.INFEASIBLE, cps.INFEASIBLE_OR_UNBOUNDED):
         raise infeasible()
-    if status == cp.USER_LIMIT and built.x.value is not None:
+    val = math.inf
+    if status == cp.USER_LIMIT:
         bound = _mip_bound(built)
-        val = float(built.problem.value)
+        val = float(built.problem.value) if built.x.value is not None and _satisfies(built) else math.inf
+        val = _better_of_chain(ctx, built, comp, opts, chain, val)
+    if math.isfinite(val):
         gap = (val - bound) / max(abs(val), 1e-9) if bound is not None else math.nan
         ctx.notes.append(
             f"HiGHS reached its time limit ({settings.time_limit_s:g} s) with a solution"
@@ -1354,6 +1357,52 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             "raise the time limit (tlnav plan --time-limit, MilpSettings.time_limit_s) or lower switch_steps / candidates_per_step"
         )
     return lp
+
+
+def _satisfies(built: _Built, tol: float = 1e-5) -> bool:
+    """Whether the values HiGHS left at a time limit satisfy the problem's constraints and integrality.
+
+    At its time limit HiGHS can hand back a point that is not its incumbent (seen on
+    random-64-64-20 with an RRT* reference: sample 1 moved 1.25 m from rest in 1 s with zero input,
+    which the spec check then refused), so the point is checked before it is used.
+    """
+    for c in built.problem.constraints:
+        v = c.violation()
+        if v is None or (np.size(v) and float(np.max(v)) > tol):
+            return False
+    for z in (built.z, built.zg):
+        if z is not None and (z.value is None or np.max(np.abs(z.value - np.round(z.value)), initial=0.0) > tol):
+            return False
+    return True
+
+
+def _better_of_chain(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain, val: float) -> float:
+    """At a time limit: HiGHS's incumbent (J ``val``, ``inf`` if none), or the box sequence's own LP
+    if that is cheaper; returns the J kept (``inf``: neither is a solution).
+
+    On cluttered maps (one-cell passages: a choice of box at most steps) HiGHS can stop at its
+    limit with an incumbent worse than the LP with every segment in the fewest-change sequence's
+    box (measured on random-64-64-20: 300.9 against 238.2). Both are feasible for the same safe
+    boxes, so the cheaper one is kept. Only reached at a time limit: an optimal solve is unchanged.
+    The MILP's solver statistics (its proven bound) are kept either way.
+    """
+    if chain is None or built.z is None or any(
+            v.attributes["boolean"] and v is not built.z and v is not built.zg for v in built.problem.variables()):
+        return val  # a timed spec's binaries: fixing z alone would relax them
+    saved = [(v, v.value) for v in built.problem.variables()]
+    stats = built.problem.solver_stats
+    # an LP, solved to optimality: the MILP's time limit would leave it half-way ("inaccurate")
+    st, s_s = comp.solve({k: v for k, v in opts.items() if k != "time_limit"}, fix=_start_binaries(built, chain))
+    ctx.timings["solve_s"] += s_s
+    chain_val = float(built.problem.value) if st == cp.OPTIMAL else math.inf
+    built.problem._solver_stats = stats  # cvxpy has no setter: the MILP's bound stays the one reported
+    if chain_val < val:
+        ctx.notes.append(f"the fewest-change box sequence's LP (J = {chain_val:.1f}) replaced HiGHS's incumbent at "
+                         "its time limit" + (f" (J = {val:.1f})" if math.isfinite(val) else " (it had none)"))
+        return chain_val
+    for v, value in saved:
+        v.value = value
+    return val
 
 
 class _NoPreview(Exception):
