@@ -375,3 +375,20 @@ def test_milp_time_limit_below_the_row_limit_returns_the_incumbent_with_its_gap(
     assert row["success"] is True and row["spec_satisfied"] is True, row
     assert row["rho_exact"] >= 0.25 - 1e-6 and row["binaries"] > 100
     assert 0.05 < row["mip_gap"] < 1.0 and row["total_s"] < 120.0
+
+
+def test_a_paper_scenario_with_an_image_map_is_a_sweep_task(tmp_path):
+    """``tlnav sweep`` on the paper's Simple scenario (an image map): the task file written into
+    ``tasks/`` loads (through the scenario loader, with its map path made relative) to the same map,
+    start, regions and spec as the shipped file, and a row runs on it."""
+    src = data_path("scenarios", "simple.toml")
+    task = bench.task_from_scenario_file(src)
+    assert task.scenario_file == str(Path(src).resolve()) and task.map_path.endswith(".jpg")
+    (f,) = bench.write_task_files([task], tmp_path)
+    assert not Path(bench.tomllib.loads(f.read_text())["map"]["image"]).is_absolute()
+    a, b = load_scenario(src), load_scenario(f)
+    assert np.array_equal(a.grid_map.occupied, b.grid_map.occupied) and a.start == b.start and a.spec == b.spec
+    assert {n: r.box.as_list() for n, r in a.regions.items()} == {n: r.box.as_list() for n, r in b.regions.items()}
+    (job,) = bench.sweep_jobs(task, {"rho_min": [0.5]}, ["ltl"])
+    row = bench.run_job(job)
+    assert row["success"] is True and row["map"] == Path(task.map_path).stem and row["rho_exact"] >= a.inflate_radius - 1e-6

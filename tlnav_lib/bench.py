@@ -33,6 +33,7 @@ import itertools
 import logging
 import math
 import os
+import re
 import time
 import tomllib
 from contextlib import contextmanager
@@ -118,6 +119,10 @@ class Task:
         Metres per cell.
     optimal_length : float or None
         The ``.scen`` file's optimal 8-connected length (cells), when the task comes from one.
+    scenario_file : str or None
+        A scenario TOML file (absolute) whose ``[map]`` is not a MovingAI file (an image or a text
+        grid, as the paper's maps): the task is that file, ``map_path`` is its map file, and the
+        other fields are read from it. None for generated and ``.scen`` tasks.
     """
 
     task_id: str
@@ -130,6 +135,7 @@ class Task:
     controller: tuple = ()
     cell_size: float = 1.0
     optimal_length: float | None = None
+    scenario_file: str | None = None
 
     @property
     def map_name(self) -> str:
@@ -372,6 +378,10 @@ def task_scenario_doc(task: Task, map_ref: str | None = None) -> dict:
     map_ref : str, optional
         How the document names the map file (default ``task.map_path``).
     """
+    if task.scenario_file is not None:
+        doc = tomllib.loads(Path(task.scenario_file).read_text(encoding="utf-8"))
+        doc["map"][_map_kind(doc)] = map_ref or task.map_path
+        return doc
     return {
         "name": task.task_id,
         "map": {"movingai": map_ref or task.map_path, "cell_size": float(task.cell_size),
@@ -381,6 +391,11 @@ def task_scenario_doc(task: Task, map_ref: str | None = None) -> dict:
         "spec": {"ltl": task.spec},
         "controller": dict(task.controller),
     }
+
+
+def _map_kind(doc: dict) -> str:
+    """Which ``[map]`` key names the map file (``image``, ``grid`` or ``movingai``)."""
+    return next(k for k in ("image", "grid", "movingai") if k in doc.get("map", {}))
 
 
 def _toml_value(v) -> str:
@@ -401,6 +416,11 @@ def task_to_toml(task: Task, map_ref: str | None = None) -> str:
     map_ref : str, optional
         How the file names the map (default ``task.map_path``).
     """
+    if task.scenario_file is not None:  # the file itself, its map named by map_ref
+        text = Path(task.scenario_file).read_text(encoding="utf-8")
+        kind = _map_kind(tomllib.loads(text))
+        return re.sub(rf'(?m)^(\s*{kind}\s*=\s*)"[^"\n]*"', lambda m: m.group(1) + _toml_value(map_ref or task.map_path),
+                      text, count=1)
     doc = task_scenario_doc(task, map_ref)
     lines = [f"name = {_toml_value(doc['name'])}"]
     if task.optimal_length is not None:
@@ -579,13 +599,15 @@ def task_from_scenario_file(path: str | Path) -> Task:
     s = load_scenario(path)  # validates it
     doc = tomllib.loads(path.read_text(encoding="utf-8"))
     m = doc.get("map", {})
-    if "movingai" not in m:
-        raise BenchError(f"{path}: tlnav sweep needs a scenario whose [map] is a MovingAI file (movingai = ...)")
+    if not s.has_grid:
+        raise BenchError(f"{path}: tlnav sweep needs a scenario with a [map] (a grid), not a [world]")
+    kind = _map_kind(doc)
     c = s.controller
     ctrl = tuple(sorted({k: float(getattr(c, k)) for k in ("dt", "u_max", "rho_min", "q1", "q2", "v_max")}.items()))
-    return Task(path.stem, str((path.parent / m["movingai"]).resolve()), tuple(map(float, s.start)),
+    return Task(path.stem, str((path.parent / m[kind]).resolve()), tuple(map(float, s.start)),
                 tuple((n, tuple(r.box.as_list())) for n, r in s.regions.items()), s.spec, "any",
-                float(s.inflate_radius), ctrl, float(s.grid_map.cell_size))
+                float(s.inflate_radius), ctrl, float(s.grid_map.cell_size),
+                scenario_file=None if kind == "movingai" else str(path.resolve()))
 
 
 # ---------------------------------------------------------------------------------- one row
@@ -737,10 +759,13 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     from .transition_system import build_transition_system
 
     task = job.task
-    gm = grid_map if grid_map is not None else load_movingai_map(task.map_path, task.cell_size)
     doc = task_scenario_doc(task)
-    doc["controller"].update(dict(job.setting))
-    scenario = scenario_from_dict(doc, source=f"task {task.task_id}", grid_map=gm)
+    doc.setdefault("controller", {}).update(dict(job.setting))
+    if task.scenario_file is not None:  # its own map file (an image, a text grid)
+        scenario = scenario_from_dict(doc, base_dir=Path(task.scenario_file).parent, source=task.scenario_file)
+    else:
+        gm = grid_map if grid_map is not None else load_movingai_map(task.map_path, task.cell_size)
+        scenario = scenario_from_dict(doc, source=f"task {task.task_id}", grid_map=gm)
     settings = None
     highs_limit = job.milp_time_limit_s or job.time_limit_s
     if highs_limit and job.planner in MILP_PLANNERS:
@@ -1029,11 +1054,11 @@ def _run_on(client, todo, results: Path, report: RunReport, note) -> RunReport:
     from .maps import load_movingai_map
 
     report.workers = len(client.scheduler_info().get("workers", {}))
-    maps = {}
+    maps: dict = {}
     for j in todo:
         k = (j.task.map_path, j.task.cell_size)
         if k not in maps:
-            maps[k] = load_movingai_map(*k)
+            maps[k] = load_movingai_map(*k) if j.task.scenario_file is None else None
     t0 = time.perf_counter()
     futures = {}
     for j in todo:
