@@ -292,6 +292,10 @@ def test_sweep_cli(small_map, tmp_path, client):
             assert row["error"] and row["message"]
     assert {p.name for p in out.glob("sweep_*.png")} == {"sweep_J_time_vs_rho_min.png", "sweep_rho_J_tradeoff.png",
                                                          "sweep_failures.png"}
+    import pandas as pd
+
+    summary = pd.read_csv(out / "summary.csv")
+    assert len(summary) == 4 and (summary["map"] == small_map.stem).all()  # one row per setting, the map named
 
 
 @pytest.mark.slow

@@ -446,7 +446,7 @@ def _progress(what: str):
 def _finish_run(args, report, kind: str) -> int:
     out = Path(args.out)
     rows = bench.read_results(report.results)
-    by = ("map", "planner", "setting") if kind == "bench" else ("planner", "setting")
+    by = ("map", "planner", "setting")  # a sweep's map is one, but the summary names it
     summary = bench.write_summary(report.results, by=by)
     files = [] if args.no_plots else (bench.plot_bench(rows, out) if kind == "bench" else bench.plot_sweep(rows, out))
     print(f"tlnav {kind}: {report.submitted} rows run ({report.failed} failed), {report.skipped} already done, "
