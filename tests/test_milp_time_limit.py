@@ -34,9 +34,9 @@ def _clearance(grid_map, tr, dt) -> float:
 def test_a_time_limited_solve_is_never_worse_than_the_box_sequence_lp(cluttered, limit_s):
     """0.05 s: HiGHS has at most its start (often none); 3 s: an incumbent far from the optimum."""
     lp = pipeline.run(cluttered, stage="full", milp_settings=MilpSettings(switch_steps=0))
-    assert lp.tracking.sizes["binaries"] == 0  # the oracle really is an LP
+    assert lp.tracking.sizes.binaries == 0  # the oracle really is an LP
     res = pipeline.run(cluttered, stage="full", milp_settings=MilpSettings(time_limit_s=limit_s, max_rounds=1))
-    assert res.tracking.sizes["binaries"] > 100  # a hard MILP: a choice of box at most steps
+    assert res.tracking.sizes.binaries > 100  # a hard MILP: a choice of box at most steps
     assert res.tracking.J <= lp.tracking.J * (1 + 1e-6) + 1e-6
     assert any("time limit" in w for w in res.warnings)
     assert _clearance(cluttered.grid_map, res.tracking, float(cluttered.controller.dt)) >= RHO_MIN - 1e-6
