@@ -208,6 +208,18 @@ def _harness():
     return mod
 
 
+def _complex_page(h, browser, sync_api, base, token):
+    """A JupyterLab page with the playground open, its events timed, and the Complex map loaded."""
+    page = browser.new_page(viewport={"width": 1400, "height": 1700})
+    page.set_default_timeout(120_000)
+    h.open_playground(page, base, token, sync_api)
+    h.instrument(page)
+    page.select_option(".tlnav-map select", label="Complex (paper, Example B)")
+    page.wait_for_function("() => document.querySelector('.tlnav-status').innerText.includes('loaded Complex')")
+    page.locator(".tlnav-figure").scroll_into_view_if_needed()
+    return page
+
+
 def first_result_latency(page, action, timeout_ms: int = 120_000) -> float:
     """Seconds from ``action()``'s input event to the first status line with a result: the live
     preview's (``preview (J within …)``) or, without one, the finished plan's."""
@@ -231,13 +243,7 @@ def browser_table(repeat: int) -> None:
     with h.jupyterlab_server() as (base, token), sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=str(h.CHROMIUM), args=h.CHROMIUM_ARGS)
         try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1700})
-            page.set_default_timeout(120_000)
-            h.open_playground(page, base, token, sync_api)
-            h.instrument(page)
-            page.select_option(".tlnav-map select", label="Complex (paper, Example B)")
-            page.wait_for_function("() => document.querySelector('.tlnav-status').innerText.includes('loaded Complex')")
-            page.locator(".tlnav-figure").scroll_into_view_if_needed()
+            page = _complex_page(h, browser, sync_api, base, token)
             lat = [h.plot_latency(page, lambda: page.click(".tlnav-plan")) for _ in range(repeat)]
             rows.append(("Plan click -> plot, Complex", lat))
             page.click(".tlnav-auto-replan input")  # turning it on plans once (the result is current)
@@ -386,13 +392,7 @@ def browser_breakdown(repeat: int) -> None:
         browser = pw.chromium.launch(executable_path=str(h.CHROMIUM), args=h.CHROMIUM_ARGS)
         kc = None
         try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1700})
-            page.set_default_timeout(120_000)
-            h.open_playground(page, base, token, sync_api)
-            h.instrument(page)
-            page.select_option(".tlnav-map select", label="Complex (paper, Example B)")
-            page.wait_for_function("() => document.querySelector('.tlnav-status').innerText.includes('loaded Complex')")
-            page.locator(".tlnav-figure").scroll_into_view_if_needed()
+            page = _complex_page(h, browser, sync_api, base, token)
             kc = _kernel_client(base, token)
             assert "probes on" in _kernel_eval(kc, KERNEL_PROBE)
             h.plot_latency(page, lambda: page.click(".tlnav-plan"))  # warm

@@ -1,5 +1,10 @@
 """Shared fixtures of the unit tests (the tracked-files rule is in the repository's conftest.py)."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 
@@ -37,3 +42,19 @@ def from_spot():
         raise ValueError(f"unsupported Spot operator in {f}")
 
     return convert
+
+
+@pytest.fixture
+def run_under_ipympl():
+    """Run a Python script in a fresh interpreter with ipympl's backend (what a notebook uses) and
+    this checkout first on the path; returns its stdout, fails the test on a non-zero exit."""
+    repo = Path(__file__).resolve().parent.parent
+
+    def run(script: str, cwd) -> str:
+        env = dict(os.environ, PYTHONPATH=str(repo), MPLBACKEND="module://ipympl.backend_nbagg")
+        out = subprocess.run([sys.executable, "-c", script], cwd=cwd, env=env, capture_output=True,
+                             text=True, timeout=600, check=False)
+        assert out.returncode == 0, out.stderr[-3000:]
+        return out.stdout
+
+    return run

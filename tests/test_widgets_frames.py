@@ -7,10 +7,6 @@ sent (the kept background plus the result artists).
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 SCRIPT = r'''
 import io, numpy as np, matplotlib
@@ -85,10 +81,5 @@ print("ok", app.fast_frames)
 '''
 
 
-def test_fast_frames_equal_a_full_render(tmp_path):
-    repo = Path(__file__).resolve().parent.parent
-    env = dict(os.environ, PYTHONPATH=str(repo), MPLBACKEND="module://ipympl.backend_nbagg")
-    out = subprocess.run([sys.executable, "-c", SCRIPT], cwd=tmp_path, env=env, capture_output=True,
-                         text=True, timeout=600, check=False)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert out.stdout.startswith("ok")
+def test_fast_frames_equal_a_full_render(tmp_path, run_under_ipympl):
+    assert run_under_ipympl(SCRIPT, tmp_path).startswith("ok")

@@ -11,10 +11,6 @@ for pixel. Run in a subprocess with ipympl's backend (the other widget tests use
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 SCRIPT = r'''
 import asyncio, threading, time
@@ -118,10 +114,5 @@ asyncio.run(main())
 '''
 
 
-def test_callbacks_from_comm_threads_run_on_the_apps_thread(tmp_path):
-    repo = Path(__file__).resolve().parent.parent
-    env = dict(os.environ, PYTHONPATH=str(repo), MPLBACKEND="module://ipympl.backend_nbagg")
-    out = subprocess.run([sys.executable, "-c", SCRIPT], cwd=tmp_path, env=env, capture_output=True,
-                         text=True, timeout=600, check=False)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert out.stdout.startswith("ok")
+def test_callbacks_from_comm_threads_run_on_the_apps_thread(tmp_path, run_under_ipympl):
+    assert run_under_ipympl(SCRIPT, tmp_path).startswith("ok")
