@@ -671,8 +671,7 @@ def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: Mil
     reference waypoints (more corner cutting, more binaries).
     """
     H = len(ref) - 1
-    shr = fb.shrunk(margin)
-    valid = (shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])
+    shr, valid = _shrunk_valid(fb, margin)
     chain = _chain(fb, shr, valid, ref, start, goals, margin, rho_min, labels)
     s = settings.switch_steps
     cands = []
@@ -1610,7 +1609,7 @@ def _solve_window_once(ctx: _Context, ref, start, v0, goals, terminal, offset):
     if built.compiled is None:
         built.compiled = _Compiled(built)
     else:
-        built.compiled.refresh()  # only the q1, q2 Parameters changed: DPP re-applies them
+        built.compiled.refresh()  # only Parameters (q1, q2, shrink) and the kept state bounds changed
     comp = built.compiled
     ctx.timings["compile_s"] += comp.compile_s
     opts = _highs_options(built, settings)
@@ -2063,7 +2062,7 @@ class Tracker:
             shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
                                                labels)
         except InfeasibleError as err:
-            if getattr(err, "label_step", None) is None or not self.settings.label_shift_steps:
+            if err.label_step is None or not self.settings.label_shift_steps:
                 raise
             labels, note = self._moved_labels(err, margin, rho_min)
             shr, _, cands, chain = _candidates(self._free, self.ref, start, self.goals, margin, rho_min, self.settings,
@@ -2100,13 +2099,13 @@ class Tracker:
                 _chain(self._free, *_shrunk_valid(self._free, margin), self.ref, self.start, self.goals, margin,
                        rho_min)
             except InfeasibleError as cause:
-                if getattr(cause, "kind", "") == "passage":
+                if cause.kind == "passage":
                     raise
                 out = _passage(str(cause), err.step)
                 out.label_step = err.label_step
                 raise out from None
-            shr = self._free.shrunk(margin)
-            shr = shr[(shr[:, 0] <= shr[:, 1]) & (shr[:, 2] <= shr[:, 3])]
+            shr, valid = _shrunk_valid(self._free, margin)
+            shr = shr[valid]
             boxes = np.array([[b.x_min, b.x_max, b.y_min, b.y_max] for b in ch.regions.values()]).reshape(-1, 4)
             unsafe = [n for n, used, hit in zip(names, np.any(letters, axis=0).tolist(), np.any(_overlap(boxes, shr), axis=1).tolist())
                       if used and not hit]
