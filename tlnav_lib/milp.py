@@ -150,7 +150,11 @@ class MilpSettings:
         the first ``window_steps_commit``. Same safety constraints; the run time grows linearly
         with the horizon instead of with the branch-and-bound over every corner at once.
     window_steps_commit, lookahead_steps : int
-        Window sizes (steps) for long horizons.
+        Window sizes (steps) for long horizons. A window whose end state leaves the next window no
+        safe continuation is solved again, once, with a look-ahead of ``max(2 * lookahead_steps,
+        50)`` steps (the result's warnings say so). 120 / 20 instead of 100 / 50 was measured
+        0.75× the time (median) at the same J (within −0.4…+0.6 %) on the 131 windowed LTL + MILP
+        tasks of ``data/bench/movingai_50`` (issue 10).
     window_max_choices : int
         Where the corridor turns often, a window commits fewer steps (down to 20) so that it holds
         at most this many segments with a choice of box (two or more binaries each): HiGHS's time
@@ -189,8 +193,8 @@ class MilpSettings:
     lp_bound: bool = False
     simulate: bool = True
     max_horizon_steps: int = 300
-    window_steps_commit: int = 100
-    lookahead_steps: int = 50
+    window_steps_commit: int = 120
+    lookahead_steps: int = 20
     window_max_choices: int = 30
     warm_start: bool = False
     label_shift_steps: int = 6
@@ -794,11 +798,12 @@ class _Built:
     q1: cp.Parameter | None = None
     q2: cp.Parameter | None = None
     compiled: Any = None  # _Compiled, once compiled
-    relaxed: Any = None  # ((q1, q2, values), LP value, MIP start) a preview solved, for the MILP that follows it
+    relaxed: Any = None  # ((q1, q2, values), LP value, MIP start, (J, values, status) of the fixed LP) a preview solved, for the MILP after it
     shrink: cp.Parameter | None = None  # a kept problem's box margin (m): its box data are constant ± shrink
     values: Any = None  # (margin, goal margins) the problem's box data and state bounds are for
     x_bounds: Any = None  # (lower, upper) (H+1, 4) state bounds of a kept problem, written into its compiled data
     kept: dict = field(default_factory=dict)  # what a new margin must leave the same (see _Builder.numbers)
+    root_bound: float | None = None  # the LP bound that proved the last solve's start within the gap (no MIP solved)
 
 
 class _Builder:
@@ -1641,13 +1646,21 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     relaxation), else the rounded LP relaxation's boxes."""
     settings = ctx.settings
     start_vals, lp = {}, None
+    built.root_bound = None
     hit, built.relaxed = built.relaxed, None
     previous = False  # the start comes from a previous solution
     if hit is not None and hit[0] == (*_weights(built), built.values):
         # the preview just solved this relaxation (HiGHS is deterministic): its rounded boxes, or
         # (warm_start) its solution of this very MILP (every column given, no completion LP)
-        _, lp, start_vals = hit
+        _, lp, start_vals, (fixed_J, fixed_values, fixed_status) = hit
         previous = isinstance(start_vals, np.ndarray)
+        if previous and lp is not None and fixed_J - lp <= settings.mip_gap * max(abs(fixed_J), 1e-9):
+            # the preview's LP with the previous boxes is within the gap already: proven, no MILP
+            for v, value in fixed_values.items():
+                v.value = value
+            built.problem._status = fixed_status  # cvxpy has no setter: the status of the solve whose values these are
+            built.root_bound = lp
+            return lp
     elif (built.num_binaries and settings.mip_start and settings.warm_start and not settings.lp_bound and ctx.warm is not None
           and (start_vals := _warm_start(built, ctx.warm))):
         previous = True  # the previous solution's boxes: no LP relaxation (its bound is not asked for)
@@ -1663,6 +1676,10 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             lp = float(built.problem.value)
             if settings.mip_start and chain is not None:
                 start_vals = _start_binaries(built, _rounded_boxes(built, ctx.shr, chain, float(ctx.controller.dt)))
+    if lp is not None and isinstance(start_vals, dict) and start_vals:
+        done, start_vals = _complete_start(ctx, built, comp, opts, start_vals, lp)
+        if done:
+            return lp
     if previous:
         # from a previous solution HiGHS fixes columns by reduced cost and restarts its root, which
         # costs more than it saves on these problems (measured on the paper's maps, issue 10)
@@ -1691,6 +1708,30 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             "raise the time limit (tlnav plan --time-limit, MilpSettings.time_limit_s) or lower switch_steps / candidates_per_step"
         )
     return lp
+
+
+def _complete_start(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, start: dict,
+                    lp: float) -> tuple[bool, dict | np.ndarray]:
+    """Complete the MIP start (its binaries ``start``) ourselves: the LP with those binaries fixed.
+
+    If its J is within ``mip_gap`` of the LP relaxation's ``lp`` (a lower bound on the MILP's
+    optimum), it is the answer, proven as HiGHS would prove it at its root node, and no MILP is
+    solved: returns (True, _); its bound is kept in ``built.root_bound``. Otherwise returns (False,
+    the start for HiGHS): every column of the completed start (so HiGHS does not solve that LP
+    again), or {} where the start admits no solution (HiGHS would drop it). Measured on the
+    Complex map: 0.19 s of MILP solve become one 0.06 s LP (issue 10).
+    """
+    if any(v.attributes["boolean"] and v is not built.z and v is not built.zg for v in built.problem.variables()):
+        return False, start  # a timed spec's binaries: fixing z and zg alone does not fix every binary
+    st, s_s = comp.solve(opts, fix=start)
+    ctx.timings["solve_s"] += s_s
+    if st != cp.OPTIMAL or built.x.value is None or comp.col_value is None:
+        return False, {}
+    val = float(built.problem.value)
+    if val - lp <= ctx.settings.mip_gap * max(abs(val), 1e-9):
+        built.root_bound = lp
+        return True, start
+    return False, comp.col_value.copy()
 
 
 def _warm_start(built: _Built, warm) -> dict:
@@ -1809,12 +1850,17 @@ def _solve_fixed(ctx: _Context, built: _Built, comp: _Compiled, opts: dict) -> f
         raise _NoPreview(f"the LP with the previous boxes ended '{st}'")
     if s.mip_start and s.warm_start and comp.col_value is not None:
         start = comp.col_value.copy()
-    built.relaxed = ((*_weights(built), built.values), lp, start)
+    # the fixed LP's J and values: the MILP that follows ends here if they are within the gap of lp
+    fixed_sol = (float(built.problem.value), {v: v.value for v in built.problem.variables()}, built.problem.status)
+    built.relaxed = ((*_weights(built), built.values), lp, start, fixed_sol)
     return lp
 
 
 #: Fewest steps a window commits when MilpSettings.window_max_choices shortens it.
 _MIN_COMMIT_STEPS = 20
+#: Shortest look-ahead of a window solved again because the next one had no safe continuation
+#: (twice ``MilpSettings.lookahead_steps`` where that is longer).
+_FALLBACK_LOOKAHEAD_STEPS = 50
 
 
 def _track_windows(ctx: _Context, ref, start, goals):
@@ -1837,20 +1883,40 @@ def _track_windows(ctx: _Context, ref, start, goals):
     choice = np.array([len(c) > 1 for c in ctx.cands]) if ctx.cands is not None else np.zeros(H, bool)
     cum = np.concatenate([[0], np.cumsum(choice)])  # choice segments before each step
     budget = settings.window_max_choices
+    fallback = max(2 * L, _FALLBACK_LOOKAHEAD_STEPS)
+    history: list[tuple[int, np.ndarray, tuple]] = []  # (first step, start point, start velocity) of each window kept
+    longer: set[int] = set()  # windows (first steps) solved again with the fallback look-ahead
     while s < H:
+        look = fallback if s in longer else L
         w = W
         # HiGHS's time grows faster than the number of binaries: where the corridor turns often,
         # commit fewer steps (down to MIN_COMMIT_STEPS) so a window holds at most `budget` choices
-        while budget and w - 5 >= min(W, _MIN_COMMIT_STEPS) and cum[min(s + w + L, H)] - cum[s] > budget:
+        while budget and w - 5 >= min(W, _MIN_COMMIT_STEPS) and cum[min(s + w + look, H)] - cum[s] > budget:
             w -= 5
-        e = H if H - s <= w + L else s + w + L
+        e = H if H - s <= w + look else s + w + look
         terminal = e == H
         gw = [
             _Goal(g.name, g.box, centre[id(g)] - s, g.margin)
             for n, g in enumerate(goals)
             if s < centre[id(g)] <= e and (terminal or n != last)
         ]
-        X, U, part, _ = _solve_window(ctx, ref[s : e + 1], pos0, v0, gw, terminal, s)
+        try:
+            X, U, part, _ = _solve_window(ctx, ref[s : e + 1], pos0, v0, gw, terminal, s)
+        except InfeasibleError as exc:
+            # the state where the window before stopped may have no safe continuation (it did not
+            # look far enough ahead to slow down for a turn): that window is solved again with
+            # the longer look-ahead, once; a geometric cause (a passage, a label) is raised as it is
+            if exc.kind != "dynamics" or not history or history[-1][0] in longer:
+                raise
+            s, pos0, v0 = history.pop()
+            longer.add(s)
+            Xs.pop()
+            Us.pop()
+            parts.pop()
+            ctx.notes.append(f"the window from step {s} was solved again with a look-ahead of {fallback} steps "
+                             f"(with {L}, the next window had no safe continuation)")
+            continue
+        history.append((s, pos0, v0))
         keep = (e - s) if terminal else w
         Xs.append(X[1 : keep + 1])
         Us.append(U[:keep])
@@ -2409,6 +2475,8 @@ def _at_rest(grid_map, ref, start, goals, controller, rho_min, t_all) -> Trackin
 def _mip_bound(built: _Built) -> float | None:
     if not built.num_binaries:
         return None
+    if built.root_bound is not None:  # the start was proven within the gap by the LP relaxation
+        return built.root_bound
     info = built.problem.solver_stats.extra_stats if built.problem.solver_stats is not None else None
     b = getattr(info, "mip_dual_bound", None)
     return float(b) if b is not None and math.isfinite(b) else None
