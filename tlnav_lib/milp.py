@@ -1345,7 +1345,7 @@ class _Compiled:
             values[self.col[var.id] : self.col[var.id] + var.size] = np.ravel(val, order="F")
         return values
 
-    def solve(self, opts: dict, start: dict | None = None, relax: bool = False,
+    def solve(self, opts: dict, start: dict | np.ndarray | None = None, relax: bool = False,
               fix: dict | None = None) -> tuple[str, float]:
         """Solve with HiGHS (the LP relaxation if ``relax``); returns (cvxpy status, seconds in HiGHS).
 
@@ -1645,7 +1645,8 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     previous solution's boxes (``ctx.warm``, where they fit and ``lp_bound`` is not asked for: no LP
     relaxation), else the rounded LP relaxation's boxes."""
     settings = ctx.settings
-    start_vals, lp = {}, None
+    start_vals: dict | np.ndarray = {}
+    lp: float | None = None
     built.root_bound = None
     hit, built.relaxed = built.relaxed, None
     previous = False  # the start comes from a previous solution
@@ -1878,7 +1879,9 @@ def _track_windows(ctx: _Context, ref, start, goals):
     W, L = settings.window_steps_commit, settings.lookahead_steps
     last = len(goals) - 1 if _ends_in(goals, ref) else -1
     centre = {id(g): (_visit_step(g, ref) if n != last else H) for n, g in enumerate(goals)}
-    Xs, Us, parts = [np.asarray([[start[0], start[1], 0.0, 0.0]])], [], []
+    Xs: list[np.ndarray] = [np.asarray([[start[0], start[1], 0.0, 0.0]])]
+    Us: list[np.ndarray] = []
+    parts: list[_Part] = []
     s, v0, pos0 = 0, (0.0, 0.0), np.asarray(start, float)
     choice = np.array([len(c) > 1 for c in ctx.cands]) if ctx.cands is not None else np.zeros(H, bool)
     cum = np.concatenate([[0], np.cumsum(choice)])  # choice segments before each step
