@@ -1,9 +1,10 @@
-"""Issue 10: a MILP whose start is proven within the gap by its LP relaxation is not handed to
-HiGHS, and a window with no safe continuation is solved again with a longer look-ahead.
+"""Issue 10: tlnav's own branch and bound (:mod:`tlnav_lib._bnb`), a MILP whose start is proven
+within the gap by its LP relaxation (not handed to HiGHS), and a window with no safe continuation
+solved again with a longer look-ahead.
 
-The oracles: the same MILP solved by HiGHS to a 1e-6 gap, HiGHS's own answer with the shortcut
-switched off, the brute-force safety and goal checks of ``check_solution``, and the tracking
-problem's definition of J recomputed from the returned trajectory.
+The oracles: brute-force enumeration of small binary programs, the same tracking MILP solved by
+HiGHS to a 1e-6 gap, HiGHS's own answer (our search or shortcut switched off), the brute-force
+safety and goal checks of ``check_solution``, and J recomputed from the returned trajectory.
 """
 
 from __future__ import annotations
@@ -14,8 +15,12 @@ import numpy as np
 import pytest
 from test_milp import bfs_reference, check_solution
 
-from tlnav_lib import milp, paper_scenario
-from tlnav_lib.errors import InfeasibleError
+import itertools
+
+import cvxpy as cp
+
+from tlnav_lib import _bnb, _highs, milp, paper_scenario
+from tlnav_lib.errors import InfeasibleError, SolveCancelledError
 from tlnav_lib.milp import MilpSettings, Tracker, track
 
 
@@ -46,6 +51,13 @@ def _spy_solves(monkeypatch) -> list:
         return real(self, opts, start, relax=relax, fix=fix)
 
     monkeypatch.setattr(milp._Compiled, "solve", spy)
+    real_run = _bnb.Search.run
+
+    def spy_run(self, *a, **k):
+        calls.append("bnb")
+        return real_run(self, *a, **k)
+
+    monkeypatch.setattr(_bnb.Search, "run", spy_run)
     return calls
 
 
@@ -56,7 +68,7 @@ def test_a_start_proven_by_the_relaxation_is_the_answer(complex_task, monkeypatc
     (the shortcut switched off), and the trajectory is safe."""
     sc, ref, goals = complex_task
     calls = _spy_solves(monkeypatch)
-    res = _solve(sc, ref, goals, lp_bound=True)
+    res = _solve(sc, ref, goals, lp_bound=True, branch_and_bound=False)
     assert calls == ["relax", "fixed"]  # no MILP solve
     assert res.mip_bound == pytest.approx(res.lp_bound, abs=1e-9)
     assert (res.J - res.mip_bound) <= 1e-2 * res.J
@@ -68,17 +80,17 @@ def test_a_start_proven_by_the_relaxation_is_the_answer(complex_task, monkeypatc
     # the old path: HiGHS gets the start and proves it at its root node
     monkeypatch.setattr(milp, "_complete_start", lambda ctx, built, comp, opts, start, lp: (False, start))
     calls.clear()
-    highs = _solve(sc, ref, goals)
+    highs = _solve(sc, ref, goals, branch_and_bound=False)
     assert calls == ["relax", "milp"]
     assert abs(highs.J - res.J) <= 1e-2 * min(highs.J, res.J)
 
 
 def test_a_start_outside_the_gap_still_goes_to_highs():
-    """On Simple the relaxation is 3.5 % below the rounded start: HiGHS's branch and bound runs and
-    its own dual bound (above the relaxation) certifies the gap."""
+    """Without our search, on Simple the relaxation is 3.5 % below the rounded start: HiGHS's branch
+    and bound runs and its own dual bound (above the relaxation) certifies the gap."""
     sc = paper_scenario("simple")
     ref, goals = bfs_reference(sc, ["g1"])
-    res = _solve(sc, ref, goals, lp_bound=True)
+    res = _solve(sc, ref, goals, lp_bound=True, branch_and_bound=False)
     assert res.mip_bound is not None and res.mip_bound > res.lp_bound + 1e-6
     assert res.J - res.mip_bound <= 1e-2 * res.J
     tight = _solve(sc, ref, goals, mip_gap=1e-6, mip_start=False)
@@ -121,7 +133,7 @@ def test_a_preview_outside_the_gap_goes_on_to_the_milp(complex_task, monkeypatch
     assert pre is not None and pre.lp_gap is not None
     calls = _spy_solves(monkeypatch)
     again = tr.track(ctrl)
-    assert ("milp" in calls) == (pre.lp_gap > 1e-2)
+    assert ("bnb" in calls) == (pre.lp_gap > 1e-2)
     assert again.mip_bound is not None and again.J - again.mip_bound <= 1e-2 * again.J + 1e-9
     check_solution(again, sc.grid_map, goals, sc.start, ctrl)
 
@@ -160,3 +172,106 @@ def test_the_default_windows_match_one_window_on_complex(complex_task):
     assert win.sizes.windows >= 2 and one.sizes.windows == 1
     check_solution(win, sc.grid_map, goals, sc.start, sc.controller)
     assert win.J <= one.J * 1.02
+
+
+# ---- tlnav's own branch and bound ---------------------------------------------------------------
+def _brute_force(c, A, b, n):
+    """min c @ z over z in {0,1}^n with A z <= b, by enumeration (None if infeasible)."""
+    best = None
+    for z in itertools.product((0.0, 1.0), repeat=n):
+        z = np.array(z)
+        if np.all(A @ z <= b + 1e-9) and (best is None or c @ z < best):
+            best = c @ z
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_search_against_enumeration_on_random_binary_programs(seed):
+    """Random binary programs with a continuous part: the search's optimum is within its gap of the
+    enumerated optimum, its bound is below it, and its solution is integral and feasible."""
+    rng = np.random.default_rng(seed)
+    n, m = 10, 6
+    c = rng.uniform(-5, 5, n)
+    A = rng.uniform(0, 4, (m, n))
+    b = A.sum(axis=1) * rng.uniform(0.3, 0.6, m)
+    z = cp.Variable(n, boolean=True)
+    y = cp.Variable(nonneg=True)  # a continuous column: y >= 0.5 * sum(z) - 2, paid for in the cost
+    prob = cp.Problem(cp.Minimize(c @ z + 3 * y), [A @ z <= b, y >= 0.5 * cp.sum(z) - 2])
+    data, chain, inverse = prob.get_problem_data(cp.HIGHS)
+    truth = min(c @ np.array(zz) + 3 * max(0.0, 0.5 * sum(zz) - 2)
+                for zz in itertools.product((0.0, 1.0), repeat=n) if np.all(A @ np.array(zz) <= b + 1e-9))
+    search = _bnb.Search(data, 30.0)
+    st, _ = search.root()
+    assert st == "optimal" and search.root_value <= truth + 1e-7  # the relaxation is a lower bound
+    out = search.run(1e-6, float("inf"), 10_000)
+    assert out.status == "optimal"
+    offset = float(inverse[-1][cp.settings.OFFSET]) if cp.settings.OFFSET in inverse[-1] else 0.0
+    assert out.bound + offset <= truth + 1e-7
+    assert abs(out.value + offset - truth) <= 1e-6 * max(1.0, abs(truth))
+    zb = out.x[search.bools]
+    assert set(np.unique(zb)) <= {0.0, 1.0}
+
+
+def test_search_proves_an_integer_infeasible_program_infeasible():
+    """z1 + z2 = 1.5 (x binary) has LP solutions but no integral one: "infeasible", as enumeration says."""
+    z = cp.Variable(2, boolean=True)
+    prob = cp.Problem(cp.Minimize(cp.sum(z)), [cp.sum(z) == 1.5])
+    data, _, _ = prob.get_problem_data(cp.HIGHS)
+    assert _brute_force(np.ones(2), np.array([[1.0, 1.0], [-1.0, -1.0]]), np.array([1.5, -1.5]), 2) is None
+    search = _bnb.Search(data, 30.0)
+    assert search.root()[0] == "optimal"
+    assert search.run(1e-2, float("inf"), 100).status == "infeasible"
+
+
+@pytest.mark.parametrize("name, order", [("simple", ["g1"]), ("complex", ["g1", "g2"])])
+def test_our_search_against_highs_on_the_paper_maps(name, order, monkeypatch):
+    """The tracking MILP solved by our search: within 1 % of HiGHS's 1e-6-gap optimum, its bound
+    below that optimum, within the gap of HiGHS's default answer, and safe (brute force)."""
+    sc = paper_scenario(name)
+    ref, goals = bfs_reference(sc, order)
+    calls = _spy_solves(monkeypatch)
+    ours = _solve(sc, ref, goals)
+    assert "bnb" in calls and "milp" not in calls
+    tight = _solve(sc, ref, goals, mip_gap=1e-6, mip_start=False, branch_and_bound=False)
+    highs = _solve(sc, ref, goals, branch_and_bound=False)
+    assert ours.mip_bound is not None and ours.mip_bound <= tight.J + 1e-6
+    assert ours.J - ours.mip_bound <= 1e-2 * ours.J + 1e-9
+    assert tight.J - 1e-6 <= ours.J <= tight.J * (1 + 1e-2) + 1e-6
+    assert ours.J <= highs.J * (1 + 1e-2) + 1e-6
+    assert abs(_recomputed_J(ours, sc.controller) - ours.J) <= 1e-9 * ours.J
+    check_solution(ours, sc.grid_map, goals, sc.start, sc.controller)
+
+
+def test_highs_takes_over_when_the_search_runs_out_of_nodes(monkeypatch):
+    """With a budget of one node the search stops, and HiGHS's MILP finishes from its incumbent:
+    the answer is still within 1 % of the 1e-6-gap optimum, with HiGHS's bound."""
+    sc = paper_scenario("simple")
+    ref, goals = bfs_reference(sc, ["g1"])
+    monkeypatch.setattr(milp, "_BNB_MAX_NODES", 1)
+    calls = _spy_solves(monkeypatch)
+    res = _solve(sc, ref, goals)
+    assert calls[-2:] == ["bnb", "milp"]
+    tight = _solve(sc, ref, goals, mip_gap=1e-6, mip_start=False, branch_and_bound=False)
+    assert res.mip_bound is not None and res.mip_bound <= tight.J + 1e-6
+    assert res.J <= tight.J * (1 + 1e-2) + 1e-6
+    check_solution(res, sc.grid_map, goals, sc.start, sc.controller)
+
+
+def test_a_token_cancelled_during_the_search_stops_it(monkeypatch):
+    """The token is cancelled after the search's root LP (as the playground's newer slider move
+    does): its next LP raises SolveCancelledError instead of the search going on."""
+    sc = paper_scenario("simple")
+    ref, goals = bfs_reference(sc, ["g1"])
+    token = _highs.CancelToken()
+    real = _bnb.Search.try_incumbent
+    seen = []
+
+    def cancel_then_try(self, zb):
+        seen.append(self.nodes)
+        token.cancel()
+        return real(self, zb)
+
+    monkeypatch.setattr(_bnb.Search, "try_incumbent", cancel_then_try)
+    with _highs.cancel_scope(token), pytest.raises(SolveCancelledError):
+        _solve(sc, ref, goals)
+    assert seen == [1]  # the root had been solved, under the same token

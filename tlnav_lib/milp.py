@@ -69,7 +69,7 @@ from cvxpy import settings as cps
 import numpy as np
 import scipy.sparse as sp
 
-from . import _highs
+from . import _bnb, _highs
 from .corridor import FreeBoxes, free_boxes_along
 from .dynamics import simulate_unicycle, zoh_double_integrator
 from .errors import ConfigError, InfeasibleError, SolveCancelledError, SolverError, TimeLimitError, TlnavError
@@ -98,7 +98,7 @@ class MilpSettings:
         HiGHS time limit per solve, seconds.
     mip_gap : float
         Relative MIP gap at which HiGHS stops: the returned J is within this fraction of the optimum
-        (1 % by default, plenty for a tracking controller; ``TrackingResult.mip_bound`` is HiGHS's
+        (1 % by default, plenty for a tracking controller; ``TrackingResult.mip_bound`` is the
         proven lower bound).
     threads : int
         HiGHS threads (1: the cores are usually shared).
@@ -173,6 +173,12 @@ class MilpSettings:
         lasso's loop point: the motion passes the same labels in the same order, so the guarantee
         is kept. The steps are chosen with the box sequence (no binaries); 0 keeps every change
         on the reference's step.
+    branch_and_bound : bool
+        Solve the MILP with tlnav's own LP-based branch and bound first (:mod:`tlnav_lib._bnb`: one
+        warm-started HiGHS LP, best-first, the same relative gap): these MILPs have few binaries
+        and a weak relaxation where the corridor turns, and HiGHS spends most of its time in the
+        cut loop of its root node. HiGHS's MILP takes over from the search's incumbent after 400
+        nodes. False: HiGHS's MILP from the start (the rounded relaxation's boxes).
     """
 
     time_limit_s: float = 30.0
@@ -198,6 +204,7 @@ class MilpSettings:
     window_max_choices: int = 30
     warm_start: bool = False
     label_shift_steps: int = 6
+    branch_and_bound: bool = True
 
     def __post_init__(self):
         opts = self.highs_options
@@ -340,8 +347,10 @@ class TrackingResult:
         Optimal J of the LP relaxation of the last round (a lower bound on the optimal J; computed
         with the MIP start or when ``MilpSettings.lp_bound``).
     mip_bound : float or None
-        HiGHS's proven lower bound on the optimal J (MILP dual bound; None without binaries):
-        ``(J − mip_bound) / J <= MilpSettings.mip_gap``.
+        The proven lower bound on the optimal J (None without binaries, and for windows):
+        ``(J − mip_bound) / J <= MilpSettings.mip_gap``. HiGHS's MILP dual bound, or the LP
+        relaxation's optimum where the MIP start was already within the gap of it (then HiGHS's
+        MILP is not run: it would stop at its root node with that same proof).
     warnings : tuple of str
     preview : bool
         True for a :meth:`Tracker.preview`: the binaries were fixed to the previous solution's boxes,
@@ -803,7 +812,7 @@ class _Built:
     values: Any = None  # (margin, goal margins) the problem's box data and state bounds are for
     x_bounds: Any = None  # (lower, upper) (H+1, 4) state bounds of a kept problem, written into its compiled data
     kept: dict = field(default_factory=dict)  # what a new margin must leave the same (see _Builder.numbers)
-    root_bound: float | None = None  # the LP bound that proved the last solve's start within the gap (no MIP solved)
+    proven_bound: float | None = None  # the bound our own proof gave the last solve (no HiGHS MILP): LP relaxation or branch and bound
 
 
 class _Builder:
@@ -1647,7 +1656,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     settings = ctx.settings
     start_vals: dict | np.ndarray = {}
     lp: float | None = None
-    built.root_bound = None
+    built.proven_bound = None
     hit, built.relaxed = built.relaxed, None
     previous = False  # the start comes from a previous solution
     if hit is not None and hit[0] == (*_weights(built), built.values):
@@ -1660,12 +1669,12 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             for v, value in fixed_values.items():
                 v.value = value
             built.problem._status = fixed_status  # cvxpy has no setter: the status of the solve whose values these are
-            built.root_bound = lp
+            built.proven_bound = lp
             return lp
     elif (built.num_binaries and settings.mip_start and settings.warm_start and not settings.lp_bound and ctx.warm is not None
           and (start_vals := _warm_start(built, ctx.warm))):
         previous = True  # the previous solution's boxes: no LP relaxation (its bound is not asked for)
-    elif built.num_binaries and (settings.mip_start or settings.lp_bound):
+    elif built.num_binaries and (settings.mip_start or settings.lp_bound) and not settings.branch_and_bound:
         # The LP relaxation (the same compiled problem without integrality): its optimum is a lower
         # bound on J, and rounding its box weights geometrically gives the MIP start.
         t1 = time.perf_counter()
@@ -1677,7 +1686,14 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             lp = float(built.problem.value)
             if settings.mip_start and chain is not None:
                 start_vals = _start_binaries(built, _rounded_boxes(built, ctx.shr, chain, float(ctx.controller.dt)))
-    if lp is not None and isinstance(start_vals, dict) and start_vals:
+    if settings.branch_and_bound and built.num_binaries:
+        t_bnb = time.perf_counter()
+        done, lp, start_vals = _branch_and_bound(ctx, built, comp, chain, infeasible, start_vals, lp)
+        if done:
+            return lp
+        # HiGHS's MILP goes on from the search's incumbent, in the time left
+        opts = {**opts, "time_limit": max(float(settings.time_limit_s) - (time.perf_counter() - t_bnb), 1.0)}
+    elif lp is not None and isinstance(start_vals, dict) and start_vals:
         done, start_vals = _complete_start(ctx, built, comp, opts, start_vals, lp)
         if done:
             return lp
@@ -1711,13 +1727,66 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     return lp
 
 
+#: Nodes (LPs) of :func:`_branch_and_bound` before HiGHS's MILP takes over from its incumbent.
+_BNB_MAX_NODES = 400
+
+
+def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infeasible, start_vals: dict | np.ndarray,
+                      lp: float | None) -> tuple[bool, float | None, dict | np.ndarray]:
+    """Our own LP-based branch and bound (:mod:`tlnav_lib._bnb`) on the compiled MILP.
+
+    Its root is the LP relaxation (its optimum is ``lp`` unless a preview gave it, and its rounded
+    boxes are the start when ``start_vals`` is empty); the start, completed by an LP, is the first
+    incumbent. Returns (True, lp, _) with the problem's variables at the solution proven within
+    ``mip_gap`` (its bound in ``built.proven_bound``), or (False, lp, start for HiGHS: the
+    search's incumbent, every column, or ``start_vals``) when the search needed more than
+    :data:`_BNB_MAX_NODES` nodes, ran out of time, or an LP failed. Raises ``infeasible()`` where
+    the relaxation or every branch is infeasible.
+    """
+    s = ctx.settings
+    t0 = time.perf_counter()
+    with _highs_session():
+        try:
+            search = _bnb.Search(comp.data, float(s.time_limit_s))
+        except ValueError:  # general integers: HiGHS's MILP
+            return False, lp, start_vals
+        st, raw = search.root()
+    ctx.timings["lp_relaxation_s"] += time.perf_counter() - t0
+    if st == "infeasible":
+        raise infeasible()
+    if st != "optimal" or raw is None:
+        return False, lp, start_vals
+    t1 = time.perf_counter()
+    built.problem.unpack_results(raw, comp.chain, comp.inverse)  # the relaxation's values: the rounding reads them
+    offset = float(built.problem.value) - search.root_value  # cvxpy's constant, outside HiGHS's objective
+    if lp is None:
+        lp = float(built.problem.value)
+    has_start = isinstance(start_vals, np.ndarray) or bool(start_vals)
+    if not has_start and s.mip_start and chain is not None:
+        start_vals = _start_binaries(built, _rounded_boxes(built, ctx.shr, chain, float(ctx.controller.dt)))
+        has_start = bool(start_vals)
+    with _highs_session():
+        if has_start:
+            search.try_incumbent(comp._start_vector(start_vals)[search.bools])
+        out = search.run(float(s.mip_gap), t0 + float(s.time_limit_s), _BNB_MAX_NODES)
+    ctx.timings["solve_s"] += time.perf_counter() - t1
+    if out.status == "infeasible":
+        raise infeasible()
+    if out.status == "optimal" and out.raw is not None and out.x is not None:
+        built.problem.unpack_results(out.raw, comp.chain, comp.inverse)
+        comp.col_value = out.x
+        built.proven_bound = out.bound + offset
+        return True, lp, start_vals
+    return False, lp, (out.x.copy() if out.x is not None else start_vals)
+
+
 def _complete_start(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, start: dict,
                     lp: float) -> tuple[bool, dict | np.ndarray]:
     """Complete the MIP start (its binaries ``start``) ourselves: the LP with those binaries fixed.
 
     If its J is within ``mip_gap`` of the LP relaxation's ``lp`` (a lower bound on the MILP's
     optimum), it is the answer, proven as HiGHS would prove it at its root node, and no MILP is
-    solved: returns (True, _); its bound is kept in ``built.root_bound``. Otherwise returns (False,
+    solved: returns (True, _); its bound is kept in ``built.proven_bound``. Otherwise returns (False,
     the start for HiGHS): every column of the completed start (so HiGHS does not solve that LP
     again), or {} where the start admits no solution (HiGHS would drop it). Measured on the
     Complex map: 0.19 s of MILP solve become one 0.06 s LP (issue 10).
@@ -1730,7 +1799,7 @@ def _complete_start(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, s
         return False, {}
     val = float(built.problem.value)
     if val - lp <= ctx.settings.mip_gap * max(abs(val), 1e-9):
-        built.root_bound = lp
+        built.proven_bound = lp
         return True, start
     return False, comp.col_value.copy()
 
@@ -2478,8 +2547,8 @@ def _at_rest(grid_map, ref, start, goals, controller, rho_min, t_all) -> Trackin
 def _mip_bound(built: _Built) -> float | None:
     if not built.num_binaries:
         return None
-    if built.root_bound is not None:  # the start was proven within the gap by the LP relaxation
-        return built.root_bound
+    if built.proven_bound is not None:  # the start was proven within the gap by the LP relaxation
+        return built.proven_bound
     info = built.problem.solver_stats.extra_stats if built.problem.solver_stats is not None else None
     b = getattr(info, "mip_dual_bound", None)
     return float(b) if b is not None and math.isfinite(b) else None

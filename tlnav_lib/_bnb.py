@@ -1,0 +1,198 @@
+"""An LP-based branch and bound for the tracking MILP, on one warm-started HiGHS LP (issue 10).
+
+The tracking MILP has few binaries (which box a segment is in, where the reference changes box),
+and its LP relaxation is weak where the corridor turns (a fractional box choice cuts the corner),
+so HiGHS spends most of a solve in its root node's cut loop (0.2-0.5 s on the paper's maps and
+the Berlin street map) for a proof that a handful of branchings give. Here the relaxation is one
+:class:`highspy.Highs` LP, solved once from scratch; every node changes the binaries' bounds and
+re-solves it with the dual simplex from the basis it has (no presolve, so the basis is kept).
+
+Best-first search, branching on the most fractional binary. A node is pruned when its LP bound is
+within the relative ``gap`` of the incumbent (HiGHS's ``mip_rel_gap`` rule, on the same objective:
+cvxpy's constant offset excluded); the proven bound is the least LP value of the open and
+gap-pruned nodes. The search gives up after ``max_nodes`` nodes or at the deadline, or when an LP
+ends other than optimal or infeasible; the caller then hands the incumbent to HiGHS's MILP.
+
+Inside :func:`tlnav_lib._highs.cancel_scope` the search stops when the token is cancelled.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _highs
+
+#: Integrality tolerance (HiGHS's ``mip_feasibility_tolerance``).
+INT_TOL = 1e-6
+
+
+@dataclass
+class Outcome:
+    """What :meth:`Search.run` found.
+
+    ``status``: ``"optimal"`` (the incumbent is proven within the gap), ``"infeasible"`` (no node
+    has an integral solution), ``"limit"`` (nodes or time ran out) or ``"failed"`` (an LP ended
+    neither optimal nor infeasible). ``x``: every column of the incumbent (binaries exactly 0/1),
+    ``value`` its objective, ``bound`` the proven lower bound, ``nodes`` the LPs solved, ``raw``
+    the incumbent's LP results in the form of cvxpy's HiGHS interface (for ``unpack_results``).
+    """
+
+    status: str
+    x: np.ndarray | None
+    value: float
+    bound: float
+    nodes: int
+    raw: dict | None
+
+
+class Search:
+    """The LP relaxation of compiled cvxpy HiGHS ``data`` (``problem.get_problem_data(cp.HIGHS)``)."""
+
+    def __init__(self, data: dict, time_limit_s: float):
+        import highspy as hp
+        from cvxpy import settings as s
+        from cvxpy.reductions.solvers.conic_solvers.conic_solver import dims_to_solver_dict
+
+        self._hp = hp
+        h = self.h = hp.Highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("presolve", "off")  # a presolved LP would not keep its basis between nodes
+        h.setOptionValue("threads", 1)
+        h.setOptionValue("time_limit", float(time_limit_s))
+        inf = h.inf
+        dims = dims_to_solver_dict(data[s.DIMS])
+        A = data[s.A].tocsc()
+        eq, leq = dims[s.EQ_DIM], dims[s.LEQ_DIM]
+        model = hp.HighsModel()
+        lp = model.lp_
+        lp.num_col_, lp.num_row_ = A.shape[1], A.shape[0]
+        lp.offset_ = 0
+        lp.col_cost_ = data[s.C]
+        lp.row_upper_ = data[s.B]
+        lp.row_lower_ = np.concatenate([data[s.B][:eq], np.full(leq, -inf)])
+        lp.a_matrix_.format_ = hp.MatrixFormat.kColwise
+        lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = A.indptr, A.indices, A.data
+        n = lp.num_col_
+        lb, ub = data[s.LOWER_BOUNDS], data[s.UPPER_BOUNDS]
+        self.lower = np.full(n, -inf) if lb is None else np.array(lb, float)
+        self.upper = np.full(n, inf) if ub is None else np.array(ub, float)
+        self.bools = np.asarray(list(data[s.BOOL_IDX]) + list(data[s.INT_IDX]), dtype=np.int32)
+        self.lower[self.bools] = np.maximum(self.lower[self.bools], 0.0)
+        self.upper[self.bools] = np.minimum(self.upper[self.bools], 1.0)
+        if len(data[s.INT_IDX]):
+            raise ValueError("general integer variables: this search handles binaries only")
+        lp.col_lower_, lp.col_upper_ = self.lower, self.upper
+        h.passModel(model)
+        self.nodes = 0
+        self.best_x: np.ndarray | None = None
+        self.best = np.inf
+        self.root_value = np.nan
+
+    # ---- one LP ---------------------------------------------------------------------------
+    def _solve(self, lo: np.ndarray, up: np.ndarray) -> tuple[str, float, np.ndarray | None]:
+        hp, h = self._hp, self.h
+        h.changeColsBounds(len(self.bools), self.bools, lo, up)
+        token = _highs._TOKEN.get()
+        if token is not None:
+            token.check()
+            h.HandleUserInterrupt = True
+            with token._running_solve(h):
+                h.run()
+                token.check(h.getModelStatus().name)
+        else:
+            h.run()
+        self.nodes += 1
+        st = h.getModelStatus()
+        if st == hp.HighsModelStatus.kOptimal:
+            return "optimal", float(h.getInfo().objective_function_value), np.asarray(h.getSolution().col_value, float)
+        if st == hp.HighsModelStatus.kInfeasible:
+            return "infeasible", np.inf, None
+        return "failed", np.nan, None
+
+    def _raw(self, t0: float) -> dict:
+        h = self.h
+        return {"solution": h.getSolution(), "basis": h.getBasis(), "info": h.getInfo(),
+                "model_status": h.getModelStatus().name, "run_time": time.perf_counter() - t0}
+
+    def root(self) -> tuple[str, dict | None]:
+        """Solve the LP relaxation: (``"optimal"``, ``"infeasible"`` or ``"failed"``, its raw results or None)."""
+        t0 = time.perf_counter()
+        st, val, x = self._solve(self.lower[self.bools], self.upper[self.bools])
+        self.root_value, self._root_x = val, x
+        return st, (self._raw(t0) if st == "optimal" else None)
+
+    def try_incumbent(self, zb: np.ndarray) -> float:
+        """The LP with every binary fixed at ``zb`` (0/1): kept as the incumbent if it is better; its value (inf: none)."""
+        zb = np.round(np.clip(zb, 0.0, 1.0))
+        st, val, x = self._solve(zb, zb)
+        if st == "optimal" and x is not None and val < self.best:
+            x[self.bools] = zb
+            self.best, self.best_x = val, x
+        return val if st == "optimal" else np.inf
+
+    # ---- the search -----------------------------------------------------------------------
+    def run(self, gap: float, deadline: float, max_nodes: int) -> Outcome:
+        """Branch and bound from the root (call :meth:`root` first)."""
+        lo0, up0 = self.lower[self.bools].copy(), self.upper[self.bools].copy()
+        if self._root_x is None:
+            return Outcome("failed", None, np.inf, -np.inf, self.nodes, None)
+
+        def closed(v: float) -> bool:  # within the gap of the incumbent (HiGHS's relative rule)
+            return bool(np.isfinite(self.best)) and v >= self.best - gap * max(abs(self.best), 1e-9)
+
+        pruned = np.inf  # the least LP value of the nodes pruned by the gap
+        heap: list = []
+        count = 0
+
+        def push(v, lo, up, x):
+            nonlocal count, pruned
+            zb = x[self.bools]
+            frac = np.abs(zb - np.round(zb))
+            if frac.max(initial=0.0) <= INT_TOL:  # integral: a new incumbent (its own optimum)
+                if v < self.best:
+                    self.best, self.best_x = v, x.copy()
+                    self.best_x[self.bools] = np.round(zb)
+                return
+            if closed(v):
+                pruned = min(pruned, v)
+                return
+            heapq.heappush(heap, (v, count, lo, up, int(np.argmax(frac)), x))
+            count += 1
+
+        push(self.root_value, lo0, up0, self._root_x)
+        status = "optimal"
+        while heap:
+            v, _, lo, up, j, x = heap[0]
+            if closed(v):
+                break  # every open node is within the gap: proven
+            if self.nodes >= max_nodes or time.perf_counter() > deadline:
+                status = "limit"
+                break
+            heapq.heappop(heap)
+            first = float(np.round(x[self.bools[j]]))
+            for side in (first, 1.0 - first):
+                lo2, up2 = lo.copy(), up.copy()
+                lo2[j] = up2[j] = side
+                st, v2, x2 = self._solve(lo2, up2)
+                if st == "failed":
+                    return Outcome("failed", self.best_x, self.best, -np.inf, self.nodes, None)
+                if st == "optimal" and x2 is not None:
+                    push(v2, lo2, up2, x2)
+        bound = min([n[0] for n in heap] + [pruned, self.best])
+        if status == "optimal" and self.best_x is None:
+            return Outcome("infeasible", None, np.inf, np.inf, self.nodes, None)
+        raw = None
+        if status == "optimal" and self.best_x is not None:
+            zb = self.best_x[self.bools]
+            t0 = time.perf_counter()
+            st, val, x = self._solve(zb, zb)  # the incumbent's LP once more: its values and HiGHS's info
+            if st != "optimal" or x is None:
+                return Outcome("failed", self.best_x, self.best, bound, self.nodes, None)
+            x[self.bools] = zb
+            self.best_x, raw = x, self._raw(t0)
+            bound = min(bound, val)
+        return Outcome(status, self.best_x, self.best, bound, self.nodes, raw)
