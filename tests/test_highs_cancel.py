@@ -18,6 +18,7 @@ import pytest
 
 from tlnav_lib import _highs
 from tlnav_lib.errors import SolveCancelledError, TlnavError
+from tlnav_lib.milp import MilpSettings
 from tlnav_lib.pipeline import run
 from tlnav_lib.scenario import load_scenario
 
@@ -131,16 +132,16 @@ def test_a_plan_under_a_token_never_cancelled_equals_the_plain_plan():
     assert np.array_equal(scoped.tracking.positions, plain.tracking.positions)
 
 
-def test_cancel_from_another_thread_stops_a_running_berlin_milp():
-    """Berlin, three goals: windows of the tracking MILP (an LP relaxation, then the MILP, each);
-    the second window's MILP (>1 s) is cancelled 0.2 s after it started."""
+def _cancel_berlin(settings, started_before, wait_s):
+    """Plan Berlin (three goals, windows) in a thread under a token; once ``started_before`` solves
+    have started and one runs, wait ``wait_s`` and cancel. Returns (out, token, started at cancel)."""
     sc = load_scenario(SCENARIOS / "berlin_3goals.toml")
     token, out = _highs.CancelToken(), {}
 
     def plan():
         try:
             with _highs.cancel_scope(token):
-                out["result"] = run(sc)
+                out["result"] = run(sc, milp_settings=settings)
         except BaseException as exc:  # noqa: BLE001 - looked at below
             out["error"] = exc
         out["t_end"] = time.perf_counter()
@@ -148,19 +149,47 @@ def test_cancel_from_another_thread_stops_a_running_berlin_milp():
     worker = threading.Thread(target=plan)
     worker.start()
     deadline = time.monotonic() + 300
-    while not (token.started >= 4 and token._running) and worker.is_alive():
+    while not (token.started >= started_before and token._running) and worker.is_alive():
         assert time.monotonic() < deadline
-        time.sleep(0.005)
-    assert worker.is_alive(), f"the plan ended before its second window's MILP: {out}"
-    time.sleep(0.2)
+        time.sleep(0.002)
+    assert worker.is_alive(), f"the plan ended before its second window's solve: {out}"
+    time.sleep(wait_s)
     started = token.started
     token.cancel()
     worker.join(120)
     assert not worker.is_alive()
+    return out, token, started
+
+
+def test_cancel_from_another_thread_stops_a_running_berlin_milp():
+    """HiGHS's own MILP (``branch_and_bound=False``): each window solves the LP relaxation, the
+    start's LP, then the MILP; the second window's MILP is cancelled 0.05 s after it started."""
+    out, token, started = _cancel_berlin(MilpSettings(branch_and_bound=False), 6, 0.05)
     err = out.get("error")
     assert isinstance(err, SolveCancelledError), out
     assert err.model_status == "kInterrupt"  # HiGHS says it stopped mid-solve
     assert token.interrupted == 1 and token.started == started  # no solve started after the cancel
+    assert "result" not in out
+
+
+def test_cancel_from_another_thread_stops_our_branch_and_bound(monkeypatch):
+    """Our search (the default): the second window's search is cancelled while it runs. Each of its
+    LPs is made 20 ms slower (a longer search, as on a bigger map) so the cancel lands inside it;
+    the LP that runs is stopped or the next one does not start, and no later solve starts."""
+    from tlnav_lib import _bnb
+
+    real = _bnb.Search._solve
+
+    def slow(self, lo, up):
+        time.sleep(0.02)
+        return real(self, lo, up)
+
+    monkeypatch.setattr(_bnb.Search, "_solve", slow)
+    out, token, started = _cancel_berlin(MilpSettings(), 2, 0.05)
+    err = out.get("error")
+    assert isinstance(err, SolveCancelledError), out
+    assert err.model_status == "kInterrupt"  # the search was stopped in the middle
+    assert token.interrupted == 1 and token.started == started
     assert "result" not in out
 
 

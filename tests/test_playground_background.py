@@ -205,10 +205,21 @@ def test_a_newer_move_supersedes_the_refinement_of_a_preview(app):
     within_gap(res.tracking, run(app.ctl.scenario()).tracking)
 
 
-def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(app):
-    """With ``interrupt`` (the default) the running MILP is stopped (HiGHS kInterrupt), its plan is
-    dropped without an error, and the latest settings are planned at once."""
+def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(app, monkeypatch):
+    """With ``interrupt`` (the default) the running MILP solve (our branch and bound) is stopped
+    (kInterrupt), its plan is dropped without an error, and the latest settings are planned at
+    once. Each LP of the search is made 20 ms slower (a longer solve, as on a bigger map), so the
+    move lands while it runs."""
+    from tlnav_lib import _bnb
     from tlnav_lib.errors import SolveCancelledError
+
+    real_lp = _bnb.Search._solve
+
+    def slow(self, lo, up):
+        time.sleep(0.02)
+        return real_lp(self, lo, up)
+
+    monkeypatch.setattr(_bnb.Search, "_solve", slow)
 
     app.map_choice.value = "complex"
     real, outcomes = app.ctl.run_plan, []
@@ -223,7 +234,7 @@ def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(a
     app.plan_button.click()
     token = app._cancel
     deadline = time.monotonic() + 120
-    while not (token.started >= 2 and token._running):  # the MILP (after its LP relaxation) is running
+    while not (token.started >= 1 and token._running):  # the MILP's search is running
         assert time.monotonic() < deadline and not app.posted.queue, "the plan ended before its MILP"
         time.sleep(0.002)
     app.sliders["q1"].value = q1_old + 2.0

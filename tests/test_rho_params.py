@@ -143,12 +143,14 @@ def test_pipeline_preview_after_a_rho_change_uses_the_kept_problem():
     ("simple", {"q2": 0.3}),
     ("complex", {"rho_min": 1.2}),
 ])
-def test_warm_re_solve_is_safe_and_within_the_gap(task, change):
-    """With ``warm_start`` (the playground's) a re-solve starts from the previous solution's boxes (no
-    LP relaxation): as safe, and within the MIP gap of the optimum (the same MILP to a 1e-6 gap)."""
+@pytest.mark.parametrize("bnb", [False, True])
+def test_warm_re_solve_is_safe_and_within_the_gap(task, change, bnb):
+    """With ``warm_start`` (the playground's) a re-solve starts from the previous solution's boxes
+    (with HiGHS's MILP, ``branch_and_bound=False``: no LP relaxation; our search always solves it, as
+    its root): as safe, and within the MIP gap of the optimum (the same MILP to a 1e-6 gap)."""
     if task.startswith("random"):
         g, ref, goals = random_task(int(task[6:]))
-        settings = dataclasses.replace(SETTINGS, warm_start=True)
+        settings = dataclasses.replace(SETTINGS, warm_start=True, branch_and_bound=bnb)
         ctrl0 = ControllerSettings(rho_min=0.25)
         ctrl1 = dataclasses.replace(ctrl0, **change)
         tr = Tracker(g, ref, goals=goals, start=tuple(ref[0]), settings=settings)
@@ -158,16 +160,19 @@ def test_warm_re_solve_is_safe_and_within_the_gap(task, change):
                         settings=dataclasses.replace(settings, mip_gap=1e-6)).track(ctrl1)
     else:  # the pipeline's Tracker (labels, re-timed reference), the oracle a run without cache
         sc = paper_scenario(task)
-        settings, g = MilpSettings(warm_start=True), sc.grid_map
+        settings, g = MilpSettings(warm_start=True, branch_and_bound=bnb), sc.grid_map
         trackers: dict = {}
         first = run(sc, trackers=trackers, milp_settings=settings)
         sc1 = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, **change))
         ctrl1 = sc1.controller
         again = next(iter(trackers.values())).track(ctrl1)
         tight = run(sc1, reference=first.plan, milp_settings=MilpSettings(mip_gap=1e-6)).tracking
-    warm = again.timings.lp_relaxation_s == 0.0
-    assert warm or change.get("rho_min") == 0.4  # the warm path where the boxes fit
-    assert warm == (again.lp_bound is None)
+    if bnb:  # the search's root is the relaxation: its bound is always there
+        assert again.lp_bound is not None and again.lp_bound <= tight.J * (1 + 1e-6) + 1e-9
+    else:
+        warm = again.timings.lp_relaxation_s == 0.0
+        assert warm or change.get("rho_min") == 0.4  # the warm path where the boxes fit
+        assert warm == (again.lp_bound is None)
     assert_safe(again, g, ctrl1)
     gap = settings.mip_gap
     assert tight.J * (1 - 1e-6) - 1e-9 <= again.J <= tight.J / (1 - gap) + 1e-9

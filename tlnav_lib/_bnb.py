@@ -18,13 +18,17 @@ Inside :func:`tlnav_lib._highs.cancel_scope` the search stops when the token is 
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import _highs
+
+__all__ = ["INT_TOL", "Outcome", "Search"]
 
 #: Integrality tolerance (HiGHS's ``mip_feasibility_tolerance``).
 INT_TOL = 1e-6
@@ -50,7 +54,16 @@ class Outcome:
 
 
 class Search:
-    """The LP relaxation of compiled cvxpy HiGHS ``data`` (``problem.get_problem_data(cp.HIGHS)``)."""
+    """The LP relaxation of compiled cvxpy HiGHS ``data``, and the branch and bound over it.
+
+    Parameters
+    ----------
+    data : dict
+        ``problem.get_problem_data(cp.HIGHS)[0]`` of a problem whose integer variables are all
+        boolean (a general integer raises ValueError).
+    time_limit_s : float
+        HiGHS's time limit for each LP.
+    """
 
     def __init__(self, data: dict, time_limit_s: float):
         import highspy as hp
@@ -92,19 +105,28 @@ class Search:
         self.best = np.inf
         self.root_value = np.nan
 
+    @contextlib.contextmanager
+    def running(self) -> Iterator[None]:
+        """The block's LPs are one running solve of the :func:`~tlnav_lib._highs.cancel_scope`'s
+        token (if any): a cancel stops the LP that runs, or the next one before it starts."""
+        token = _highs._TOKEN.get()
+        if token is None:
+            yield
+            return
+        self.h.HandleUserInterrupt = True
+        with token._running_solve(self.h):
+            yield
+
     # ---- one LP ---------------------------------------------------------------------------
     def _solve(self, lo: np.ndarray, up: np.ndarray) -> tuple[str, float, np.ndarray | None]:
         hp, h = self._hp, self.h
         h.changeColsBounds(len(self.bools), self.bools, lo, up)
         token = _highs._TOKEN.get()
+        if token is not None:  # stopped between two LPs, or during this one: the search was interrupted
+            token.check("kInterrupt" if self.nodes else None)
+        h.run()
         if token is not None:
-            token.check()
-            h.HandleUserInterrupt = True
-            with token._running_solve(h):
-                h.run()
-                token.check(h.getModelStatus().name)
-        else:
-            h.run()
+            token.check(h.getModelStatus().name)
         self.nodes += 1
         st = h.getModelStatus()
         if st == hp.HighsModelStatus.kOptimal:
@@ -126,7 +148,18 @@ class Search:
         return st, (self._raw(t0) if st == "optimal" else None)
 
     def try_incumbent(self, zb: np.ndarray) -> float:
-        """The LP with every binary fixed at ``zb`` (0/1): kept as the incumbent if it is better; its value (inf: none)."""
+        """The LP with every binary fixed at ``zb``: kept as the incumbent if it is better.
+
+        Parameters
+        ----------
+        zb : ndarray
+            A value for each binary (column order of :attr:`bools`), rounded to 0/1.
+
+        Returns
+        -------
+        float
+            The LP's optimum (inf: those binaries admit no solution).
+        """
         zb = np.round(np.clip(zb, 0.0, 1.0))
         st, val, x = self._solve(zb, zb)
         if st == "optimal" and x is not None and val < self.best:
@@ -136,7 +169,21 @@ class Search:
 
     # ---- the search -----------------------------------------------------------------------
     def run(self, gap: float, deadline: float, max_nodes: int) -> Outcome:
-        """Branch and bound from the root (call :meth:`root` first)."""
+        """Branch and bound from the root (call :meth:`root` first).
+
+        Parameters
+        ----------
+        gap : float
+            Relative gap at which a node is closed (HiGHS's ``mip_rel_gap``).
+        deadline : float
+            ``time.perf_counter()`` value after which no node is branched on.
+        max_nodes : int
+            LPs (counting the root and the incumbents tried) after which the search stops.
+
+        Returns
+        -------
+        Outcome
+        """
         lo0, up0 = self.lower[self.bools].copy(), self.upper[self.bools].copy()
         if self._root_x is None:
             return Outcome("failed", None, np.inf, -np.inf, self.nodes, None)

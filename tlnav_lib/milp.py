@@ -1750,7 +1750,8 @@ def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infe
             search = _bnb.Search(comp.data, float(s.time_limit_s))
         except ValueError:  # general integers: HiGHS's MILP
             return False, lp, start_vals
-        st, raw = search.root()
+        with search.running():
+            st, raw = search.root()
     ctx.timings["lp_relaxation_s"] += time.perf_counter() - t0
     if st == "infeasible":
         raise infeasible()
@@ -1765,7 +1766,7 @@ def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infe
     if not has_start and s.mip_start and chain is not None:
         start_vals = _start_binaries(built, _rounded_boxes(built, ctx.shr, chain, float(ctx.controller.dt)))
         has_start = bool(start_vals)
-    with _highs_session():
+    with _highs_session(), search.running():
         if has_start:
             search.try_incumbent(comp._start_vector(start_vals)[search.bools])
         out = search.run(float(s.mip_gap), t0 + float(s.time_limit_s), _BNB_MAX_NODES)
