@@ -275,3 +275,17 @@ def test_a_token_cancelled_during_the_search_stops_it(monkeypatch):
     with _highs.cancel_scope(token), pytest.raises(SolveCancelledError):
         _solve(sc, ref, goals)
     assert seen == [1]  # the root had been solved, under the same token
+
+
+def test_a_milp_above_the_binary_limit_goes_to_highs(monkeypatch):
+    """Above ``_BNB_MAX_BINARIES`` HiGHS's MILP solves it from the rounded relaxation, as before our
+    search (here the limit is lowered below Simple's 32 binaries)."""
+    sc = paper_scenario("simple")
+    ref, goals = bfs_reference(sc, ["g1"])
+    monkeypatch.setattr(milp, "_BNB_MAX_BINARIES", 10)
+    calls = _spy_solves(monkeypatch)
+    res = _solve(sc, ref, goals)
+    assert "bnb" not in calls and calls[0] == "relax" and calls[-1] == "milp"
+    tight = _solve(sc, ref, goals, mip_gap=1e-6, mip_start=False, branch_and_bound=False)
+    assert res.mip_bound is not None and res.mip_bound <= tight.J + 1e-6
+    assert res.J <= tight.J * (1 + 1e-2) + 1e-6

@@ -177,8 +177,10 @@ class MilpSettings:
         Solve the MILP with tlnav's own LP-based branch and bound first (:mod:`tlnav_lib._bnb`: one
         warm-started HiGHS LP, best-first, the same relative gap): these MILPs have few binaries
         and a weak relaxation where the corridor turns, and HiGHS spends most of its time in the
-        cut loop of its root node. HiGHS's MILP takes over from the search's incumbent after 400
-        nodes. False: HiGHS's MILP from the start (the rounded relaxation's boxes).
+        cut loop of its root node. Used for MILPs of at most 96 binaries (above that HiGHS's
+        cuts win, measured on the four-map run); HiGHS's MILP takes over from the search's
+        incumbent after 400 nodes. False: HiGHS's MILP from the start (the rounded relaxation's
+        boxes).
     """
 
     time_limit_s: float = 30.0
@@ -1657,6 +1659,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     start_vals: dict | np.ndarray = {}
     lp: float | None = None
     built.proven_bound = None
+    use_bnb = settings.branch_and_bound and 0 < built.num_binaries <= _BNB_MAX_BINARIES  # our search, else HiGHS's MILP
     hit, built.relaxed = built.relaxed, None
     previous = False  # the start comes from a previous solution
     if hit is not None and hit[0] == (*_weights(built), built.values):
@@ -1674,7 +1677,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     elif (built.num_binaries and settings.mip_start and settings.warm_start and not settings.lp_bound and ctx.warm is not None
           and (start_vals := _warm_start(built, ctx.warm))):
         previous = True  # the previous solution's boxes: no LP relaxation (its bound is not asked for)
-    elif built.num_binaries and (settings.mip_start or settings.lp_bound) and not settings.branch_and_bound:
+    elif built.num_binaries and (settings.mip_start or settings.lp_bound) and not use_bnb:
         # The LP relaxation (the same compiled problem without integrality): its optimum is a lower
         # bound on J, and rounding its box weights geometrically gives the MIP start.
         t1 = time.perf_counter()
@@ -1686,7 +1689,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             lp = float(built.problem.value)
             if settings.mip_start and chain is not None:
                 start_vals = _start_binaries(built, _rounded_boxes(built, ctx.shr, chain, float(ctx.controller.dt)))
-    if settings.branch_and_bound and built.num_binaries:
+    if use_bnb:
         t_bnb = time.perf_counter()
         done, lp, start_vals = _branch_and_bound(ctx, built, comp, chain, infeasible, start_vals, lp)
         if done:
@@ -1729,6 +1732,10 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
 
 #: Nodes (LPs) of :func:`_branch_and_bound` before HiGHS's MILP takes over from its incumbent.
 _BNB_MAX_NODES = 400
+#: Larger MILPs go to HiGHS's MILP at once: on the four-map run's single-window tasks with 96-190
+#: binaries, our search (no cuts) often needed more than 400 nodes (2-3 s) where HiGHS's root cuts
+#: closed the gap (issue 10); up to 96 (the paper's maps, every window of the street maps) it wins.
+_BNB_MAX_BINARIES = 96
 
 
 def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infeasible, start_vals: dict | np.ndarray,
