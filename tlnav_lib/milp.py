@@ -179,7 +179,7 @@ class MilpSettings:
         and a weak relaxation where the corridor turns, and HiGHS spends most of its time in the
         cut loop of its root node. Used for MILPs of at most 96 binaries (above that HiGHS's
         cuts win, measured on the four-map run); HiGHS's MILP takes over from the search's
-        incumbent after 400 nodes. False: HiGHS's MILP from the start (the rounded relaxation's
+        incumbent after 100 nodes. False: HiGHS's MILP from the start (the rounded relaxation's
         boxes).
     """
 
@@ -350,9 +350,10 @@ class TrackingResult:
         with the MIP start or when ``MilpSettings.lp_bound``).
     mip_bound : float or None
         The proven lower bound on the optimal J (None without binaries, and for windows):
-        ``(J − mip_bound) / J <= MilpSettings.mip_gap``. HiGHS's MILP dual bound, or the LP
-        relaxation's optimum where the MIP start was already within the gap of it (then HiGHS's
-        MILP is not run: it would stop at its root node with that same proof).
+        ``(J − mip_bound) / J <= MilpSettings.mip_gap``. The bound of our branch and bound
+        (:mod:`tlnav_lib._bnb`: the least LP value of its open and pruned nodes), HiGHS's MILP dual
+        bound, or the LP relaxation's optimum where the MIP start was already within the gap of
+        it (then no search runs: HiGHS would stop at its root node with that same proof).
     warnings : tuple of str
     preview : bool
         True for a :meth:`Tracker.preview`: the binaries were fixed to the previous solution's boxes,
@@ -1654,7 +1655,10 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
 
     Its MIP start: the preview's solution of this very MILP (same q1, q2 and margin), else the
     previous solution's boxes (``ctx.warm``, where they fit and ``lp_bound`` is not asked for: no LP
-    relaxation), else the rounded LP relaxation's boxes."""
+    relaxation), else the rounded LP relaxation's boxes. Solved by our branch and bound
+    (:func:`_branch_and_bound`, up to :data:`_BNB_MAX_BINARIES` binaries), else by HiGHS's MILP
+    after :func:`_complete_start`; either ends early where the start is within the gap of the
+    LP relaxation."""
     settings = ctx.settings
     start_vals: dict | np.ndarray = {}
     lp: float | None = None
@@ -1730,8 +1734,11 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     return lp
 
 
-#: Nodes (LPs) of :func:`_branch_and_bound` before HiGHS's MILP takes over from its incumbent.
-_BNB_MAX_NODES = 400
+#: Nodes (LPs) of :func:`_branch_and_bound` before HiGHS's MILP takes over from its incumbent:
+#: a node costs about 5 ms, a HiGHS window 0.3-1.3 s. Measured (issue 10), the searches that
+#: finished needed 3-280 nodes, most under 100; with 100 instead of 400 Paris (3 goals) took
+#: 7.1 s instead of 10.8 s, and four street-map tasks 8.0 s instead of 6.9 s.
+_BNB_MAX_NODES = 100
 #: Larger MILPs go to HiGHS's MILP at once: on the four-map run's single-window tasks with 96-190
 #: binaries, our search (no cuts) often needed more than 400 nodes (2-3 s) where HiGHS's root cuts
 #: closed the gap (issue 10); up to 96 (the paper's maps, every window of the street maps) it wins.
@@ -2555,7 +2562,7 @@ def _at_rest(grid_map, ref, start, goals, controller, rho_min, t_all) -> Trackin
 def _mip_bound(built: _Built) -> float | None:
     if not built.num_binaries:
         return None
-    if built.proven_bound is not None:  # the start was proven within the gap by the LP relaxation
+    if built.proven_bound is not None:  # our own proof: the LP relaxation, or our branch and bound
         return built.proven_bound
     info = built.problem.solver_stats.extra_stats if built.problem.solver_stats is not None else None
     b = getattr(info, "mip_dual_bound", None)
