@@ -153,7 +153,7 @@ class Search:
         Parameters
         ----------
         zb : ndarray
-            A value for each binary (column order of :attr:`bools`), rounded to 0/1.
+            A value for each binary (in the order of ``bools``, the binaries' columns), rounded to 0/1.
 
         Returns
         -------
