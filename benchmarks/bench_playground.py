@@ -14,7 +14,8 @@ Part 1b (always): the live preview the playground's background plans show first
 re-optimised as an LP, spec-checked) and the refined result after it (the full MILP): the
 latency of each from the slider move, the preview's certified gap to the LP bound, and how far
 its J was from the refined J in fact. The controller plans with ``MilpSettings(warm_start=True)``:
-a re-plan's MILP starts from the previous solution (the preview's) and skips the LP relaxation.
+a re-plan's MILP starts from the previous solution (the preview's); with HiGHS's MILP
+(``branch_and_bound=False``) it also skips the LP relaxation, which our branch and bound solves as its root.
 
 Part 1c (``--supersede``): a plan superseded while its MILP runs (the playground's worker thread,
 a setting change 0.2 s into the first MILP solve), on Complex and Berlin (three goals, windows):

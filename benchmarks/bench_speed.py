@@ -11,7 +11,7 @@ reference; the ratio is the issue's "price of safety" (median of --repeat runs e
 (the playground's path), against a fresh ``track`` call: with the default settings (a re-solve
 equals a fresh solve; a rho_min change re-solves the kept compiled problem when the candidate boxes
 stay) and with ``MilpSettings(warm_start=True)`` (the playground's: the MILP starts from the
-previous solution, no LP relaxation). The machine's 2 cores are shared: the load average is
+previous solution; the LP relaxation is the branch and bound's root). The machine's 2 cores are shared: the load average is
 printed with the numbers; prefer the ratios.
 """
 

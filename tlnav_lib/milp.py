@@ -163,7 +163,8 @@ class MilpSettings:
     warm_start : bool
         A :class:`Tracker` re-solve starts its MILP from the previous solution (the preview's, or
         the boxes of the last :meth:`Tracker.track` where they fit) instead of the rounded LP
-        relaxation, and skips the LP relaxation (unless ``lp_bound``): faster re-plans (the
+        relaxation; HiGHS's MILP then skips the LP relaxation (unless ``lp_bound``; our branch
+        and bound solves it as its root): faster re-plans (the
         playground's), J within ``mip_gap`` of the optimum as always, but a re-solve's trajectory
         then depends on the one before (it may differ from a fresh :func:`track`'s within the gap).
     label_shift_steps : int
@@ -1488,7 +1489,7 @@ class _Context:
     reuse: dict | None = None  # Tracker's compiled whole-horizon problems, by structure
     timing: Any = None  # track(timing=...): extra constraints of a timed spec, or None
     fixed: Any = None  # Tracker.preview: (box per segment, goal binaries or None) to fix, else None
-    warm: Any = None  # the same, of the previous solution: the MILP's start where it fits (no LP relaxation)
+    warm: Any = None  # the same, of the previous solution: the MILP's start where it fits (HiGHS's path: no LP relaxation)
 
 
 @dataclass
