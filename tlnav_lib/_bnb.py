@@ -28,10 +28,26 @@ import numpy as np
 
 from . import _highs
 
-__all__ = ["INT_TOL", "Outcome", "Search"]
+__all__ = ["INT_TOL", "Outcome", "Search", "within_gap"]
 
 #: Integrality tolerance (HiGHS's ``mip_feasibility_tolerance``).
 INT_TOL = 1e-6
+
+
+def within_gap(value: float, bound: float, gap: float) -> bool:
+    """Whether ``value`` is proven within the relative ``gap`` by the lower ``bound`` (HiGHS's
+    ``mip_rel_gap`` rule: ``value - bound <= gap * |value|``; False for an infinite ``value``).
+
+    Parameters
+    ----------
+    value : float
+        An incumbent's objective.
+    bound : float
+        A lower bound on the optimum.
+    gap : float
+        The relative gap.
+    """
+    return bool(np.isfinite(value)) and value - bound <= gap * max(abs(value), 1e-9)
 
 
 @dataclass
@@ -188,8 +204,8 @@ class Search:
         if self._root_x is None:
             return Outcome("failed", None, np.inf, -np.inf, self.nodes, None)
 
-        def closed(v: float) -> bool:  # within the gap of the incumbent (HiGHS's relative rule)
-            return bool(np.isfinite(self.best)) and v >= self.best - gap * max(abs(self.best), 1e-9)
+        def closed(v: float) -> bool:  # a node's bound proves the incumbent within the gap
+            return within_gap(self.best, v, gap)
 
         pruned = np.inf  # the least LP value of the nodes pruned by the gap
         heap: list = []

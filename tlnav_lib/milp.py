@@ -1672,7 +1672,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
         # (warm_start) its solution of this very MILP (every column given, no completion LP)
         _, lp, start_vals, (fixed_J, fixed_values, fixed_status) = hit
         previous = isinstance(start_vals, np.ndarray)
-        if previous and lp is not None and fixed_J - lp <= settings.mip_gap * max(abs(fixed_J), 1e-9):
+        if previous and lp is not None and _bnb.within_gap(fixed_J, lp, settings.mip_gap):
             # the preview's LP with the previous boxes is within the gap already: proven, no MILP
             for v, value in fixed_values.items():
                 v.value = value
@@ -1807,17 +1807,22 @@ def _complete_start(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, s
     again), or {} where the start admits no solution (HiGHS would drop it). Measured on the
     Complex map: 0.19 s of MILP solve become one 0.06 s LP (issue 10).
     """
-    if any(v.attributes["boolean"] and v is not built.z and v is not built.zg for v in built.problem.variables()):
+    if not _only_box_binaries(built):
         return False, start  # a timed spec's binaries: fixing z and zg alone does not fix every binary
     st, s_s = comp.solve(opts, fix=start)
     ctx.timings["solve_s"] += s_s
     if st != cp.OPTIMAL or built.x.value is None or comp.col_value is None:
         return False, {}
-    val = float(built.problem.value)
-    if val - lp <= ctx.settings.mip_gap * max(abs(val), 1e-9):
+    if _bnb.within_gap(float(built.problem.value), lp, ctx.settings.mip_gap):
         built.proven_bound = lp
         return True, start
     return False, comp.col_value.copy()
+
+
+def _only_box_binaries(built: _Built) -> bool:
+    """Whether the box choices ``z`` and goal samples ``zg`` are all the problem's binaries (a timed
+    spec adds others), so that fixing them leaves an LP."""
+    return not any(v.attributes["boolean"] and v is not built.z and v is not built.zg for v in built.problem.variables())
 
 
 def _warm_start(built: _Built, warm) -> dict:
@@ -1856,8 +1861,7 @@ def _better_of_chain(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, 
     boxes, so the cheaper one is kept. Only reached at a time limit: an optimal solve is unchanged.
     The MILP's solver statistics (its proven bound) are kept either way.
     """
-    if chain is None or built.z is None or any(
-            v.attributes["boolean"] and v is not built.z and v is not built.zg for v in built.problem.variables()):
+    if chain is None or built.z is None or not _only_box_binaries(built):
         return val  # a timed spec's binaries: fixing z alone would relax them
     saved = [(v, v.value) for v in built.problem.variables()]
     stats = built.problem.solver_stats
