@@ -289,3 +289,99 @@ def test_a_milp_above_the_binary_limit_goes_to_highs(monkeypatch):
     tight = _solve(sc, ref, goals, mip_gap=1e-6, mip_start=False, branch_and_bound=False)
     assert res.mip_bound is not None and res.mip_bound <= tight.J + 1e-6
     assert res.J <= tight.J * (1 + 1e-2) + 1e-6
+
+
+# ---- the search's branching rule and its row-to-bound presolve ------------------------------------
+def _box_choice_program(seed: int, k: int = 4):
+    """``k`` points, each in one of 3 boxes (big-M, one "choose one" row per point), each drawn to a
+    target outside the boxes (cost |y - target|_1), with a chain y_{i+1} - y_i in [-3, 3]^2 and
+    plain per-coordinate bounds written as constraints (rows with one coefficient)."""
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(0, 6, (k, 3, 2))
+    hi = lo + rng.uniform(1, 3, (k, 3, 2))
+    M = 20.0
+    y = cp.Variable((k, 2))
+    z = cp.Variable((k, 3), boolean=True)
+    target = rng.uniform(-2, 10, (k, 2))
+    cons = [cp.sum(z, axis=1) == 1, y >= -1, y <= 11, cp.abs(y[1:] - y[:-1]) <= 3]
+    for j in range(3):
+        zj = cp.reshape(z[:, j], (k, 1), order="F")
+        cons += [y >= lo[:, j] - M * (1 - zj), y <= hi[:, j] + M * (1 - zj)]
+    prob = cp.Problem(cp.Minimize(cp.sum(cp.abs(y - target))), cons)
+    return prob, y, z, (lo, hi, target)
+
+
+def _enumerated_optimum(lo, hi, target) -> float:
+    """The optimum by enumeration of the 3^k box choices: one LP each (HiGHS through cvxpy)."""
+    k = len(target)
+    best = np.inf
+    for pick in itertools.product(range(3), repeat=k):
+        y = cp.Variable((k, 2))
+        blo = np.array([lo[i, p] for i, p in enumerate(pick)])
+        bhi = np.array([hi[i, p] for i, p in enumerate(pick)])
+        p = cp.Problem(cp.Minimize(cp.sum(cp.abs(y - target))),
+                       [y >= blo, y <= bhi, y >= -1, y <= 11, cp.abs(y[1:] - y[:-1]) <= 3])
+        p.solve(solver=cp.HIGHS)
+        if p.status == cp.OPTIMAL:
+            best = min(best, float(p.value))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_search_against_enumeration_on_random_box_choices(seed):
+    """Disjunctive programs shaped like the tracking MILP (a box choice per point, chained points):
+    the search finds the enumerated optimum (gap 1e-6) and its bound is below it; it sees one
+    group per point; the rows with one coefficient went into column bounds (fewer rows) and the
+    root is the LP relaxation that cvxpy's own HiGHS solve of all the rows gives."""
+    prob, y, z, (lo, hi, target) = _box_choice_program(seed)
+    data, chain, inverse = prob.get_problem_data(cp.HIGHS)
+    truth = _enumerated_optimum(lo, hi, target)
+    zr = cp.Variable(z.shape)
+    lp = cp.Problem(cp.Minimize(cp.sum(cp.abs(y - target))),
+                    [cp.sum(zr, axis=1) == 1, zr >= 0, zr <= 1, y >= -1, y <= 11, cp.abs(y[1:] - y[:-1]) <= 3]
+                    + [c for j in range(3) for c in (y >= lo[:, j] - 20.0 * (1 - cp.reshape(zr[:, j], (len(target), 1), order="F")),
+                                                     y <= hi[:, j] + 20.0 * (1 - cp.reshape(zr[:, j], (len(target), 1), order="F")))])
+    lp.solve(solver=cp.HIGHS)
+    with milp._highs_session():  # HiGHS's thread pool as the tracker leaves it (cvxpy's solves above set it)
+        search = _bnb.Search(data, 30.0)
+        st, _ = search.root()
+        out = search.run(1e-6, float("inf"), 10_000)
+    assert len(np.unique(search._group)) == len(target)
+    assert search.h.getNumRow() < data[cp.settings.A].shape[0]
+    assert st == "optimal" and search.root_value == pytest.approx(lp.value, abs=1e-6)
+    assert out.status == "optimal"
+    assert out.bound <= truth + 1e-6
+    assert out.value == pytest.approx(truth, abs=1e-5)
+    zb = out.x[search.bools]
+    assert set(np.unique(zb)) <= {0.0, 1.0}
+    assert np.all(zb.reshape(3, -1).sum(axis=0) == 1)  # one box per point (cvxpy's column order: F)
+
+
+def test_branching_goes_where_the_fractional_choice_matters():
+    """Two points with a half-and-half box choice each: the first lies in the overlap of its boxes
+    (its choice costs nothing), the second between its boxes, 1 m outside either. The search
+    branches on the second point's choice, where most-fractional branching sees a tie; with the
+    second point also in an overlap it falls back to the most fractional binary."""
+    y = cp.Variable((2, 2))
+    z = cp.Variable((2, 2), boolean=True)
+    lo = np.array([[[0, 0], [1, 0]], [[0, 0], [3, 0]]], float)  # [point, box, coordinate]
+    hi = np.array([[[2, 1], [3, 1]], [[1, 1], [4, 1]]], float)
+    cons = [cp.sum(z, axis=1) == 1]
+    for j in range(2):
+        zj = cp.reshape(z[:, j], (2, 1), order="F")
+        cons += [y >= lo[:, j] - 10 * (1 - zj), y <= hi[:, j] + 10 * (1 - zj)]
+    prob = cp.Problem(cp.Minimize(cp.sum(y)), cons)
+    data, _, _ = prob.get_problem_data(cp.HIGHS)
+    col = data[cp.settings.PARAM_PROB].var_id_to_col
+    search = _bnb.Search(data, 30.0)
+
+    def branch(points, frac):
+        x = np.zeros(data[cp.settings.A].shape[1])
+        x[col[y.id] : col[y.id] + 4] = np.ravel(points, order="F")
+        x[col[z.id] : col[z.id] + 4] = np.ravel(frac, order="F")
+        j = search.bools[search.branch_on(x)]
+        return (j - col[z.id]) % 2  # the point (row of z, F order) whose binary it is
+
+    half = np.full((2, 2), 0.5)
+    assert branch([[1.5, 0.5], [2.0, 0.5]], half) == 1  # point 2 is 1 m from both its boxes
+    assert branch([[2.0, 0.5], [0.5, 0.5]], [[0.5, 0.5], [0.9, 0.1]]) == 0  # no cost anywhere: most fractional

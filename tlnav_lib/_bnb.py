@@ -7,7 +7,10 @@ the Berlin street map) for a proof that a handful of branchings give. Here the r
 :class:`highspy.Highs` LP, solved once from scratch; every node changes the binaries' bounds and
 re-solves it with the dual simplex from the basis it has (no presolve, so the basis is kept).
 
-Best-first search, branching on the most fractional binary. A node is pruned when its LP bound is
+Best-first search, branching where the LP solution is farthest from every integral choice of one
+group of binaries (:meth:`Search.branch_on`: the segment whose points lie farthest outside the
+nearest box offered; the corridor's overlaps, where a fractional choice costs nothing, are left
+alone). Rows with one coefficient on a continuous column are given to HiGHS as column bounds. A node is pruned when its LP bound is
 within the relative ``gap`` of the incumbent (HiGHS's ``mip_rel_gap`` rule, on the same objective:
 cvxpy's constant offset excluded); the proven bound is the least LP value of the open and
 gap-pruned nodes. The search gives up after ``max_nodes`` nodes or at the deadline, or when an LP
@@ -94,32 +97,122 @@ class Search:
         h.setOptionValue("time_limit", float(time_limit_s))
         inf = h.inf
         dims = dims_to_solver_dict(data[s.DIMS])
-        A = data[s.A].tocsc()
         eq, leq = dims[s.EQ_DIM], dims[s.LEQ_DIM]
+        if len(data[s.INT_IDX]):
+            raise ValueError("general integer variables: this search handles binaries only")
+        n = data[s.A].shape[1]
+        lb, ub = data[s.LOWER_BOUNDS], data[s.UPPER_BOUNDS]
+        self.lower = np.full(n, -inf) if lb is None else np.array(lb, float)
+        self.upper = np.full(n, inf) if ub is None else np.array(ub, float)
+        self.bools = np.asarray(list(data[s.BOOL_IDX]), dtype=np.int32)
+        self.lower[self.bools] = np.maximum(self.lower[self.bools], 0.0)
+        self.upper[self.bools] = np.minimum(self.upper[self.bools], 1.0)
+        A0 = data[s.A].tocsr()
+        self._branching_data(A0, np.asarray(data[s.B], float), eq)
+        A, row_lo, row_up = self._singletons_to_bounds(A0, np.concatenate([data[s.B][:eq], np.full(leq, -inf)]),
+                                                       np.asarray(data[s.B], float))
         model = hp.HighsModel()
         lp = model.lp_
         lp.num_col_, lp.num_row_ = A.shape[1], A.shape[0]
         lp.offset_ = 0
         lp.col_cost_ = data[s.C]
-        lp.row_upper_ = data[s.B]
-        lp.row_lower_ = np.concatenate([data[s.B][:eq], np.full(leq, -inf)])
+        lp.row_lower_, lp.row_upper_ = row_lo, row_up
         lp.a_matrix_.format_ = hp.MatrixFormat.kColwise
         lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = A.indptr, A.indices, A.data
-        n = lp.num_col_
-        lb, ub = data[s.LOWER_BOUNDS], data[s.UPPER_BOUNDS]
-        self.lower = np.full(n, -inf) if lb is None else np.array(lb, float)
-        self.upper = np.full(n, inf) if ub is None else np.array(ub, float)
-        self.bools = np.asarray(list(data[s.BOOL_IDX]) + list(data[s.INT_IDX]), dtype=np.int32)
-        self.lower[self.bools] = np.maximum(self.lower[self.bools], 0.0)
-        self.upper[self.bools] = np.minimum(self.upper[self.bools], 1.0)
-        if len(data[s.INT_IDX]):
-            raise ValueError("general integer variables: this search handles binaries only")
         lp.col_lower_, lp.col_upper_ = self.lower, self.upper
         h.passModel(model)
         self.nodes = 0
         self.best_x: np.ndarray | None = None
         self.best = np.inf
         self.root_value = np.nan
+
+    def _singletons_to_bounds(self, A, row_lo: np.ndarray, row_up: np.ndarray):
+        """The rows with one coefficient, on a continuous column, as bounds of that column (exact:
+        ``lo <= a x <= up`` is ``lo/a <= x <= up/a`` for a > 0); returns the other rows (CSC) and their
+        sides. Cvxpy writes a box constraint on one coordinate as such a row; a bound costs the dual
+        simplex nothing, a row is one more basic variable in every iteration (a quarter of the
+        tracking MILP's rows, issue 10). Rows on binaries stay (a node fixes the binaries' bounds)."""
+        one = np.flatnonzero(np.diff(A.indptr) == 1)
+        col = A.indices[A.indptr[one]]
+        move = one[~np.isin(col, self.bools)]
+        col, a = A.indices[A.indptr[move]], A.data[A.indptr[move]]
+        move, col, a = move[a != 0], col[a != 0], a[a != 0]
+        lo = np.where(a > 0, row_lo[move], row_up[move]) / a
+        up = np.where(a > 0, row_up[move], row_lo[move]) / a
+        lower, upper = self.lower.copy(), self.upper.copy()
+        np.maximum.at(lower, col, lo)
+        np.minimum.at(upper, col, up)
+        if np.any(lower > upper + 1e-9):  # crossing: the rows stay, and HiGHS reports the LP infeasible
+            return A.tocsc(), row_lo, row_up
+        self.lower, self.upper = np.minimum(lower, upper), upper  # round-off (a fixed column's row)
+        keep = np.ones(A.shape[0], bool)
+        keep[move] = False
+        return A[keep].tocsc(), row_lo[keep], row_up[keep]
+
+    def _branching_data(self, A, b: np.ndarray, eq: int):
+        """What :meth:`branch_on` reads: the inequality rows ``A x <= b`` that hold a binary, and the
+        binaries' groups (the binaries of one "choose one" row ``z_1 + ... + z_m = 1``, the boxes of
+        one segment; a binary in no such row is a group of its own)."""
+        nb = len(self.bools)
+        rows = np.arange(eq, A.shape[0])
+        rows = rows[np.diff(A[:, self.bools].tocsr().indptr)[rows] > 0]
+        self._A_rows, self._b_rows = A[rows], b[rows]
+        Ab = self._A_rows[:, self.bools].tocsc()
+        self._nz_col = np.repeat(np.arange(nb), np.diff(Ab.indptr))
+        self._nz_row, self._nz_val = Ab.indices, Ab.data
+        E = A[:eq]
+        nnz = np.diff(E.indptr)
+        nnz_bool = np.diff(E[:, self.bools].tocsr().indptr)
+        first = np.minimum(E.indptr[:-1], max(E.nnz - 1, 0))
+        same = np.ones(eq, bool)
+        if E.nnz:
+            lo, hi = np.minimum.reduceat(E.data, first), np.maximum.reduceat(E.data, first)
+            same = (lo == hi) & (b[:eq] == lo)
+        choose_one = np.flatnonzero((nnz > 1) & (nnz_bool == nnz) & same)
+        group = np.full(A.shape[1], -1)
+        Ec = E[choose_one]
+        group[Ec.indices] = np.repeat(choose_one, np.diff(Ec.indptr))
+        group = group[self.bools]
+        alone = group < 0
+        group[alone] = A.shape[0] + np.flatnonzero(alone)
+        self._group = np.unique(group, return_inverse=True)[1]
+
+    def branch_on(self, x: np.ndarray) -> int:
+        """The binary to branch on at a node whose LP solution is ``x`` (one with a fractional binary).
+
+        For each binary, how far its rows are violated if it alone is set to 1 (for a box choice:
+        how far the segment's points lie outside that box, in metres); a group's score is the
+        least of its binaries' (how far the points are from the nearest box offered). The group
+        that scores highest, among those holding a fractional binary, is branched on, at its
+        fractional binary of largest value; with every score 0 (the points lie where the choice
+        does not matter), the most fractional binary. Measured on the 91 windows of 24 street and
+        game map tasks (issue 10), this needs a quarter of the nodes of most-fractional branching
+        (2234 against 8684 to a proof within 1 %): a fractional choice whose points lie in the
+        overlap of its boxes costs nothing and its branches do not move the bound.
+
+        Parameters
+        ----------
+        x : ndarray
+            Every column's value.
+        """
+        zb = x[self.bools]
+        frac = np.abs(zb - np.round(zb))
+        fractional = frac > INT_TOL
+        act = self._A_rows @ x - self._b_rows
+        v = np.maximum(act[self._nz_row] + self._nz_val * (1.0 - zb[self._nz_col]), 0.0)
+        v1 = np.zeros(len(zb))
+        np.maximum.at(v1, self._nz_col, v)
+        ng = int(self._group.max(initial=-1)) + 1
+        score = np.full(ng, np.inf)
+        np.minimum.at(score, self._group, v1)
+        open_group = np.zeros(ng, bool)
+        open_group[self._group[fractional]] = True
+        score = np.where(open_group, score, -1.0)
+        g = int(np.argmax(score))
+        if score[g] <= INT_TOL:
+            return int(np.argmax(frac))
+        members = np.flatnonzero((self._group == g) & fractional)
+        return int(members[np.argmax(zb[members])])
 
     @contextlib.contextmanager
     def running(self) -> Iterator[None]:
@@ -223,7 +316,7 @@ class Search:
             if closed(v):
                 pruned = min(pruned, v)
                 return
-            heapq.heappush(heap, (v, count, lo, up, int(np.argmax(frac)), x))
+            heapq.heappush(heap, (v, count, lo, up, self.branch_on(x), x))
             count += 1
 
         push(self.root_value, lo0, up0, self._root_x)
