@@ -94,6 +94,9 @@ class Search:
         h.setOptionValue("output_flag", False)
         h.setOptionValue("presolve", "off")  # a presolved LP would not keep its basis between nodes
         h.setOptionValue("threads", 1)
+        # Dantzig pricing: a node starts from its parent's basis (setBasis), where the dual steepest
+        # edge weights would be computed again at every node (measured: 2.5 against 4-6 ms a node)
+        h.setOptionValue("simplex_dual_edge_weight_strategy", 0)
         h.setOptionValue("time_limit", float(time_limit_s))
         inf = h.inf
         dims = dims_to_solver_dict(data[s.DIMS])
@@ -124,6 +127,7 @@ class Search:
         self.nodes = 0
         self.best_x: np.ndarray | None = None
         self.best = np.inf
+        self._best_raw: dict | None = None
         self.root_value = np.nan
 
     def _singletons_to_bounds(self, A, row_lo: np.ndarray, row_up: np.ndarray):
@@ -227,9 +231,11 @@ class Search:
             yield
 
     # ---- one LP ---------------------------------------------------------------------------
-    def _solve(self, lo: np.ndarray, up: np.ndarray) -> tuple[str, float, np.ndarray | None]:
+    def _solve(self, lo: np.ndarray, up: np.ndarray, basis=None) -> tuple[str, float, np.ndarray | None]:
         hp, h = self._hp, self.h
         h.changeColsBounds(len(self.bools), self.bools, lo, up)
+        if basis is not None:  # the parent's optimal basis: one bound away from the child's optimum
+            h.setBasis(basis)
         token = _highs._TOKEN.get()
         if token is not None:  # stopped between two LPs, or during this one: the search was interrupted
             token.check("kInterrupt" if self.nodes else None)
@@ -254,7 +260,9 @@ class Search:
         t0 = time.perf_counter()
         st, val, x = self._solve(self.lower[self.bools], self.upper[self.bools])
         self.root_value, self._root_x = val, x
-        return st, (self._raw(t0) if st == "optimal" else None)
+        self._root_basis = self.h.getBasis() if st == "optimal" else None
+        self._root_raw = self._raw(t0) if st == "optimal" else None
+        return st, self._root_raw
 
     def try_incumbent(self, zb: np.ndarray) -> float:
         """The LP with every binary fixed at ``zb``: kept as the incumbent if it is better.
@@ -270,11 +278,21 @@ class Search:
             The LP's optimum (inf: those binaries admit no solution).
         """
         zb = np.round(np.clip(zb, 0.0, 1.0))
+        t0 = time.perf_counter()
         st, val, x = self._solve(zb, zb)
         if st == "optimal" and x is not None and val < self.best:
-            x[self.bools] = zb
-            self.best, self.best_x = val, x
+            self._keep(val, x, zb, self._raw(t0))
         return val if st == "optimal" else np.inf
+
+    def _keep(self, val: float, x: np.ndarray, zb: np.ndarray, raw: dict):
+        """An LP's solution ``x`` (value ``val``, binaries integral at ``zb``) is the new incumbent:
+        kept with that LP's HiGHS results ``raw`` (its binaries made exactly 0/1), so that no LP is
+        solved again for them."""
+        x = x.copy()
+        x[self.bools] = zb
+        self.best, self.best_x = val, x
+        raw["solution"].col_value = x.tolist()
+        self._best_raw = raw
 
     # ---- the search -----------------------------------------------------------------------
     def run(self, gap: float, deadline: float, max_nodes: int) -> Outcome:
@@ -304,25 +322,24 @@ class Search:
         heap: list = []
         count = 0
 
-        def push(v, lo, up, x):
+        def push(v, lo, up, x, basis, raw):
             nonlocal count, pruned
             zb = x[self.bools]
             frac = np.abs(zb - np.round(zb))
             if frac.max(initial=0.0) <= INT_TOL:  # integral: a new incumbent (its own optimum)
                 if v < self.best:
-                    self.best, self.best_x = v, x.copy()
-                    self.best_x[self.bools] = np.round(zb)
+                    self._keep(v, x, np.round(zb), raw if raw is not None else self._raw(time.perf_counter()))
                 return
             if closed(v):
                 pruned = min(pruned, v)
                 return
-            heapq.heappush(heap, (v, count, lo, up, self.branch_on(x), x))
+            heapq.heappush(heap, (v, count, lo, up, self.branch_on(x), x, basis))
             count += 1
 
-        push(self.root_value, lo0, up0, self._root_x)
+        push(self.root_value, lo0, up0, self._root_x, self._root_basis, self._root_raw)
         status = "optimal"
         while heap:
-            v, _, lo, up, j, x = heap[0]
+            v, _, lo, up, j, x, basis = heap[0]
             if closed(v):
                 break  # every open node is within the gap: proven
             if self.nodes >= max_nodes or time.perf_counter() > deadline:
@@ -333,22 +350,13 @@ class Search:
             for side in (first, 1.0 - first):
                 lo2, up2 = lo.copy(), up.copy()
                 lo2[j] = up2[j] = side
-                st, v2, x2 = self._solve(lo2, up2)
+                st, v2, x2 = self._solve(lo2, up2, basis)
                 if st == "failed":
                     return Outcome("failed", self.best_x, self.best, -np.inf, self.nodes, None)
                 if st == "optimal" and x2 is not None:
-                    push(v2, lo2, up2, x2)
+                    push(v2, lo2, up2, x2, self.h.getBasis(), None)  # None: this LP's results, if kept
         bound = min([n[0] for n in heap] + [pruned, self.best])
         if status == "optimal" and self.best_x is None:
             return Outcome("infeasible", None, np.inf, np.inf, self.nodes, None)
-        raw = None
-        if status == "optimal" and self.best_x is not None:
-            zb = self.best_x[self.bools]
-            t0 = time.perf_counter()
-            st, val, x = self._solve(zb, zb)  # the incumbent's LP once more: its values and HiGHS's info
-            if st != "optimal" or x is None:
-                return Outcome("failed", self.best_x, self.best, bound, self.nodes, None)
-            x[self.bools] = zb
-            self.best_x, raw = x, self._raw(t0)
-            bound = min(bound, val)
+        raw = self._best_raw if status == "optimal" else None
         return Outcome(status, self.best_x, self.best, bound, self.nodes, raw)
