@@ -180,9 +180,9 @@ def test_cancel_from_another_thread_stops_our_branch_and_bound(monkeypatch):
 
     real = _bnb.Search._solve
 
-    def slow(self, lo, up):
+    def slow(self, lo, up, basis=None):
         time.sleep(0.02)
-        return real(self, lo, up)
+        return real(self, lo, up, basis)
 
     monkeypatch.setattr(_bnb.Search, "_solve", slow)
     out, token, started = _cancel_berlin(MilpSettings(), 2, 0.05)

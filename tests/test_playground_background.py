@@ -215,9 +215,9 @@ def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(a
 
     real_lp = _bnb.Search._solve
 
-    def slow(self, lo, up):
+    def slow(self, lo, up, basis=None):
         time.sleep(0.02)
-        return real_lp(self, lo, up)
+        return real_lp(self, lo, up, basis)
 
     monkeypatch.setattr(_bnb.Search, "_solve", slow)
 

@@ -849,6 +849,7 @@ class _Builder:
         self.lo = np.full((H + 1, 2), -np.inf)
         self.hi = np.full((H + 1, 2), np.inf)
         self.cons: list = []
+        self._rows: list = []  # linear rows on vec(x) and z, one constraint in the end (_add_rows)
         self.nbin = 0
         # the Bézier control point y_k + v_k dt/2 of every ZOH arc, as x_k @ C
         self.C = np.array([[1.0, 0.0], [0.0, 1.0], [self.dt / 2, 0.0], [0.0, self.dt / 2]])
@@ -890,6 +891,7 @@ class _Builder:
             self.add_safe_boxes()
         self.add_goal_visits()
         self.add_timed_spec()
+        self._emit_rows()
         self.add_objective()
         problem = cp.Problem(cp.Minimize(self.objective), self.cons)
         return _Built(problem, self.x, self.u, self.z, self.zg, self.pair_seg, self.pair_box, self.choice_of_pair,
@@ -1009,14 +1011,49 @@ class _Builder:
         lab = self.win.labels
         if lab is None or self.H == 0:
             return
-        q = self.x[:-1] @ self.C
         for dim, (clo, chi) in enumerate(((0, 1), (2, 3))):
-            for col, sense in ((clo, 1), (chi, -1)):
+            for col, sense in ((clo, 1.0), (chi, -1.0)):
                 bound = lab.control[:, col]
                 rows = np.flatnonzero(np.isfinite(bound))
-                if len(rows):
-                    e = q[rows, dim]
-                    self.cons.append(e >= bound[rows] if sense > 0 else e <= bound[rows])
+                if len(rows):  # sense * q >= sense * bound
+                    self._add_rows(-sense * self._control_rows(rows, dim), -sense * bound[rows])
+
+    # ---- linear rows on the states, stacked into one constraint ---------------------------------
+    def _sample_rows(self, k: np.ndarray, dim: int) -> sp.csr_matrix:
+        """Rows selecting coordinate ``dim`` of samples ``k`` from ``vec(x)`` (column-major, as cvxpy)."""
+        n1 = self.H + 1
+        return sp.csr_matrix((np.ones(len(k)), (np.arange(len(k)), k + dim * n1)), shape=(len(k), 4 * n1))
+
+    def _control_rows(self, k: np.ndarray, dim: int) -> sp.csr_matrix:
+        """Rows giving coordinate ``dim`` of the Bézier control points ``y_k + v_k dt/2`` (``x_k @ C``)."""
+        n1, m = self.H + 1, len(k)
+        r = np.arange(m)
+        return sp.csr_matrix((np.r_[np.ones(m), np.full(m, self.dt / 2)], (np.r_[r, r], np.r_[k + dim * n1, k + (2 + dim) * n1])),
+                             shape=(m, 4 * n1))
+
+    def _add_rows(self, Mx, rhs, Mz=None, shrink: float = 0.0):
+        """Rows ``Mx vec(x) + Mz z <= rhs + shrink * self.shrink`` (``shrink``: the coefficient of a
+        kept problem's margin Parameter), emitted as one cvxpy constraint by :meth:`_emit_rows`:
+        cvxpy's compilation costs about 1.5 ms per constraint, whatever its size (issue 10)."""
+        self._rows.append((sp.csr_matrix(Mx), Mz, np.ravel(rhs).astype(float), float(shrink)))
+
+    def _emit_rows(self):
+        if not self._rows:
+            return
+        Mx = sp.vstack([r[0] for r in self._rows], format="csr")
+        rhs = np.concatenate([r[2] for r in self._rows])
+        expr = Mx @ cp.vec(self.x, order="F")
+        if self.z is not None:
+            nz = self.z.size
+            Mz = sp.vstack([r[1] if r[1] is not None else sp.csr_matrix((r[0].shape[0], nz)) for r in self._rows], format="csr")
+            if Mz.nnz:
+                expr = expr + Mz @ self.z
+        coef = np.concatenate([np.full(r[0].shape[0], r[3]) for r in self._rows])
+        if self.shrink is not None and np.any(coef):
+            self.cons.append(expr <= rhs + coef * self.shrink)
+        else:
+            self.cons.append(expr <= rhs)
+        self._rows = []
 
     def _box_numbers(self) -> dict:
         """The (segment, candidate box) pairs and the numbers of their constraints.
@@ -1077,27 +1114,23 @@ class _Builder:
     def add_safe_boxes(self):
         """Each segment's samples (and Bézier control point) in one of its candidate boxes."""
         s, H = self.settings, self.H
-        x, pos = self.x, self.pos
         num = self._box_numbers()
         self.kept.update(num)
-        if self.shrink is not None:  # box lower sides move up with the margin, upper sides down
-            num = {k: v if k.startswith("m_") else v + (1.0 if "_lo" in k else -1.0) * self.shrink for k, v in num.items()}
+        # a kept problem's box sides move with its margin Parameter: lower sides up, upper sides down
+        # (the rows' ``shrink`` coefficient, :meth:`_add_rows`; the elastic mode keeps none)
         self.box_data = num
         pair_seg, counts, choice = self.pair_seg, self.counts, self.choice
         P = len(pair_seg)
         nz = int(choice.sum())
         self.nbin += nz
-        rows = np.arange(P)
-        S0 = sp.csr_matrix((np.ones(P), (rows, pair_seg)), shape=(P, H + 1))
-        S1 = sp.csr_matrix((np.ones(P), (rows, pair_seg + 1)), shape=(P, H + 1))
-        pts = [S0 @ pos, S1 @ pos]
-        if s.continuous_safety:
-            pts.append(S0 @ (x @ self.C))
+        if s.continuous_safety and not self.elastic:
             # the control point lies in its segment's hull: valid, and it bounds the big-M
-            if not self.elastic:
-                q = x[:-1] @ self.C
-                first = 1 if self.free_start else 0
-                self.cons += [q[first:] >= self.box_data["ctl_lo"], q[first:] <= self.box_data["ctl_hi"]]
+            first = 1 if self.free_start else 0
+            k = np.arange(first, H)
+            for dim in range(2):
+                Q = self._control_rows(k, dim)
+                self._add_rows(-Q, -self.box_data["ctl_lo"][:, dim], shrink=-1.0)  # q >= lo + shrink
+                self._add_rows(Q, self.box_data["ctl_hi"][:, dim], shrink=-1.0)  # q <= hi - shrink
         self.zpair = None
         if nz:
             self.z = z = cp.Variable(nz, name="z", boolean=True)
@@ -1108,27 +1141,49 @@ class _Builder:
         if nz and s.formulation == "hull" and not self.elastic:
             self._boxes_hull(choice, counts)
         else:
-            self._boxes_bigm(pts, choice, nz)
+            self._boxes_bigm(nz)
 
-    def _boxes_bigm(self, pts, choice, nz):
+    def _boxes_bigm(self, nz: int):
         """Big-M with tight per-box constants: ``bl - m_lo (1 - z) <= point <= bh + m_hi (1 - z)``."""
         pair_seg, d = self.pair_seg, self.box_data
         samples = [pair_seg, pair_seg + 1, pair_seg]
-        for which, e in enumerate(pts):
+        npt = 3 if self.settings.continuous_safety else 2
+        if self.elastic:  # the diagnosis's slacks, on cvxpy expressions
+            P, H, x = len(pair_seg), self.H, self.x
+            S0 = sp.csr_matrix((np.ones(P), (np.arange(P), pair_seg)), shape=(P, H + 1))
+            S1 = sp.csr_matrix((np.ones(P), (np.arange(P), pair_seg + 1)), shape=(P, H + 1))
+            pts = [S0 @ self.pos, S1 @ self.pos, S0 @ (x @ self.C)][:npt]
+            for which, e in enumerate(pts):
+                rows = self.rows_of[which]
+                if not len(rows):
+                    continue
+                lo, hi = e, e
+                if nz:
+                    lo = e - cp.multiply(d["m_lo"], self.zpair)
+                    hi = e + cp.multiply(d["m_hi"], self.zpair)
+                if len(rows) < len(pair_seg):
+                    lo, hi = lo[rows], hi[rows]
+                assert self.slack is not None  # the elastic mode's
+                sl = cp.reshape(self.slack[samples[which][rows]], (len(rows), 1), order="F")
+                self.cons += [lo + sl >= d[f"rhs_lo{which}"], hi - sl <= d[f"rhs_hi{which}"]]
+            return
+        # rows on vec(x) and z, stacked with the other linear rows into one constraint
+        cop = self.choice_of_pair
+        for which in range(npt):
             rows = self.rows_of[which]
             if not len(rows):
                 continue
-            lo, hi = e, e
-            if nz:  # written with the constant on the right: a Parameter there keeps DPP cheap
-                lo = e - cp.multiply(d["m_lo"], self.zpair)
-                hi = e + cp.multiply(d["m_hi"], self.zpair)
-            if len(rows) < len(pair_seg):
-                lo, hi = lo[rows], hi[rows]
-            if self.elastic:
-                sl = cp.reshape(self.slack[samples[which][rows]], (len(rows), 1), order="F")
-                self.cons += [lo + sl >= d[f"rhs_lo{which}"], hi - sl <= d[f"rhs_hi{which}"]]
-            else:
-                self.cons += [lo >= d[f"rhs_lo{which}"], hi <= d[f"rhs_hi{which}"]]
+            k = samples[which][rows]
+            has_z = cop[rows] >= 0
+            for dim in range(2):
+                P = self._control_rows(k, dim) if which == 2 else self._sample_rows(k, dim)
+                Mlo = Mhi = None
+                if nz:
+                    r, zc = np.flatnonzero(has_z), cop[rows][has_z]
+                    Mlo = sp.csr_matrix((d["m_lo"][rows][has_z, dim], (r, zc)), shape=(len(rows), nz))
+                    Mhi = sp.csr_matrix((d["m_hi"][rows][has_z, dim], (r, zc)), shape=(len(rows), nz))
+                self._add_rows(-P, -d[f"rhs_lo{which}"][:, dim], Mlo, shrink=-1.0)  # point - m_lo z >= rhs_lo + shrink
+                self._add_rows(P, d[f"rhs_hi{which}"][:, dim], Mhi, shrink=-1.0)  # point + m_hi z <= rhs_hi - shrink
 
     def _boxes_hull(self, choice, counts):
         """Disaggregated (convex-hull) form: each point of a choice segment is the sum of one copy per
