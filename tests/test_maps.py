@@ -58,6 +58,21 @@ def test_signed_distance_matches_brute_force(occ, s, seed):
     np.testing.assert_allclose(got, want, atol=1e-9)
 
 
+@settings(max_examples=40, deadline=None)
+@given(occ=grids, s=st.sampled_from([0.5, 1.0]), seed=st.integers(0, 2**31 - 1))
+def test_centre_distances_on_demand_are_the_field_at_those_cells(occ, s, seed):
+    """``centre_distance`` (cells computed when first asked for) against brute force at the cell
+    centres, over three calls that share cells, and equal to the whole field once that exists."""
+    m = GridMap(occ, s)
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        cells = np.stack([rng.integers(0, m.nx, 12), rng.integers(0, m.ny, 12)], axis=1)
+        want = [brute_signed_distance(occ, s, m.cell_center(i, j)) for i, j in cells]
+        np.testing.assert_allclose(m.centre_distance(cells), want, atol=1e-9)
+    assert "field" not in m._cache  # the whole field was not computed for it
+    np.testing.assert_array_equal(m.centre_distance(cells), m.distance_field()[cells[:, 0], cells[:, 1]])
+
+
 @settings(max_examples=60, deadline=None)
 @given(occ=grids, radius=st.floats(0.0, 3.0), s=st.sampled_from([0.5, 1.0]))
 def test_inflation_is_a_euclidean_disc(occ, radius, s):

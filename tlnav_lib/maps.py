@@ -461,6 +461,35 @@ class GridMap:
             self._cache["field"] = f
         return self._cache["field"]
 
+    def centre_distance(self, cells: np.ndarray) -> np.ndarray:
+        """:meth:`distance_field` at ``cells`` ``(K, 2)`` (valid ``(i, j)``), computed only for the cells
+        asked for and kept for the next call: the spec check of a trajectory needs a few thousand
+        of a street map's 65,536 cells, whose whole field takes 1.9 s (issue 10).
+
+        Parameters
+        ----------
+        cells : ndarray of int, shape (K, 2)
+            Cell indices ``(i, j)`` on the map.
+
+        Returns
+        -------
+        ndarray, shape (K,)
+            Metres, as :meth:`signed_distance` at the cells' centres.
+        """
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        if "field" in self._cache:
+            return self._cache["field"][cells[:, 0], cells[:, 1]]
+        part = self._cache.get("field_part")
+        if part is None:
+            part = self._cache["field_part"] = np.full((self.nx, self.ny), np.nan)
+        out = part[cells[:, 0], cells[:, 1]]
+        miss = np.isnan(out)
+        if miss.any():
+            new = np.unique(cells[miss], axis=0)
+            part[new[:, 0], new[:, 1]] = self.signed_distance(self.cell_centers(new))
+            out = part[cells[:, 0], cells[:, 1]]
+        return out
+
     def signed_distance(self, points: ArrayLike) -> np.ndarray:
         """Exact Euclidean signed distance from points to the walls, in metres.
 

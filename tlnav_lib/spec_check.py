@@ -250,7 +250,7 @@ def _crossings(p0, v, a, lo, hi, q0, w, b, olo, ohi, dt):
 def _obstacle_mask(grid_map: GridMap, pts: np.ndarray, rho_min: float) -> np.ndarray:
     """``signed_distance(p) < rho_min - 1e-9`` for points ``(N, 2)``, exact at every point.
 
-    The signed distance is 1-Lipschitz, so the cached field at the cell centre decides most
+    The signed distance is 1-Lipschitz, so the (cached) distance at the cell centre decides most
     points; only those within a cell's half-diagonal of the threshold are measured exactly.
     """
     threshold = rho_min - 1e-9
@@ -260,7 +260,7 @@ def _obstacle_mask(grid_map: GridMap, pts: np.ndarray, rho_min: float) -> np.nda
     cells = grid_map.cells_of(pts)
     centres = grid_map.cell_centers(cells)
     gap = np.hypot(*(pts - centres).T)
-    d_c = grid_map.distance_field()[cells[:, 0], cells[:, 1]]
+    d_c = grid_map.centre_distance(cells)
     sure_in = d_c + gap < threshold
     unsure = ~sure_in & (d_c - gap < threshold)
     out[sure_in] = True
