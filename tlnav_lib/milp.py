@@ -1791,13 +1791,14 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
 
 
 #: Nodes (LPs) of :func:`_branch_and_bound` before HiGHS's MILP takes over from its incumbent:
-#: a node costs about 5 ms, a HiGHS window 0.3-1.3 s. Measured (issue 10), the searches that
-#: finished needed 3-280 nodes, most under 100; with 100 instead of 400 Paris (3 goals) took
-#: 7.1 s instead of 10.8 s, and four street-map tasks 8.0 s instead of 6.9 s.
+#: a node costs about 2.5 ms, a HiGHS window 0.3-1.3 s. Measured (issue 10) on 91 windows of 24
+#: street and game map tasks, 86 finish within 100 nodes (median 10); on those 24 tasks a limit
+#: of 300 took 69.7 s against 70.6 s in all (some windows faster, others slower), so 100 stays.
 _BNB_MAX_NODES = 100
-#: Larger MILPs go to HiGHS's MILP at once: on the four-map run's single-window tasks with 96-190
-#: binaries, our search (no cuts) often needed more than 400 nodes (2-3 s) where HiGHS's root cuts
-#: closed the gap (issue 10); up to 96 (the paper's maps, every window of the street maps) it wins.
+#: Larger MILPs go to HiGHS's MILP at once: on single-window tasks with 111 and 134 binaries
+#: (ost003d), our search handing over to HiGHS after 100 nodes took 5.1 and 15.8 s where HiGHS's
+#: own MILP took 4.7 and 15.3 s (issue 10, with the search's geometric branching); up to 96
+#: binaries (the paper's maps, every window of the street maps) the search wins.
 _BNB_MAX_BINARIES = 96
 
 
