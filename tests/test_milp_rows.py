@@ -31,7 +31,8 @@ def _built_problems(sc, ref, goals, **settings) -> list:
     mp = pytest.MonkeyPatch()
     mp.setattr(milp._Compiled, "__init__", spy)
     try:
-        track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller, settings=MilpSettings(**settings))
+        track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
+              settings=MilpSettings(**settings))
     finally:
         mp.undo()
     return seen
@@ -74,7 +75,8 @@ def _relaxation_and_optimum(problem) -> tuple[float, float]:
 def test_the_stacked_rows_are_the_rows_written_one_by_one(case):
     sc = paper_scenario("simple")
     ref, goals = bfs_reference(sc, ["g1"])
-    settings = {} if case.startswith("simple, one") else dict(max_horizon_steps=40, window_steps_commit=30, lookahead_steps=10)
+    windows = dict(max_horizon_steps=40, window_steps_commit=30, lookahead_steps=10)
+    settings = {} if case.startswith("simple, one") else windows
     builts = _built_problems(sc, ref, goals, **settings)
     assert len(builts) == (1 if not settings else 3)
     assert (builts[0].shrink is not None) == (not settings)  # the kept problem moves its sides with the margin

@@ -336,11 +336,12 @@ def test_search_against_enumeration_on_random_box_choices(seed):
     prob, y, z, (lo, hi, target) = _box_choice_program(seed)
     data, chain, inverse = prob.get_problem_data(cp.HIGHS)
     truth = _enumerated_optimum(lo, hi, target)
-    zr = cp.Variable(z.shape)
-    lp = cp.Problem(cp.Minimize(cp.sum(cp.abs(y - target))),
-                    [cp.sum(zr, axis=1) == 1, zr >= 0, zr <= 1, y >= -1, y <= 11, cp.abs(y[1:] - y[:-1]) <= 3]
-                    + [c for j in range(3) for c in (y >= lo[:, j] - 20.0 * (1 - cp.reshape(zr[:, j], (len(target), 1), order="F")),
-                                                     y <= hi[:, j] + 20.0 * (1 - cp.reshape(zr[:, j], (len(target), 1), order="F")))])
+    zr = cp.Variable(z.shape)  # the relaxation, written out: z continuous in [0, 1]
+    cons = [cp.sum(zr, axis=1) == 1, zr >= 0, zr <= 1, y >= -1, y <= 11, cp.abs(y[1:] - y[:-1]) <= 3]
+    for j in range(3):
+        zj = cp.reshape(zr[:, j], (len(target), 1), order="F")
+        cons += [y >= lo[:, j] - 20.0 * (1 - zj), y <= hi[:, j] + 20.0 * (1 - zj)]
+    lp = cp.Problem(cp.Minimize(cp.sum(cp.abs(y - target))), cons)
     lp.solve(solver=cp.HIGHS)
     with milp._highs_session():  # HiGHS's thread pool as the tracker leaves it (cvxpy's solves above set it)
         search = _bnb.Search(data, 30.0)

@@ -10,7 +10,8 @@ re-solves it with the dual simplex from the basis it has (no presolve, so the ba
 Best-first search, branching where the LP solution is farthest from every integral choice of one
 group of binaries (:meth:`Search.branch_on`: the segment whose points lie farthest outside the
 nearest box offered; the corridor's overlaps, where a fractional choice costs nothing, are left
-alone). Rows with one coefficient on a continuous column are given to HiGHS as column bounds. A node is pruned when its LP bound is
+alone); a child starts from its parent's basis. Rows with one coefficient on a continuous column
+are given to HiGHS as column bounds. A node is pruned when its LP bound is
 within the relative ``gap`` of the incumbent (HiGHS's ``mip_rel_gap`` rule, on the same objective:
 cvxpy's constant offset excluded); the proven bound is the least LP value of the open and
 gap-pruned nodes. The search gives up after ``max_nodes`` nodes or at the deadline, or when an LP

@@ -1028,8 +1028,9 @@ class _Builder:
         """Rows giving coordinate ``dim`` of the Bézier control points ``y_k + v_k dt/2`` (``x_k @ C``)."""
         n1, m = self.H + 1, len(k)
         r = np.arange(m)
-        return sp.csr_matrix((np.r_[np.ones(m), np.full(m, self.dt / 2)], (np.r_[r, r], np.r_[k + dim * n1, k + (2 + dim) * n1])),
-                             shape=(m, 4 * n1))
+        vals = np.r_[np.ones(m), np.full(m, self.dt / 2)]
+        cols = np.r_[k + dim * n1, k + (2 + dim) * n1]
+        return sp.csr_matrix((vals, (np.r_[r, r], cols)), shape=(m, 4 * n1))
 
     def _add_rows(self, Mx, rhs, Mz=None, shrink: float = 0.0):
         """Rows ``Mx vec(x) + Mz z <= rhs + shrink * self.shrink`` (``shrink``: the coefficient of a
@@ -1045,7 +1046,8 @@ class _Builder:
         expr = Mx @ cp.vec(self.x, order="F")
         if self.z is not None:
             nz = self.z.size
-            Mz = sp.vstack([r[1] if r[1] is not None else sp.csr_matrix((r[0].shape[0], nz)) for r in self._rows], format="csr")
+            Mz = sp.vstack([r[1] if r[1] is not None else sp.csr_matrix((r[0].shape[0], nz)) for r in self._rows],
+                           format="csr")
             if Mz.nnz:
                 expr = expr + Mz @ self.z
         coef = np.concatenate([np.full(r[0].shape[0], r[3]) for r in self._rows])
