@@ -292,18 +292,21 @@ def test_a_milp_above_the_binary_limit_goes_to_highs(monkeypatch):
 
 
 # ---- the search's branching rule and its row-to-bound presolve ------------------------------------
-def _box_choice_program(seed: int, k: int = 4):
+def _box_choice_program(seed: int, k: int = 4, relax: bool = False):
     """``k`` points, each in one of 3 boxes (big-M, one "choose one" row per point), each drawn to a
     target outside the boxes (cost |y - target|_1), with a chain y_{i+1} - y_i in [-3, 3]^2 and
-    plain per-coordinate bounds written as constraints (rows with one coefficient)."""
+    plain per-coordinate bounds written as constraints (rows with one coefficient). ``relax``: its
+    LP relaxation (z continuous in [0, 1]), on the same data."""
     rng = np.random.default_rng(seed)
     lo = rng.uniform(0, 6, (k, 3, 2))
     hi = lo + rng.uniform(1, 3, (k, 3, 2))
     M = 20.0
     y = cp.Variable((k, 2))
-    z = cp.Variable((k, 3), boolean=True)
+    z = cp.Variable((k, 3), boolean=not relax)
     target = rng.uniform(-2, 10, (k, 2))
     cons = [cp.sum(z, axis=1) == 1, y >= -1, y <= 11, cp.abs(y[1:] - y[:-1]) <= 3]
+    if relax:
+        cons += [z >= 0, z <= 1]
     for j in range(3):
         zj = cp.reshape(z[:, j], (k, 1), order="F")
         cons += [y >= lo[:, j] - M * (1 - zj), y <= hi[:, j] + M * (1 - zj)]
@@ -336,12 +339,7 @@ def test_search_against_enumeration_on_random_box_choices(seed):
     prob, y, z, (lo, hi, target) = _box_choice_program(seed)
     data, chain, inverse = prob.get_problem_data(cp.HIGHS)
     truth = _enumerated_optimum(lo, hi, target)
-    zr = cp.Variable(z.shape)  # the relaxation, written out: z continuous in [0, 1]
-    cons = [cp.sum(zr, axis=1) == 1, zr >= 0, zr <= 1, y >= -1, y <= 11, cp.abs(y[1:] - y[:-1]) <= 3]
-    for j in range(3):
-        zj = cp.reshape(zr[:, j], (len(target), 1), order="F")
-        cons += [y >= lo[:, j] - 20.0 * (1 - zj), y <= hi[:, j] + 20.0 * (1 - zj)]
-    lp = cp.Problem(cp.Minimize(cp.sum(cp.abs(y - target))), cons)
+    lp = _box_choice_program(seed, relax=True)[0]
     lp.solve(solver=cp.HIGHS)
     with milp._highs_session():  # HiGHS's thread pool as the tracker leaves it (cvxpy's solves above set it)
         search = _bnb.Search(data, 30.0)

@@ -159,15 +159,16 @@ class Search:
         binaries' groups (the binaries of one "choose one" row ``z_1 + ... + z_m = 1``, the boxes of
         one segment; a binary in no such row is a group of its own)."""
         nb = len(self.bools)
+        B = A[:, self.bools].tocsr()  # the binaries' columns of every row
+        nnz_bool = np.diff(B.indptr)
         rows = np.arange(eq, A.shape[0])
-        rows = rows[np.diff(A[:, self.bools].tocsr().indptr)[rows] > 0]
+        rows = rows[nnz_bool[rows] > 0]
         self._A_rows, self._b_rows = A[rows], b[rows]
-        Ab = self._A_rows[:, self.bools].tocsc()
+        Ab = B[rows].tocsc()
         self._nz_col = np.repeat(np.arange(nb), np.diff(Ab.indptr))
         self._nz_row, self._nz_val = Ab.indices, Ab.data
         E = A[:eq]
-        nnz = np.diff(E.indptr)
-        nnz_bool = np.diff(E[:, self.bools].tocsr().indptr)
+        nnz, nnz_bool = np.diff(E.indptr), nnz_bool[:eq]
         first = np.minimum(E.indptr[:-1], max(E.nnz - 1, 0))
         same = np.ones(eq, bool)
         if E.nnz:
@@ -334,20 +335,20 @@ class Search:
             if closed(v):
                 pruned = min(pruned, v)
                 return
-            heapq.heappush(heap, (v, count, lo, up, self.branch_on(x), x, basis))
+            j = self.branch_on(x)
+            heapq.heappush(heap, (v, count, lo, up, j, float(np.round(x[self.bools[j]])), basis))
             count += 1
 
         push(self.root_value, lo0, up0, self._root_x, self._root_basis, self._root_raw)
         status = "optimal"
         while heap:
-            v, _, lo, up, j, x, basis = heap[0]
+            v, _, lo, up, j, first, basis = heap[0]
             if closed(v):
                 break  # every open node is within the gap: proven
             if self.nodes >= max_nodes or time.perf_counter() > deadline:
                 status = "limit"
                 break
             heapq.heappop(heap)
-            first = float(np.round(x[self.bools[j]]))
             for side in (first, 1.0 - first):
                 lo2, up2 = lo.copy(), up.copy()
                 lo2[j] = up2[j] = side

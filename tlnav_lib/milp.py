@@ -1016,18 +1016,16 @@ class _Builder:
                 bound = lab.control[:, col]
                 rows = np.flatnonzero(np.isfinite(bound))
                 if len(rows):  # sense * q >= sense * bound
-                    self._add_rows(-sense * self._control_rows(rows, dim), -sense * bound[rows])
+                    self._add_rows(-sense * self._point_rows(rows, dim, control=True), -sense * bound[rows])
 
     # ---- linear rows on the states, stacked into one constraint ---------------------------------
-    def _sample_rows(self, k: np.ndarray, dim: int) -> sp.csr_matrix:
-        """Rows selecting coordinate ``dim`` of samples ``k`` from ``vec(x)`` (column-major, as cvxpy)."""
-        n1 = self.H + 1
-        return sp.csr_matrix((np.ones(len(k)), (np.arange(len(k)), k + dim * n1)), shape=(len(k), 4 * n1))
-
-    def _control_rows(self, k: np.ndarray, dim: int) -> sp.csr_matrix:
-        """Rows giving coordinate ``dim`` of the Bézier control points ``y_k + v_k dt/2`` (``x_k @ C``)."""
+    def _point_rows(self, k: np.ndarray, dim: int, control: bool = False) -> sp.csr_matrix:
+        """Rows giving coordinate ``dim`` of samples ``k`` from ``vec(x)`` (column-major, as cvxpy), or
+        with ``control`` of their Bézier control points ``y_k + v_k dt/2`` (``x_k @ C``)."""
         n1, m = self.H + 1, len(k)
         r = np.arange(m)
+        if not control:
+            return sp.csr_matrix((np.ones(m), (r, k + dim * n1)), shape=(m, 4 * n1))
         vals = np.r_[np.ones(m), np.full(m, self.dt / 2)]
         cols = np.r_[k + dim * n1, k + (2 + dim) * n1]
         return sp.csr_matrix((vals, (np.r_[r, r], cols)), shape=(m, 4 * n1))
@@ -1130,7 +1128,7 @@ class _Builder:
             first = 1 if self.free_start else 0
             k = np.arange(first, H)
             for dim in range(2):
-                Q = self._control_rows(k, dim)
+                Q = self._point_rows(k, dim, control=True)
                 self._add_rows(-Q, -self.box_data["ctl_lo"][:, dim], shrink=-1.0)  # q >= lo + shrink
                 self._add_rows(Q, self.box_data["ctl_hi"][:, dim], shrink=-1.0)  # q <= hi - shrink
         self.zpair = None
@@ -1178,7 +1176,7 @@ class _Builder:
             k = samples[which][rows]
             has_z = cop[rows] >= 0
             for dim in range(2):
-                P = self._control_rows(k, dim) if which == 2 else self._sample_rows(k, dim)
+                P = self._point_rows(k, dim, control=which == 2)
                 Mlo = Mhi = None
                 if nz:
                     r, zc = np.flatnonzero(has_z), cop[rows][has_z]
