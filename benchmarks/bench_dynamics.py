@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from tlnav_lib import paper_scenario, pipeline
-from tlnav_lib.dynamics import simulate_unicycle
+from tlnav_lib.vehicle.dynamics import simulate_unicycle
 
 
 def timed(repeat, fn):

@@ -22,10 +22,10 @@ import time
 import numpy as np
 
 from tlnav_lib import Box, GridMap, Region, Scenario, build_transition_system, paper_scenario
-from tlnav_lib.scenario import data_path, scenario_from_dict
-from tlnav_lib.automata import translate
-from tlnav_lib.ltl import parse_ltl
-from tlnav_lib.product import plan_reference
+from tlnav_lib.world.scenario import data_path, scenario_from_dict
+from tlnav_lib.logic.automata import translate
+from tlnav_lib.logic.ltl import parse_ltl
+from tlnav_lib.planning.product import plan_reference
 
 
 def random_scenario(n: int, goals: int, seed: int = 0) -> Scenario:

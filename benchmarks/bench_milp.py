@@ -19,9 +19,9 @@ import networkx as nx
 import numpy as np
 
 from tlnav_lib import build_transition_system, paper_scenario
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.milp import MilpSettings, track
-from tlnav_lib.scenario import ControllerSettings
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.tracking.milp import MilpSettings, track
+from tlnav_lib.world.scenario import ControllerSettings
 
 
 def reference_for(sc, order):
@@ -29,7 +29,7 @@ def reference_for(sc, order):
     ts = build_transition_system(sc)
     t0 = time.perf_counter()
     try:
-        from tlnav_lib.product import plan_reference
+        from tlnav_lib.planning.product import plan_reference
 
         plan = plan_reference(ts, sc.alt_specs.get("ordered", sc.spec) if len(order) > 1 else sc.spec)
         goals = [(n, sc.regions[n].box, i) for n, i in plan.region_visits]

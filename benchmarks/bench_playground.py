@@ -21,7 +21,7 @@ Part 1c (``--supersede``): a plan superseded while its MILP runs (the playground
 a setting change 0.2 s into the first MILP solve), on Complex and Berlin (three goals, windows):
 seconds from the superseding request to the new plan starting in the worker and to its result,
 with ``interrupt=False`` (the running plan finishes first, as before) and ``interrupt=True``
-(its HiGHS solve is stopped: :mod:`tlnav_lib._highs`).
+(its HiGHS solve is stopped: :mod:`tlnav_lib.tracking.highs`).
 
 Part 2 (``--browser``): JupyterLab + headless Chromium on notebook 07 (the harness of
 ``tests/test_browser.py``), timed in the page: Plan click -> new plot on Complex, slider key press
@@ -46,8 +46,8 @@ import time
 from pathlib import Path
 
 from tlnav_lib.pipeline import run
-from tlnav_lib.playground import PlaygroundController
-from tlnav_lib.scenario import load_scenario, paper_scenario
+from tlnav_lib.apps.playground import PlaygroundController
+from tlnav_lib.world.scenario import load_scenario, paper_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 #: Slider values visited (each a change from the one before); the default is restored after each parameter.
@@ -155,7 +155,7 @@ def preview_table(repeat: int) -> None:
 
 def _supersede_once(scenario, interrupt: bool) -> tuple[float, float, int]:
     """(s to the new plan's start, s to its result, solves interrupted) for one superseded plan."""
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     queue: list = []
     app = PlaygroundApp(PlaygroundController(scenario), stage="milp", background=True, post=queue.append,

@@ -7,7 +7,7 @@ reference that ``pipeline.run`` tracks (re-timed, label-preserving) is captured 
 with the safe MILP and with the authors' unsafe LP (``MilpSettings(safety=False)``) on the same
 reference; the ratio is the issue's "price of safety" (median of --repeat runs each). Then
 ``pipeline.run`` on Berlin (warm: imports and the map load excluded, printed apart), and the
-:class:`tlnav_lib.milp.Tracker` re-solve after a q1, q2 or rho_min change on Simple and Complex
+:class:`tlnav_lib.tracking.milp.Tracker` re-solve after a q1, q2 or rho_min change on Simple and Complex
 (the playground's path), against a fresh ``track`` call: with the default settings (a re-solve
 equals a fresh solve; a rho_min change re-solves the kept compiled problem when the candidate boxes
 stay) and with ``MilpSettings(warm_start=True)`` (the playground's: the MILP starts from the
@@ -24,10 +24,10 @@ import statistics
 import time
 
 t_import = time.perf_counter()
-from tlnav_lib import milp as milp_module
+from tlnav_lib.tracking import milp as milp_module
 from tlnav_lib import paper_scenario, pipeline
-from tlnav_lib.milp import MilpSettings, Tracker
-from tlnav_lib.scenario import data_path, load_scenario
+from tlnav_lib.tracking.milp import MilpSettings, Tracker
+from tlnav_lib.world.scenario import data_path, load_scenario
 
 t_import = time.perf_counter() - t_import
 

@@ -1,5 +1,5 @@
 """Side by side: the two-stage pipeline (LTL plan, then the safe tracking MILP) against one monolithic
-STL MILP for the whole task (tlnav_lib.stl_milp), same dynamics, same solver, same machine.
+STL MILP for the whole task (tlnav_lib.tracking.stl_milp), same dynamics, same solver, same machine.
 
 Run: python benchmarks/bench_stl_milp.py [--time-limit 120] [--horizons 30,45,60,79] [--no-plot]
 
@@ -17,7 +17,7 @@ stopped at --time-limit with an incumbent, the gap it reached is shown), wall-cl
 J_u = q1 Σ‖u‖₁ (comparable for both; the two-stage J adds q2 Σ‖y − τ‖₁), the STL robustness of the
 task and the clearance to the walls. Then the headline ratio on the Simple map and the log-log
 growth exponent of the monolithic solve time in H (solved cases only). The CSV and the figure go to
-``tlnav_lib.scenario.figures_path()`` as ``two_stage_vs_monolithic.{csv,png}`` (``TLNAV_FIGURES`` overrides it).
+``tlnav_lib.world.scenario.figures_path()`` as ``two_stage_vs_monolithic.{csv,png}`` (``TLNAV_FIGURES`` overrides it).
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ import time
 import numpy as np
 
 from tlnav_lib import paper_scenario, pipeline
-from tlnav_lib.maps import GridMap
-from tlnav_lib.scenario import figures_path
-from tlnav_lib.stl import robustness
-from tlnav_lib.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize_scenario, wall_rectangles
+from tlnav_lib.world.maps import GridMap
+from tlnav_lib.world.scenario import figures_path
+from tlnav_lib.logic.stl import robustness
+from tlnav_lib.tracking.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize_scenario, wall_rectangles
 
 GOAL_MARGIN = 0.5
 
@@ -49,8 +49,8 @@ def crop(sc, width: int, height: int, goals):
 
 def room(sc):
     """A 20 x 16 m room with one wall from the floor to y = 10 m, start left of it, g1 right of it."""
-    from tlnav_lib.maps import Box
-    from tlnav_lib.scenario import Region
+    from tlnav_lib.world.maps import Box
+    from tlnav_lib.world.scenario import Region
 
     occ = np.zeros((20, 16), bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True

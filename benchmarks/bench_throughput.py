@@ -5,8 +5,8 @@ Run: python benchmarks/bench_throughput.py | tail -1 > data/bench/throughput/res
 """
 import json
 
-from tlnav_lib import bench
-from tlnav_lib.scenario import data_path
+from tlnav_lib.apps import bench
+from tlnav_lib.world.scenario import data_path
 
 if __name__ == '__main__':
     tasks = bench.generate_tasks(data_path("maps", "movingai", "ost003d.map"), 8, goals=2, seed=7, min_spacing=20)
@@ -15,7 +15,7 @@ if __name__ == '__main__':
     for n in (1, 2):
         with bench.open_client(workers=n) as c:
             c.wait_for_workers(n)
-            c.run(lambda: __import__("tlnav_lib.milp") and None)  # warm: cvxpy imported on every worker
+            c.run(lambda: __import__("tlnav_lib.tracking.milp") and None)  # warm: cvxpy imported on every worker
             rep = bench.run_jobs(jobs, f"/tmp/tp/w{n}", client=c)
             out[n] = {"wall_s": rep.wall_s, "rows": rep.submitted, "failed": rep.failed,
                       "cpu_s": sum(r["total_s"] for r in rep.rows)}

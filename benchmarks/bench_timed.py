@@ -1,4 +1,4 @@
-"""Timed specs: the two-stage pipeline (tlnav_lib.timed) against the monolithic STL MILP on small tasks,
+"""Timed specs: the two-stage pipeline (tlnav_lib.logic.timed) against the monolithic STL MILP on small tasks,
 and the Complex deadline scenario (untimed plan vs timed plan).
 
 Run: python benchmarks/bench_timed.py [--time-limit 120] [--skip-complex]
@@ -19,11 +19,11 @@ import time
 import numpy as np
 
 from tlnav_lib import pipeline
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.scenario import ControllerSettings, Region, Scenario, data_path, load_scenario
-from tlnav_lib.stl import robustness
-from tlnav_lib.stl_milp import StlMilpSettings, stl_signals, synthesize
-from tlnav_lib.timed import parse_timed_spec
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.world.scenario import ControllerSettings, Region, Scenario, data_path, load_scenario
+from tlnav_lib.logic.stl import robustness
+from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
+from tlnav_lib.logic.timed import parse_timed_spec
 
 TASKS = ("F[0,30] b & F[5,15] d", "F[10,20] a & G[0,25] !d", "F[0,40] G[0,5] c")
 
@@ -66,7 +66,7 @@ def main() -> None:
     if args.skip_complex:
         return
     c = load_scenario(data_path("scenarios", "complex_deadline.toml"))
-    from tlnav_lib.labels import labels_of
+    from tlnav_lib.tracking.labels import labels_of
 
     for name, spec in (("untimed", c.alt_specs["untimed"]), ("timed", c.spec)):
         t0 = time.perf_counter()

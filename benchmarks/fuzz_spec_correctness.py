@@ -3,7 +3,7 @@
 Run: ``python benchmarks/fuzz_spec_correctness.py [--n 200] [--seed 0] [--subprocess 3]``
 
 Every case is a scenario TOML written to a temporary folder and planned through the real command
-line, in process (``tlnav_lib.cli.main(["plan", ...])``); the first ``--subprocess`` cases are also
+line, in process (``tlnav_lib.apps.cli.main(["plan", ...])``); the first ``--subprocess`` cases are also
 run as ``python -m tlnav_lib plan`` to check that the console script gives the same exit status.
 Maps: random 12..20 x 12..20 grids with wall blocks (inflation 0 or 0.5 m), and the paper's maps
 (``data/scenarios/simple.toml``, ``complex.toml``; the MovingAI maps under ``data/maps/movingai/``
@@ -39,8 +39,8 @@ import spot
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tlnav_lib.cli import main  # noqa: E402
-from tlnav_lib.scenario import load_scenario  # noqa: E402
+from tlnav_lib.apps.cli import main  # noqa: E402
+from tlnav_lib.world.scenario import load_scenario  # noqa: E402
 
 TEMPLATES = {
     "any_order": "F {a} & F {b}",
@@ -138,7 +138,7 @@ def random_map_case(rng, folder: Path, tight: bool = False):
 
 
 def load_grid(occ):
-    from tlnav_lib.maps import GridMap
+    from tlnav_lib.world.maps import GridMap
 
     return GridMap(occ, 1.0)
 
@@ -150,7 +150,7 @@ def real_map_case(rng, path: Path, folder: Path):
     """The scenario file's map and controller, with a random start and random regions near it."""
     if path not in _REAL_CACHE:
         if path.suffix == ".map":  # a MovingAI map: a scenario around it (inflation 0.5 m, rho_min 0.3 m)
-            from tlnav_lib.maps import load_movingai_map
+            from tlnav_lib.world.maps import load_movingai_map
 
             gm = load_movingai_map(path)
             doc = {"name": path.stem, "map": {"movingai": str(path.resolve()), "cell_size": 1.0, "inflate": 0.5},

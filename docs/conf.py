@@ -117,7 +117,7 @@ class TlnavHelp(Directive):
     optional_arguments = 1
 
     def run(self):
-        from tlnav_lib.cli import build_parser
+        from tlnav_lib.apps.cli import build_parser
 
         os.environ["COLUMNS"] = "100"  # argparse wraps to the terminal; the page should not
         parser = build_parser()

@@ -12,7 +12,7 @@ import pytest
 def from_spot():
     """Convert a ``spot.formula`` into our :class:`Formula` by walking Spot's syntax tree."""
     spot = pytest.importorskip("spot")
-    from tlnav_lib.ltl import FALSE, TRUE, Formula
+    from tlnav_lib.logic.ltl import FALSE, TRUE, Formula
 
     binary = {spot.op_Implies: "->", spot.op_Equiv: "<->", spot.op_U: "U", spot.op_R: "R",
               spot.op_W: "W", spot.op_M: "M"}

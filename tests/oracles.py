@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.scenario import ControllerSettings, Region, Scenario
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.world.scenario import ControllerSettings, Region, Scenario
 
 try:
     import spot

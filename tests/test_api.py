@@ -127,7 +127,7 @@ def test_package_all_dir_and_lazy_names_agree():
 
 def test_importing_the_package_loads_no_heavy_dependency():
     # issue 13: `tlnav --version` and `tlnav hoa` should not pay for scipy, networkx, cvxpy, pandas
-    code = ("import sys, tlnav_lib, tlnav_lib.ltl, tlnav_lib.automata; "
+    code = ("import sys, tlnav_lib, tlnav_lib.logic.ltl, tlnav_lib.logic.automata; "
             "print(' '.join(m for m in ('numpy', 'scipy', 'networkx', 'cvxpy', 'pandas', 'matplotlib') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -136,7 +136,7 @@ def test_importing_the_package_loads_no_heavy_dependency():
 
 def test_the_command_line_starts_without_the_planners_dependencies():
     # `tlnav --version`, `tlnav hoa` and argument errors need no scipy, networkx, cvxpy, pandas or matplotlib
-    code = ("import sys, tlnav_lib.cli; "
+    code = ("import sys, tlnav_lib.apps.cli; "
             "print(' '.join(m for m in ('scipy', 'networkx', 'cvxpy', 'pandas', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == []

@@ -8,9 +8,9 @@ import re
 import pytest
 import spot
 
-from tlnav_lib.automata import Automaton, equivalent, is_satisfiable, translate, vacuous_propositions
+from tlnav_lib.logic.automata import Automaton, equivalent, is_satisfiable, translate, vacuous_propositions
 from tlnav_lib.errors import UnknownPropositionError
-from tlnav_lib.ltl import FALSE, TRUE, Formula, is_syntactically_cosafe, parse_ltl
+from tlnav_lib.logic.ltl import FALSE, TRUE, Formula, is_syntactically_cosafe, parse_ltl
 
 UNARY = ["!", "X", "F", "G"]
 BINARY = ["&", "|", "->", "<->", "U", "R", "W", "M"]
@@ -278,8 +278,8 @@ def test_ltl_is_pure_syntax_and_imports_no_automaton():
     import ast
     import inspect
 
-    import tlnav_lib.automata as A
-    import tlnav_lib.ltl as L
+    import tlnav_lib.logic.automata as A
+    import tlnav_lib.logic.ltl as L
 
     tree = ast.parse(inspect.getsource(L))
     ours = {node.module or alias.name for node in tree.body if isinstance(node, ast.ImportFrom)

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.sparse.csgraph import dijkstra
 
 from tlnav_lib import paper_scenario
-from tlnav_lib.baselines import (
+from tlnav_lib.planning.baselines import (
     RRTStarSettings,
     astar_grid,
     path_length,
@@ -20,8 +20,8 @@ from tlnav_lib.baselines import (
     segment_collision,
 )
 from tlnav_lib.errors import NoPlanError
-from tlnav_lib.maps import GridMap
-from tlnav_lib.metrics import heading_changes
+from tlnav_lib.world.maps import GridMap
+from tlnav_lib.apps.metrics import heading_changes
 
 
 def dijkstra_oracle(occ, start, goal):

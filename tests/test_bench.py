@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tlnav_lib import bench
-from tlnav_lib.cli import main
-from tlnav_lib.scenario import data_path, load_scenario
+from tlnav_lib.apps import bench
+from tlnav_lib.apps.cli import main
+from tlnav_lib.world.scenario import data_path, load_scenario
 
 pytest.importorskip("distributed")
 
@@ -150,7 +150,7 @@ def test_parse_grid():
 
 def test_exact_clearance_against_brute_force(small_map):
     """Oracle: the distance to every wall square and to the map's edge, by plain loops."""
-    from tlnav_lib.maps import load_movingai_map
+    from tlnav_lib.world.maps import load_movingai_map
 
     gm = load_movingai_map(small_map)
     rng = np.random.default_rng(7)
@@ -348,7 +348,7 @@ def test_results_written_with_the_old_inflate_column_are_read_and_resumed(small_
 
 
 def test_rrt_settings_share_the_time_limit_among_the_legs():
-    from tlnav_lib.baselines import RRTStarSettings
+    from tlnav_lib.planning.baselines import RRTStarSettings
 
     d = RRTStarSettings()
     assert bench.rrt_settings(None, 3) == d

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from tlnav_lib.playground import PlaygroundController
+from tlnav_lib.apps.playground import PlaygroundController
 
 CHROMIUM = Path("/usr/bin/chromium")
 REPO = Path(__file__).resolve().parent.parent
@@ -284,7 +284,7 @@ def _canvas_layout():
     import matplotlib
 
     matplotlib.use("Agg")
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl")
     app.ctl.new_empty_map(30, 20)

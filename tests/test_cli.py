@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from tlnav_lib import data_path
-from tlnav_lib.cli import build_parser, main
+from tlnav_lib.apps.cli import build_parser, main
 
 from oracles import brute_force_wall_distance
 
@@ -137,7 +137,7 @@ def test_no_solution_errors_share_a_parent_and_bad_arguments_are_value_errors():
         assert issubclass(cls, errors.NoSolutionError) and issubclass(cls, errors.TlnavError)
     assert issubclass(errors.TimeLimitError, errors.SolverError)
     assert issubclass(errors.ConfigError, ValueError) and issubclass(errors.ConfigError, errors.TlnavError)
-    from tlnav_lib.product import plan_reference
+    from tlnav_lib.planning.product import plan_reference
     from tlnav_lib import build_transition_system, paper_scenario
 
     ts = build_transition_system(paper_scenario("simple"))
@@ -239,7 +239,7 @@ def test_reproduce_progress_is_plain_lines_off_a_terminal(monkeypatch, capsys, t
     # The reproduction itself is replaced (tests/test_reproduce.py runs it): only the progress is checked.
     from types import SimpleNamespace
 
-    from tlnav_lib import reproduce
+    from tlnav_lib.apps import reproduce
 
     def fake_run_all(out, progress=None):
         for k in range(reproduce.NUM_STEPS):

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.linalg import expm
 
-from tlnav_lib.dynamics import (
+from tlnav_lib.vehicle.dynamics import (
     accelerations_from_unicycle, continuous_double_integrator, feedback_linearize, linear_rollout,
     simulate_unicycle, zoh_double_integrator,
 )
@@ -280,7 +280,7 @@ def test_reversing_in_mid_interval_keeps_the_heading(method):
 
 
 def test_closed_form_is_the_default_and_integrates_nothing(monkeypatch):
-    import tlnav_lib.dynamics as dyn
+    import tlnav_lib.vehicle.dynamics as dyn
 
     def no_integration(*_args, **_kwargs):
         raise AssertionError("the default path must not call solve_ivp")

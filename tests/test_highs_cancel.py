@@ -1,4 +1,4 @@
-"""Interruptible HiGHS solves (tlnav_lib._highs, issue 14).
+"""Interruptible HiGHS solves (tlnav_lib.tracking.highs, issue 14).
 
 Oracles: cvxpy's own ``HIGHS.solve_via_data`` on the same problem data (the path every solve takes
 outside a cancel scope), a brute-force enumeration of a small MILP's binaries, and HiGHS's own
@@ -16,11 +16,11 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tlnav_lib import _highs
+from tlnav_lib.tracking import highs
 from tlnav_lib.errors import SolveCancelledError, TlnavError
-from tlnav_lib.milp import MilpSettings
+from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import run
-from tlnav_lib.scenario import load_scenario
+from tlnav_lib.world.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "data" / "scenarios"
 OPTS = {"time_limit": 30.0, "threads": 1, "mip_rel_gap": 0.0}
@@ -58,8 +58,8 @@ def _both(prob, opts=OPTS, warm=None):
     for scoped in (False, True):
         cache = None if warm is None else {chain.solver.name(): warm}
         if scoped:
-            with _highs.cancel_scope(_highs.CancelToken()):
-                out.append(_highs.solve_via_data(chain.solver, dict(data), warm is not None, False, dict(opts), cache))
+            with highs.cancel_scope(highs.CancelToken()):
+                out.append(highs.solve_via_data(chain.solver, dict(data), warm is not None, False, dict(opts), cache))
         else:
             out.append(chain.solver.solve_via_data(dict(data), warm is not None, False, dict(opts), solver_cache=cache))
     return out, data, chain
@@ -86,8 +86,8 @@ def test_the_cancellable_solve_returns_what_cvxpys_returns(make):
 def test_the_cancellable_milp_finds_the_brute_force_optimum():
     prob, z, y, w, v = _knapsack()
     data, chain, inverse = prob.get_problem_data(cp.HIGHS)
-    with _highs.cancel_scope(_highs.CancelToken()):
-        raw = _highs.solve_via_data(chain.solver, data, False, False, dict(OPTS))
+    with highs.cancel_scope(highs.CancelToken()):
+        raw = highs.solve_via_data(chain.solver, data, False, False, dict(OPTS))
     prob.unpack_results(raw, chain, inverse)
     best = max(v @ zz + 0.5 * min(1.5, 14.0 - w @ zz) for zz in map(np.array, itertools.product((0, 1), repeat=6))
                if w @ zz <= 14.0 and zz[0] + zz[1] <= 1)
@@ -111,21 +111,21 @@ def test_a_warm_start_and_a_bad_option_behave_as_in_cvxpy():
 def test_a_token_cancelled_before_the_solve_stops_it_before_highs_runs():
     prob = _knapsack()[0]
     data, chain, _ = prob.get_problem_data(cp.HIGHS)
-    token = _highs.CancelToken()
+    token = highs.CancelToken()
     token.cancel()
-    with _highs.cancel_scope(token), pytest.raises(SolveCancelledError, match="before it started") as exc:
-        _highs.solve_via_data(chain.solver, data, False, False, dict(OPTS))
+    with highs.cancel_scope(token), pytest.raises(SolveCancelledError, match="before it started") as exc:
+        highs.solve_via_data(chain.solver, data, False, False, dict(OPTS))
     assert exc.value.model_status is None and token.started == 0
     assert not isinstance(exc.value, TlnavError)  # never an infeasibility or a bad input
     # outside the scope the same data solves as usual
-    assert _highs.solve_via_data(chain.solver, data, False, False, dict(OPTS))["model_status"] == "kOptimal"
+    assert highs.solve_via_data(chain.solver, data, False, False, dict(OPTS))["model_status"] == "kOptimal"
 
 
 def test_a_plan_under_a_token_never_cancelled_equals_the_plain_plan():
     sc = load_scenario(SCENARIOS / "complex.toml")
     plain = run(sc)
-    token = _highs.CancelToken()
-    with _highs.cancel_scope(token):
+    token = highs.CancelToken()
+    with highs.cancel_scope(token):
         scoped = run(sc)
     assert token.started >= 2 and token.interrupted == 0
     assert scoped.tracking.J == plain.tracking.J
@@ -136,11 +136,11 @@ def _cancel_berlin(settings, started_before, wait_s):
     """Plan Berlin (three goals, windows) in a thread under a token; once ``started_before`` solves
     have started and one runs, wait ``wait_s`` and cancel. Returns (out, token, started at cancel)."""
     sc = load_scenario(SCENARIOS / "berlin_3goals.toml")
-    token, out = _highs.CancelToken(), {}
+    token, out = highs.CancelToken(), {}
 
     def plan():
         try:
-            with _highs.cancel_scope(token):
+            with highs.cancel_scope(token):
                 out["result"] = run(sc, milp_settings=settings)
         except BaseException as exc:  # noqa: BLE001 - looked at below
             out["error"] = exc
@@ -176,15 +176,15 @@ def test_cancel_from_another_thread_stops_our_branch_and_bound(monkeypatch):
     """Our search (the default): the second window's search is cancelled while it runs. Each of its
     LPs is made 20 ms slower (a longer search, as on a bigger map) so the cancel lands inside it;
     the LP that runs is stopped or the next one does not start, and no later solve starts."""
-    from tlnav_lib import _bnb
+    from tlnav_lib.tracking import bnb
 
-    real = _bnb.Search._solve
+    real = bnb.Search._solve
 
     def slow(self, lo, up, basis=None):
         time.sleep(0.02)
         return real(self, lo, up, basis)
 
-    monkeypatch.setattr(_bnb.Search, "_solve", slow)
+    monkeypatch.setattr(bnb.Search, "_solve", slow)
     out, token, started = _cancel_berlin(MilpSettings(), 2, 0.05)
     err = out.get("error")
     assert isinstance(err, SolveCancelledError), out
@@ -194,8 +194,8 @@ def test_cancel_from_another_thread_stops_our_branch_and_bound(monkeypatch):
 
 
 def test_a_cancelled_track_keeps_the_last_solution_for_the_preview():
-    from tlnav_lib.playground import PlaygroundController
-    from tlnav_lib.scenario import paper_scenario
+    from tlnav_lib.apps.playground import PlaygroundController
+    from tlnav_lib.world.scenario import paper_scenario
 
     ctl = PlaygroundController(paper_scenario("complex"), stage="full")
     ctl.plan()
@@ -203,9 +203,9 @@ def test_a_cancelled_track_keeps_the_last_solution_for_the_preview():
     job = ctl.start_plan()
     want = ctl.run_plan(job, preview=True)  # the preview from the last solution's boxes
     assert want is not None and want.result.preview
-    token = _highs.CancelToken()
+    token = highs.CancelToken()
     token.cancel()
-    with _highs.cancel_scope(token):
+    with highs.cancel_scope(token):
         cancelled = ctl.run_plan(job)  # the full plan, stopped before its first solve
     assert isinstance(cancelled.error, SolveCancelledError) and cancelled.result is None
     again = ctl.run_plan(job, preview=True)  # still there: the cancelled track did not drop the boxes

@@ -13,9 +13,9 @@ import pytest
 
 from tlnav_lib import GridMap, build_transition_system, scenario_from_dict
 from tlnav_lib.errors import ScenarioError, SpecSyntaxError
-from tlnav_lib.ltl import KEYWORDS, MAX_NESTING, TRUE, Formula, atom, identifier_problem, parse_ltl, to_nnf
-from tlnav_lib.product import plan_reference
-from tlnav_lib.scenario import MAX_REGIONS, RESERVED_NAMES
+from tlnav_lib.logic.ltl import KEYWORDS, MAX_NESTING, TRUE, Formula, atom, identifier_problem, parse_ltl, to_nnf
+from tlnav_lib.planning.product import plan_reference
+from tlnav_lib.world.scenario import MAX_REGIONS, RESERVED_NAMES
 
 
 def small_doc(regions=None, spec="F g1"):
@@ -47,7 +47,7 @@ def test_issue9_keyword_region_names_are_refused(name):
 
 def test_issue9_every_word_the_tokenizer_treats_as_a_keyword_is_reserved():
     # The tokenizer's own view: a word that does not come back as a proposition token is a keyword.
-    from tlnav_lib.ltl import _tokenize
+    from tlnav_lib.logic.ltl import _tokenize
 
     for word in ["X", "F", "G", "U", "R", "V", "W", "M", "true", "false", "TRUE", "FALSE",
                  "x", "f", "u", "v", "True", "False", "Tru", "obstacle", "GF", "XX", "g1"]:
@@ -97,8 +97,8 @@ def test_issue9_one_identifier_rule_for_loader_parser_and_formulas():
 
 def test_issue9_scenario_built_in_code_is_checked_too():
     s = small_scenario()
-    from tlnav_lib.maps import Box
-    from tlnav_lib.scenario import Region
+    from tlnav_lib.world.maps import Box
+    from tlnav_lib.world.scenario import Region
 
     with pytest.raises(ScenarioError, match="LTL keyword 'TRUE'"):
         s.with_changes(regions={"TRUE": Region("TRUE", Box(3.0, 4.0, 2.0, 3.0))})
@@ -176,8 +176,8 @@ def test_issue9_5000_term_conjunction_plans(small_ts):
 
 
 def test_issue9_nesting_one_under_the_limit_plans_and_one_over_is_refused(small_ts):
-    from tlnav_lib.nusmv import to_smv
-    from tlnav_lib.spec_check import LabelWord, holds
+    from tlnav_lib.planning.nusmv import to_smv
+    from tlnav_lib.check.spec_check import LabelWord, holds
 
     # MAX_NESTING - 1 = 499 X: an odd number of moves, like the 5 from the start to g1.
     text = "X " * (MAX_NESTING - 1) + "g1"
@@ -197,7 +197,7 @@ def test_issue9_u_chain_one_under_the_limit_plans(small_ts):
 
 
 def test_issue9_long_chains_built_in_code_translate():
-    from tlnav_lib.automata import translate
+    from tlnav_lib.logic.automata import translate
 
     # Not limited by the parser: the tableau's expansion and the progression use explicit stacks.
     g = atom("g2")
@@ -280,7 +280,7 @@ def test_issue9_region_with_inf_or_nan_coordinates(tmp_path, g1):
 
 def test_issue9_box_with_nan_is_a_map_error():
     from tlnav_lib.errors import MapError
-    from tlnav_lib.maps import Box
+    from tlnav_lib.world.maps import Box
 
     with pytest.raises(MapError, match="finite"):
         Box(0.0, float("nan"), 0.0, 1.0)
@@ -307,7 +307,7 @@ def test_issue9_grid_map_with_huge_cell_size_is_refused():
 def test_issue9_huge_shape_or_upsample_refused_with_memory_estimate(tmp_path, extra):
     from PIL import Image
     from tlnav_lib import load_scenario
-    from tlnav_lib.maps import MAX_CELLS
+    from tlnav_lib.world.maps import MAX_CELLS
 
     Image.new("L", (12, 10), 255).save(tmp_path / "m.png")
     with pytest.raises(ScenarioError, match=rf"more than the limit of {MAX_CELLS:,}.*about [\d,.]+ GB"):
@@ -319,7 +319,7 @@ def test_issue9_huge_png_refused_before_decoding(tmp_path, size):
     # 20000 x 20000 raised PIL's DecompressionBombError; 10000 x 10000 made PIL warn; 8000 x 8000
     # passes PIL's checks but needs gigabytes once planned on.
     from tlnav_lib.errors import MapError
-    from tlnav_lib.maps import MAX_CELLS, load_image_map
+    from tlnav_lib.world.maps import MAX_CELLS, load_image_map
 
     path = _png_header(tmp_path / "big.png", *size)
     pixels = size[0] * size[1]
@@ -333,7 +333,7 @@ def test_issue9_huge_png_refused_before_decoding(tmp_path, size):
 
 def test_issue9_oversized_occupancy_array_is_refused():
     from tlnav_lib.errors import MapError
-    from tlnav_lib.maps import MAX_CELLS
+    from tlnav_lib.world.maps import MAX_CELLS
 
     with pytest.raises(MapError, match=f"more than the limit of {MAX_CELLS:,}"):
         GridMap(np.zeros((MAX_CELLS // 1000 + 1, 1000), bool))
@@ -351,7 +351,7 @@ MOVINGAI = "type octile\nheight {h}\nwidth {w}\nmap\n" + "....\n" * 3
 ])
 def test_issue9_movingai_header_duplicate_or_non_ascii_digits(tmp_path, text, where):
     from tlnav_lib.errors import MapError
-    from tlnav_lib.maps import load_movingai_map
+    from tlnav_lib.world.maps import load_movingai_map
 
     p = tmp_path / "m.map"
     p.write_text(text, encoding="utf-8")
@@ -421,7 +421,7 @@ def test_issue9_inflating_3000_by_3000_cells_is_fast():
     ("rho_min", 1e3, r"\[0, 1000\) m"),
 ])
 def test_issue9_controller_settings_out_of_range(name, value, interval):
-    from tlnav_lib.scenario import ControllerSettings
+    from tlnav_lib.world.scenario import ControllerSettings
 
     # Used to end as "bad HiGHS option" from the solver, long after loading.
     with pytest.raises(ScenarioError, match=rf"controller setting {name} = .* out of range.*{interval}"):
@@ -441,7 +441,7 @@ def test_issue9_controller_settings_out_of_range_in_a_scenario_file(tmp_path):
 
 
 def test_issue9_controller_settings_at_the_range_ends_are_accepted():
-    from tlnav_lib.scenario import ControllerSettings
+    from tlnav_lib.world.scenario import ControllerSettings
 
     ControllerSettings(dt=60.0, q1=1e6, q2=0.0, u_max=1e3, v_max=1e3, rho_min=999.0)
 
@@ -463,7 +463,7 @@ def test_issue9_cli_dt_override_out_of_range():
 # ---- 7. tlnav smv --chunk --margin -5 ---------------------------------------------------------
 def test_issue9_smv_negative_margin_is_refused(small_ts):
     from tlnav_lib.errors import NuSMVError
-    from tlnav_lib.nusmv import to_smv
+    from tlnav_lib.planning.nusmv import to_smv
 
     # used to write 'state : {};', which NuSMV rejects
     for margin in (-5, -1, 1.5, True):
@@ -474,7 +474,7 @@ def test_issue9_smv_negative_margin_is_refused(small_ts):
 
 def test_issue9_smv_chunk_without_free_cells_is_refused():
     from tlnav_lib.errors import NuSMVError
-    from tlnav_lib.nusmv import to_smv
+    from tlnav_lib.planning.nusmv import to_smv
 
     occ = np.zeros((6, 4), bool)
     occ[2:4, :] = True
@@ -488,7 +488,7 @@ def test_issue9_smv_chunk_without_free_cells_is_refused():
 
 def test_issue9_smv_empty_model_is_never_written(small_ts, monkeypatch):
     # With the margin and start checks no chunk can be empty any more; the writer still refuses one.
-    from tlnav_lib import nusmv
+    from tlnav_lib.planning import nusmv
     from tlnav_lib.errors import NuSMVError
 
     monkeypatch.setattr(nusmv, "_chunk_box", lambda *a: (10, 9, 10, 9))
@@ -497,7 +497,7 @@ def test_issue9_smv_empty_model_is_never_written(small_ts, monkeypatch):
 
 
 def test_issue9_smv_long_and_deep_specs_are_written(small_ts):
-    from tlnav_lib.nusmv import to_smv
+    from tlnav_lib.planning.nusmv import to_smv
 
     text = to_smv(small_ts, "F (" + " | ".join(["g1", "g2"] * 2500) + ")")
     spec = next(line for line in text.splitlines() if line.startswith("LTLSPEC"))
@@ -533,7 +533,7 @@ def _old_smv_formula(f, prop):
         .map(lambda t: Formula(t[0], (t[1], t[2])))),
     max_leaves=12))
 def test_issue9_iterative_smv_writer_equals_the_recursive_one(f):
-    from tlnav_lib.nusmv import _smv_formula
+    from tlnav_lib.planning.nusmv import _smv_formula
 
     def prop(name):
         return f"<{name}>"
@@ -553,7 +553,7 @@ def test_issue9_more_acceptance_sets_than_the_search_supports_is_refused():
 
 def test_issue14_load_scenario_refuses_a_spec_naming_an_unknown_region(tmp_path):
     """A saved file whose spec names a region it does not define is refused when loaded."""
-    from tlnav_lib.scenario import load_scenario
+    from tlnav_lib.world.scenario import load_scenario
 
     (tmp_path / "g.txt").write_text("....\n....\n")
     toml = tmp_path / "s.toml"

@@ -11,13 +11,13 @@ import json
 import numpy as np
 import pytest
 
-from tlnav_lib import cli
+from tlnav_lib.apps import cli
 from tlnav_lib.errors import InfeasibleError, TimeLimitError
-from tlnav_lib.labels import label_bounds, labels_of
-from tlnav_lib.maps import Box
-from tlnav_lib.milp import MilpSettings
+from tlnav_lib.tracking.labels import label_bounds, labels_of
+from tlnav_lib.world.maps import Box
+from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import run
-from tlnav_lib.scenario import data_path, load_scenario, paper_scenario
+from tlnav_lib.world.scenario import data_path, load_scenario, paper_scenario
 
 from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario, spot, spot_holds
 
@@ -154,7 +154,7 @@ def test_issue9_no_other_route_names_the_blocked_passage():
 # ---- resource limits of the tracking stage ------------------------------------------------------
 def test_issue9_time_limit_without_solution_is_no_plan(monkeypatch, tmp_path):
     """A time-out is exit 1 (no plan) naming --time-limit, not exit 2 (bad input)."""
-    from tlnav_lib import milp
+    from tlnav_lib.tracking import milp
 
     def no_solution(*a, **k):
         raise TimeLimitError("HiGHS stopped with status 'user_limit' without a usable solution: raise the time "

@@ -14,8 +14,8 @@ import itertools
 import numpy as np
 import pytest
 
-from tlnav_lib.labels import label_changes, labels_of
-from tlnav_lib.maps import Box
+from tlnav_lib.tracking.labels import label_changes, labels_of
+from tlnav_lib.world.maps import Box
 
 
 def _walk(rng, n, size=10):
@@ -167,7 +167,7 @@ def test_label_change_moved_where_the_corridor_misses_the_label():
     from oracles import brute_force_wall_distance, edge_distance, spot_holds
 
     from tlnav_lib.errors import InfeasibleError
-    from tlnav_lib.milp import MilpSettings
+    from tlnav_lib.tracking.milp import MilpSettings
     from tlnav_lib.pipeline import run
 
     sc = _shift_scenario()
@@ -206,7 +206,7 @@ def test_ordered_visits_keep_their_order_when_a_change_moves():
 
 def test_a_shift_too_short_is_refused_with_the_window_named():
     from tlnav_lib.errors import InfeasibleError
-    from tlnav_lib.milp import MilpSettings
+    from tlnav_lib.tracking.milp import MilpSettings
     from tlnav_lib.pipeline import run
 
     with pytest.raises(InfeasibleError, match=r"even with each label change moved up to 1 steps .*label_shift_steps"):

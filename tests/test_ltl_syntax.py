@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tlnav_lib.errors import SpecSyntaxError, UnknownPropositionError
-from tlnav_lib.ltl import (
+from tlnav_lib.logic.ltl import (
     FALSE,
     TRUE,
     Formula,

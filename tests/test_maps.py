@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tlnav_lib import Box, GridMap, MapError, load_movingai_map, load_text_map, parse_text_map, save_text_map
-from tlnav_lib.maps import load_image_map
+from tlnav_lib.world.maps import load_image_map
 
 
 def brute_signed_distance(occ: np.ndarray, s: float, p) -> float:

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from tlnav_lib import data_path, paper_scenario
-from tlnav_lib.maps import image_lattice, load_image_map
+from tlnav_lib.world.maps import image_lattice, load_image_map
 
 
 def _dark(path, threshold=0.5):

@@ -16,13 +16,13 @@ import pytest
 from scipy.linalg import expm
 
 from tlnav_lib import build_transition_system, paper_scenario
-from tlnav_lib.corridor import free_boxes_along
+from tlnav_lib.tracking.corridor import free_boxes_along
 from tlnav_lib.errors import InfeasibleError, TlnavError
 
 from oracles import brute_force_wall_distance as brute_wall_distance
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.milp import MilpSettings, track
-from tlnav_lib.scenario import ControllerSettings
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.tracking.milp import MilpSettings, track
+from tlnav_lib.world.scenario import ControllerSettings
 
 
 # ---- independent oracles ---------------------------------------------------------------------
@@ -333,7 +333,7 @@ def test_algorithm_1_tightens_when_the_simulated_unicycle_comes_too_close(simple
     keep rho_min + 0.4 m."""
     import dataclasses
 
-    from tlnav_lib.dynamics import simulate_unicycle
+    from tlnav_lib.vehicle.dynamics import simulate_unicycle
 
     calls = []
 

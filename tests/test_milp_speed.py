@@ -10,8 +10,8 @@ import pytest
 from test_milp import bfs_reference, brute_wall_distance, check_solution, snake_map
 
 from tlnav_lib import paper_scenario
-from tlnav_lib.milp import MilpSettings, Tracker, track
-from tlnav_lib.scenario import ControllerSettings
+from tlnav_lib.tracking.milp import MilpSettings, Tracker, track
+from tlnav_lib.world.scenario import ControllerSettings
 
 
 @pytest.fixture(scope="module")
@@ -95,8 +95,8 @@ def test_min_wall_distance_equals_the_unpruned_minimum_on_random_curves():
     over every point (itself checked against brute force in test_maps), on random wiggly curves
     through a generated map with anchors every 10 points, as the unicycle's samples; where a
     curve stays in free space, also against brute force over every wall square."""
-    from tlnav_lib.maps import GridMap
-    from tlnav_lib.milp import _min_wall_distance
+    from tlnav_lib.world.maps import GridMap
+    from tlnav_lib.tracking.milp import _min_wall_distance
 
     rng = np.random.default_rng(7)
     g = GridMap(rng.random((30, 20)) < 0.02)
@@ -141,7 +141,7 @@ def test_pipeline_with_a_tracker_cache_gives_the_results_of_a_fresh_run():
 def _grow_cell_by_cell(grid_map, seeds, orders):
     """Oracle: grow each rectangle one cell at a time, round robin over each phase's directions,
     testing each grown rectangle for walls by brute force."""
-    from tlnav_lib.corridor import GROWTH_ORDERS
+    from tlnav_lib.tracking.corridor import GROWTH_ORDERS
 
     occ = grid_map.occupied
     nx, ny = occ.shape
@@ -167,8 +167,8 @@ def _grow_cell_by_cell(grid_map, seeds, orders):
 def test_free_box_growth_equals_cell_by_cell_growth_on_random_maps():
     """corridor.grow_free_boxes (bisection along one axis per phase) grows the same rectangles as
     the cell-by-cell definition, for every growth order, on 150 random maps."""
-    from tlnav_lib.corridor import GROWTH_ORDERS, grow_free_boxes
-    from tlnav_lib.maps import GridMap
+    from tlnav_lib.tracking.corridor import GROWTH_ORDERS, grow_free_boxes
+    from tlnav_lib.world.maps import GridMap
 
     rng = np.random.default_rng(3)
     for _ in range(150):

@@ -11,9 +11,10 @@ from __future__ import annotations
 import pytest
 
 from oracles import brute_force_wall_distance, dense_zoh, edge_distance
-from tlnav_lib import bench, pipeline
-from tlnav_lib.milp import MilpSettings
-from tlnav_lib.scenario import data_path, scenario_from_dict
+from tlnav_lib.apps import bench
+from tlnav_lib import pipeline
+from tlnav_lib.tracking.milp import MilpSettings
+from tlnav_lib.world.scenario import data_path, scenario_from_dict
 
 RHO_MIN = 0.25
 

@@ -10,9 +10,9 @@ import scipy.sparse as sp
 
 from tlnav_lib import GridMap, NuSMVError, paper_scenario
 from tlnav_lib.errors import UnknownPropositionError
-from tlnav_lib.nusmv import cell_number, number_cell, parse_trace, run_nusmv, to_smv
-from tlnav_lib.product import plan_reference
-from tlnav_lib.transition_system import TransitionSystem, build_transition_system
+from tlnav_lib.planning.nusmv import cell_number, number_cell, parse_trace, run_nusmv, to_smv
+from tlnav_lib.planning.product import plan_reference
+from tlnav_lib.planning.transition_system import TransitionSystem, build_transition_system
 
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 import tlnav_lib
-from tlnav_lib import reproduce
+from tlnav_lib.apps import reproduce
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE_DATA = ROOT / "tlnav_lib" / "data"

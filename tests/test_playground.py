@@ -19,8 +19,8 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from tlnav_lib import MapError, NoPlanError, ScenarioError, load_scenario
-from tlnav_lib.maps import GridMap
-from tlnav_lib.playground import PlaygroundController, guess_map_kind
+from tlnav_lib.world.maps import GridMap
+from tlnav_lib.apps.playground import PlaygroundController, guess_map_kind
 
 from oracles import brute_force_wall_distance
 
@@ -237,7 +237,7 @@ class _Event:
 
 
 def test_widgets_plan_button_and_sliders(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     assert not app.interactive  # Agg backend: the figure is an Image widget
@@ -272,7 +272,7 @@ def test_widgets_plan_button_and_sliders(tmp_path):
 
 
 def test_widgets_mouse_editing_and_errors(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     app.map_choice.value = "empty"
@@ -314,7 +314,7 @@ def test_widgets_mouse_editing_and_errors(tmp_path):
 def test_widgets_auto_replan_and_upload(tmp_path):
     import datetime
 
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     app.auto_replan.value = True
@@ -351,7 +351,7 @@ def test_export_smv_follows_edits(corridor):
 
 
 def test_plan_button_disabled_and_status_while_planning(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     seen = []
@@ -398,7 +398,7 @@ class FakeLoop:
 
 def _all_texts(c, app=None):
     """Every text the playground shows for the controller's current state."""
-    from tlnav_lib.playground import result_details, result_summary
+    from tlnav_lib.apps.playground import result_details, result_summary
 
     out = [c.status.text, c.stale_message(), c.plan_blocker() or "", c.spec_feedback.message]
     if c.last_result is not None:
@@ -439,7 +439,7 @@ def test_issue14_stale_result_marked_after_any_setting_change(corridor):
 
 
 def test_issue14_stale_marker_in_widgets_dims_result(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     app.plan()
@@ -456,7 +456,7 @@ def test_issue14_stale_marker_in_widgets_dims_result(tmp_path):
 
 
 def test_issue14_plan_with_invalid_spec_keeps_last_result(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     good = app.plan()
@@ -478,7 +478,7 @@ def test_issue14_plan_with_invalid_spec_keeps_last_result(tmp_path):
 
 
 def test_issue14_no_numpy_reprs_in_status_text(corridor, tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(controller=corridor, stage="ltl", out_dir=tmp_path)
     c = app.ctl
@@ -518,7 +518,7 @@ def test_issue14_no_numpy_reprs_in_status_text(corridor, tmp_path):
 
 
 def test_issue14_every_action_writes_its_own_status(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     c, ax = app.ctl, app.ax_map
@@ -559,7 +559,7 @@ def test_issue14_every_action_writes_its_own_status(tmp_path):
 
 
 def test_issue14_spec_check_debounced_and_paint_updates_only_the_image(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     loop = FakeLoop()
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path, call_later=loop.call_later)
@@ -595,7 +595,7 @@ def test_issue14_spec_check_debounced_and_paint_updates_only_the_image(tmp_path)
 
 
 def test_issue14_auto_replan_coalesced(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     loop = FakeLoop()
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path, call_later=loop.call_later)
@@ -612,7 +612,7 @@ def test_issue14_auto_replan_coalesced(tmp_path):
     loop.fire()
     assert planned == [1.3]
     # the Debouncer on its own: the last request wins, cancel drops it
-    from tlnav_lib.playground import Debouncer
+    from tlnav_lib.apps.playground import Debouncer
 
     d, calls = Debouncer(0.3, loop.call_later), []
     for k in range(3):
@@ -625,7 +625,7 @@ def test_issue14_auto_replan_coalesced(tmp_path):
 
 
 def test_issue14_map_picker_loads_on_choice(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="ltl", out_dir=tmp_path)
     assert app.empty_nx.layout.display == "none" and app.empty_ny.layout.display == "none"
@@ -640,7 +640,7 @@ def test_issue14_map_picker_loads_on_choice(tmp_path):
 
 
 def test_issue14_layout_and_labels(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     app = PlaygroundApp(stage="milp", out_dir=tmp_path)
     assert app.region_name.style.description_width == "initial"  # "Region name" in full
@@ -663,7 +663,7 @@ def test_issue14_layout_and_labels(tmp_path):
 def test_issue14_metrics_table_leads_with_results():
     import re
 
-    from tlnav_lib.playground import result_details, result_summary
+    from tlnav_lib.apps.playground import result_details, result_summary
 
     c = PlaygroundController()
     r = c.plan(stage="milp")
@@ -746,8 +746,8 @@ def test_issue14_verdict_and_pipeline_errors(monkeypatch):
 
 
 def test_issue14_busy_indicator():
-    from tlnav_lib.playground import Status
-    from tlnav_lib.widgets import status_html
+    from tlnav_lib.apps.playground import Status
+    from tlnav_lib.apps.widgets import status_html
 
     assert "tlnav-spinner" in status_html(Status("planning…", "busy"))
     assert "tlnav-spinner" not in status_html(Status("plan #1 done", "ok"))

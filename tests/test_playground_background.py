@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from tlnav_lib.milp import MilpSettings
+from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import run
 
 
@@ -63,7 +63,7 @@ class ManualLoop:
 
 @pytest.fixture
 def app(tmp_path):
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     posted, loop = Posted(), ManualLoop()
     a = PlaygroundApp(stage="milp", out_dir=tmp_path, background=True, post=posted,
@@ -210,16 +210,16 @@ def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(a
     (kInterrupt), its plan is dropped without an error, and the latest settings are planned at
     once. Each LP of the search is made 20 ms slower (a longer solve, as on a bigger map), so the
     move lands while it runs."""
-    from tlnav_lib import _bnb
+    from tlnav_lib.tracking import bnb
     from tlnav_lib.errors import SolveCancelledError
 
-    real_lp = _bnb.Search._solve
+    real_lp = bnb.Search._solve
 
     def slow(self, lo, up, basis=None):
         time.sleep(0.02)
         return real_lp(self, lo, up, basis)
 
-    monkeypatch.setattr(_bnb.Search, "_solve", slow)
+    monkeypatch.setattr(bnb.Search, "_solve", slow)
 
     app.map_choice.value = "complex"
     real, outcomes = app.ctl.run_plan, []

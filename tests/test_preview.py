@@ -16,7 +16,7 @@ from oracles import brute_force_wall_distance, dense_zoh, edge_distance
 
 from tlnav_lib import paper_scenario
 from tlnav_lib.errors import ConfigError
-from tlnav_lib.milp import MilpSettings
+from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import preview, run
 
 
@@ -114,7 +114,7 @@ def test_no_preview_without_a_kept_solution_or_after_another_change():
 
 
 def test_controller_preview_then_refine():
-    from tlnav_lib.playground import PlaygroundController
+    from tlnav_lib.apps.playground import PlaygroundController
 
     c = PlaygroundController(paper_scenario("simple"), stage="milp")
     assert c.run_plan(c.start_plan(), preview=True) is None  # nothing planned yet

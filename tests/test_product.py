@@ -16,7 +16,7 @@ spot = pytest.importorskip("spot")
 import buddy  # noqa: E402  (ships with spot)
 
 from tlnav_lib import Box, GridMap, NoPlanError, Region, Scenario, build_transition_system, paper_scenario  # noqa: E402
-from tlnav_lib.product import build_product_graph, plan_reference, search_product  # noqa: E402
+from tlnav_lib.planning.product import build_product_graph, plan_reference, search_product  # noqa: E402
 
 PROPS = ("g1", "g2", "g3")
 
@@ -457,7 +457,7 @@ def test_reach_avoid_cycle_is_two_moves_to_a_safe_neighbour(complex_ts):
 
 
 def test_too_big_product_is_refused_with_the_estimate(complex_ts, monkeypatch):
-    from tlnav_lib import product
+    from tlnav_lib.planning import product
 
     _, ts = complex_ts
     monkeypatch.setattr(product, "MEMORY_LIMIT_BYTES", 10**6)
@@ -468,7 +468,7 @@ def test_too_big_product_is_refused_with_the_estimate(complex_ts, monkeypatch):
 
 
 def test_lasso_work_limit_reports_its_gap(complex_ts, monkeypatch):
-    from tlnav_lib import product
+    from tlnav_lib.planning import product
 
     sc, ts = complex_ts
     exact = plan_reference(ts, "G F g1 & G F g3")
@@ -484,7 +484,7 @@ def test_lasso_work_limit_reports_its_gap(complex_ts, monkeypatch):
 
 
 def test_many_goals_have_no_vacuous_proposition():
-    from tlnav_lib.automata import vacuous_propositions
+    from tlnav_lib.logic.automata import vacuous_propositions
 
     spec = " & ".join(f"F g{k}" for k in range(1, 9)) + " & G !obstacle"
     assert vacuous_propositions(spec) == ()
@@ -495,7 +495,7 @@ def test_many_goals_have_no_vacuous_proposition():
 def test_lasso_threshold_rounds_match_brute_force(seed, greedy, direct, batch_bytes, monkeypatch):
     # the threshold rounds alone (no greedy upper bound), the greedy bound with the smallest
     # steps, and one anchor per pass: each exact against the brute-force lasso on Spot's automaton
-    from tlnav_lib import product
+    from tlnav_lib.planning import product
 
     monkeypatch.setattr(product, "_GREEDY_TRIES", greedy)
     monkeypatch.setattr(product, "_DIRECT_SLACK", direct)
@@ -518,7 +518,7 @@ def test_bfs_tree_matches_csgraph():
     from scipy.sparse import random as sparse_random
     from scipy.sparse.csgraph import dijkstra
 
-    from tlnav_lib.product import _FAR, _bfs_tree
+    from tlnav_lib.planning.product import _FAR, _bfs_tree
 
     for seed in range(5):
         g = sparse_random(300, 300, density=0.01, random_state=seed, format="csr")

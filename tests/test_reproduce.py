@@ -1,7 +1,7 @@
 """`tlnav reproduce` / notebook 06: every promised file, Table 1 complete, LTL + MILP safe, a stable snapshot.
 
 The full reproduction runs once per ``pytest``: this module executes notebook 06 (which calls
-:func:`tlnav_lib.reproduce.run_all`, exactly what ``tlnav reproduce`` runs) into a temporary
+:func:`tlnav_lib.apps.reproduce.run_all`, exactly what ``tlnav reproduce`` runs) into a temporary
 folder, and checks both what the notebook computed (read back from a cell appended here) and
 the files it wrote. ``notebooks/conftest.py`` keeps nbmake from running the notebook again.
 """
@@ -19,8 +19,8 @@ from nbclient import NotebookClient
 
 from oracles import brute_force_wall_distance
 from tlnav_lib import data_path, paper_scenario
-from tlnav_lib import reproduce
-from tlnav_lib.metrics import PLANNERS
+from tlnav_lib.apps import reproduce
+from tlnav_lib.apps.metrics import PLANNERS
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK = ROOT / "notebooks" / "06_figures_and_table1.ipynb"
@@ -172,7 +172,7 @@ def test_notes_and_replanning(result):
 
 
 def test_cli_registers_reproduce():
-    from tlnav_lib import cli
+    from tlnav_lib.apps import cli
 
     args = cli.build_parser().parse_args(["reproduce", "--out", "somewhere"])
     assert args.func is cli._cmd_reproduce and args.out == "somewhere"

@@ -1,4 +1,4 @@
-"""Issue 10: tlnav's own branch and bound (:mod:`tlnav_lib._bnb`), a MILP whose start is proven
+"""Issue 10: tlnav's own branch and bound (:mod:`tlnav_lib.tracking.bnb`), a MILP whose start is proven
 within the gap by its LP relaxation (not handed to HiGHS), and a window with no safe continuation
 solved again with a longer look-ahead.
 
@@ -19,9 +19,11 @@ import itertools
 
 import cvxpy as cp
 
-from tlnav_lib import _bnb, _highs, milp, paper_scenario
+from tlnav_lib.tracking import bnb, highs, milp
+
+from tlnav_lib import paper_scenario
 from tlnav_lib.errors import InfeasibleError, SolveCancelledError
-from tlnav_lib.milp import MilpSettings, Tracker, track
+from tlnav_lib.tracking.milp import MilpSettings, Tracker, track
 
 
 @pytest.fixture(scope="module")
@@ -51,13 +53,13 @@ def _spy_solves(monkeypatch) -> list:
         return real(self, opts, start, relax=relax, fix=fix)
 
     monkeypatch.setattr(milp._Compiled, "solve", spy)
-    real_run = _bnb.Search.run
+    real_run = bnb.Search.run
 
     def spy_run(self, *a, **k):
         calls.append("bnb")
         return real_run(self, *a, **k)
 
-    monkeypatch.setattr(_bnb.Search, "run", spy_run)
+    monkeypatch.setattr(bnb.Search, "run", spy_run)
     return calls
 
 
@@ -200,7 +202,7 @@ def test_search_against_enumeration_on_random_binary_programs(seed):
     data, chain, inverse = prob.get_problem_data(cp.HIGHS)
     truth = min(c @ np.array(zz) + 3 * max(0.0, 0.5 * sum(zz) - 2)
                 for zz in itertools.product((0.0, 1.0), repeat=n) if np.all(A @ np.array(zz) <= b + 1e-9))
-    search = _bnb.Search(data, 30.0)
+    search = bnb.Search(data, 30.0)
     st, _ = search.root()
     assert st == "optimal" and search.root_value <= truth + 1e-7  # the relaxation is a lower bound
     out = search.run(1e-6, float("inf"), 10_000)
@@ -218,7 +220,7 @@ def test_search_proves_an_integer_infeasible_program_infeasible():
     prob = cp.Problem(cp.Minimize(cp.sum(z)), [cp.sum(z) == 1.5])
     data, _, _ = prob.get_problem_data(cp.HIGHS)
     assert _brute_force(np.ones(2), np.array([[1.0, 1.0], [-1.0, -1.0]]), np.array([1.5, -1.5]), 2) is None
-    search = _bnb.Search(data, 30.0)
+    search = bnb.Search(data, 30.0)
     assert search.root()[0] == "optimal"
     assert search.run(1e-2, float("inf"), 100).status == "infeasible"
 
@@ -262,8 +264,8 @@ def test_a_token_cancelled_during_the_search_stops_it(monkeypatch):
     does): its next LP raises SolveCancelledError instead of the search going on."""
     sc = paper_scenario("simple")
     ref, goals = bfs_reference(sc, ["g1"])
-    token = _highs.CancelToken()
-    real = _bnb.Search.try_incumbent
+    token = highs.CancelToken()
+    real = bnb.Search.try_incumbent
     seen = []
 
     def cancel_then_try(self, zb):
@@ -271,8 +273,8 @@ def test_a_token_cancelled_during_the_search_stops_it(monkeypatch):
         token.cancel()
         return real(self, zb)
 
-    monkeypatch.setattr(_bnb.Search, "try_incumbent", cancel_then_try)
-    with _highs.cancel_scope(token), pytest.raises(SolveCancelledError):
+    monkeypatch.setattr(bnb.Search, "try_incumbent", cancel_then_try)
+    with highs.cancel_scope(token), pytest.raises(SolveCancelledError):
         _solve(sc, ref, goals)
     assert seen == [1]  # the root had been solved, under the same token
 
@@ -342,7 +344,7 @@ def test_search_against_enumeration_on_random_box_choices(seed):
     lp = _box_choice_program(seed, relax=True)[0]
     lp.solve(solver=cp.HIGHS)
     with milp._highs_session():  # HiGHS's thread pool as the tracker leaves it (cvxpy's solves above set it)
-        search = _bnb.Search(data, 30.0)
+        search = bnb.Search(data, 30.0)
         st, _ = search.root()
         out = search.run(1e-6, float("inf"), 10_000)
     assert len(np.unique(search._group)) == len(target)
@@ -372,7 +374,7 @@ def test_branching_goes_where_the_fractional_choice_matters():
     prob = cp.Problem(cp.Minimize(cp.sum(y)), cons)
     data, _, _ = prob.get_problem_data(cp.HIGHS)
     col = data[cp.settings.PARAM_PROB].var_id_to_col
-    search = _bnb.Search(data, 30.0)
+    search = bnb.Search(data, 30.0)
 
     def branch(points, frac):
         x = np.zeros(data[cp.settings.A].shape[1])

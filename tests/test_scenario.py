@@ -154,8 +154,8 @@ min_robustness = 0.2
 
 
 def test_world_scenario_with_stl_loads(write):
-    from tlnav_lib.maps import Box
-    from tlnav_lib.scenario import NoGridMap
+    from tlnav_lib.world.maps import Box
+    from tlnav_lib.world.scenario import NoGridMap
 
     s = load_scenario(write(WORLD))
     assert s.world == Box(0.0, 10.0, 0.0, 8.0) and not s.has_grid
@@ -231,8 +231,8 @@ def test_stlpy_example_scenarios_load():
 
 # ---- issue 13: RESERVED_NAMES copied the LTL keywords by hand and missed V, TRUE and FALSE ------
 def test_issue13_reserved_names_are_the_parsers_keywords_and_obstacle():
-    from tlnav_lib import ltl
-    from tlnav_lib.scenario import RESERVED_NAMES
+    from tlnav_lib.logic import ltl
+    from tlnav_lib.world.scenario import RESERVED_NAMES
 
     assert RESERVED_NAMES == ltl.KEYWORDS | {ltl.OBSTACLE}
     assert {"V", "TRUE", "FALSE"} <= RESERVED_NAMES
@@ -256,8 +256,8 @@ def test_issue13_controller_settings_are_validated_in_one_place():
     import numpy as np
 
     from tlnav_lib.errors import ConfigError
-    from tlnav_lib.milp import track
-    from tlnav_lib.scenario import ControllerSettings, controller_settings
+    from tlnav_lib.tracking.milp import track
+    from tlnav_lib.world.scenario import ControllerSettings, controller_settings
 
     ok = ControllerSettings()
     assert controller_settings(ok) is ok

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from tlnav_lib.errors import TlnavError
-from tlnav_lib.ltl import Formula, atom, parse_ltl
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.scenario import OBSTACLE
-from tlnav_lib.spec_check import (
+from tlnav_lib.logic.ltl import Formula, atom, parse_ltl
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.world.scenario import OBSTACLE
+from tlnav_lib.check.spec_check import (
     LabelWord,
     TrajectoryError,
     check_spec,

@@ -1,6 +1,6 @@
 """Issue 9, "Checks": the tracked trajectory satisfies the spec, checked by oracles outside tlnav.
 
-The pipeline checks its own results with :mod:`tlnav_lib.spec_check`. These tests do not trust
+The pipeline checks its own results with :mod:`tlnav_lib.check.spec_check`. These tests do not trust
 that check: they decide the reported cases again with plain numpy box tests on densely resampled
 zero-order-hold arcs (``p_k + v_k τ + a_k τ²/2``), brute-force wall distances over every wall
 cell, and Spot (``spot.parse_word`` + ``intersects``) for the LTL semantics of the label word.
@@ -20,9 +20,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tlnav_lib.pipeline as pipeline
-from tlnav_lib.cli import EXIT_NO_PLAN, EXIT_OK, EXIT_SPEC_VIOLATED, main
+from tlnav_lib.apps.cli import EXIT_NO_PLAN, EXIT_OK, EXIT_SPEC_VIOLATED, main
 from tlnav_lib.errors import InfeasibleError, NoPlanError, TimeLimitError
-from tlnav_lib.maps import Box
+from tlnav_lib.world.maps import Box
 from tlnav_lib.pipeline import run
 
 from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario, spot_holds
@@ -55,7 +55,7 @@ def word_atoms(spec: str, result) -> list:
 
 def dense_word(points, regions: dict, loop_point: int | None):
     """An oracle label word from dense points alone: stutter-free letters, cycle from ``loop_point``."""
-    from tlnav_lib.spec_check import LabelWord
+    from tlnav_lib.check.spec_check import LabelWord
 
     names = list(regions)
     rows = [frozenset(n for n in names if in_box(p, regions[n])[0]) for p in points]

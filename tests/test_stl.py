@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from tlnav_lib.errors import SpecError, SpecSyntaxError
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.stl import (
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.logic.stl import (
     Always, And, Eventually, Implies, Not, Num, Or, Predicate, Until, Var, Arith, box_depth,
     goal_robustness, map_signals, parse_stl, phi_robustness, robustness, robustness_signal,
     safety_robustness, sequenced_reach_formula,
@@ -314,7 +314,7 @@ def test_phi_robustness_and_map_signals():
 
 
 def test_box_margin_is_the_min_of_the_four_sides_and_box_depth_inside():
-    from tlnav_lib.stl import box_margin
+    from tlnav_lib.logic.stl import box_margin
 
     rng = np.random.default_rng(5)
     box = Box(1.0, 4.0, -2.0, 0.5)

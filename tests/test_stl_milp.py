@@ -1,6 +1,6 @@
-"""The monolithic STL MILP (tlnav_lib.stl_milp) against independent oracles.
+"""The monolithic STL MILP (tlnav_lib.tracking.stl_milp) against independent oracles.
 
-* robustness: rtamt (and tlnav_lib.stl) on the returned samples equal the MILP's robustness variable;
+* robustness: rtamt (and tlnav_lib.logic.stl) on the returned samples equal the MILP's robustness variable;
 * safety: brute-force distance to every wall cell on the samples and on densely resampled ZOH arcs;
 * dynamics: the continuous double integrator integrated with scipy's ``expm``;
 * optimality: enumerating the obstacle-side choices of a tiny instance and solving each LP with
@@ -17,12 +17,12 @@ import pytest
 from scipy.linalg import expm
 from scipy.optimize import linprog
 
-from tlnav_lib.dynamics import continuous_double_integrator
+from tlnav_lib.vehicle.dynamics import continuous_double_integrator
 from tlnav_lib.errors import SpecError, TlnavError
-from tlnav_lib.maps import Box, GridMap
-from tlnav_lib.scenario import ControllerSettings
-from tlnav_lib.stl import parse_stl
-from tlnav_lib.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize, wall_rectangles
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.world.scenario import ControllerSettings
+from tlnav_lib.logic.stl import parse_stl
+from tlnav_lib.tracking.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize, wall_rectangles
 
 from test_stl import _rtamt_robustness, _rtamt_text
 
@@ -159,7 +159,7 @@ def test_grid_map_walls_kept_rho_min_away_on_samples_and_zoh_arcs():
     js = r.to_json()
     assert js["status"] == "optimal" and js["milp"]["binaries"] == r.sizes["binaries"]
     # the independent check of the tracking MILP: exact label word of the ZOH arcs, LTL evaluated on it
-    from tlnav_lib.spec_check import verify_trajectory
+    from tlnav_lib.check.spec_check import verify_trajectory
 
     verdict = verify_trajectory("F g1 & G !obstacle", r, regions, grid_map=gm, rho_min=CTRL.rho_min, dt=CTRL.dt)
     assert verdict.satisfied
@@ -275,8 +275,8 @@ def test_bad_inputs_raise_errors_that_name_them():
 
 def test_stlpy_reach_avoid_solves_and_passes_the_independent_checks():
     """stlpy's ReachAvoid (data/scenarios/stlpy_reach_avoid.toml): Euler double integrator, T = 10."""
-    from tlnav_lib.scenario import paper_scenario
-    from tlnav_lib.stl_milp import scenario_formula, scenario_settings, synthesize_scenario
+    from tlnav_lib.world.scenario import paper_scenario
+    from tlnav_lib.tracking.stl_milp import scenario_formula, scenario_settings, synthesize_scenario
 
     sc = paper_scenario("stlpy_reach_avoid")
     s = scenario_settings(sc, formula=scenario_formula(sc))
@@ -304,8 +304,8 @@ def test_stlpy_reach_avoid_solves_and_passes_the_independent_checks():
 
 
 def test_scenario_settings_precedence_and_stl_horizon():
-    from tlnav_lib.scenario import paper_scenario
-    from tlnav_lib.stl_milp import scenario_settings, stl_horizon
+    from tlnav_lib.world.scenario import paper_scenario
+    from tlnav_lib.tracking.stl_milp import scenario_settings, stl_horizon
 
     assert stl_horizon(parse_stl("F[0,4] (g1 > 0) & G[2,3] F[0,5] (x > 1)")) == 8
     assert stl_horizon(parse_stl("(x > 1) U[1,6] (y > 2)")) == 6

@@ -14,8 +14,8 @@ import random
 import pytest
 import spot
 
-from tlnav_lib.automata import _tableau, translate
-from tlnav_lib.ltl import is_syntactically_cosafe, parse_ltl, to_nnf
+from tlnav_lib.logic.automata import _tableau, translate
+from tlnav_lib.logic.ltl import is_syntactically_cosafe, parse_ltl, to_nnf
 
 
 def chain(op: str, n: int, atoms=None) -> str:

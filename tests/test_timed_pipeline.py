@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from tlnav_lib import cli
+from tlnav_lib.apps import cli
 from tlnav_lib.errors import TimingError
 from tlnav_lib.pipeline import run
-from tlnav_lib.stl import Always, And, Eventually, Implies, Not, Or, Predicate, Until
+from tlnav_lib.logic.stl import Always, And, Eventually, Implies, Not, Or, Predicate, Until
 
 from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario
 
@@ -88,7 +88,7 @@ def rtamt_text(f) -> str:
 
 
 def rtamt_robustness(s, result) -> float:
-    from tlnav_lib.timed import parse_timed_spec
+    from tlnav_lib.logic.timed import parse_timed_spec
 
     tr = result.tracking
     xy = np.stack([tr.x, tr.y], axis=1)
@@ -192,7 +192,7 @@ def test_order_is_changed_when_the_shortest_route_misses_a_deadline():
 
 def test_cli_exit_1_and_json(tmp_path):
     doc = tmp_path / "room.toml"
-    from tlnav_lib.maps import save_text_map
+    from tlnav_lib.world.maps import save_text_map
 
     s = room()
     save_text_map(s.grid_map, tmp_path / "room.txt")
@@ -230,8 +230,8 @@ rho_min = {RHO_MIN}
 
 
 def test_monolithic_stl_milp_solves_the_same_timed_task():
-    from tlnav_lib.stl_milp import StlMilpSettings, stl_signals, synthesize
-    from tlnav_lib.stl import robustness
+    from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
+    from tlnav_lib.logic.stl import robustness
 
     s = room()
     spec = "F[0,30] b & F[5,15] d"  # visit d between 5 s and 15 s, reach b by 30 s
@@ -258,7 +258,7 @@ def test_recurrence_in_the_untimed_part_is_refused():
 
 
 def test_long_timed_reference_is_tracked_in_one_horizon():
-    from tlnav_lib.milp import MilpSettings
+    from tlnav_lib.tracking.milp import MilpSettings
 
     s = room()
     r = run(s, spec="F[0,40] b & F d", milp_settings=MilpSettings(max_horizon_steps=20, window_steps_commit=10,

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from tlnav_lib.errors import ScenarioError, SpecSyntaxError
-from tlnav_lib.ltl import parse_ltl
-from tlnav_lib.maps import Box
-from tlnav_lib.scenario import load_scenario, scenario_from_dict
-from tlnav_lib.stl import parse_stl
-from tlnav_lib.timed import (MAX_TIMED_STEPS, axis_time, earliest_arrival_bound, is_timed, labels_satisfy,
+from tlnav_lib.logic.ltl import parse_ltl
+from tlnav_lib.world.maps import Box
+from tlnav_lib.world.scenario import load_scenario, scenario_from_dict
+from tlnav_lib.logic.stl import parse_stl
+from tlnav_lib.logic.timed import (MAX_TIMED_STEPS, axis_time, earliest_arrival_bound, is_timed, labels_satisfy,
                              parse_timed_spec)
 
 REGIONS = ("g1", "g2", "g3")
@@ -82,7 +82,7 @@ def test_predicate_other_than_a_region_is_refused():
 
 
 def test_playground_spec_box_accepts_timed_specs():
-    from tlnav_lib.playground import PlaygroundController
+    from tlnav_lib.apps.playground import PlaygroundController
 
     pg = PlaygroundController(load_scenario("data/scenarios/complex_deadline.toml"))
     fb = pg.check_spec("F g1 & F[0,90] g3", advice=False)
@@ -134,7 +134,7 @@ def _doc(spec, **extra):
 
 
 def test_scenario_reads_a_timed_spec_and_its_margin():
-    from tlnav_lib.maps import GridMap
+    from tlnav_lib.world.maps import GridMap
 
     gm = GridMap(np.zeros((8, 8), bool), 1.0)
     s = scenario_from_dict(_doc("F[0,20] g1 & G !obstacle", min_robustness=0.1), grid_map=gm)
@@ -155,7 +155,7 @@ def test_the_deadline_scenario_loads():
 def test_robustness_plot_marks_the_time_windows():
     from matplotlib.figure import Figure
 
-    from tlnav_lib.plotting import plot_timed_robustness
+    from tlnav_lib.apps.plotting import plot_timed_robustness
 
     ops = [dict(operator="F[0,10] g1", window_s=[0.0, 10.0], time_s=7.0, satisfied=True),
            dict(operator="G[5,8] g2", window_s=[12.0, 15.0], time_s=14.0, satisfied=False)]
@@ -172,8 +172,8 @@ def test_robustness_plot_marks_the_time_windows():
 def test_latest_window_start_against_brute_force_padding():
     # the robustness on the samples equals that of the motion resting at its end for ever (padded
     # with its last sample) once the samples reach the latest window start
-    from tlnav_lib.stl import robustness
-    from tlnav_lib.timed import _latest_window_start
+    from tlnav_lib.logic.stl import robustness
+    from tlnav_lib.logic.timed import _latest_window_start
 
     rng = np.random.default_rng(5)
     for text in ("F[0,9] g1", "F[3,9] G[0,4] g1", "G[2,6] !g2 & F[0,3] g1", "g1 U[2,5] (g2 | F[1,3] g3)",
@@ -194,8 +194,8 @@ def test_playground_robustness_plot_marks_the_time_windows(tmp_path):
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
-    from tlnav_lib.playground import PlaygroundController
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.playground import PlaygroundController
+    from tlnav_lib.apps.widgets import PlaygroundApp
 
     scen = load_scenario("data/scenarios/complex_deadline.toml")
     app = PlaygroundApp(PlaygroundController(scen), stage="full", out_dir=tmp_path)

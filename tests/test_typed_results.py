@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from tlnav_lib import build_transition_system, paper_scenario, plan_reference
-from tlnav_lib.labels import Goal
-from tlnav_lib.milp import TrackingSizes, TrackingTimings
+from tlnav_lib.tracking.labels import Goal
+from tlnav_lib.tracking.milp import TrackingSizes, TrackingTimings
 from tlnav_lib.pipeline import RHO_DEFINITIONS, milp_goals, run, spec_regions
-from tlnav_lib.stl import Robustness
+from tlnav_lib.logic.stl import Robustness
 
 from oracles import brute_force_wall_distance, edge_distance
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 SCRIPT = r'''
 import io, numpy as np, matplotlib
 matplotlib.use("module://ipympl.backend_nbagg")
-from tlnav_lib.widgets import PlaygroundApp
+from tlnav_lib.apps.widgets import PlaygroundApp
 
 frames = []
 class Socket:  # stands in for the browser: records the frames ipympl sends

@@ -17,7 +17,7 @@ import asyncio, threading, time
 import numpy as np, matplotlib
 matplotlib.use("module://ipympl.backend_nbagg")
 from matplotlib.backends.backend_webagg_core import FigureCanvasWebAggCore
-from tlnav_lib.widgets import PlaygroundApp
+from tlnav_lib.apps.widgets import PlaygroundApp
 
 seen = {}  # method -> thread idents it ran on
 def record(cls, name):

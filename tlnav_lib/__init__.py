@@ -45,9 +45,9 @@ from .errors import (
 )
 
 if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type checkers and IDEs
-    from .automata import Automaton, Edge, equivalent, is_satisfiable, translate, vacuous_propositions
-    from .baselines import RRTStarSettings, plan_astar, rrt_star
-    from .dynamics import (
+    from .logic.automata import Automaton, Edge, equivalent, is_satisfiable, translate, vacuous_propositions
+    from .planning.baselines import RRTStarSettings, plan_astar, rrt_star
+    from .vehicle.dynamics import (
         UnicycleTrajectory,
         accelerations_from_unicycle,
         continuous_double_integrator,
@@ -56,18 +56,18 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
         simulate_unicycle,
         zoh_double_integrator,
     )
-    from .labels import Goal, LabelBounds, label_bounds
-    from .ltl import Formula, atom, is_syntactically_cosafe, parse_ltl, to_nnf
-    from .maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map, parse_text_map, save_text_map
-    from .metrics import evaluate_planners, table1
-    from .milp import MilpSettings, TrackingResult, track
-    from .nusmv import parse_trace, run_nusmv, to_smv
+    from .tracking.labels import Goal, LabelBounds, label_bounds
+    from .logic.ltl import Formula, atom, is_syntactically_cosafe, parse_ltl, to_nnf
+    from .world.maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map, parse_text_map, save_text_map
+    from .apps.metrics import evaluate_planners, table1
+    from .tracking.milp import MilpSettings, TrackingResult, track
+    from .planning.nusmv import parse_trace, run_nusmv, to_smv
     from .pipeline import PipelineResult, run
-    from .playground import PlaygroundController, SpecFeedback
-    from .plotting import plot_map
-    from .product import ReferencePlan, plan_reference
-    from .reproduce import run_all
-    from .scenario import (
+    from .apps.playground import PlaygroundController, SpecFeedback
+    from .apps.plotting import plot_map
+    from .planning.product import ReferencePlan, plan_reference
+    from .apps.reproduce import run_all
+    from .world.scenario import (
         ControllerSettings,
         Region,
         Scenario,
@@ -78,8 +78,8 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
         scenario_from_dict,
         scenario_to_toml,
     )
-    from .spec_check import LabelWord, SpecVerdict, check_spec, holds, label_word, verify_trajectory
-    from .stl import (
+    from .check.spec_check import LabelWord, SpecVerdict, check_spec, holds, label_word, verify_trajectory
+    from .logic.stl import (
         Robustness,
         SafetyRobustness,
         goal_robustness,
@@ -89,32 +89,32 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
         robustness_signal,
         safety_robustness,
     )
-    from .transition_system import TransitionSystem, build_transition_system
+    from .planning.transition_system import TransitionSystem, build_transition_system
 
 #: module -> the names it provides, imported on first use (keeps ``import tlnav_lib`` fast).
 _MODULES = {
-    "maps": ("Box", "GridMap", "load_image_map", "load_movingai_map", "load_text_map", "parse_text_map",
+    "world.maps": ("Box", "GridMap", "load_image_map", "load_movingai_map", "load_text_map", "parse_text_map",
              "save_text_map"),
-    "scenario": ("ControllerSettings", "Region", "Scenario", "data_path", "figures_path", "load_scenario",
+    "world.scenario": ("ControllerSettings", "Region", "Scenario", "data_path", "figures_path", "load_scenario",
                  "paper_scenario", "scenario_from_dict", "scenario_to_toml"),
-    "transition_system": ("TransitionSystem", "build_transition_system"),
-    "ltl": ("Formula", "atom", "is_syntactically_cosafe", "parse_ltl", "to_nnf"),
-    "automata": ("Automaton", "Edge", "equivalent", "is_satisfiable", "translate", "vacuous_propositions"),
-    "product": ("plan_reference", "ReferencePlan"),
-    "nusmv": ("to_smv", "parse_trace", "run_nusmv"),
-    "dynamics": ("zoh_double_integrator", "continuous_double_integrator", "feedback_linearize",
+    "planning.transition_system": ("TransitionSystem", "build_transition_system"),
+    "logic.ltl": ("Formula", "atom", "is_syntactically_cosafe", "parse_ltl", "to_nnf"),
+    "logic.automata": ("Automaton", "Edge", "equivalent", "is_satisfiable", "translate", "vacuous_propositions"),
+    "planning.product": ("plan_reference", "ReferencePlan"),
+    "planning.nusmv": ("to_smv", "parse_trace", "run_nusmv"),
+    "vehicle.dynamics": ("zoh_double_integrator", "continuous_double_integrator", "feedback_linearize",
                  "accelerations_from_unicycle", "linear_rollout", "simulate_unicycle", "UnicycleTrajectory"),
-    "stl": ("parse_stl", "robustness", "robustness_signal", "safety_robustness", "SafetyRobustness",
+    "logic.stl": ("parse_stl", "robustness", "robustness_signal", "safety_robustness", "SafetyRobustness",
             "goal_robustness", "phi_robustness", "Robustness"),
-    "milp": ("track", "MilpSettings", "TrackingResult"),
+    "tracking.milp": ("track", "MilpSettings", "TrackingResult"),
     "pipeline": ("run", "PipelineResult"),
-    "spec_check": ("check_spec", "verify_trajectory", "label_word", "holds", "SpecVerdict", "LabelWord"),
-    "labels": ("label_bounds", "LabelBounds", "Goal"),
-    "reproduce": ("run_all",),
-    "plotting": ("plot_map",),
-    "baselines": ("plan_astar", "rrt_star", "RRTStarSettings"),
-    "metrics": ("evaluate_planners", "table1"),
-    "playground": ("PlaygroundController", "SpecFeedback"),
+    "check.spec_check": ("check_spec", "verify_trajectory", "label_word", "holds", "SpecVerdict", "LabelWord"),
+    "tracking.labels": ("label_bounds", "LabelBounds", "Goal"),
+    "apps.reproduce": ("run_all",),
+    "apps.plotting": ("plot_map",),
+    "planning.baselines": ("plan_astar", "rrt_star", "RRTStarSettings"),
+    "apps.metrics": ("evaluate_planners", "table1"),
+    "apps.playground": ("PlaygroundController", "SpecFeedback"),
 }
 #: name -> module, for names imported on first use.
 _LAZY = {name: module for module, names in _MODULES.items() for name in names}
@@ -142,8 +142,8 @@ __all__ = [
 ]
 
 
-#: Every module of the package (``tlnav_lib.maps`` etc. also work without importing them first).
-_SUBMODULES = frozenset(_MODULES) | {"cli", "bench", "corridor", "errors", "stl_milp", "widgets"}
+#: Every module of the package (``tlnav_lib.world.maps`` etc. also work without importing them first).
+_SUBMODULES = frozenset({"world", "logic", "planning", "vehicle", "tracking", "check", "apps", "errors", "pipeline"})
 
 
 def __getattr__(name: str):

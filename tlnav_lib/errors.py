@@ -22,7 +22,7 @@ The hierarchy (as networkx and python-control do it)::
     │   └── TimeLimitError
     └── SpecViolationError                   a result failed its own check (a bug)
 
-    SolveCancelledError (not a TlnavError)   a solve stopped on request (tlnav_lib._highs)
+    SolveCancelledError (not a TlnavError)   a solve stopped on request (tlnav_lib.tracking.highs)
 
 Examples
 --------
@@ -170,7 +170,7 @@ class NuSMVError(TlnavError):
 
 
 class SolveCancelledError(Exception):
-    """A HiGHS solve was stopped because its plan was superseded (:class:`tlnav_lib._highs.CancelToken`).
+    """A HiGHS solve was stopped because its plan was superseded (:class:`tlnav_lib.tracking.highs.CancelToken`).
 
     Neither a result nor an answer: not a :class:`TlnavError`, so no ``except TlnavError`` fallback
     (a diagnosis re-solve, a re-route, a skipped preview) takes it for infeasibility or bad input.

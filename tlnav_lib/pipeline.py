@@ -4,7 +4,7 @@
 
     scenario -> transition system -> plan_reference (LTL) -> track (MILP) -> PipelineResult
 
-A :class:`~tlnav_lib.transition_system.TransitionSystem` built once can be passed in again to
+A :class:`~tlnav_lib.planning.transition_system.TransitionSystem` built once can be passed in again to
 re-plan other specs on the same map without rebuilding it (the paper's remark that re-planning
 on a known map is cheaper).
 """
@@ -19,20 +19,20 @@ from typing import TYPE_CHECKING, Mapping, NotRequired, TypedDict, cast, overloa
 import numpy as np
 
 from .errors import ConfigError, InfeasibleError, NoPlanError, SpecViolationError
-from .labels import Goal, deepest_in_visit, labels_of
-from .maps import Box, GridMap
-from .scenario import OBSTACLE, ControllerSettings, Scenario
-from .stl import Robustness, phi_robustness
-from .transition_system import TransitionSystem, build_transition_system
+from .tracking.labels import Goal, deepest_in_visit, labels_of
+from .world.maps import Box, GridMap
+from .world.scenario import OBSTACLE, ControllerSettings, Scenario
+from .logic.stl import Robustness, phi_robustness
+from .planning.transition_system import TransitionSystem, build_transition_system
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-    from .ltl import Formula
-    from .milp import MilpSettings, Tracker, TrackingResult
-    from .product import ReferencePlan
-    from .spec_check import LabelWord, SpecVerdict
-    from .stl_milp import StlMilpResult
+    from .logic.ltl import Formula
+    from .tracking.milp import MilpSettings, Tracker, TrackingResult
+    from .planning.product import ReferencePlan
+    from .check.spec_check import LabelWord, SpecVerdict
+    from .tracking.stl_milp import StlMilpResult
 
 __all__ = [
     "STAGES", "RHO_DEFINITIONS", "PipelineTimings", "PipelineResult", "spec_regions", "milp_goals", "reference_word",
@@ -83,7 +83,7 @@ class PipelineResult:
     reference : ndarray, shape (N, 2)
         The waypoints given to the MILP (metres), one per time step.
     goals : tuple of Goal
-        Goal region visits (:class:`~tlnav_lib.labels.Goal`) with the reference step where each
+        Goal region visits (:class:`~tlnav_lib.tracking.labels.Goal`) with the reference step where each
         visit begins.
     rho : Robustness
         ``safety``, ``margin``, ``goal`` in metres (see :data:`RHO_DEFINITIONS`) of the tracked
@@ -95,17 +95,17 @@ class PipelineResult:
         ``check_s`` (the independent spec check), ``total_s``.
     warnings : tuple of str
     verdict : SpecVerdict or None
-        The independent check of the result against the spec (:mod:`tlnav_lib.spec_check`): the
+        The independent check of the result against the spec (:mod:`tlnav_lib.check.spec_check`): the
         flown label word, whether it satisfies the spec, and a witness for each eventuality.
     loop_start : int or None
         Sample index where the tracked (or reference) motion's repeated cycle starts; None when
         the vehicle rests at the end for ever.
     timed : dict or None
-        For a timed spec (:mod:`tlnav_lib.timed`): ``spec``, ``untimed`` (the LTL the grid planner
-        solved), ``robustness`` (m, of the whole timed spec on the samples, by :mod:`tlnav_lib.stl`),
+        For a timed spec (:mod:`tlnav_lib.logic.timed`): ``spec``, ``untimed`` (the LTL the grid planner
+        solved), ``robustness`` (m, of the whole timed spec on the samples, by :mod:`tlnav_lib.logic.stl`),
         ``min_robustness`` (m, required of every timed operator), ``operators`` (per bounded
         operator: its window, the sample where it is satisfied, its robustness; see
-        :func:`tlnav_lib.timed.witnesses`), ``route`` (which visiting order was chosen and why),
+        :func:`tlnav_lib.logic.timed.witnesses`), ``route`` (which visiting order was chosen and why),
         ``candidates``, ``speed_fraction`` and ``horizon_s``.
     """
 
@@ -182,10 +182,10 @@ def spec_regions(scenario: Scenario, spec: str) -> dict[str, Box]:
     scenario : Scenario
         The scenario whose regions are looked up.
     spec : str
-        An LTL spec in tlnav's syntax (:func:`tlnav_lib.ltl.parse_ltl`); its propositions that are
+        An LTL spec in tlnav's syntax (:func:`tlnav_lib.logic.ltl.parse_ltl`); its propositions that are
         not regions of the scenario are left out.
     """
-    from .ltl import parse_ltl
+    from .logic.ltl import parse_ltl
 
     names = parse_ltl(spec).atoms()
     return {n: r.box for n, r in scenario.regions.items() if n in names and n != OBSTACLE}
@@ -193,12 +193,12 @@ def spec_regions(scenario: Scenario, spec: str) -> dict[str, Box]:
 
 def milp_goals(scenario: Scenario, plan: ReferencePlan,
                regions: dict[str, Box] | None = None) -> tuple[np.ndarray, tuple[Goal, ...], tuple[str, ...]]:
-    """Reference waypoints and the goal visits (:class:`~tlnav_lib.labels.Goal`) for the MILP from a reference plan.
+    """Reference waypoints and the goal visits (:class:`~tlnav_lib.tracking.labels.Goal`) for the MILP from a reference plan.
 
     Every visit counts, not only the first: each maximal run of waypoints inside a region the spec
     names (``regions``, default :func:`spec_regions`) is one visit, with the index where it begins,
     in path order. The MILP enters each visit ``goal_margin_m`` deep; the label-preserving bounds
-    (:mod:`tlnav_lib.labels`) keep the whole motion in the reference's sequence of labels. The whole
+    (:mod:`tlnav_lib.tracking.labels`) keep the whole motion in the reference's sequence of labels. The whole
     reference is tracked, a lasso's cycle included.
 
     Parameters
@@ -206,7 +206,7 @@ def milp_goals(scenario: Scenario, plan: ReferencePlan,
     scenario : Scenario
         The scenario the plan was made on.
     plan : ReferencePlan
-        The LTL stage's result (:class:`~tlnav_lib.product.ReferencePlan`): its ``path`` (cell
+        The LTL stage's result (:class:`~tlnav_lib.planning.product.ReferencePlan`): its ``path`` (cell
         centres, metres) and ``spec`` are used.
     regions : dict, optional
         ``{name: Box}`` of the regions that count as goals; default: those ``plan.spec`` names
@@ -237,7 +237,7 @@ def _letters(ref: np.ndarray, regions: dict[str, Box]) -> list[frozenset[str]]:
 
 
 def reference_word(ref: np.ndarray, regions: dict[str, Box], loop_start: int | None) -> LabelWord:
-    """The reference's label word (a :class:`~tlnav_lib.spec_check.LabelWord`); it rests at its end if not a lasso.
+    """The reference's label word (a :class:`~tlnav_lib.check.spec_check.LabelWord`); it rests at its end if not a lasso.
 
     Parameters
     ----------
@@ -250,7 +250,7 @@ def reference_word(ref: np.ndarray, regions: dict[str, Box], loop_start: int | N
         Index into ``ref`` where a lasso's cycle starts (``ref[loop_start]`` equals ``ref[-1]``,
         which is not repeated in the loop); None: the word ends with its last letter for ever.
     """
-    from .spec_check import LabelWord
+    from .check.spec_check import LabelWord
 
     letters = _letters(ref, regions)
     if loop_start is None:
@@ -262,7 +262,7 @@ def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict[str, Box], l
     """Whether stopping at the lasso's loop point for ever satisfies ``spec`` as well as its cycle does.
 
     The grid has no self-loops, so a reach-avoid lasso closes with a 2-cycle; a vehicle can stay.
-    Checked with the independent evaluator of :mod:`tlnav_lib.spec_check` on the reference's labels.
+    Checked with the independent evaluator of :mod:`tlnav_lib.check.spec_check` on the reference's labels.
 
     Parameters
     ----------
@@ -275,7 +275,7 @@ def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict[str, Box], l
     loop_start : int or None
         Index into ``ref`` where the cycle starts; None (no cycle) returns False.
     """
-    from .spec_check import LabelWord, holds
+    from .check.spec_check import LabelWord, holds
 
     if loop_start is None:
         return False
@@ -351,7 +351,7 @@ def steps_per_move(ref: np.ndarray, controller: ControllerSettings) -> int:
 
 
 def _has_next(f: str | Formula) -> bool:
-    from .ltl import parse_ltl
+    from .logic.ltl import parse_ltl
 
     stack = [parse_ltl(f) if isinstance(f, str) else f]
     while stack:
@@ -383,9 +383,9 @@ def _passage_cell(err: InfeasibleError, plan: ReferencePlan) -> tuple[int, ...] 
 def _tracker(trackers: dict, scenario: Scenario, ref: np.ndarray, goals: tuple[Goal, ...], loop_start: int | None,
              labels: np.ndarray | None, regions: dict[str, Box], milp_settings: MilpSettings | None,
              create: bool = True) -> Tracker | None:
-    """The caller's :class:`~tlnav_lib.milp.Tracker` for this re-timed reference (a new one if none;
+    """The caller's :class:`~tlnav_lib.tracking.milp.Tracker` for this re-timed reference (a new one if none;
     None if none and not ``create``)."""
-    from .milp import Tracker
+    from .tracking.milp import Tracker
 
     gm = scenario.grid_map
     key = (hash(gm.occupied.tobytes()), gm.occupied.shape, gm.cell_size, ref.tobytes(), repr(goals), loop_start,
@@ -408,8 +408,8 @@ def _track_plan(scenario: Scenario, plan: ReferencePlan, regions: dict[str, Box]
                 ) -> tuple[TrackingResult, np.ndarray, tuple[Goal, ...], int | None, tuple[str, ...]] | None:
     """The MILP stage for one reference plan: returns (tracking, ref, goals, loop_start, notes).
 
-    ``preview``: the kept Tracker's :meth:`~tlnav_lib.milp.Tracker.preview` instead (None if none)."""
-    from .milp import track  # cvxpy is imported only when the MILP runs
+    ``preview``: the kept Tracker's :meth:`~tlnav_lib.tracking.milp.Tracker.preview` instead (None if none)."""
+    from .tracking.milp import track  # cvxpy is imported only when the MILP runs
 
     ref, goals, notes = milp_goals(scenario, plan, regions)
     loop_start = plan.loop_start
@@ -499,9 +499,9 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
         trackers: dict | None = None, reroute: bool | None = None) -> PipelineResult:
     """Plan with the LTL stage, then (``stage="full"``) track the path with the safe MILP.
 
-    The tracking is label-preserving (:mod:`tlnav_lib.labels`): the motion passes through the
+    The tracking is label-preserving (:mod:`tlnav_lib.tracking.labels`): the motion passes through the
     reference's sequence of region labels, revisits, avoided regions and lassos included. Every
-    result is then checked independently (:mod:`tlnav_lib.spec_check`): the label word of the
+    result is then checked independently (:mod:`tlnav_lib.check.spec_check`): the label word of the
     flown ZOH arcs (or of the reference, for ``stage="ltl"``) must satisfy the spec, and
     :attr:`PipelineResult.verdict` says so, with a witness for each eventuality.
 
@@ -513,7 +513,7 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
     ts : TransitionSystem, optional
         A transition system of this scenario built earlier (reused, not timed again).
     milp_settings : MilpSettings, optional
-        Options of :func:`tlnav_lib.milp.track`.
+        Options of :func:`tlnav_lib.tracking.milp.track`.
     reference : ReferencePlan, optional
         A reference plan computed earlier: skip the LTL stage.
     spec : str, optional
@@ -522,7 +522,7 @@ def run(scenario: Scenario, *, stage: str = "full", ts: TransitionSystem | None 
         Check the result against the spec (default); a violation raises SpecViolationError.
     trackers : dict, optional
         A dict the caller keeps between calls (e.g. the playground): the MILP stage keeps a
-        :class:`~tlnav_lib.milp.Tracker` per re-timed reference in it (the last four), so a re-plan
+        :class:`~tlnav_lib.tracking.milp.Tracker` per re-timed reference in it (the last four), so a re-plan
         after a change of ``q1``, ``q2`` or ``rho_min`` only re-solves (free boxes kept, problem
         compiled once per ``rho_min``). The result is the same as without it.
     reroute : bool, optional
@@ -555,7 +555,7 @@ def preview(scenario: Scenario, *, trackers: dict, ts: TransitionSystem | None =
             verify: bool = True) -> PipelineResult | None:
     """A live preview of :func:`run` after a q1, q2 or rho_min change, or None when there is none.
 
-    Instead of the MILP, :meth:`tlnav_lib.milp.Tracker.preview` of the Tracker that an earlier
+    Instead of the MILP, :meth:`tlnav_lib.tracking.milp.Tracker.preview` of the Tracker that an earlier
     :func:`run` kept in ``trackers`` for this reference: the last solution's boxes with the new q1,
     q2 and rho_min, re-optimised as an LP. It is as safe and as spec-checked as any result, but not
     proven within the MIP gap: ``tracking.preview`` is True and ``tracking.lp_gap`` bounds how far
@@ -589,8 +589,8 @@ def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_se
     """:func:`run` (``preview=False``, never None) and :func:`preview`."""
     if stage not in STAGES:
         raise ConfigError(f"unknown pipeline stage {stage!r}; use one of {', '.join(STAGES)}")
-    from .product import plan_reference
-    from .timed import is_timed
+    from .planning.product import plan_reference
+    from .logic.timed import is_timed
 
     if preview and trackers is None:
         raise ConfigError("pipeline.preview needs the trackers kept by an earlier pipeline.run(trackers=...)")
@@ -697,7 +697,7 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking: Trac
         The reference waypoints in metres (used only when ``tracking`` is None).
     tracking : TrackingResult, StlMilpResult or None
         The MILP's result (its ``x, y, vx, vy, ax, ay``, see
-        :func:`tlnav_lib.spec_check.verify_trajectory`), or None for the LTL stage.
+        :func:`tlnav_lib.check.spec_check.verify_trajectory`), or None for the LTL stage.
     loop_start : int or None
         Where the repeated cycle starts: a sample index of ``tracking``, or an index into ``ref``
         without tracking; None when the motion rests at its end for ever.
@@ -706,7 +706,7 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking: Trac
     -------
     SpecVerdict
     """
-    from .spec_check import check_spec, verify_trajectory
+    from .check.spec_check import check_spec, verify_trajectory
 
     regions = {n: r.box for n, r in scenario.regions.items()}
     if tracking is not None:
@@ -718,11 +718,11 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking: Trac
 
 def _run_timed(scenario: Scenario, text: str, *, stage: str, ts: TransitionSystem | None,
                milp_settings: MilpSettings | None, verify: bool, t0: float) -> PipelineResult:
-    """:func:`run` for a timed spec (:mod:`tlnav_lib.timed`): route, schedule, MILP with the timing, evidence."""
+    """:func:`run` for a timed spec (:mod:`tlnav_lib.logic.timed`): route, schedule, MILP with the timing, evidence."""
     from .errors import TimingError
-    from .labels import label_bounds, labels_of
-    from .milp import MilpSettings
-    from .timed import (DEFAULT_MIN_ROBUSTNESS, TimedConstraints, choose_route, parse_timed_spec, timed_signals,
+    from .tracking.labels import label_bounds, labels_of
+    from .tracking.milp import MilpSettings
+    from .logic.timed import (DEFAULT_MIN_ROBUSTNESS, TimedConstraints, choose_route, parse_timed_spec, timed_signals,
                         witnesses)
 
     c = scenario.controller
@@ -748,7 +748,7 @@ def _run_timed(scenario: Scenario, text: str, *, stage: str, ts: TransitionSyste
     errors: list[str] = []
     sc = choice.schedules[0]
     if stage == "full":
-        from .milp import track
+        from .tracking.milp import track
 
         for sc in choice.schedules:
             tref, tlab = sc.reference, lab_path[sc.source]
@@ -791,7 +791,7 @@ def _run_timed(scenario: Scenario, text: str, *, stage: str, ts: TransitionSyste
         rho = phi_robustness(scenario.grid_map, ref, tgoals, rho_min)
     t_milp = time.perf_counter() - t1
     sig = timed_signals(pos, all_boxes, scenario.grid_map, rho_min)
-    from .stl import robustness
+    from .logic.stl import robustness
 
     rho_spec = float(robustness(tspec.formula, sig))
     ops = witnesses(tspec, sig)

@@ -27,12 +27,12 @@ from typing import Any, Iterator, Sequence, TYPE_CHECKING
 
 import numpy as np
 
-from .errors import ConfigError, NoPlanError, ScenarioError
-from .maps import GridMap
+from ..errors import ConfigError, NoPlanError, ScenarioError
+from ..world.maps import GridMap
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
-    from .scenario import Region, Scenario
+    from ..world.scenario import Region, Scenario
 
 __all__ = [
     "MOVES8", "SQRT2", "BaselinePath", "path_length", "resample_path", "segment_collision", "goal_cell",
@@ -412,7 +412,7 @@ def _run_in_fresh_process(args):
 
     A plain subprocess rather than multiprocessing: it never re-imports the caller's ``__main__``.
     """
-    code = "import tlnav_lib.baselines as b; b._worker_main()"
+    code = "import tlnav_lib.planning.baselines as b; b._worker_main()"
     proc = subprocess.run([sys.executable, "-c", code], input=pickle.dumps(args), capture_output=True,
                           timeout=60 + 10 * len(args[2]) * args[3].max_time_s)
     if proc.returncode != 0 or not proc.stdout:

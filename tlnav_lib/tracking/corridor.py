@@ -1,6 +1,6 @@
 """Safe corridors: obstacle-free axis-aligned boxes along a reference path.
 
-The tracking MILP (:mod:`tlnav_lib.milp`) keeps the vehicle safe by asking every time step's
+The tracking MILP (:mod:`tlnav_lib.tracking.milp`) keeps the vehicle safe by asking every time step's
 motion to stay inside one convex *safe box*. This module builds those boxes from the raw
 (non-inflated) occupancy grid.
 
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .maps import Box, GridMap
+from ..world.maps import Box, GridMap
 
 __all__ = ["GROWTH_ORDERS", "FreeBoxes", "grow_free_boxes", "path_seeds", "free_boxes_along"]
 
@@ -94,7 +94,7 @@ class FreeBoxes:
         return b
 
     def as_boxes(self, margin: float = 0.0) -> tuple[Box | None, ...]:
-        """The boxes as :class:`~tlnav_lib.maps.Box` values shrunk by ``margin`` (None if empty).
+        """The boxes as :class:`~tlnav_lib.world.maps.Box` values shrunk by ``margin`` (None if empty).
 
         Parameters
         ----------

@@ -17,7 +17,7 @@ cvxpy's constant offset excluded); the proven bound is the least LP value of the
 gap-pruned nodes. The search gives up after ``max_nodes`` nodes or at the deadline, or when an LP
 ends other than optimal or infeasible; the caller then hands the incumbent to HiGHS's MILP.
 
-Inside :func:`tlnav_lib._highs.cancel_scope` the search stops when the token is cancelled.
+Inside :func:`tlnav_lib.tracking.highs.cancel_scope` the search stops when the token is cancelled.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _highs
+from . import highs
 
 __all__ = ["INT_TOL", "Outcome", "Search", "within_gap"]
 
@@ -222,9 +222,9 @@ class Search:
 
     @contextlib.contextmanager
     def running(self) -> Iterator[None]:
-        """The block's LPs are one running solve of the :func:`~tlnav_lib._highs.cancel_scope`'s
+        """The block's LPs are one running solve of the :func:`~tlnav_lib.tracking.highs.cancel_scope`'s
         token (if any): a cancel stops the LP that runs, or the next one before it starts."""
-        token = _highs._TOKEN.get()
+        token = highs._TOKEN.get()
         if token is None:
             yield
             return
@@ -238,7 +238,7 @@ class Search:
         h.changeColsBounds(len(self.bools), self.bools, lo, up)
         if basis is not None:  # the parent's optimal basis: one bound away from the child's optimum
             h.setBasis(basis)
-        token = _highs._TOKEN.get()
+        token = highs._TOKEN.get()
         if token is not None:  # stopped between two LPs, or during this one: the search was interrupted
             token.check("kInterrupt" if self.nodes else None)
         h.run()

@@ -7,7 +7,7 @@ A scenario's spec may mix LTL with bounded STL operators (bounds in **seconds**)
     G[0,30] !g2 & F g2                       keep out of g2 for the first 30 s, then reach it
     !g2 U[10,40] g1                          reach g1 between 10 s and 40 s, avoiding g2 until then
 
-The syntax is :func:`tlnav_lib.stl.parse_stl`'s (one parser: region names are its signals, a bare
+The syntax is :func:`tlnav_lib.logic.stl.parse_stl`'s (one parser: region names are its signals, a bare
 name ``g`` means "inside ``g``", ``obstacle`` means closer than ``rho_min`` to a wall). The method:
 
 1. **LTL stage on the untimed abstraction.** The bounds are dropped (:attr:`TimedSpec.untimed`) and
@@ -22,14 +22,14 @@ name ``g`` means "inside ``g``", ``obstacle`` means closer than ``rho_min`` to a
    reference's own label word at the samples is checked against the timed spec (boolean STL).
 3. **Tracking MILP with the timing as constraints.** The timed conjuncts of the spec are encoded
    on the tracking MILP's position samples with the monolithic STL MILP's big-M encoder
-   (:mod:`tlnav_lib.stl_milp`) with robustness ``>= min_robustness``; the label-preserving bounds
+   (:mod:`tlnav_lib.tracking.stl_milp`) with robustness ``>= min_robustness``; the label-preserving bounds
    fold every predicate whose sample cannot be in (or out of) its region, so binaries appear only
    on the samples inside ``[a, b]`` that the reference spends in the region (:class:`TimedConstraints`).
-4. **Evidence.** The robustness of the whole timed spec is computed by :mod:`tlnav_lib.stl` on the
+4. **Evidence.** The robustness of the whole timed spec is computed by :mod:`tlnav_lib.logic.stl` on the
    tracked samples (:func:`timed_robustness`; rtamt agrees, ``tests/test_timed_*.py``), with the sample
    where each timed operator is satisfied (:func:`witnesses`).
 
-Signals of the robustness: each region ``g`` is its box margin :func:`tlnav_lib.stl.box_margin`
+Signals of the robustness: each region ``g`` is its box margin :func:`tlnav_lib.logic.stl.box_margin`
 (``min(x − x_min, x_max − x, y − y_min, y_max − y)``, m, the STL MILP's), ``obstacle`` is
 ``rho_min − d`` with ``d`` the distance to the walls of the raw map, so ``G !obstacle`` has
 robustness ``min d − rho_min``.
@@ -51,8 +51,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .errors import SpecError, SpecSyntaxError, TimingError, TlnavError
-from .labels import Goal
+from ..errors import SpecError, SpecSyntaxError, TimingError, TlnavError
+from ..tracking.labels import Goal
 from .stl import (Always, And, Const, Eventually, Formula, Implies, Not, Num, Or, Predicate, Until, Var, box_margin,
                   parse_stl, robustness, robustness_signal)
 
@@ -94,7 +94,7 @@ class TimedOperator:
     line, column : int
         Where the operator is written in the spec (1-based).
     formula : Formula
-        The :mod:`tlnav_lib.stl` node (bounds in samples).
+        The :mod:`tlnav_lib.logic.stl` node (bounds in samples).
     depth : int
         0 for an operator not inside another temporal operator.
     """
@@ -124,7 +124,7 @@ class TimedSpec:
     text : str
         As written.
     formula : Formula
-        The :mod:`tlnav_lib.stl` formula, bounds in samples of ``dt``.
+        The :mod:`tlnav_lib.logic.stl` formula, bounds in samples of ``dt``.
     untimed : str
         The LTL abstraction (bounds dropped) the grid planner solves.
     operators : tuple of TimedOperator
@@ -399,10 +399,10 @@ def timed_signals(xy, regions: Mapping, grid_map=None, rho_min: float = 0.0) -> 
     xy : array_like, shape (N, 2)
         Positions ``(x, y)`` in metres, one per sample (reshaped to ``(-1, 2)``).
     regions : mapping of str to Box or Region
-        The regions, by name; a value with a ``box`` attribute (a :class:`~tlnav_lib.scenario.Region`)
+        The regions, by name; a value with a ``box`` attribute (a :class:`~tlnav_lib.world.scenario.Region`)
         stands for its box.
     grid_map : GridMap, optional
-        The raw (not inflated) map whose :meth:`~tlnav_lib.maps.GridMap.signed_distance` gives ``d``;
+        The raw (not inflated) map whose :meth:`~tlnav_lib.world.maps.GridMap.signed_distance` gives ``d``;
         without one (or an object without ``signed_distance``) ``obstacle`` is ``-inf`` everywhere.
     rho_min : float
         Clearance (m) from the walls below which ``obstacle`` holds.
@@ -642,7 +642,7 @@ class Schedule:
     source : int ndarray, shape (K,)
         The route waypoint each sample is nearest to.
     goals : tuple of Goal
-        Region visits (:class:`~tlnav_lib.labels.Goal`) with the sample where each begins.
+        Region visits (:class:`~tlnav_lib.tracking.labels.Goal`) with the sample where each begins.
     stops : dict
         Route waypoint -> hold (samples) at it.
     speed : float
@@ -729,7 +729,7 @@ def _sample_route(path, stops: dict, v: float, a: float, dt: float):
 
 def _route_visits(path, regions: Mapping) -> list[tuple[str, int, int, int]]:
     """(region, first, last, deepest) route waypoint of each visit of a region, in route order."""
-    from .labels import deepest_in_visit, labels_of
+    from ..tracking.labels import deepest_in_visit, labels_of
 
     lab = labels_of(path, regions) if regions else np.zeros((len(path), 0), bool)
     names = list(regions)
@@ -756,7 +756,7 @@ def schedule(path, regions: Mapping, spec: TimedSpec, controller, *,
     Parameters
     ----------
     path : array_like, shape (M, 2)
-        The grid route's waypoints ``(x, y)`` in metres (e.g. a :class:`~tlnav_lib.product.ReferencePlan`'s
+        The grid route's waypoints ``(x, y)`` in metres (e.g. a :class:`~tlnav_lib.planning.product.ReferencePlan`'s
         ``path``, cut at its loop point).
     regions : mapping of str to Box
         The regions the labels are computed for (the columns of :attr:`Schedule.labels`, in this
@@ -786,7 +786,7 @@ def schedule(path, regions: Mapping, spec: TimedSpec, controller, *,
     for _, _s, _e, deep in visits:
         stops[deep] = max(stops.get(deep, 0), hold)
     reqs = _requirements(spec)
-    from .labels import labels_of
+    from ..tracking.labels import labels_of
 
     for _ in range(8 * (len(reqs) + 1)):
         pos, src, held = _sample_route(path, stops, v, a, dt)
@@ -943,7 +943,7 @@ def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, ma
     ----------
     ts : TransitionSystem
         The grid transition system the LTL stage plans on
-        (:func:`~tlnav_lib.transition_system.build_transition_system`).
+        (:func:`~tlnav_lib.planning.transition_system.build_transition_system`).
     spec : TimedSpec
         From :func:`parse_timed_spec` with the period ``controller.dt``.
     regions : mapping of str to Box or Region
@@ -970,7 +970,7 @@ def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, ma
     NoPlanError
         From the LTL stage.
     """
-    from .product import plan_reference
+    from ..planning.product import plan_reference
 
     dt = float(controller.dt)
     reqs = _requirements(spec)
@@ -1004,7 +1004,7 @@ def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, ma
         path = np.asarray(plan.path, float)
         if plan.loop_start is None:
             return path
-        from .pipeline import rest_instead_of_cycle
+        from ..pipeline import rest_instead_of_cycle
 
         if not rest_instead_of_cycle(plan.spec, path, boxes, plan.loop_start):
             raise TimingError(f"the untimed part of '{spec.text}' needs a repeated cycle (a recurrence such as G F): "
@@ -1082,7 +1082,7 @@ def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, ma
 class TimedConstraints:
     """The timed conjuncts of a spec as constraints on the tracking MILP's samples (``track(timing=…)``).
 
-    Built once per timed reference; :meth:`constraints` is called by :func:`tlnav_lib.milp.track` for
+    Built once per timed reference; :meth:`constraints` is called by :func:`tlnav_lib.tracking.milp.track` for
     every MILP it builds (the LP relaxation with ``relax=True``).
 
     Parameters
@@ -1133,7 +1133,7 @@ class TimedConstraints:
         """
         import cvxpy as cp
 
-        from .stl_milp import _Encoder, _Rows
+        from ..tracking.stl_milp import _Encoder, _Rows
 
         K = x.shape[0]
         if offset != 0 or K != len(self.sample_bounds):
@@ -1187,10 +1187,10 @@ def _drop_obstacle(f):
 
 
 def timed_milp_formula(text: str, regions, dt: float):
-    """A timed spec as the monolithic STL MILP's formula (:mod:`tlnav_lib.stl_milp`), bounds in samples.
+    """A timed spec as the monolithic STL MILP's formula (:mod:`tlnav_lib.tracking.stl_milp`), bounds in samples.
 
     The same formula as :func:`parse_timed_spec`'s, with ``obstacle`` folded to false: the STL
-    MILP keeps the walls ``rho_min`` away by its own constraints (as :func:`tlnav_lib.stl_milp.ltl_to_stl`).
+    MILP keeps the walls ``rho_min`` away by its own constraints (as :func:`tlnav_lib.tracking.stl_milp.ltl_to_stl`).
 
     Parameters
     ----------

@@ -18,7 +18,7 @@ output, so nothing is lost.) The 1-norms are linear; cvxpy turns ``abs`` into ep
 
 Safety (what the authors' code commented out)
 ---------------------------------------------
-:mod:`tlnav_lib.corridor` grows maximal obstacle-free boxes of cells of the *raw* map along the
+:mod:`tlnav_lib.tracking.corridor` grows maximal obstacle-free boxes of cells of the *raw* map along the
 reference path and shrinks them by ``rho_min`` (+ a small solver tolerance + the extra margin of
 Algorithm 1's later rounds). A dynamic programme picks the box sequence along the reference with
 the fewest box changes (consecutive boxes overlap after shrinking, so a connector box between two
@@ -35,12 +35,12 @@ candidates) put three points in the chosen box:
   lies in their convex hull, so the *continuous-time* double-integrator motion is safe too.
 
 Soundness: a point of a free box shrunk by ``r`` is at distance ``>= r`` from every wall (see
-:mod:`tlnav_lib.corridor`); every sample, every segment and every ZOH arc is in such a box. A segment
+:mod:`tlnav_lib.tracking.corridor`); every sample, every segment and every ZOH arc is in such a box. A segment
 with a single candidate needs no binary. Where boxes overlap, the vehicle may cut corners.
 
 Algorithm 1's loop
 ------------------
-After each solve the real unicycle is simulated (:func:`tlnav_lib.dynamics.simulate_unicycle`)
+After each solve the real unicycle is simulated (:func:`tlnav_lib.vehicle.dynamics.simulate_unicycle`)
 and its distance to the walls is measured; if it dips below ``rho_min`` the boxes are shrunk by
 the observed violation more and the MILP is solved again, at most ``max_rounds`` times.
 
@@ -69,14 +69,14 @@ from cvxpy import settings as cps
 import numpy as np
 import scipy.sparse as sp
 
-from . import _bnb, _highs
+from . import bnb, highs
 from .corridor import FreeBoxes, free_boxes_along
-from .dynamics import simulate_unicycle, zoh_double_integrator
-from .errors import ConfigError, InfeasibleError, SolveCancelledError, SolverError, TimeLimitError, TlnavError
+from ..vehicle.dynamics import simulate_unicycle, zoh_double_integrator
+from ..errors import ConfigError, InfeasibleError, SolveCancelledError, SolverError, TimeLimitError, TlnavError
 from .labels import LabelBounds, LabelChanges, deepest_in_visit, label_bounds, label_changes, labels_of
-from .maps import Box, GridMap
-from .scenario import controller_settings
-from .stl import Robustness, phi_robustness
+from ..world.maps import Box, GridMap
+from ..world.scenario import controller_settings
+from ..logic.stl import Robustness, phi_robustness
 
 __all__ = ["HIGHS_DEFAULTS", "MODES", "MilpSettings", "TrackingResult", "TrackingSizes", "TrackingTimings", "Tracker",
            "track", "ctrl_attr"]
@@ -175,7 +175,7 @@ class MilpSettings:
         is kept. The steps are chosen with the box sequence (no binaries); 0 keeps every change
         on the reference's step.
     branch_and_bound : bool
-        Solve the MILP with tlnav's own LP-based branch and bound first (:mod:`tlnav_lib._bnb`: one
+        Solve the MILP with tlnav's own LP-based branch and bound first (:mod:`tlnav_lib.tracking.bnb`: one
         warm-started HiGHS LP, best-first, the same relative gap): these MILPs have few binaries
         and a weak relaxation where the corridor turns, and HiGHS spends most of its time in the
         cut loop of its root node. Used for MILPs of at most 96 binaries (above that HiGHS's
@@ -325,7 +325,7 @@ class TrackingResult:
     max_tracking_error : float
         ``max_k ‖y_k − τ_k‖₂`` (m).
     rho : Robustness
-        :func:`tlnav_lib.stl.phi_robustness` of the samples on the raw map (``safety``: min
+        :func:`tlnav_lib.logic.stl.phi_robustness` of the samples on the raw map (``safety``: min
         distance (m) to the walls, ``margin``: safety − rho_min, ``goal``: the robustness of the
         sequenced reach ``F(g1 ∧ F(g2 ∧ …))``, m, +inf without goals), with ``unicycle_safety`` /
         ``unicycle_margin`` of the simulated unicycle (NaN when not simulated).
@@ -339,7 +339,7 @@ class TrackingResult:
         Seconds, summed over rounds and windows: free boxes, compilation, LP relaxation, HiGHS,
         unicycle, LP bound, and ``milp_s``, the wall clock of the whole call.
     unicycle : object or None
-        The :class:`~tlnav_lib.dynamics.UnicycleTrajectory` of the last round.
+        The :class:`~tlnav_lib.vehicle.dynamics.UnicycleTrajectory` of the last round.
     boxes : tuple of Box
         Safe boxes (already shrunk) offered to the MILP in the last round.
     box_of_segment : ndarray, shape (H,) int
@@ -352,7 +352,7 @@ class TrackingResult:
     mip_bound : float or None
         The proven lower bound on the optimal J (None without binaries, and for windows):
         ``(J − mip_bound) / J <= MilpSettings.mip_gap``. The bound of our branch and bound
-        (:mod:`tlnav_lib._bnb`: the least LP value of its open and pruned nodes), HiGHS's MILP dual
+        (:mod:`tlnav_lib.tracking.bnb`: the least LP value of its open and pruned nodes), HiGHS's MILP dual
         bound, or the LP relaxation's optimum where the MIP start was already within the gap of
         it (then no search runs: HiGHS would stop at its root node with that same proof).
     warnings : tuple of str
@@ -596,7 +596,7 @@ def _shrunk_valid(fb, margin) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _label_shift(fb, margin, ref, start, goals, changes, rho_min) -> tuple[np.ndarray | None, int]:
-    """Steps (m,) for the label changes of ``changes`` (a :class:`~tlnav_lib.labels.LabelChanges`) on
+    """Steps (m,) for the label changes of ``changes`` (a :class:`~tlnav_lib.tracking.labels.LabelChanges`) on
     which a chain of overlapping safe boxes follows the labels, or None when none does; and the
     first step no such chain reaches (-1 when one does).
 
@@ -769,13 +769,13 @@ class _Window:
 
     ``v0`` is the initial velocity (m/s); ``terminal`` says the window ends the horizon (the vehicle
     ends at rest, and the last goal holds the end if it holds the reference's end); otherwise every
-    goal is an intermediate one. ``labels`` is the window's :class:`~tlnav_lib.labels.LabelBounds`
+    goal is an intermediate one. ``labels`` is the window's :class:`~tlnav_lib.tracking.labels.LabelBounds`
     (label-preserving bounds on the samples and the Bézier control points, hard in every mode).
     ``loop = (m, point)``: the lasso's cycle starts at sample ``m`` of the window (the vehicle rests
     there, and the last sample comes back to it), or before the window at ``point`` (the last sample
     comes back to that point). ``shr`` (B, 4) are the shrunk safe boxes and ``cands`` the candidate
     box indices of each segment (None without safety). ``timing`` adds a timed spec's constraints
-    (:class:`tlnav_lib.timed.TimedConstraints`, see :meth:`_Builder.add_timed_spec`).
+    (:class:`tlnav_lib.logic.timed.TimedConstraints`, see :meth:`_Builder.add_timed_spec`).
     """
 
     ref: np.ndarray
@@ -1449,7 +1449,7 @@ class _Compiled:
         t0 = time.perf_counter()
         with _highs_session():
             try:
-                raw = _highs.solve_via_data(solver, data, start is not None, False, dict(opts), solver_cache=cache)
+                raw = highs.solve_via_data(solver, data, start is not None, False, dict(opts), solver_cache=cache)
             except cp.error.SolverError as exc:
                 raise SolverError(f"HiGHS failed on the tracking MILP: {exc}") from None
             except ValueError as exc:
@@ -1727,7 +1727,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
         # (warm_start) its solution of this very MILP (every column given, no completion LP)
         _, lp, start_vals, (fixed_J, fixed_values, fixed_status) = hit
         previous = isinstance(start_vals, np.ndarray)
-        if previous and lp is not None and _bnb.within_gap(fixed_J, lp, settings.mip_gap):
+        if previous and lp is not None and bnb.within_gap(fixed_J, lp, settings.mip_gap):
             # the preview's LP with the previous boxes is within the gap already: proven, no MILP
             for v, value in fixed_values.items():
                 v.value = value
@@ -1804,7 +1804,7 @@ _BNB_MAX_BINARIES = 96
 
 def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infeasible, start_vals: dict | np.ndarray,
                       lp: float | None) -> tuple[bool, float | None, dict | np.ndarray]:
-    """Our own LP-based branch and bound (:mod:`tlnav_lib._bnb`) on the compiled MILP.
+    """Our own LP-based branch and bound (:mod:`tlnav_lib.tracking.bnb`) on the compiled MILP.
 
     Its root is the LP relaxation (its optimum is ``lp`` unless a preview gave it, and its rounded
     boxes are the start when ``start_vals`` is empty); the start, completed by an LP, is the first
@@ -1818,7 +1818,7 @@ def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infe
     t0 = time.perf_counter()
     with _highs_session():
         try:
-            search = _bnb.Search(comp.data, float(s.time_limit_s))
+            search = bnb.Search(comp.data, float(s.time_limit_s))
         except ValueError:  # general integers: HiGHS's MILP
             return False, lp, start_vals
         with search.running():
@@ -1869,7 +1869,7 @@ def _complete_start(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, s
     ctx.timings["solve_s"] += s_s
     if st != cp.OPTIMAL or built.x.value is None or comp.col_value is None:
         return False, {}
-    if _bnb.within_gap(float(built.problem.value), lp, ctx.settings.mip_gap):
+    if bnb.within_gap(float(built.problem.value), lp, ctx.settings.mip_gap):
         built.proven_bound = lp
         return True, start
     return False, comp.col_value.copy()
@@ -2516,7 +2516,7 @@ def track(
         Reference waypoints ``τ_k`` in metres, one per time step (``N >= 1``; a single waypoint
         is a task already done at the start: the vehicle stays at rest).
     goals : iterable of Goal
-        Goal region visits (:class:`~tlnav_lib.labels.Goal`, or plain ``(name, Box, step)``
+        Goal region visits (:class:`~tlnav_lib.tracking.labels.Goal`, or plain ``(name, Box, step)``
         triples) in the plan's order with the path index where each visit begins. The
         sample where the reference is deepest in the visit is held ``goal_margin_m`` deep (less
         where the safe part of the region is smaller, and relaxed to the solver tolerance with a
@@ -2529,7 +2529,7 @@ def track(
     settings : MilpSettings, optional
     regions : mapping of str to Box, optional
         The scenario's named regions: the motion is made *label-preserving* (see
-        :mod:`tlnav_lib.labels`): samples, segments and ZOH arcs pass through the same sequence of
+        :mod:`tlnav_lib.tracking.labels`): samples, segments and ZOH arcs pass through the same sequence of
         region labels as the reference, with repeats allowed, so the trajectory satisfies every
         ``X``-free spec the reference satisfies.
     reference_labels : bool array_like, shape (N, len(regions)), optional
@@ -2541,12 +2541,12 @@ def track(
         == reference[-1]``): the vehicle rests there and comes back to the same point at rest, so the
         motion of the cycle can be repeated forever.
     timing : object, optional
-        Extra constraints of a timed spec (:class:`tlnav_lib.timed.TimedConstraints`): its
+        Extra constraints of a timed spec (:class:`tlnav_lib.logic.timed.TimedConstraints`): its
         ``constraints(x, offset, relax)`` is added to every MILP built. Timed specs need the whole
         horizon in one MILP (``settings.max_horizon_steps >= len(reference) - 1``).
     simulator : callable, optional
         ``simulator(a_x, a_y, dt, x0, y0) -> UnicycleTrajectory`` used by Algorithm 1's loop
-        (default :func:`tlnav_lib.dynamics.simulate_unicycle`).
+        (default :func:`tlnav_lib.vehicle.dynamics.simulate_unicycle`).
 
     Returns
     -------
@@ -2636,7 +2636,7 @@ def ctrl_attr(controller, name):
     Parameters
     ----------
     controller : ControllerSettings
-        The controller settings (:class:`~tlnav_lib.scenario.ControllerSettings`, or any object
+        The controller settings (:class:`~tlnav_lib.world.scenario.ControllerSettings`, or any object
         with attributes ``dt``, ``u_max``, ``v_max``, ``rho_min``, ``q1``, ``q2``).
     name : str
         The attribute to read; a missing one raises :class:`~tlnav_lib.errors.ConfigError`.

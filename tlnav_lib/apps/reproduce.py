@@ -23,17 +23,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Mapping
 
 from . import metrics, plotting
-from .scenario import figures_path, paper_scenario
-from .transition_system import build_transition_system
+from ..world.scenario import figures_path, paper_scenario
+from ..planning.transition_system import build_transition_system
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from .baselines import RRTStarSettings
+    from ..planning.baselines import RRTStarSettings
     from .metrics import PlannerRun
-    from .milp import MilpSettings
-    from .scenario import Scenario
-    from .transition_system import TransitionSystem
+    from ..tracking.milp import MilpSettings
+    from ..world.scenario import Scenario
+    from ..planning.transition_system import TransitionSystem
 
 __all__ = [
     "MAPS", "NUM_STEPS", "FIGURE_STEMS", "TABLE_FILES", "ReproduceResult", "expected_files",
@@ -67,7 +67,7 @@ class ReproduceResult:
     Attributes
     ----------
     table : pandas.DataFrame
-        Table 1 (:func:`tlnav_lib.metrics.table1`).
+        Table 1 (:func:`tlnav_lib.apps.metrics.table1`).
     runs : dict
         ``{map: {planner: PlannerRun}}``.
     replanning : pandas.DataFrame
@@ -140,7 +140,7 @@ def replanning_benchmark(scenario: Scenario, specs: Mapping[str, str],
     """
     import pandas as pd
 
-    from .product import plan_reference
+    from ..planning.product import plan_reference
 
     if ts is None:
         ts = build_transition_system(scenario)
@@ -168,7 +168,7 @@ def table1_display(table: pd.DataFrame, times: bool = True) -> pd.DataFrame:
     Parameters
     ----------
     table : pandas.DataFrame
-        Table 1 as :func:`tlnav_lib.metrics.table1` returns it (index (map, planner)).
+        Table 1 as :func:`tlnav_lib.apps.metrics.table1` returns it (index (map, planner)).
     times : bool
         Include our measured seconds (``T s (ours)``, ``T plan s``, ``T track s``).
 
@@ -212,7 +212,7 @@ def explain_timings(table: pd.DataFrame, replanning: pd.DataFrame | None, timing
     Parameters
     ----------
     table : pandas.DataFrame
-        Table 1 (:func:`tlnav_lib.metrics.table1`).
+        Table 1 (:func:`tlnav_lib.apps.metrics.table1`).
     replanning : pandas.DataFrame or None
         :func:`replanning_benchmark`'s result; None leaves the re-planning times out.
     timings : dict of str to float, optional
@@ -299,7 +299,7 @@ def explain_differences(table: pd.DataFrame, runs: Mapping[str, Mapping[str, Pla
     Parameters
     ----------
     table : pandas.DataFrame
-        Table 1 (:func:`tlnav_lib.metrics.table1`).
+        Table 1 (:func:`tlnav_lib.apps.metrics.table1`).
     runs : dict
         ``{map: {planner: PlannerRun}}`` (:attr:`ReproduceResult.runs`); the numbers quoted are
         read from ``table``.
@@ -376,7 +376,7 @@ def run_all(out_dir: str | Path | None = None, progress: Callable[[str], None] |
     ----------
     out_dir : path, optional
         Folder for the figures (PNG, PDF), the NuSMV file and the tables (created if missing);
-        default the project's ``figures/`` (:func:`tlnav_lib.scenario.figures_path`).
+        default the project's ``figures/`` (:func:`tlnav_lib.world.scenario.figures_path`).
     progress : callable, optional
         Called :data:`NUM_STEPS` times with a short text, after each step.
     milp_settings : MilpSettings, optional
@@ -386,7 +386,7 @@ def run_all(out_dir: str | Path | None = None, progress: Callable[[str], None] |
     -------
     ReproduceResult
     """
-    from .nusmv import to_smv
+    from ..planning.nusmv import to_smv
 
     t_all = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else figures_path()

@@ -4,7 +4,7 @@ cvxpy's HiGHS interface (``cvxpy.reductions.solvers.conic_solvers.highs_conif.HI
 ``highspy.Highs`` object inside ``solve_via_data`` and keeps it there, so a running solve cannot be
 stopped: a superseded plan in the playground had to run to the end before the next one could
 start. :func:`solve_via_data` is a drop-in for ``chain.solver.solve_via_data`` at tlnav's solve
-call sites (:mod:`tlnav_lib.milp`, :mod:`tlnav_lib.stl_milp`):
+call sites (:mod:`tlnav_lib.tracking.milp`, :mod:`tlnav_lib.tracking.stl_milp`):
 
 - outside a :func:`cancel_scope` it calls cvxpy's own ``solve_via_data`` (nothing changes);
 - inside one it builds the same HiGHS model from the same data (the lines of cvxpy 1.9's
@@ -39,7 +39,7 @@ import threading
 
 import numpy as np
 
-from .errors import SolveCancelledError
+from ..errors import SolveCancelledError
 
 __all__ = ["CancelToken", "cancel_scope", "solve_via_data"]
 

@@ -19,8 +19,8 @@ from matplotlib.patches import Rectangle
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-    from .maps import GridMap
-    from .scenario import Scenario
+    from ..world.maps import GridMap
+    from ..world.scenario import Scenario
 
 __all__ = [
     "PLANNER_STYLE", "LEGEND_ORDER", "plot_map", "plot_planners", "plot_robustness", "smv_snapshot",
@@ -146,7 +146,7 @@ def mark_time_windows(ax, operators, *, color: str = "orange", label: bool = Tru
     ax : matplotlib.axes.Axes
         A plot with time (s) on its x axis (e.g. :func:`plot_robustness`, :func:`plot_timed_robustness`).
     operators : list of dict
-        ``PipelineResult.timed["operators"]`` (:func:`tlnav_lib.timed.witnesses`): ``window_s``
+        ``PipelineResult.timed["operators"]`` (:func:`tlnav_lib.logic.timed.witnesses`): ``window_s``
         (absolute ``[t + a, t + b]``, s), ``time_s`` (the witness sample's time), ``operator``,
         ``satisfied``.
     color : str
@@ -180,7 +180,7 @@ def plot_timed_robustness(ax, t, signals: dict, operators=(), min_robustness: fl
     t : array_like, shape (N,)
         Sample times (s).
     signals : dict of str to array_like (N,)
-        E.g. :func:`tlnav_lib.timed.timed_signals` of the tracked samples (``obstacle`` is skipped:
+        E.g. :func:`tlnav_lib.logic.timed.timed_signals` of the tracked samples (``obstacle`` is skipped:
         its robustness is the distance plot's).
     operators : list of dict
         ``PipelineResult.timed["operators"]``, shaded by :func:`mark_time_windows`.

@@ -40,7 +40,7 @@ Text syntax (see :func:`parse_stl`)::
 A bare signal name used as a formula means ``name > 0``.  Map signals: :func:`wall_distance`
 (signed distance to the walls of the **non-inflated** map, metres) and :func:`box_depth` (signed
 depth inside a region box, metres) and :func:`box_margin` (its L∞ form, the MILP-encodable box
-robustness of :mod:`tlnav_lib.stl_milp`); the paper's robustness numbers come from
+robustness of :mod:`tlnav_lib.tracking.stl_milp`); the paper's robustness numbers come from
 :func:`safety_robustness`, :func:`goal_robustness` and :func:`phi_robustness`.
 """
 
@@ -54,12 +54,12 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Literal, Mapping, Seq
 
 import numpy as np
 
-from .errors import SpecError, SpecSyntaxError
+from ..errors import SpecError, SpecSyntaxError
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-    from .maps import Box, GridMap
+    from ..world.maps import Box, GridMap
 
 __all__ = [
     "Var", "Num", "Arith", "Negate", "Expr", "Const", "Predicate", "Not", "And", "Or", "Implies", "Always",
@@ -941,8 +941,8 @@ class Robustness:
     """The paper's φ robustness of one trajectory (or reference path), in metres.
 
     Made by :func:`phi_robustness` (the one place these numbers are computed:
-    :attr:`tlnav_lib.milp.TrackingResult.rho`, :attr:`tlnav_lib.pipeline.PipelineResult.rho` and
-    the Table 1 metrics of :mod:`tlnav_lib.metrics` are all this value).
+    :attr:`tlnav_lib.tracking.milp.TrackingResult.rho`, :attr:`tlnav_lib.pipeline.PipelineResult.rho` and
+    the Table 1 metrics of :mod:`tlnav_lib.apps.metrics` are all this value).
 
     Attributes
     ----------
@@ -962,7 +962,7 @@ class Robustness:
         ``d(p_k)`` per sample, metres (Figures 4 and 5).
     unicycle_safety : float
         ``min d`` over the simulated unicycle's fine samples (m), measured by Algorithm 1's loop
-        of :mod:`tlnav_lib.milp`; NaN when no unicycle was simulated.
+        of :mod:`tlnav_lib.tracking.milp`; NaN when no unicycle was simulated.
     """
 
     safety: float
@@ -994,7 +994,7 @@ def phi_robustness(grid_map: GridMap, xy: ArrayLike, boxes: Sequence, rho_min: f
         The raw (non-inflated) map.
     xy : array_like, shape (N, 2)
         Positions in metres, one per time step.
-    boxes : sequence of Box (or objects with ``.box``, e.g. :class:`~tlnav_lib.labels.Goal`)
+    boxes : sequence of Box (or objects with ``.box``, e.g. :class:`~tlnav_lib.tracking.labels.Goal`)
         The goal regions, in visiting order.
     rho_min : float
         Required clearance to the walls, metres.
@@ -1015,7 +1015,7 @@ def phi_robustness(grid_map: GridMap, xy: ArrayLike, boxes: Sequence, rho_min: f
     Examples
     --------
     >>> import numpy as np
-    >>> from tlnav_lib.maps import Box, GridMap
+    >>> from tlnav_lib.world.maps import Box, GridMap
     >>> gm = GridMap(np.zeros((10, 10), dtype=bool), 1.0)
     >>> rho = phi_robustness(gm, [[2.0, 2.0], [5.0, 5.0]], [Box(4, 6, 4, 6)], rho_min=1.0)
     >>> float(rho.safety), float(rho.margin), float(rho.goal)

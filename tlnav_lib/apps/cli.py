@@ -15,7 +15,7 @@ JSON is still written, with ``spec_satisfied: false``). Errors are printed to st
 readable line, no traceback (a spec error adds the spec's line with a caret under the
 place); a bug in tlnav (a RuntimeError, an AssertionError) is not bad input and keeps its
 traceback. ``--planner stl-milp`` (the monolithic STL MILP,
-:mod:`tlnav_lib.stl_milp`) keeps these codes: an infeasible problem or a time limit without an
+:mod:`tlnav_lib.tracking.stl_milp`) keeps these codes: an infeasible problem or a time limit without an
 incumbent exits 1, and with ``--out`` its JSON is still written (``status: infeasible`` or
 ``no_solution``).
 
@@ -37,9 +37,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import __version__, bench
-from .automata import translate
-from .errors import (
+from .. import __version__
+
+from . import bench
+from ..logic.automata import translate
+from ..errors import (
     ConfigError,
     InfeasibleError,
     NoSolutionError,
@@ -49,12 +51,12 @@ from .errors import (
     TimeLimitError,
     TlnavError,
 )
-from .ltl import parse_ltl
+from ..logic.ltl import parse_ltl
 
 if TYPE_CHECKING:
-    from .pipeline import PipelineTimings
-    from .product import ReferencePlan
-    from .scenario import Scenario
+    from ..pipeline import PipelineTimings
+    from ..planning.product import ReferencePlan
+    from ..world.scenario import Scenario
 
 __all__ = ["EXIT_OK", "EXIT_NO_PLAN", "EXIT_BAD_INPUT", "EXIT_SPEC_VIOLATED", "SUBCOMMANDS", "plan_to_json",
            "build_parser", "main"]
@@ -70,7 +72,7 @@ def plan_to_json(scenario: Scenario, plan: ReferencePlan) -> dict:
     scenario : Scenario
         The scenario planned on (its name is recorded).
     plan : ReferencePlan
-        The LTL stage's result (:func:`tlnav_lib.product.plan_reference`).
+        The LTL stage's result (:func:`tlnav_lib.planning.product.plan_reference`).
     """
     return {
         "scenario": scenario.name,
@@ -89,7 +91,7 @@ def plan_to_json(scenario: Scenario, plan: ReferencePlan) -> dict:
 
 
 def _milp_settings(args):
-    from .milp import MilpSettings  # cvxpy: only for the planners that solve the MILP
+    from ..tracking.milp import MilpSettings  # cvxpy: only for the planners that solve the MILP
 
     kw = {}
     if args.goal_margin is not None:
@@ -101,7 +103,7 @@ def _milp_settings(args):
 
 def _load(path: str):
     """A scenario file, or the name of a scenario shipped with the package (``simple``, ``complex``, …)."""
-    from .scenario import data_path, load_scenario  # scipy (maps): not for --version or hoa
+    from ..world.scenario import data_path, load_scenario  # scipy (maps): not for --version or hoa
 
     p = Path(path)
     if not p.is_file():
@@ -140,10 +142,10 @@ _CONTROLLER_OPTIONS = (("rho_min", "m, minimum distance to the walls"), ("q1", "
 def _cmd_plan(args) -> int:
     t_start = time.perf_counter()
     stl_milp = getattr(args, "planner", "two-stage") == "stl-milp"
-    from .pipeline import run, verify_result  # the scenario, maps and transition system too
-    from .product import plan_reference
-    from .timed import is_timed
-    from .transition_system import build_transition_system
+    from ..pipeline import run, verify_result  # the scenario, maps and transition system too
+    from ..planning.product import plan_reference
+    from ..logic.timed import is_timed
+    from ..planning.transition_system import build_transition_system
 
     milp_settings = _milp_settings(args) if args.stage == "full" and not stl_milp else None  # imports cvxpy
     parts = {"import_s": time.perf_counter() - t_start}
@@ -264,8 +266,8 @@ def _check_two_stage(args, scenario) -> None:
 
 
 def _plan_stl_milp(args, scenario) -> int:
-    """``tlnav plan --planner stl-milp``: the whole task as one STL MILP (:func:`tlnav_lib.stl_milp.synthesize_scenario`)."""
-    from .stl_milp import StlMilpSettings, scenario_formula, scenario_settings, synthesize
+    """``tlnav plan --planner stl-milp``: the whole task as one STL MILP (:func:`tlnav_lib.tracking.stl_milp.synthesize_scenario`)."""
+    from ..tracking.stl_milp import StlMilpSettings, scenario_formula, scenario_settings, synthesize
 
     if args.stage == "ltl":
         raise ConfigError("--stage ltl is the first stage of the two-stage planner; --planner stl-milp has no stages")
@@ -306,12 +308,12 @@ def _plan_stl_milp(args, scenario) -> int:
     # independent checks: the robustness of the returned samples, and the LTL label word of the ZOH arcs
     satisfied = bool(res.robustness_check >= -1e-5)
     ltl = args.spec if args.spec is not None else (scenario.spec if not scenario.stl else None)
-    from .timed import is_timed, parse_timed_spec
+    from ..logic.timed import is_timed, parse_timed_spec
 
     if ltl is not None and is_timed(ltl):  # the flown label word is judged against the timed spec's untimed abstraction
         ltl = parse_timed_spec(ltl, tuple(scenario.regions), float(scenario.controller.dt)).untimed
     if ltl and settings.discretization == "zoh":
-        from .spec_check import verify_trajectory  # scipy (maps)
+        from ..check.spec_check import verify_trajectory  # scipy (maps)
 
         verdict = verify_trajectory(ltl, res, scenario.regions, grid_map=scenario.grid_map if scenario.has_grid else None,
                                     rho_min=float(scenario.controller.rho_min) if scenario.has_grid else 0.0,
@@ -356,7 +358,7 @@ def _add_plan(sub) -> None:
 
 # ---------------------------------------------------------------------------------- smv
 def _cmd_smv(args) -> int:
-    from .nusmv import to_smv  # builds a transition system (scipy)
+    from ..planning.nusmv import to_smv  # builds a transition system (scipy)
 
     scenario = _load(args.scenario)
     spec = args.spec if args.spec is not None else scenario.spec

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .errors import ConfigError, TlnavError
+from ..errors import ConfigError, TlnavError
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

@@ -48,12 +48,12 @@ from typing import Iterable, Sequence, TYPE_CHECKING
 import numpy as np
 from scipy.sparse import csgraph, csr_matrix
 
-from . import automata, ltl
-from .errors import ConfigError, NoPlanError, UnknownPropositionError
-from .ltl import OBSTACLE
+from ..logic import automata, ltl
+from ..errors import ConfigError, NoPlanError, UnknownPropositionError
+from ..logic.ltl import OBSTACLE
 
 if TYPE_CHECKING:
-    from .automata import Automaton
+    from ..logic.automata import Automaton
     from .transition_system import TransitionSystem
     import networkx as nx
 
@@ -1061,7 +1061,7 @@ def _check_memory(ts, aut, cosafe: bool, engine: str) -> None:
         raise NoPlanError(
             f"the product is too big to search: {n} cells x {nq} automaton states = {n * nq} "
             f"product states x {per} bytes = {need / 2**30:.1f} GiB, over the limit of "
-            f"{MEMORY_LIMIT_BYTES / 2**30:.1f} GiB (tlnav_lib.product.MEMORY_LIMIT_BYTES); "
+            f"{MEMORY_LIMIT_BYTES / 2**30:.1f} GiB (tlnav_lib.planning.product.MEMORY_LIMIT_BYTES); "
             f"use fewer goals in one spec, a coarser map or a smaller region of it"
         )
 
@@ -1221,7 +1221,7 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
     Parameters
     ----------
     ts : TransitionSystem
-        Grid transition system on the inflated map (:func:`~tlnav_lib.transition_system.build_transition_system`).
+        Grid transition system on the inflated map (:func:`~tlnav_lib.planning.transition_system.build_transition_system`).
     spec : str or ltl.Formula
         LTL over ``ts.propositions`` (region names and ``obstacle``).
     engine : {"compiled", "networkx"}
@@ -1277,7 +1277,7 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
         raise NoPlanError(_no_plan_reason(ts, f, g, constants))
     if res.optimality_gap:
         notes.append(
-            f"the lasso search stopped at its work limit (tlnav_lib.product.LASSO_WORK_FACTOR): "
+            f"the lasso search stopped at its work limit (tlnav_lib.planning.product.LASSO_WORK_FACTOR): "
             f"this lasso of {len(res.nodes) - 1} moves is at most {res.optimality_gap} moves "
             f"longer than the shortest"
         )

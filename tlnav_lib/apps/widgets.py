@@ -3,7 +3,7 @@
 Build it in a notebook with::
 
     %matplotlib widget
-    from tlnav_lib.widgets import PlaygroundApp
+    from tlnav_lib.apps.widgets import PlaygroundApp
     app = PlaygroundApp()
     app.widget            # display the whole playground
 
@@ -30,8 +30,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from ._highs import CancelToken, cancel_scope
-from .errors import SolveCancelledError, TlnavError
+from ..tracking.highs import CancelToken, cancel_scope
+from ..errors import SolveCancelledError, TlnavError
 from .plotting import mark_time_windows
 from .playground import (
     STAGE_LABELS,
@@ -46,7 +46,7 @@ from .playground import (
     result_details,
     result_summary,
 )
-from .scenario import figures_path
+from ..world.scenario import figures_path
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
@@ -55,7 +55,7 @@ if TYPE_CHECKING:
     from matplotlib.backend_bases import DrawEvent, MouseEvent, RendererBase
     from matplotlib.image import AxesImage
 
-    from .maps import Box, GridMap
+    from ..world.maps import Box, GridMap
     from .playground import PlanJob, _Cancellable
 
 #: A mouse stroke while the button is down: (mode, first point, last point, cells changed so far).
@@ -107,7 +107,7 @@ def status_html(status: Status) -> str:
     Parameters
     ----------
     status : Status
-        The controller's status line (:class:`~tlnav_lib.playground.Status`); its text is
+        The controller's status line (:class:`~tlnav_lib.apps.playground.Status`); its text is
         escaped, and shown preformatted when it has several lines (a caret under a spec error).
     """
     color = STATUS_COLORS.get(status.kind, "#333")
@@ -125,8 +125,8 @@ def metrics_html(rows: Iterable[tuple] | dict[str, object], columns: int = 2) ->
     ----------
     rows : sequence of tuple or dict
         ``(name, text)`` or ``(name, text, kind)`` rows, kind ``"ok"`` or ``"fail"`` colouring
-        the value (as :func:`~tlnav_lib.playground.result_summary` returns them); or a dict
-        ``{name: value}``, numbers shown with :func:`~tlnav_lib.playground.format_number`.
+        the value (as :func:`~tlnav_lib.apps.playground.result_summary` returns them); or a dict
+        ``{name: value}``, numbers shown with :func:`~tlnav_lib.apps.playground.format_number`.
     columns : int, optional
         Name/value column pairs side by side (default 2); the rows fill them column by column.
     """
@@ -639,11 +639,11 @@ class PlaygroundApp:
         events. A request while a plan is running is coalesced: when the running plan finishes
         and the settings have changed since it started, its result is dropped (superseded, never
         drawn) and one plan with the latest settings starts. With ``interrupt`` the superseded
-        plan's running HiGHS solve is stopped at once (:mod:`tlnav_lib._highs`), so the new plan
+        plan's running HiGHS solve is stopped at once (:mod:`tlnav_lib.tracking.highs`), so the new plan
         starts without waiting for it. Without ``background`` this is :meth:`plan`.
 
         In the worker, a change of q1, q2 or ρ_min is first answered by a live preview
-        (:meth:`~tlnav_lib.playground.PlaygroundController.run_plan` with ``preview=True``: the last solution's boxes
+        (:meth:`~tlnav_lib.apps.playground.PlaygroundController.run_plan` with ``preview=True``: the last solution's boxes
         re-optimised as an LP, safe and spec-checked), drawn at once with how far its J may be
         from the optimum; the full MILP then refines it and replaces it. A newer request
         arriving before the refinement starts skips it.

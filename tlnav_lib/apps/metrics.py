@@ -8,7 +8,7 @@ For each planner the path whose numbers are reported is:
   per time step ("MILP + A*", "MILP + RRT*"), as the authors reported them.
 
 ρ is ``min_k d(p_k)``, the smallest distance (m) of the path's samples to the walls of the
-**non-inflated** map: the ``safety`` of the :class:`~tlnav_lib.stl.Robustness` that the MILP (or,
+**non-inflated** map: the ``safety`` of the :class:`~tlnav_lib.logic.stl.Robustness` that the MILP (or,
 for ``"LTL"``, :func:`tlnav_lib.pipeline.run`) measured; T is planning + tracking time (s);
 J the MILP cost ``q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁``.
 """
@@ -21,20 +21,20 @@ from typing import Callable, TYPE_CHECKING
 
 import numpy as np
 
-from . import pipeline
-from .baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
-from .labels import Goal
-from .scenario import data_path
-from .transition_system import build_transition_system
+from .. import pipeline
+from ..planning.baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
+from ..tracking.labels import Goal
+from ..world.scenario import data_path
+from ..planning.transition_system import build_transition_system
 
 if TYPE_CHECKING:
     from pathlib import Path
     import pandas as pd
     from numpy.typing import ArrayLike
-    from .milp import MilpSettings, TrackingResult
-    from .scenario import Scenario
-    from .stl import Robustness
-    from .transition_system import TransitionSystem
+    from ..tracking.milp import MilpSettings, TrackingResult
+    from ..world.scenario import Scenario
+    from ..logic.stl import Robustness
+    from ..planning.transition_system import TransitionSystem
 
 __all__ = [
     "PLANNERS", "HEADING_TOL_DEG", "heading_changes", "total_turning", "PlannerRun", "track_baseline",
@@ -118,7 +118,7 @@ class PlannerRun:
     tracking : TrackingResult or None
     details : dict
         Extra numbers (planner iterations, ``sizes``: the MILP's
-        :class:`~tlnav_lib.milp.TrackingSizes`...).
+        :class:`~tlnav_lib.tracking.milp.TrackingSizes`...).
     """
 
     planner: str
@@ -174,14 +174,14 @@ def track_baseline(scenario: Scenario, base: BaselinePath, *, milp_settings: Mil
     base : BaselinePath
         The A* or RRT* path with its goal indices.
     milp_settings : MilpSettings, optional
-        Options of :func:`tlnav_lib.milp.track`.
+        Options of :func:`tlnav_lib.tracking.milp.track`.
 
     Returns
     -------
     reference : ndarray, shape (N, 2)
     tracking : TrackingResult
     """
-    from .milp import track  # cvxpy: only when a baseline is tracked
+    from ..tracking.milp import track  # cvxpy: only when a baseline is tracked
 
     ref, idx = resample_path(base.path, scenario.inflated_map.cell_size, base.goal_indices)
     goals = [Goal(n, scenario.regions[n].box, i) for n, i in zip(base.goals, idx)]

@@ -21,7 +21,7 @@ Letters are bitmasks over :attr:`Automaton.propositions` (bit k set iff ``propos
 holds). Per-state successor tables over all letters of the formula's own propositions are
 computed once, so :meth:`Automaton.step` is a tuple lookup.
 
-The semantic checks built on these automata live here too (:mod:`tlnav_lib.ltl` is syntax
+The semantic checks built on these automata live here too (:mod:`tlnav_lib.logic.ltl` is syntax
 only): :func:`is_satisfiable`, :func:`equivalent` and :func:`vacuous_propositions`.
 """
 
@@ -1080,7 +1080,7 @@ def is_satisfiable(f: Formula | str) -> bool:
     Parameters
     ----------
     f : Formula or str
-        The LTL formula (text is parsed with :func:`~tlnav_lib.ltl.parse_ltl`).
+        The LTL formula (text is parsed with :func:`~tlnav_lib.logic.ltl.parse_ltl`).
     """
     return not translate(_as_formula(f)).is_empty()
 

@@ -6,14 +6,14 @@ position of the double integrator and solved as one MILP, the standard approach 
 (2014), Belta & Sadraddini (2019) and ``stlpy``. Same dynamics, same solver (cvxpy + HiGHS on one
 thread), so the two approaches can be measured side by side (``benchmarks/bench_stl_milp.py``).
 
-STL (the text syntax of :func:`tlnav_lib.stl.parse_stl`, bounds in seconds)
+STL (the text syntax of :func:`tlnav_lib.logic.stl.parse_stl`, bounds in seconds)
 -----------------------------------------------------------------------------
 Signals: ``x``, ``y`` (position, m) and one signal per named region, its signed box margin
-:func:`tlnav_lib.stl.box_margin` ``min(x − x_min, x_max − x, y − y_min, y_max − y)``. A bare region
+:func:`tlnav_lib.logic.stl.box_margin` ``min(x − x_min, x_max − x, y − y_min, y_max − y)``. A bare region
 name ``g1`` means ``g1 > 0`` ("inside g1"). Predicates must be affine in ``x``, ``y`` plus at most one
 region signal; operators ``! & | -> F[a,b] G[a,b] U[a,b]`` (unbounded ones run to the horizon's end,
-rtamt's convention, as in :mod:`tlnav_lib.stl`). The robustness is rtamt's, so the MILP's
-robustness variable equals :func:`tlnav_lib.stl.robustness` of the returned trajectory at the optimum.
+rtamt's convention, as in :mod:`tlnav_lib.logic.stl`). The robustness is rtamt's, so the MILP's
+robustness variable equals :func:`tlnav_lib.logic.stl.robustness` of the returned trajectory at the optimum.
 
 Encoding (standard big-M, one binary per predicate instance and time step)
 --------------------------------------------------------------------------
@@ -47,21 +47,21 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from . import _highs
-from .dynamics import zoh_double_integrator
-from .errors import ConfigError, InfeasibleError, SolverError, SpecError
-from .maps import Box, GridMap
+from . import highs
+from ..vehicle.dynamics import zoh_double_integrator
+from ..errors import ConfigError, InfeasibleError, SolverError, SpecError
+from ..world.maps import Box, GridMap
 from .milp import HIGHS_DEFAULTS, _highs_session, _simulate
-from .scenario import DISCRETIZATIONS, STL_MILP_OBJECTIVES
-from .stl import (Always, And, Arith, Const, Eventually, Implies, Negate, Not, Num, Or, Predicate, Until, Var,
+from ..world.scenario import DISCRETIZATIONS, STL_MILP_OBJECTIVES
+from ..logic.stl import (Always, And, Arith, Const, Eventually, Implies, Negate, Not, Num, Or, Predicate, Until, Var,
                   box_margin, parse_stl, robustness)
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-    from .ltl import Formula as LtlFormula
-    from .scenario import ControllerSettings, Scenario
-    from .stl import Formula, _Formula
+    from ..logic.ltl import Formula as LtlFormula
+    from ..world.scenario import ControllerSettings, Scenario
+    from ..logic.stl import Formula, _Formula
 
 __all__ = [
     "StlMilpSettings", "StlMilpResult", "synthesize", "synthesize_scenario", "scenario_settings", "scenario_formula",
@@ -70,7 +70,7 @@ __all__ = [
 
 #: Signals of the position (metres).
 POSITION_SIGNALS = ("x", "y")
-#: The objectives and discretisations (the scenario file's contract, :mod:`tlnav_lib.scenario`).
+#: The objectives and discretisations (the scenario file's contract, :mod:`tlnav_lib.world.scenario`).
 OBJECTIVES = STL_MILP_OBJECTIVES
 
 
@@ -156,7 +156,7 @@ class StlMilpResult:
     robustness : float
         The MILP's robustness variable ρ (m); NaN without a solution.
     robustness_check : float
-        :func:`tlnav_lib.stl.robustness` of the returned samples (m); equals ``robustness`` at the
+        :func:`tlnav_lib.logic.stl.robustness` of the returned samples (m); equals ``robustness`` at the
         optimum with objective ``"robustness"``; ``>= robustness`` otherwise.
     J : float
         ``q1 Σ‖u_k‖₁`` of the solution (the input part of the tracking MILP's J).
@@ -179,7 +179,7 @@ class StlMilpResult:
     mip_bound : float or None
         HiGHS's dual bound on the objective.
     unicycle : object or None
-        :class:`~tlnav_lib.dynamics.UnicycleTrajectory` under the solution's accelerations.
+        :class:`~tlnav_lib.vehicle.dynamics.UnicycleTrajectory` under the solution's accelerations.
     walls : tuple of Box
         The wall rectangles (not grown).
     warnings : tuple of str
@@ -327,7 +327,7 @@ def ltl_to_stl(spec: str | LtlFormula, regions: Iterable[str], *, obstacle: str 
 
     Parameters
     ----------
-    spec : str or tlnav_lib.ltl.Formula
+    spec : str or tlnav_lib.logic.ltl.Formula
     regions : iterable of str
         The scenario's region names.
     obstacle : str
@@ -335,7 +335,7 @@ def ltl_to_stl(spec: str | LtlFormula, regions: Iterable[str], *, obstacle: str 
     Returns
     -------
     Formula
-        A :mod:`tlnav_lib.stl` formula (bounds in samples).
+        A :mod:`tlnav_lib.logic.stl` formula (bounds in samples).
 
     Raises
     ------
@@ -343,7 +343,7 @@ def ltl_to_stl(spec: str | LtlFormula, regions: Iterable[str], *, obstacle: str 
         For ``X``, ``R``, ``W``, ``M`` and for ``G`` over an eventuality (``G F``, a recurrence),
         which have no bounded-horizon encoding here; the message names the operator.
     """
-    from .ltl import parse_ltl, to_nnf
+    from ..logic.ltl import parse_ltl, to_nnf
 
     names = set(regions)
     f = parse_ltl(spec, names | {obstacle}) if isinstance(spec, str) else spec
@@ -671,7 +671,7 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
     Parameters
     ----------
     spec : str or Formula
-        STL over ``x``, ``y`` and the regions (text of :func:`tlnav_lib.stl.parse_stl`, interval
+        STL over ``x``, ``y`` and the regions (text of :func:`tlnav_lib.logic.stl.parse_stl`, interval
         bounds in **seconds**, multiples of ``controller.dt``), or a formula with bounds in samples.
     regions : mapping of str to Box (or objects with ``.box``)
     start : (float, float)
@@ -873,7 +873,7 @@ def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
     t0 = time.perf_counter()
     try:
         with _highs_session():
-            raw = _highs.solve_via_data(chain.solver, data, False, False, dict(opts))
+            raw = highs.solve_via_data(chain.solver, data, False, False, dict(opts))
     except cp.error.SolverError as exc:
         raise SolverError(f"HiGHS failed on the STL MILP: {exc}") from None
     solve_s = time.perf_counter() - t0
@@ -900,7 +900,7 @@ def stl_horizon(formula: _Formula) -> int | None:
     Parameters
     ----------
     formula : Formula
-        A parsed STL formula (:func:`tlnav_lib.stl.parse_stl`), bounds in samples.
+        A parsed STL formula (:func:`tlnav_lib.logic.stl.parse_stl`), bounds in samples.
 
     Returns
     -------
@@ -928,8 +928,8 @@ def scenario_formula(scenario: Scenario, *, spec: str | LtlFormula | None = None
     """The formula the STL MILP solves for a scenario (bounds in samples).
 
     ``stl`` (text, bounds in seconds), else the LTL ``spec`` (:func:`ltl_to_stl`), else the
-    scenario's ``[spec] stl``, else its LTL spec. A timed spec (:func:`tlnav_lib.timed.is_timed`) is
-    read by :func:`tlnav_lib.timed.timed_milp_formula`.
+    scenario's ``[spec] stl``, else its LTL spec. A timed spec (:func:`tlnav_lib.logic.timed.is_timed`) is
+    read by :func:`tlnav_lib.logic.timed.timed_milp_formula`.
 
     Parameters
     ----------
@@ -946,13 +946,13 @@ def scenario_formula(scenario: Scenario, *, spec: str | LtlFormula | None = None
     -------
     Formula
     """
-    from .timed import is_timed, timed_milp_formula
+    from ..logic.timed import is_timed, timed_milp_formula
 
     names = set(scenario.regions) | set(POSITION_SIGNALS)
     if stl is not None:
         return parse_stl(stl, names, dt=scenario.controller.dt)
     ltl = spec if spec is not None else (None if getattr(scenario, "stl", None) else scenario.spec)
-    # a timed spec (tlnav_lib.timed): its STL, obstacle left to the walls' constraints
+    # a timed spec (tlnav_lib.logic.timed): its STL, obstacle left to the walls' constraints
     if isinstance(ltl, str) and is_timed(ltl):
         return timed_milp_formula(ltl, scenario.regions, scenario.controller.dt)
     if spec is not None:

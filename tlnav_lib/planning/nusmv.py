@@ -2,7 +2,7 @@
 
 The paper's symbolic planner writes the grid as a NuSMV model, asks NuSMV to check ``! spec``
 and reads the counterexample back as the reference path. tlnav plans with its own product search
-(:mod:`tlnav_lib.product`); this module keeps the interchange so the two can be compared:
+(:mod:`tlnav_lib.planning.product`); this module keeps the interchange so the two can be compared:
 
 * :func:`to_smv` writes a model in the authors' format: ``MODULE main`` with ``VAR x : grid;`` and
   ``LTLSPEC ! (...)``, each proposition becoming the disjunction of ``x.state = N`` over the cells
@@ -26,11 +26,11 @@ from typing import Literal, Mapping, TYPE_CHECKING
 
 import numpy as np
 
-from . import ltl
-from .errors import NuSMVError, UnknownPropositionError
+from ..logic import ltl
+from ..errors import NuSMVError, UnknownPropositionError
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
+    from ..world.scenario import Scenario
     from .transition_system import TransitionSystem
 
 __all__ = [

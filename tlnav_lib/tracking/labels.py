@@ -32,7 +32,7 @@ With one region changing per step the tracked label word is then a stuttered cop
 reference's. When several regions change on one step (regions sharing an edge), each still changes
 once, but their order inside the step is not fixed: an intermediate label (e.g. on the shared
 edge of two closed boxes, in both) may appear; the independent check of the result
-(:mod:`tlnav_lib.spec_check`) judges the word actually flown.
+(:mod:`tlnav_lib.check.spec_check`) judges the word actually flown.
 
 **Moved changes.** Nothing above needs a label to be its waypoint's own: the bounds hold for any
 labels ``L_k`` whose word with repeats removed is the reference's. Where the safe corridor does not
@@ -52,9 +52,9 @@ from typing import Mapping, NamedTuple, TYPE_CHECKING
 
 import numpy as np
 
-from .errors import InfeasibleError
-from .maps import Box
-from .stl import box_margin
+from ..errors import InfeasibleError
+from ..world.maps import Box
+from ..logic.stl import box_margin
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

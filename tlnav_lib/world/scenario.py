@@ -28,7 +28,7 @@ hand after loading, as the authors did); ``[controller] v_max`` (m/s per axis); 
 
 The proposition ``obstacle`` is always defined: it holds on the walls of the inflated map.
 
-For the monolithic STL MILP (:mod:`tlnav_lib.stl_milp`, ``tlnav plan --planner stl-milp``)::
+For the monolithic STL MILP (:mod:`tlnav_lib.tracking.stl_milp`, ``tlnav plan --planner stl-milp``)::
 
     [world]
     bounds = [0.0, 10.0, 0.0, 10.0]   # instead of [map]: x_min, x_max, y_min, y_max in metres
@@ -45,7 +45,7 @@ For the monolithic STL MILP (:mod:`tlnav_lib.stl_milp`, ``tlnav plan --planner s
 
 A ``[world]`` has no grid: positions stay in its box and obstacles are regions of the spec; the
 two-stage planner refuses it (it needs a grid). ``[spec] stl`` is parsed at load time over ``x``,
-``y`` and the regions (:func:`tlnav_lib.stl.parse_stl`), its bounds whole multiples of ``dt``.
+``y`` and the regions (:func:`tlnav_lib.logic.stl.parse_stl`), its bounds whole multiples of ``dt``.
 """
 
 from __future__ import annotations
@@ -58,10 +58,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from .errors import ConfigError, MapError, ScenarioError, SpecError
-from .ltl import IDENTIFIER_RULE, KEYWORDS, OBSTACLE, identifier_problem, parse_ltl
+from ..errors import ConfigError, MapError, ScenarioError, SpecError
+from ..logic.ltl import IDENTIFIER_RULE, KEYWORDS, OBSTACLE, identifier_problem, parse_ltl
 from .maps import Box, GridMap, check_cell_size, load_image_map, load_movingai_map, load_text_map
-from .stl import parse_stl
+from ..logic.stl import parse_stl
 
 __all__ = [
     "OBSTACLE", "MAX_REGIONS", "RESERVED_NAMES", "DISCRETIZATIONS", "STL_MILP_OBJECTIVES", "STL_MILP_KEYS",
@@ -113,7 +113,7 @@ def figures_path(*parts: str) -> Path:
     if root:
         base = Path(root)
     else:
-        checkout = Path(__file__).resolve().parent.parent
+        checkout = Path(__file__).resolve().parents[2]
         in_checkout = (checkout / "pyproject.toml").is_file() and (checkout / "figures").is_dir()
         base = checkout / "figures" if in_checkout else Path.cwd() / "figures"
     base.mkdir(parents=True, exist_ok=True)
@@ -251,7 +251,7 @@ class NoGridMap:
         raise ScenarioError(
             f"{self.source}: this scenario has a [world] box and no [map] grid, and the two-stage planner "
             "(LTL on the grid, then the tracking MILP) needs a grid: plan it with `tlnav plan --planner stl-milp` "
-            "(tlnav_lib.stl_milp.synthesize_scenario), or give a [map]")
+            "(tlnav_lib.tracking.stl_milp.synthesize_scenario), or give a [map]")
 
     def __bool__(self) -> bool:
         return False
@@ -265,9 +265,9 @@ class Scenario:
     ``grid_map`` and ``inflated_map`` are :class:`NoGridMap`), ``stl`` the ``[spec] stl`` text (or
     None), ``stl_milp`` the validated ``[stl_milp]`` table. ``spec`` (the LTL) is ``""`` when the
     file gives only ``stl``. ``spec`` may be a timed spec (bounded ``F[a,b]``, ``G[a,b]``,
-    ``U[a,b]`` in seconds, :mod:`tlnav_lib.timed`); ``min_robustness`` (``[spec] min_robustness``, m)
+    ``U[a,b]`` in seconds, :mod:`tlnav_lib.logic.timed`); ``min_robustness`` (``[spec] min_robustness``, m)
     is then the robustness required of each timed operator (None: the default of
-    :data:`tlnav_lib.timed.DEFAULT_MIN_ROBUSTNESS`).
+    :data:`tlnav_lib.logic.timed.DEFAULT_MIN_ROBUSTNESS`).
     """
 
     name: str
@@ -544,7 +544,7 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
         # the file's spec must name only this file's propositions (a saved file stays plannable);
         # editing a loaded scenario may leave it stale for a while, so this is not in validate_scenario
 
-        from .timed import is_timed, parse_timed_spec
+        from ..logic.timed import is_timed, parse_timed_spec
 
         try:
             if is_timed(spec):  # bounded operators (seconds): the timed parser, then its untimed LTL
@@ -645,7 +645,7 @@ def _load_map(r: _Reader, m: Mapping, base_dir: Path, cell_size: float) -> GridM
 def region_name_problem(name: object) -> str | None:
     """Why ``name`` cannot name a region, or None if it can.
 
-    The rule is the spec parser's (:data:`tlnav_lib.ltl.IDENTIFIER_RULE`), so every region name
+    The rule is the spec parser's (:data:`tlnav_lib.logic.ltl.IDENTIFIER_RULE`), so every region name
     reads back as itself in a spec; ``obstacle`` is taken by the inflated walls.
 
     Parameters
@@ -761,7 +761,7 @@ def paper_scenario(name: str) -> Scenario:
 def scenario_to_toml(s: Scenario, map_file: str | None = None) -> str:
     """TOML text for ``s``, its map referenced as ``grid = map_file`` (default ``"<name>.txt"``).
 
-    Write the map itself beside it with :func:`tlnav_lib.maps.save_text_map`; hand fixes are
+    Write the map itself beside it with :func:`tlnav_lib.world.maps.save_text_map`; hand fixes are
     already part of that grid, so none are written.
 
     Parameters

@@ -2,8 +2,8 @@
 
 :class:`PlaygroundController` holds the state the interactive notebook edits (the raw map, the
 start, the goal regions, the LTL spec and the controller settings) and turns it into a validated
-:class:`~tlnav_lib.scenario.Scenario` when asked to plan. It knows nothing about widgets, so it
-can be driven (and tested) without a browser; :mod:`tlnav_lib.widgets` is a thin layer over it.
+:class:`~tlnav_lib.world.scenario.Scenario` when asked to plan. It knows nothing about widgets, so it
+can be driven (and tested) without a browser; :mod:`tlnav_lib.apps.widgets` is a thin layer over it.
 
 The inflated map, the transition system and the LTL reference path are cached: re-planning after a
 change of the controller settings (q1, q2, ρ_min, dt, ...) reuses the reference path (it does not
@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
-from .errors import (
+from ..errors import (
     ConfigError,
     InfeasibleError,
     MapError,
@@ -52,8 +52,8 @@ from .errors import (
     TlnavError,
     UnknownPropositionError,
 )
-from .maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map, save_text_map
-from .scenario import (
+from ..world.maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map, save_text_map
+from ..world.scenario import (
     OBSTACLE,
     ControllerSettings,
     Region,
@@ -65,11 +65,11 @@ from .scenario import (
 )
 
 if TYPE_CHECKING:
-    from .milp import MilpSettings, TrackingResult
-    from .pipeline import PipelineResult
-    from .product import ReferencePlan
-    from .spec_check import SpecVerdict
-    from .transition_system import TransitionSystem
+    from ..tracking.milp import MilpSettings, TrackingResult
+    from ..pipeline import PipelineResult
+    from ..planning.product import ReferencePlan
+    from ..check.spec_check import SpecVerdict
+    from ..planning.transition_system import TransitionSystem
 
 #: Stages :meth:`PlaygroundController.plan` can run.
 STAGES = ("ltl", "full")  # the pipeline's words (pipeline.STAGES); "milp" is read as "full"
@@ -172,7 +172,7 @@ def format_box(box: Box | Sequence[float]) -> str:
     Parameters
     ----------
     box : Box or sequence of 4 float
-        A :class:`~tlnav_lib.maps.Box`, or ``[x_min, x_max, y_min, y_max]`` in metres.
+        A :class:`~tlnav_lib.world.maps.Box`, or ``[x_min, x_max, y_min, y_max]`` in metres.
     """
     x0, x1, y0, y1 = (box.x_min, box.x_max, box.y_min, box.y_max) if isinstance(box, Box) else box
     return f"x {format_number(x0)}–{format_number(x1)}, y {format_number(y0)}–{format_number(y1)} m"
@@ -304,7 +304,7 @@ class PlaygroundResult:
 
     @property
     def verdict(self) -> SpecVerdict | None:
-        """The independent spec check (:class:`~tlnav_lib.spec_check.SpecVerdict`) or None."""
+        """The independent spec check (:class:`~tlnav_lib.check.spec_check.SpecVerdict`) or None."""
         return None if self.pipeline is None else self.pipeline.verdict
 
     @property
@@ -475,7 +475,7 @@ class PlaygroundController:
         Parameters
         ----------
         validate : bool, optional
-            Check the scenario (:func:`tlnav_lib.scenario.validate_scenario`) before returning it
+            Check the scenario (:func:`tlnav_lib.world.scenario.validate_scenario`) before returning it
             (default True).
 
         Raises
@@ -492,7 +492,7 @@ class PlaygroundController:
 
     def transition_system(self) -> TransitionSystem:
         """The transition system of the current scenario (cached until map, start or regions change)."""
-        from .transition_system import build_transition_system
+        from ..planning.transition_system import build_transition_system
 
         s = self.scenario()
         key = (s.inflated_map, s.start_cell, tuple((r.name, r.box) for r in s.regions.values()))
@@ -679,7 +679,7 @@ class PlaygroundController:
             The region's name, a proposition of the spec (surrounding spaces removed); it must be
             a valid identifier and not a reserved word (ScenarioError otherwise).
         box : Box or sequence of 4 float
-            A :class:`~tlnav_lib.maps.Box`, or ``[x0, x1, y0, y1]`` in metres in either order per
+            A :class:`~tlnav_lib.world.maps.Box`, or ``[x0, x1, y0, y1]`` in metres in either order per
             axis; it must overlap the map and contain at least one cell centre.
         """
         name = str(name).strip()
@@ -800,13 +800,13 @@ class PlaygroundController:
             True (default) also gives the vacuity and reachability warnings; False checks syntax
             and names only.
         """
-        from . import ltl
+        from ..logic import ltl
 
         props = tuple(self.regions) + (OBSTACLE,)
         if not text.strip():
             return SpecFeedback(text, False, errors=("the spec is empty; e.g. F g1 & G !obstacle",))
         try:
-            from .timed import is_timed, parse_timed_spec
+            from ..logic.timed import is_timed, parse_timed_spec
 
             # a timed spec (F[a,b], G[a,b], U[a,b] in seconds): checked by the timed parser, then
             # the rest of the advice is given on its untimed LTL abstraction
@@ -883,7 +883,7 @@ class PlaygroundController:
         ------
         SpecSyntaxError, UnknownPropositionError, NoPlanError
         """
-        from .product import plan_reference
+        from ..planning.product import plan_reference
 
         system = self.transition_system() if ts is None else ts
         spec = self.spec if spec is None else spec
@@ -918,7 +918,7 @@ class PlaygroundController:
             The start is inside a (possibly inflated) wall, a region is off the map or walled in.
         """
         if milp_settings is None:
-            from .milp import MilpSettings
+            from ..tracking.milp import MilpSettings
 
             milp_settings = MilpSettings(warm_start=True)
         if stage is not None:
@@ -949,12 +949,12 @@ class PlaygroundController:
             re-optimised as an LP, safe and spec-checked, not proven optimal). Returns None when
             there is no preview (nothing solved before for this reference, another change, an
             LTL-only stage, a timed spec, the old boxes do not fit, or its solve was cancelled:
-            :mod:`tlnav_lib._highs`); the caller then runs the full plan, as it does after a preview.
+            :mod:`tlnav_lib.tracking.highs`); the caller then runs the full plan, as it does after a preview.
             A cancelled full plan's outcome carries :class:`~tlnav_lib.errors.SolveCancelledError`.
         """
-        from . import pipeline
-        from .errors import TlnavError
-        from .timed import is_timed
+        from .. import pipeline
+        from ..errors import TlnavError
+        from ..logic.timed import is_timed
 
         if preview:
             if job.stage == "ltl" or not self._trackers or is_timed(job.scenario.spec):
@@ -1032,7 +1032,7 @@ class PlaygroundController:
             Reference path only, or reference path + MILP tracking + unicycle (``"milp"`` is
             accepted as a synonym of ``"full"``); default :attr:`stage`. It becomes :attr:`stage`.
         milp_settings : MilpSettings, optional
-            Options of :func:`tlnav_lib.milp.track`.
+            Options of :func:`tlnav_lib.tracking.milp.track`.
 
         Returns
         -------
@@ -1285,7 +1285,7 @@ class PlaygroundController:
     def save_toml(self, path: str | os.PathLike) -> tuple[Path, Path]:
         """Write the scenario as TOML at ``path`` and its map beside it (``<stem>_map.txt``).
 
-        Returns the two paths; :func:`tlnav_lib.scenario.load_scenario` reads the TOML back.
+        Returns the two paths; :func:`tlnav_lib.world.scenario.load_scenario` reads the TOML back.
 
         Parameters
         ----------
@@ -1316,7 +1316,7 @@ class PlaygroundController:
 
     def export_smv(self) -> str:
         """The NuSMV model of the current scenario and spec (text of a ``.smv`` file)."""
-        from .nusmv import to_smv
+        from ..planning.nusmv import to_smv
 
         fb = self.check_spec(self.spec, advice=False)
         if not fb.ok:
@@ -1411,7 +1411,7 @@ def verdict_text(verdict: SpecVerdict | None) -> str:
     Parameters
     ----------
     verdict : SpecVerdict or None
-        The check (:class:`~tlnav_lib.spec_check.SpecVerdict`); None gives ``not checked``.
+        The check (:class:`~tlnav_lib.check.spec_check.SpecVerdict`); None gives ``not checked``.
     """
     if verdict is None:
         return "not checked"

@@ -21,7 +21,7 @@ the word's positions).
 
 Examples
 --------
->>> from tlnav_lib.maps import Box
+>>> from tlnav_lib.world.maps import Box
 >>> regions = {"g1": Box(9, 11, 1, 4), "g2": Box(5, 6, 1, 4)}
 >>> x = [1.5, 5.5, 9.5]; y = [2.0, 2.0, 2.0]          # two 1 s steps at constant speed
 >>> w = label_word(x, y, [4, 4, 4], [0, 0, 0], [0, 0], [0, 0], 1.0, regions)
@@ -39,9 +39,9 @@ from typing import Any, Mapping, TYPE_CHECKING
 
 import numpy as np
 
-from .errors import ConfigError
-from .ltl import OBSTACLE, Formula, parse_ltl
-from .maps import Box, GridMap
+from ..errors import ConfigError
+from ..logic.ltl import OBSTACLE, Formula, parse_ltl
+from ..world.maps import Box, GridMap
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -58,7 +58,7 @@ __all__ = [
     "OBSTACLE_SAMPLES_PER_STEP",
 ]
 
-#: Name of the clearance proposition (the spec language's, :data:`tlnav_lib.ltl.OBSTACLE`).
+#: Name of the clearance proposition (the spec language's, :data:`tlnav_lib.logic.ltl.OBSTACLE`).
 _OBSTACLE = OBSTACLE
 #: Interior instants per step at which the clearance to the walls is sampled.
 OBSTACLE_SAMPLES_PER_STEP = 16
@@ -286,7 +286,7 @@ def label_word(x: ArrayLike, y: ArrayLike, vx: ArrayLike, vy: ArrayLike, ax: Arr
     dt : float
         Sampling period (s).
     regions : mapping
-        Region name -> :class:`~tlnav_lib.maps.Box` (or a scenario ``Region``); closed boxes.
+        Region name -> :class:`~tlnav_lib.world.maps.Box` (or a scenario ``Region``); closed boxes.
     grid_map : GridMap, optional
         The raw map; when given, the proposition ``obstacle`` holds where
         ``grid_map.signed_distance(p) < rho_min - 1e-9``.
@@ -503,7 +503,7 @@ def evaluate(spec: str | Formula, word: LabelWord) -> dict:
     Parameters
     ----------
     spec : str or Formula
-        The formula (strings are parsed with :func:`tlnav_lib.ltl.parse_ltl`).
+        The formula (strings are parsed with :func:`tlnav_lib.logic.ltl.parse_ltl`).
     word : LabelWord
         The lasso ``prefix · loop^ω``; positions ``0 .. len(word) - 1``, the successor of the last
         one is ``len(word.prefix)``.
@@ -512,7 +512,7 @@ def evaluate(spec: str | Formula, word: LabelWord) -> dict:
     -------
     dict
         ``id(node) -> bool ndarray (len(word),)`` for every node of the parsed formula, and
-        ``"formula"`` -> the parsed :class:`~tlnav_lib.ltl.Formula`.
+        ``"formula"`` -> the parsed :class:`~tlnav_lib.logic.ltl.Formula`.
     """
     f = _as_formula(spec)
     letters = word.letters
@@ -566,7 +566,7 @@ def holds(formula: str | Formula, word: LabelWord) -> bool:
     Parameters
     ----------
     formula : str or Formula
-        LTL with the operators of :mod:`tlnav_lib.ltl`; strings are parsed with its parser.
+        LTL with the operators of :mod:`tlnav_lib.logic.ltl`; strings are parsed with its parser.
     word : LabelWord
         An atom holds at a position iff its name is in the letter; propositions absent from
         every letter are false.
@@ -672,7 +672,7 @@ def check_spec(spec: str | Formula, word: LabelWord) -> SpecVerdict:
     Parameters
     ----------
     spec : str or Formula
-        The LTL spec (strings parsed with :func:`tlnav_lib.ltl.parse_ltl`).
+        The LTL spec (strings parsed with :func:`tlnav_lib.logic.ltl.parse_ltl`).
     word : LabelWord
         E.g. from :func:`label_word`.
 
@@ -718,7 +718,7 @@ def verify_trajectory(spec: str | Formula, tracking_like: Any, regions: Mapping,
         The user's LTL spec.
     tracking_like : object
         Anything with arrays ``x, y, vx, vy`` (H+1,) and ``ax, ay`` (H,), e.g.
-        :class:`tlnav_lib.milp.TrackingResult`; an optional ``t`` (H+1,) gives the start time.
+        :class:`tlnav_lib.tracking.milp.TrackingResult`; an optional ``t`` (H+1,) gives the start time.
     regions : mapping
         Region name -> Box or Region.
     grid_map : GridMap or None

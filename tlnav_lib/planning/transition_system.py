@@ -26,9 +26,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
-from .maps import GridMap
-from .errors import ScenarioError
-from .scenario import MAX_REGIONS, OBSTACLE, Region, Scenario
+from ..world.maps import GridMap
+from ..errors import ScenarioError
+from ..world.scenario import MAX_REGIONS, OBSTACLE, Region, Scenario
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -55,7 +55,7 @@ class TransitionSystem:
         Adjacency: ``csr[a, b] = 1`` iff a move leads from state a to state b.
     labels : int64 ndarray, shape (n,)
         Bitmask of the propositions true at each state (so at most
-        :data:`~tlnav_lib.scenario.MAX_REGIONS` regions).
+        :data:`~tlnav_lib.world.scenario.MAX_REGIONS` regions).
     start_index : int
         State of the start cell.
     build_s : float

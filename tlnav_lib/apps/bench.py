@@ -21,7 +21,7 @@ The pieces, in the order a run uses them:
 
 ρ is re-measured for every row by :func:`exact_clearance`, a brute-force distance from densely
 sampled points of the flown ZOH arcs to the wall squares and the map's edge, which uses neither
-the MILP's numbers nor :meth:`~tlnav_lib.maps.GridMap.signed_distance`.
+the MILP's numbers nor :meth:`~tlnav_lib.world.maps.GridMap.signed_distance`.
 
 The library never prints; ``progress`` callbacks let the command line show a bar.
 """
@@ -43,16 +43,16 @@ from typing import Any, Callable, Iterable, Iterator, Sequence, TYPE_CHECKING
 
 import numpy as np
 
-from .errors import ConfigError, InfeasibleError, TlnavError
-from .stl import safety_robustness
+from ..errors import ConfigError, InfeasibleError, TlnavError
+from ..logic.stl import safety_robustness
 
 if TYPE_CHECKING:
     import pandas as pd
     from numpy.typing import ArrayLike
-    from .baselines import RRTStarSettings
-    from .maps import GridMap
-    from .milp import TrackingResult
-    from .stl_milp import StlMilpResult
+    from ..planning.baselines import RRTStarSettings
+    from ..world.maps import GridMap
+    from ..tracking.milp import TrackingResult
+    from ..tracking.stl_milp import StlMilpResult
 
 __all__ = [
     "PLANNERS", "SPEC_KINDS", "RESULT_COLUMNS", "SUMMARY_COLUMNS", "Task", "Job", "BenchError",
@@ -63,7 +63,7 @@ __all__ = [
 ]
 
 #: Planners a benchmark row can run. ``astar`` is A* alone (no tracking), for ``.scen`` problems;
-#: ``stl-milp`` is the monolithic STL MILP (:mod:`tlnav_lib.stl_milp`), for small tasks only: its
+#: ``stl-milp`` is the monolithic STL MILP (:mod:`tlnav_lib.tracking.stl_milp`), for small tasks only: its
 #: horizon is the LTL reference's length and its J is the input part ``q1 Σ‖u‖₁`` only.
 PLANNERS = ("ltl-milp", "astar-milp", "rrtstar-milp", "ltl", "stl-milp", "astar")
 #: Planners whose motion is a MILP's ZOH trajectory (the others measure their own path).
@@ -215,7 +215,7 @@ def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 
     """
     from scipy import ndimage
 
-    from .maps import load_movingai_map
+    from ..world.maps import load_movingai_map
 
     if kind not in SPEC_KINDS:
         raise BenchError(f"unknown spec kind {kind!r}; use one of {', '.join(SPEC_KINDS)}")
@@ -409,7 +409,7 @@ def _toml_value(v) -> str:
 
 
 def task_to_toml(task: Task, map_ref: str | None = None) -> str:
-    """Scenario TOML text of ``task``, readable by :func:`tlnav_lib.scenario.load_scenario`.
+    """Scenario TOML text of ``task``, readable by :func:`tlnav_lib.world.scenario.load_scenario`.
 
     Parameters
     ----------
@@ -595,7 +595,7 @@ def task_from_scenario_file(path: str | Path) -> Task:
     path : str or Path
         The scenario TOML file.
     """
-    from .scenario import load_scenario  # scipy (maps): not on the command line's start-up path
+    from ..world.scenario import load_scenario  # scipy (maps): not on the command line's start-up path
 
     path = Path(path)
     s = load_scenario(path)  # validates it
@@ -618,7 +618,7 @@ def exact_clearance(grid_map: GridMap, points: ArrayLike) -> float:
 
     Brute force over the wall cells near each point (a k-d tree of wall-cell centres only narrows
     the candidates; the distance itself is the exact point-to-square distance). A point inside a
-    wall or off the map counts as 0. Independent of :meth:`~tlnav_lib.maps.GridMap.signed_distance`.
+    wall or off the map counts as 0. Independent of :meth:`~tlnav_lib.world.maps.GridMap.signed_distance`.
 
     Parameters
     ----------
@@ -702,7 +702,7 @@ def rrt_settings(time_limit_s: float | None, legs: int) -> RRTStarSettings:
     legs : int
         Goals visited (one RRT* leg each).
     """
-    from .baselines import RRTStarSettings
+    from ..planning.baselines import RRTStarSettings
 
     base = RRTStarSettings()
     if not time_limit_s:
@@ -753,12 +753,12 @@ def run_job(job: Job, grid_map: GridMap | None=None) -> dict:
 
 
 def _run_into(row: dict, job: Job, grid_map) -> None:
-    from . import pipeline
-    from .baselines import path_length, plan_astar, rrt_star
-    from .maps import load_movingai_map
+    from .. import pipeline
+    from ..planning.baselines import path_length, plan_astar, rrt_star
+    from ..world.maps import load_movingai_map
     from .metrics import heading_changes, track_baseline
-    from .scenario import scenario_from_dict
-    from .transition_system import build_transition_system
+    from ..world.scenario import scenario_from_dict
+    from ..planning.transition_system import build_transition_system
 
     task = job.task
     doc = task_scenario_doc(task)
@@ -771,7 +771,7 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     settings = None
     highs_limit = job.milp_time_limit_s or job.time_limit_s
     if highs_limit and job.planner in MILP_PLANNERS:
-        from .milp import MilpSettings  # cvxpy is imported only for the MILP planners
+        from ..tracking.milp import MilpSettings  # cvxpy is imported only for the MILP planners
 
         settings = MilpSettings(time_limit_s=float(highs_limit))
     rho_min = float(scenario.controller.rho_min)
@@ -791,8 +791,8 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         if res.tracking is not None:
             row["horizon"], row["binaries"] = int(res.tracking.sizes.horizon), int(res.tracking.sizes.binaries)
     elif planner == "stl-milp":
-        from .product import plan_reference
-        from .stl_milp import StlMilpSettings, synthesize_scenario
+        from ..planning.product import plan_reference
+        from ..tracking.stl_milp import StlMilpSettings, synthesize_scenario
 
         plan = plan_reference(build_transition_system(scenario), scenario.spec)
         t0 = time.perf_counter()
@@ -812,7 +812,7 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
         if planner == "astar" or task.kind == "ordered" or len(task.regions) == 1:
             order = [n for n, _ in task.regions]
         else:  # any order: the baselines visit the goals in the LTL plan's order (as in Table 1)
-            from .product import plan_reference
+            from ..planning.product import plan_reference
 
             plan = plan_reference(build_transition_system(scenario), scenario.spec)
             order = [n for n, _ in plan.region_visits]
@@ -1056,7 +1056,7 @@ def run_jobs(jobs: Sequence[Job], out_dir: str | Path, *, client: Any=None, sche
 
 def _run_on(client, todo, results: Path, report: RunReport, note) -> RunReport:
     from distributed import as_completed
-    from .maps import load_movingai_map
+    from ..world.maps import load_movingai_map
 
     report.workers = len(client.scheduler_info().get("workers", {}))
     maps: dict = {}

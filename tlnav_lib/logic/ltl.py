@@ -1,9 +1,9 @@
 """Linear temporal logic syntax: formulas, the spec language's parser, NNF and co-safety.
 
 This module is pure syntax and imports nothing else of tlnav_lib but its errors. The semantic
-checks that need an automaton (:func:`~tlnav_lib.automata.translate`,
-:func:`~tlnav_lib.automata.is_satisfiable`, :func:`~tlnav_lib.automata.equivalent`,
-:func:`~tlnav_lib.automata.vacuous_propositions`) live in :mod:`tlnav_lib.automata`; they are
+checks that need an automaton (:func:`~tlnav_lib.logic.automata.translate`,
+:func:`~tlnav_lib.logic.automata.is_satisfiable`, :func:`~tlnav_lib.logic.automata.equivalent`,
+:func:`~tlnav_lib.logic.automata.vacuous_propositions`) live in :mod:`tlnav_lib.logic.automata`; they are
 still readable as ``ltl.translate`` etc. for code written before they moved.
 
 The spec language is LTL over named propositions (the scenario's region names and ``obstacle``)::
@@ -34,7 +34,7 @@ from __future__ import annotations
 import re
 from typing import Iterable, Mapping
 
-from .errors import ConfigError, SpecSyntaxError, UnknownPropositionError
+from ..errors import ConfigError, SpecSyntaxError, UnknownPropositionError
 
 __all__ = [
     "Formula",
@@ -756,7 +756,7 @@ def is_syntactically_cosafe(f: Formula) -> bool:
     return True
 
 
-#: Names that moved to :mod:`tlnav_lib.automata` (they need an automaton), still readable here.
+#: Names that moved to :mod:`tlnav_lib.logic.automata` (they need an automaton), still readable here.
 _MOVED_TO_AUTOMATA = frozenset({"translate", "is_satisfiable", "equivalent", "vacuous_propositions"})
 
 

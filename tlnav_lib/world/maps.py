@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import MapError
+from ..errors import MapError
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
