@@ -17,7 +17,8 @@ import pytest
 
 import tlnav_lib
 
-MODULES = sorted(info.name for info in pkgutil.iter_modules(tlnav_lib.__path__) if info.name != "__main__")
+MODULES = sorted(info.name.removeprefix("tlnav_lib.") for info in pkgutil.walk_packages(tlnav_lib.__path__, "tlnav_lib.")
+                 if not info.ispkg and info.name != "tlnav_lib.__main__")
 #: numpydoc sections that list parameters.
 PARAMETER_SECTIONS = {"Parameters", "Other Parameters", "Keyword Arguments"}
 
