@@ -22,7 +22,8 @@ import time
 import numpy as np
 
 from tlnav_lib import Box, GridMap, Region, Scenario, build_transition_system, paper_scenario
-from tlnav_lib.world.scenario import data_path, scenario_from_dict
+from tlnav_lib.io.paths import data_path
+from tlnav_lib.io.scenario_toml import scenario_from_dict
 from tlnav_lib.logic.automata import translate
 from tlnav_lib.logic.ltl import parse_ltl
 from tlnav_lib.planning.product import plan_reference

@@ -47,7 +47,7 @@ from pathlib import Path
 
 from tlnav_lib.pipeline import run
 from tlnav_lib.apps.playground import PlaygroundController
-from tlnav_lib.world.scenario import load_scenario, paper_scenario
+from tlnav_lib.io.scenario_toml import load_scenario, paper_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 #: Slider values visited (each a change from the one before); the default is restored after each parameter.

@@ -32,7 +32,7 @@ import numpy as np
 
 from tlnav_lib import paper_scenario, pipeline
 from tlnav_lib.world.maps import GridMap
-from tlnav_lib.world.scenario import figures_path
+from tlnav_lib.io.paths import figures_path
 from tlnav_lib.logic.stl import robustness
 from tlnav_lib.tracking.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize_scenario, wall_rectangles
 

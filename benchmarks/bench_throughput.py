@@ -6,7 +6,7 @@ Run: python benchmarks/bench_throughput.py | tail -1 > data/bench/throughput/res
 import json
 
 from tlnav_lib.apps import bench
-from tlnav_lib.world.scenario import data_path
+from tlnav_lib.io.paths import data_path
 
 if __name__ == '__main__':
     tasks = bench.generate_tasks(data_path("maps", "movingai", "ost003d.map"), 8, goals=2, seed=7, min_spacing=20)

@@ -20,7 +20,9 @@ import numpy as np
 
 from tlnav_lib import pipeline
 from tlnav_lib.world.maps import Box, GridMap
-from tlnav_lib.world.scenario import ControllerSettings, Region, Scenario, data_path, load_scenario
+from tlnav_lib.io.paths import data_path
+from tlnav_lib.io.scenario_toml import load_scenario
+from tlnav_lib.world.scenario import ControllerSettings, Region, Scenario
 from tlnav_lib.logic.stl import robustness
 from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
 from tlnav_lib.logic.timed import parse_timed_spec

@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tlnav_lib.apps.cli import main  # noqa: E402
-from tlnav_lib.world.scenario import load_scenario  # noqa: E402
+from tlnav_lib.io.scenario_toml import load_scenario  # noqa: E402
 
 TEMPLATES = {
     "any_order": "F {a} & F {b}",

@@ -21,7 +21,8 @@ import pytest
 
 from tlnav_lib.apps import bench
 from tlnav_lib.apps.cli import main
-from tlnav_lib.world.scenario import data_path, load_scenario
+from tlnav_lib.io.paths import data_path
+from tlnav_lib.io.scenario_toml import load_scenario
 
 pytest.importorskip("distributed")
 

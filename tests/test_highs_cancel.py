@@ -20,7 +20,7 @@ from tlnav_lib.tracking import highs
 from tlnav_lib.errors import SolveCancelledError, TlnavError
 from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import run
-from tlnav_lib.world.scenario import load_scenario
+from tlnav_lib.io.scenario_toml import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "data" / "scenarios"
 OPTS = {"time_limit": 30.0, "threads": 1, "mip_rel_gap": 0.0}
@@ -195,7 +195,7 @@ def test_cancel_from_another_thread_stops_our_branch_and_bound(monkeypatch):
 
 def test_a_cancelled_track_keeps_the_last_solution_for_the_preview():
     from tlnav_lib.apps.playground import PlaygroundController
-    from tlnav_lib.world.scenario import paper_scenario
+    from tlnav_lib.io.scenario_toml import paper_scenario
 
     ctl = PlaygroundController(paper_scenario("complex"), stage="full")
     ctl.plan()

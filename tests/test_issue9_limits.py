@@ -553,7 +553,7 @@ def test_issue9_more_acceptance_sets_than_the_search_supports_is_refused():
 
 def test_issue14_load_scenario_refuses_a_spec_naming_an_unknown_region(tmp_path):
     """A saved file whose spec names a region it does not define is refused when loaded."""
-    from tlnav_lib.world.scenario import load_scenario
+    from tlnav_lib.io.scenario_toml import load_scenario
 
     (tmp_path / "g.txt").write_text("....\n....\n")
     toml = tmp_path / "s.toml"

@@ -14,7 +14,8 @@ from oracles import brute_force_wall_distance, dense_zoh, edge_distance
 from tlnav_lib.apps import bench
 from tlnav_lib import pipeline
 from tlnav_lib.tracking.milp import MilpSettings
-from tlnav_lib.world.scenario import data_path, scenario_from_dict
+from tlnav_lib.io.paths import data_path
+from tlnav_lib.io.scenario_toml import scenario_from_dict
 
 RHO_MIN = 0.25
 

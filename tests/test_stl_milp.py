@@ -275,7 +275,7 @@ def test_bad_inputs_raise_errors_that_name_them():
 
 def test_stlpy_reach_avoid_solves_and_passes_the_independent_checks():
     """stlpy's ReachAvoid (data/scenarios/stlpy_reach_avoid.toml): Euler double integrator, T = 10."""
-    from tlnav_lib.world.scenario import paper_scenario
+    from tlnav_lib.io.scenario_toml import paper_scenario
     from tlnav_lib.tracking.stl_milp import scenario_formula, scenario_settings, synthesize_scenario
 
     sc = paper_scenario("stlpy_reach_avoid")
@@ -304,7 +304,7 @@ def test_stlpy_reach_avoid_solves_and_passes_the_independent_checks():
 
 
 def test_scenario_settings_precedence_and_stl_horizon():
-    from tlnav_lib.world.scenario import paper_scenario
+    from tlnav_lib.io.scenario_toml import paper_scenario
     from tlnav_lib.tracking.stl_milp import scenario_settings, stl_horizon
 
     assert stl_horizon(parse_stl("F[0,4] (g1 > 0) & G[2,3] F[0,5] (x > 1)")) == 8

@@ -67,17 +67,9 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
     from .apps.plotting import plot_map
     from .planning.product import ReferencePlan, plan_reference
     from .apps.reproduce import run_all
-    from .world.scenario import (
-        ControllerSettings,
-        Region,
-        Scenario,
-        data_path,
-        figures_path,
-        load_scenario,
-        paper_scenario,
-        scenario_from_dict,
-        scenario_to_toml,
-    )
+    from .io.paths import data_path, figures_path
+    from .io.scenario_toml import load_scenario, paper_scenario, scenario_from_dict, scenario_to_toml
+    from .world.scenario import ControllerSettings, Region, Scenario
     from .check.spec_check import LabelWord, SpecVerdict, check_spec, holds, label_word, verify_trajectory
     from .logic.stl import (
         Robustness,
@@ -95,8 +87,9 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
 _MODULES = {
     "world.maps": ("Box", "GridMap", "load_image_map", "load_movingai_map", "load_text_map", "parse_text_map",
              "save_text_map"),
-    "world.scenario": ("ControllerSettings", "Region", "Scenario", "data_path", "figures_path", "load_scenario",
-                 "paper_scenario", "scenario_from_dict", "scenario_to_toml"),
+    "world.scenario": ("ControllerSettings", "Region", "Scenario"),
+    "io.scenario_toml": ("load_scenario", "paper_scenario", "scenario_from_dict", "scenario_to_toml"),
+    "io.paths": ("data_path", "figures_path"),
     "planning.transition_system": ("TransitionSystem", "build_transition_system"),
     "logic.ltl": ("Formula", "atom", "is_syntactically_cosafe", "parse_ltl", "to_nnf"),
     "logic.automata": ("Automaton", "Edge", "equivalent", "is_satisfiable", "translate", "vacuous_propositions"),
@@ -143,7 +136,7 @@ __all__ = [
 
 
 #: Every module of the package (``tlnav_lib.world.maps`` etc. also work without importing them first).
-_SUBMODULES = frozenset({"world", "logic", "planning", "vehicle", "tracking", "check", "apps", "errors", "pipeline"})
+_SUBMODULES = frozenset({"world", "logic", "planning", "vehicle", "tracking", "check", "io", "apps", "errors", "pipeline"})
 
 
 def __getattr__(name: str):

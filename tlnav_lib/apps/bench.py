@@ -595,7 +595,7 @@ def task_from_scenario_file(path: str | Path) -> Task:
     path : str or Path
         The scenario TOML file.
     """
-    from ..world.scenario import load_scenario  # scipy (maps): not on the command line's start-up path
+    from ..io.scenario_toml import load_scenario  # scipy (maps): not on the command line's start-up path
 
     path = Path(path)
     s = load_scenario(path)  # validates it
@@ -757,7 +757,7 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     from ..planning.baselines import path_length, plan_astar, rrt_star
     from ..world.maps import load_movingai_map
     from .metrics import heading_changes, track_baseline
-    from ..world.scenario import scenario_from_dict
+    from ..io.scenario_toml import scenario_from_dict
     from ..planning.transition_system import build_transition_system
 
     task = job.task

@@ -103,7 +103,8 @@ def _milp_settings(args):
 
 def _load(path: str):
     """A scenario file, or the name of a scenario shipped with the package (``simple``, ``complex``, …)."""
-    from ..world.scenario import data_path, load_scenario  # scipy (maps): not for --version or hoa
+    from ..io.paths import data_path
+    from ..io.scenario_toml import load_scenario  # scipy (maps): not for --version or hoa
 
     p = Path(path)
     if not p.is_file():

@@ -24,7 +24,7 @@ import numpy as np
 from .. import pipeline
 from ..planning.baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
 from ..tracking.labels import Goal
-from ..world.scenario import data_path
+from ..io.paths import data_path
 from ..planning.transition_system import build_transition_system
 
 if TYPE_CHECKING:

@@ -53,14 +53,13 @@ from ..errors import (
     UnknownPropositionError,
 )
 from ..world.maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map, save_text_map
+from ..io.scenario_toml import paper_scenario, scenario_to_toml
 from ..world.scenario import (
     OBSTACLE,
     ControllerSettings,
     Region,
     Scenario,
-    paper_scenario,
     region_name_problem,
-    scenario_to_toml,
     validate_scenario,
 )
 

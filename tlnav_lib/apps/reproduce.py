@@ -23,7 +23,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Mapping
 
 from . import metrics, plotting
-from ..world.scenario import figures_path, paper_scenario
+from ..io.paths import figures_path
+from ..io.scenario_toml import paper_scenario
 from ..planning.transition_system import build_transition_system
 
 if TYPE_CHECKING:

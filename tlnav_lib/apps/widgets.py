@@ -46,7 +46,7 @@ from .playground import (
     result_details,
     result_summary,
 )
-from ..world.scenario import figures_path
+from ..io.paths import figures_path
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor

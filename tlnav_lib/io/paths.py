@@ -1,0 +1,55 @@
+"""Where the package's data and the project's figures are: :func:`data_path`, :func:`figures_path`.
+
+Examples
+--------
+>>> data_path("scenarios", "simple.toml").name
+'simple.toml'
+"""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+from ..errors import ScenarioError
+
+__all__ = ["data_path", "figures_path"]
+
+
+def data_path(*parts: str) -> Path:
+    """Path inside the data shipped with the package (``tlnav_lib/data``: scenarios, maps, paper figures).
+
+    The data are package data, found with ``importlib.resources``, so they are there after a
+    normal (non-editable) install as well as in a checkout (where ``data/`` links to them).
+    ``TLNAV_DATA`` names another folder to use instead.
+    """
+    root = os.environ.get("TLNAV_DATA")
+    base = Path(root) if root else _package_data()
+    return base.joinpath(*parts)
+
+
+def _package_data() -> Path:
+    data = resources.files("tlnav_lib") / "data"
+    if not isinstance(data, Path):  # e.g. imported from a zip file, which pip never installs
+        raise ScenarioError(f"the package data of tlnav_lib are not a folder on disk ({data}); "
+                            "install tlnav with pip or set TLNAV_DATA")
+    return data
+
+
+def figures_path(*parts: str) -> Path:
+    """Path inside the folder for figures and tables, created if needed.
+
+    That folder is ``TLNAV_FIGURES`` when set; else the ``figures/`` folder of the source checkout
+    the package is imported from; else (an installed package) ``figures/`` in the current directory.
+    """
+    root = os.environ.get("TLNAV_FIGURES")
+    if root:
+        base = Path(root)
+    else:
+        checkout = Path(__file__).resolve().parents[2]
+        in_checkout = (checkout / "pyproject.toml").is_file() and (checkout / "figures").is_dir()
+        base = checkout / "figures" if in_checkout else Path.cwd() / "figures"
+    base.mkdir(parents=True, exist_ok=True)
+    return base.joinpath(*parts)
+
