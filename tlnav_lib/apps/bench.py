@@ -71,6 +71,12 @@ MILP_PLANNERS = ("ltl-milp", "astar-milp", "rrtstar-milp", "stl-milp")
 #: Spec kinds of generated tasks: any order ``F g1 & ... & F gk``, ordered ``F(g1 & F(g2 & ...))``,
 #: patrol ``G F g1 & ... & G F gk`` (the LTL stage only: a lasso).
 SPEC_KINDS = ("any", "ordered", "patrol")
+#: ``rho_min`` (m) of generated and ``.scen`` tasks (:func:`generate_tasks`, :func:`scen_tasks`,
+#: ``tlnav bench --rho-min``), set here only. It is the benchmark's own value, not the paper's 1 m
+#: (the default of :class:`~tlnav_lib.world.scenario.ControllerSettings`, whose other settings the
+#: tasks keep): half the generated tasks' 1 m wall inflation on the MovingAI maps' 1 m cells, and the
+#: value the results in ``data/bench/`` were made with; changing it would change every benchmark task.
+BENCH_RHO_MIN = 0.5
 
 #: Columns of ``results.csv``, one row per (task, planner, setting).
 RESULT_COLUMNS = (
@@ -160,14 +166,17 @@ def _spec(kind: str, names: Sequence[str]) -> str:
 
 
 def _controller_items(rho_min: float, controller: dict | None) -> tuple:
-    c = {"dt": 1.0, "u_max": 1.0, "rho_min": float(rho_min), "q1": 7.0, "q2": 0.4, "v_max": 2.0}
+    from ..world.scenario import ControllerSettings  # the paper's defaults; scipy (maps): not at import
+
+    paper = ControllerSettings()
+    c = {k: float(getattr(paper, k)) for k in ("dt", "u_max", "q1", "q2", "v_max")} | {"rho_min": float(rho_min)}
     c.update({k: float(v) for k, v in (controller or {}).items()})
     return tuple(sorted(c.items()))
 
 
 def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 0, kind: str = "any",
                    region_size: float = 4.0, min_spacing: float = 40.0, inflate_radius: float = 1.0,
-                   rho_min: float = 0.5, controller: dict | None = None, cell_size: float = 1.0,
+                   rho_min: float = BENCH_RHO_MIN, controller: dict | None = None, cell_size: float = 1.0,
                    max_distance: float | None = None) -> list[Task]:
     """``n`` seeded random tasks on a MovingAI map: a start and ``goals`` goal boxes.
 
@@ -333,7 +342,7 @@ def read_scen(path: str | Path) -> list[dict]:
 
 
 def scen_tasks(scen_path: str | Path, *, limit: int | None = None, map_path: str | Path | None=None, inflate_radius: float = 0.0,
-               rho_min: float = 0.5, controller: dict | None = None) -> list[Task]:
+               rho_min: float = BENCH_RHO_MIN, controller: dict | None = None) -> list[Task]:
     """Single-goal tasks from a MovingAI ``.scen`` file (the goal is its one cell, ``F g1``).
 
     Parameters

@@ -493,11 +493,11 @@ def _cmd_bench(args) -> int:
         tasks += bench.generate_tasks(m, args.tasks, goals=args.goals, seed=args.seed, kind=args.kind,
                                       region_size=args.region_size, min_spacing=args.min_spacing,
                                       inflate_radius=args.inflate_radius if args.inflate_radius is not None else 1.0,
-                                      rho_min=args.rho_min if args.rho_min is not None else 0.5)
+                                      rho_min=args.rho_min if args.rho_min is not None else bench.BENCH_RHO_MIN)
     if args.scen:
         tasks += bench.scen_tasks(args.scen, limit=args.limit,
                                   inflate_radius=args.inflate_radius if args.inflate_radius is not None else 0.0,
-                                  rho_min=args.rho_min if args.rho_min is not None else 0.5)
+                                  rho_min=args.rho_min if args.rho_min is not None else bench.BENCH_RHO_MIN)
     jobs = bench.make_jobs(tasks, planners, args.time_limit, args.milp_time_limit)
     bench.write_task_files(tasks, args.out)
     report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
@@ -522,7 +522,7 @@ def _add_bench(sub) -> None:
                    help=f"comma-separated, from {', '.join(bench.PLANNERS)} (default ltl-milp,astar-milp,rrtstar-milp,ltl)")
     p.add_argument("--inflate-radius", "--inflate", dest="inflate_radius", type=float, default=None,
                    help="walls grown for the symbolic planner, m (default 1; 0 for --scen)")
-    p.add_argument("--rho-min", dest="rho_min", type=float, default=None, help="required clearance, m (default 0.5)")
+    p.add_argument("--rho-min", dest="rho_min", type=float, default=None, help=f"required clearance, m (default {bench.BENCH_RHO_MIN:g})")
     _run_options(p)
     p.set_defaults(func=_cmd_bench)
 

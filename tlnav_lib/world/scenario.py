@@ -28,7 +28,7 @@ from .maps import Box, GridMap
 
 __all__ = [
     "OBSTACLE", "MAX_REGIONS", "KEYWORDS", "IDENTIFIER_RULE", "RESERVED_NAMES", "DISCRETIZATIONS",
-    "STL_MILP_OBJECTIVES", "STL_MILP_KEYS", "BENCH_RHO_MIN", "Region", "CONTROLLER_RANGES", "ControllerSettings",
+    "STL_MILP_OBJECTIVES", "STL_MILP_KEYS", "Region", "CONTROLLER_RANGES", "ControllerSettings",
     "controller_settings", "NoGridMap", "Scenario", "identifier_problem", "region_name_problem", "validate_scenario",
 ]
 
@@ -59,11 +59,6 @@ DISCRETIZATIONS = ("zoh", "euler")
 STL_MILP_OBJECTIVES = ("robustness", "input")
 #: Keys of the ``[stl_milp]`` table.
 STL_MILP_KEYS = ("horizon", "objective", "end_at_rest", "time_limit_s", "min_robustness")
-#: ``rho_min`` of the benchmark's generated and ``.scen`` tasks on MovingAI maps (``tlnav bench``,
-#: :mod:`tlnav_lib.apps.bench`): half the paper's 1.0 m (:class:`ControllerSettings`), because those
-#: maps' corridors are a few 1 m cells wide and their walls are inflated by only 1 m (or 0) for the
-#: planner. The one place this benchmark default is set.
-BENCH_RHO_MIN = 0.5
 
 
 @dataclass(frozen=True)
