@@ -3,7 +3,7 @@
 It lives at the repository root so it also holds for ``pytest notebooks/`` alone. Figures and
 tables that tests and notebooks (under nbmake) write go to a temporary folder: ``TLNAV_FIGURES``
 is set for the whole session (the notebooks' kernels inherit it), and
-:func:`tlnav_lib.world.scenario.figures_path` honours it. At the end of the session the tracked files
+:func:`tlnav_lib.io.paths.figures_path` honours it. At the end of the session the tracked files
 are compared with how they were at its start; any new change fails the run.
 """
 

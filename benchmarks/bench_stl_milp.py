@@ -17,7 +17,7 @@ stopped at --time-limit with an incumbent, the gap it reached is shown), wall-cl
 J_u = q1 Σ‖u‖₁ (comparable for both; the two-stage J adds q2 Σ‖y − τ‖₁), the STL robustness of the
 task and the clearance to the walls. Then the headline ratio on the Simple map and the log-log
 growth exponent of the monolithic solve time in H (solved cases only). The CSV and the figure go to
-``tlnav_lib.world.scenario.figures_path()`` as ``two_stage_vs_monolithic.{csv,png}`` (``TLNAV_FIGURES`` overrides it).
+``tlnav_lib.io.paths.figures_path()`` as ``two_stage_vs_monolithic.{csv,png}`` (``TLNAV_FIGURES`` overrides it).
 """
 
 from __future__ import annotations
