@@ -418,7 +418,7 @@ def _toml_value(v) -> str:
 
 
 def task_to_toml(task: Task, map_ref: str | None = None) -> str:
-    """Scenario TOML text of ``task``, readable by :func:`tlnav_lib.world.scenario.load_scenario`.
+    """Scenario TOML text of ``task``, readable by :func:`tlnav_lib.io.scenario_toml.load_scenario`.
 
     Parameters
     ----------

@@ -1284,7 +1284,7 @@ class PlaygroundController:
     def save_toml(self, path: str | os.PathLike) -> tuple[Path, Path]:
         """Write the scenario as TOML at ``path`` and its map beside it (``<stem>_map.txt``).
 
-        Returns the two paths; :func:`tlnav_lib.world.scenario.load_scenario` reads the TOML back.
+        Returns the two paths; :func:`tlnav_lib.io.scenario_toml.load_scenario` reads the TOML back.
 
         Parameters
         ----------

@@ -377,7 +377,7 @@ def run_all(out_dir: str | Path | None = None, progress: Callable[[str], None] |
     ----------
     out_dir : path, optional
         Folder for the figures (PNG, PDF), the NuSMV file and the tables (created if missing);
-        default the project's ``figures/`` (:func:`tlnav_lib.world.scenario.figures_path`).
+        default the project's ``figures/`` (:func:`tlnav_lib.io.paths.figures_path`).
     progress : callable, optional
         Called :data:`NUM_STEPS` times with a short text, after each step.
     milp_settings : MilpSettings, optional
