@@ -320,6 +320,9 @@ def region_name_problem(name: object) -> str | None:
 def validate_scenario(s: Scenario, source: str | None = None) -> None:
     """Check the region names, start and regions against the maps; raise ScenarioError naming the problem.
 
+    The scenario reader (:func:`tlnav_lib.io.scenario_toml.scenario_from_dict`) and
+    :meth:`Scenario.with_changes` call it; the specs are the reader's to check.
+
     Parameters
     ----------
     s : Scenario
