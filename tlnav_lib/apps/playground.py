@@ -53,14 +53,13 @@ from ..errors import (
     UnknownPropositionError,
 )
 from ..world.maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map, save_text_map
+from ..io.scenario_toml import paper_scenario, scenario_to_toml
 from ..world.scenario import (
     OBSTACLE,
     ControllerSettings,
     Region,
     Scenario,
-    paper_scenario,
     region_name_problem,
-    scenario_to_toml,
     validate_scenario,
 )
 
@@ -1285,7 +1284,7 @@ class PlaygroundController:
     def save_toml(self, path: str | os.PathLike) -> tuple[Path, Path]:
         """Write the scenario as TOML at ``path`` and its map beside it (``<stem>_map.txt``).
 
-        Returns the two paths; :func:`tlnav_lib.world.scenario.load_scenario` reads the TOML back.
+        Returns the two paths; :func:`tlnav_lib.io.scenario_toml.load_scenario` reads the TOML back.
 
         Parameters
         ----------
