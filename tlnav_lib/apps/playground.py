@@ -800,7 +800,7 @@ class PlaygroundController:
             True (default) also gives the vacuity and reachability warnings; False checks syntax
             and names only.
         """
-        from ..logic import ltl
+        from ..logic import automata, ltl
 
         props = tuple(self.regions) + (OBSTACLE,)
         if not text.strip():
@@ -829,7 +829,7 @@ class PlaygroundController:
             return SpecFeedback(text, True, formula=str(f))
         warnings = []
         try:
-            vac = ltl.vacuous_propositions(f)
+            vac = automata.vacuous_propositions(f)
         except TlnavError as exc:  # the check is advice only
             vac, warnings = (), [f"vacuity check failed: {exc}"]
         seen: dict[str, list[str]] = {}

@@ -3,8 +3,8 @@
 This module is pure syntax and imports nothing else of tlnav_lib but its errors. The semantic
 checks that need an automaton (:func:`~tlnav_lib.logic.automata.translate`,
 :func:`~tlnav_lib.logic.automata.is_satisfiable`, :func:`~tlnav_lib.logic.automata.equivalent`,
-:func:`~tlnav_lib.logic.automata.vacuous_propositions`) live in :mod:`tlnav_lib.logic.automata`; they are
-still readable as ``ltl.translate`` etc. for code written before they moved.
+:func:`~tlnav_lib.logic.automata.vacuous_propositions`) live in :mod:`tlnav_lib.logic.automata`, which
+imports this module (never the other way round).
 
 The spec language is LTL over named propositions (the scenario's region names and ``obstacle``)::
 
@@ -755,16 +755,3 @@ def is_syntactically_cosafe(f: Formula) -> bool:
         stack.extend(g.children)
     return True
 
-
-#: Names that moved to :mod:`tlnav_lib.logic.automata` (they need an automaton), still readable here.
-_MOVED_TO_AUTOMATA = frozenset({"translate", "is_satisfiable", "equivalent", "vacuous_propositions"})
-
-
-def __getattr__(name: str):
-    # Resolved on first use, after both modules are loaded, so importing ltl never imports
-    # automata (which imports ltl): no cycle.
-    if name in _MOVED_TO_AUTOMATA:
-        from . import automata
-
-        return getattr(automata, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
