@@ -14,7 +14,8 @@ import random
 import pytest
 import spot
 
-from tlnav_lib.logic.automata import _tableau, translate
+from tlnav_lib.logic.automata import translate
+from tlnav_lib.logic.tableau import _tableau
 from tlnav_lib.logic.ltl import is_syntactically_cosafe, parse_ltl, to_nnf
 
 

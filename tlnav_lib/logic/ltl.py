@@ -755,3 +755,24 @@ def is_syntactically_cosafe(f: Formula) -> bool:
         stack.extend(g.children)
     return True
 
+
+def _bottom_up(root: Formula, needs, value, memo: dict):
+    """``memo[root]`` computed children first, with an explicit stack instead of recursion.
+
+    ``needs(e)`` lists the subformulas whose values ``value(e)`` reads from ``memo``; each
+    distinct subformula is evaluated once. Formulas can be thousands of levels deep (long
+    ``&``/``|`` chains do not count towards the parser's nesting limit), so no Python recursion.
+    """
+    if root in memo:
+        return memo[root]
+    stack: list[tuple[Formula, bool]] = [(root, False)]
+    while stack:
+        e, ready = stack.pop()
+        if e in memo:
+            continue
+        if ready:
+            memo[e] = value(e)
+        else:
+            stack.append((e, True))
+            stack.extend((c, False) for c in needs(e) if c not in memo)
+    return memo[root]
