@@ -102,90 +102,119 @@ def _dnf(f: Formula) -> frozenset:
     return _bottom_up(f, needs, value, memo)
 
 
-def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE) -> _RawGraph:
-    """Deterministic automaton of a co-safe NNF formula, on letters meeting ``invariant``.
+# A progression is a partition {residual DNF: letter set} of all letters (letter sets as in
+# guards.py), so the cost grows with the number of distinct residuals, not 2^|AP|.
 
-    Returns the raw graph for _finish. With an invariant psi the language is that of
-    ``nnf & G psi``: no state is then universal, so ``final`` is empty.
+def _p_and(p1: dict, p2: dict) -> dict:
+    """The progression of a conjunction from its operands' (``p1``'s false part stays false)."""
+    out: dict[frozenset, int] = {}
+    for d1, l1 in p1.items():
+        if not d1:
+            out[d1] = out.get(d1, 0) | l1
+            continue
+        for d2, l2 in p2.items():
+            ls = l1 & l2
+            if ls:
+                d = _dnf_and(d1, d2)
+                out[d] = out.get(d, 0) | ls
+    return out
+
+
+def _p_or(p1: dict, p2: dict) -> dict:
+    """The progression of a disjunction from its operands' (``p1``'s true part stays true)."""
+    out: dict[frozenset, int] = {}
+    for d1, l1 in p1.items():
+        if d1 == _DNF_TRUE:
+            out[d1] = out.get(d1, 0) | l1
+            continue
+        for d2, l2 in p2.items():
+            ls = l1 & l2
+            if ls:
+                d = _dnf_or(d1, d2)
+                out[d] = out.get(d, 0) | ls
+    return out
+
+
+def _prog_needs(e: Formula) -> tuple:
+    """The subformulas whose progressions the progression of ``e`` combines."""
+    return e.children if e.op in ("&", "|", "F", "U", "M") else ()
+
+
+class _Progressor:
+    """Symbolic formula progression over the letters of the local propositions ``local``.
+
+    ``progressor(e)`` is the progression of the NNF subformula ``e``: the residual obligation
+    left after each letter, as a partition ``{residual DNF: letter set}`` of all letters
+    (memoised, computed children first without recursion).
     """
-    # Progression is computed symbolically: prog(e) is a partition {residual: letter set}
-    # of all letters, so the cost grows with the number of distinct residuals, not 2^|AP|.
-    masks = dict(zip(local, _var_masks(len(local))))
-    letters = 1 << len(local)
-    full = (1 << letters) - 1
-    memo: dict[Formula, dict[frozenset, int]] = {}
 
-    def p_and(p1: dict, p2: dict) -> dict:
-        out: dict[frozenset, int] = {}
-        for d1, l1 in p1.items():
-            if not d1:
-                out[d1] = out.get(d1, 0) | l1
-                continue
-            for d2, l2 in p2.items():
-                ls = l1 & l2
-                if ls:
-                    d = _dnf_and(d1, d2)
-                    out[d] = out.get(d, 0) | ls
-        return out
+    def __init__(self, local: tuple[str, ...]):
+        self.masks = dict(zip(local, _var_masks(len(local))))
+        self.full = (1 << (1 << len(local))) - 1  # every letter
+        self.memo: dict[Formula, dict[frozenset, int]] = {}
 
-    def p_or(p1: dict, p2: dict) -> dict:
-        out: dict[frozenset, int] = {}
-        for d1, l1 in p1.items():
-            if d1 == _DNF_TRUE:
-                out[d1] = out.get(d1, 0) | l1
-                continue
-            for d2, l2 in p2.items():
-                ls = l1 & l2
-                if ls:
-                    d = _dnf_or(d1, d2)
-                    out[d] = out.get(d, 0) | ls
-        return out
+    def const(self, d: frozenset) -> dict[frozenset, int]:
+        """The residual ``d`` after every letter."""
+        return {d: self.full}
 
-    def const(d: frozenset) -> dict:
-        return {d: full}
-
-    def needs(e: Formula) -> tuple:  # the subformulas whose progressions prog(e) combines
-        return e.children if e.op in ("&", "|", "F", "U", "M") else ()
-
-    def prog(e: Formula) -> dict[frozenset, int]:
-        r = memo.get(e)
+    def __call__(self, e: Formula) -> dict[frozenset, int]:
+        r = self.memo.get(e)
         if r is not None:
             return r
-        return _bottom_up(e, needs, prog1, memo)  # children first, without recursion
+        return _bottom_up(e, _prog_needs, self._prog1, self.memo)  # children first, without recursion
 
-    def prog1(e: Formula) -> dict[frozenset, int]:  # prog(e), the children's being in memo
+    def _prog1(self, e: Formula) -> dict[frozenset, int]:
+        """The progression of ``e``, its children's being in ``memo``."""
         op, ch = e.op, e.children
+        prog, const, full = self, self.const, self.full
         if op == "true":
             r = const(_DNF_TRUE)
         elif op == "false":
             r = const(_DNF_FALSE)
         elif op in ("ap", "!"):
-            m = masks[e.name or ch[0].name or ""]  # the atom's name, or the negated atom's
+            m = self.masks[e.name or ch[0].name or ""]  # the atom's name, or the negated atom's
             yes, no = (m, full & ~m) if op == "ap" else (full & ~m, m)
             r = {d: ls for d, ls in ((_DNF_TRUE, yes), (_DNF_FALSE, no)) if ls}
         elif op == "&":
-            r = p_and(prog(ch[0]), prog(ch[1]))
+            r = _p_and(prog(ch[0]), prog(ch[1]))
         elif op == "|":
-            r = p_or(prog(ch[0]), prog(ch[1]))
+            r = _p_or(prog(ch[0]), prog(ch[1]))
         elif op == "X":
             r = const(_dnf(ch[0]))
         elif op == "F":
-            r = p_or(prog(ch[0]), const(frozenset({frozenset({e})})))
+            r = _p_or(prog(ch[0]), const(frozenset({frozenset({e})})))
         elif op == "U":
-            r = p_or(prog(ch[1]), p_and(prog(ch[0]), const(frozenset({frozenset({e})}))))
+            r = _p_or(prog(ch[1]), _p_and(prog(ch[0]), const(frozenset({frozenset({e})}))))
         elif op == "M":
-            r = p_and(prog(ch[1]), p_or(prog(ch[0]), const(frozenset({frozenset({e})}))))
+            r = _p_and(prog(ch[1]), _p_or(prog(ch[0]), const(frozenset({frozenset({e})}))))
         else:
             raise AssertionError(f"operator {op!r} in a co-safe formula")  # the caller checked co-safety
         return r
 
-    allowed = prog(invariant).get(_DNF_TRUE, 0)  # letters meeting the invariant
+    def successors(self, d: frozenset) -> dict[frozenset, int]:
+        """The progression of a residual DNF ``d``: the disjunction over its cubes of the
+        conjunction of their elements' progressions."""
+        succ: dict[frozenset, int] = self.const(_DNF_FALSE)
+        for cube in d:
+            c = self.const(_DNF_TRUE)
+            for e in cube:
+                c = _p_and(c, self(e))
+            succ = _p_or(succ, c)
+        return succ
 
+
+def _residual_graph(progress: _Progressor, start: frozenset, allowed: int) -> tuple[list, _Interner]:
+    """The residuals reachable from ``start`` on the ``allowed`` letters, breadth first.
+
+    Returns ``(groups, states)``: ``groups[q]`` maps ``(dst, acceptance mask)`` to a letter set,
+    ``states`` numbers the residuals (``start`` is state 0). The residual ``true`` loops on the
+    allowed letters with acceptance set 0; the residual ``false`` is not a state.
+    """
     state_id = _Interner()
-    index, states = state_id.index, state_id.items
+    states = state_id.items
     groups: list[dict[tuple[int, int], int]] = []
 
-    initial = state_id(_dnf(nnf))
+    initial = state_id(start)
     todo = deque([initial])
     seen = {initial}
     while todo:
@@ -196,13 +225,7 @@ def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE
             if allowed:
                 g[(q, 1)] = allowed  # the final self-loop carries acceptance set 0
         elif d:
-            succ: dict[frozenset, int] = const(_DNF_FALSE)
-            for cube in d:
-                c = const(_DNF_TRUE)
-                for e in cube:
-                    c = p_and(c, prog(e))
-                succ = p_or(succ, c)
-            for r_dnf, ls in succ.items():
+            for r_dnf, ls in progress.successors(d).items():
                 ls &= allowed
                 if r_dnf and ls:
                     r = state_id(r_dnf)
@@ -211,39 +234,63 @@ def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE
                         seen.add(r)
                         todo.append(r)
         groups.append(g)
+    return groups, state_id
+
+
+def _universal_states(groups: list[dict[tuple[int, int], int]], t: int, full: int) -> set[int]:
+    """The states all of whose ``full`` letters lead only to universal states, ``t`` (the residual
+    ``true``) first: a greatest fixpoint computed by rounds."""
+    universal = {t}
+    changed = True
+    while changed:
+        changed = False
+        for q, g in enumerate(groups):
+            if q in universal:
+                continue
+            covered = 0
+            ok = True
+            for (dst, _), ls in g.items():
+                if dst not in universal:
+                    ok = False
+                    break
+                covered |= ls
+            if ok and covered == full:
+                universal.add(q)
+                changed = True
+    return universal
+
+
+def _merge_into_true(groups: list[dict[tuple[int, int], int]], universal: set[int], t: int, full: int) -> None:
+    """Redirect every edge into a ``universal`` state to ``t`` and make each universal state
+    ``t``'s accepting self-loop on the ``full`` letters (in place)."""
+    for q in range(len(groups)):
+        if q in universal:
+            groups[q] = {(t, 1): full}
+        else:
+            new: dict[tuple[int, int], int] = {}
+            for (dst, acc), ls in groups[q].items():
+                key = (t, 0) if dst in universal else (dst, acc)
+                new[key] = new.get(key, 0) | ls
+            groups[q] = new
+
+
+def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE) -> _RawGraph:
+    """Deterministic automaton of a co-safe NNF formula, on letters meeting ``invariant``.
+
+    Returns the raw graph for _finish. With an invariant psi the language is that of
+    ``nnf & G psi``: no state is then universal, so ``final`` is empty.
+    """
+    progress = _Progressor(local)
+    allowed = progress(invariant).get(_DNF_TRUE, 0)  # letters meeting the invariant
+    groups, state_id = _residual_graph(progress, _dnf(nnf), allowed)
+    initial = 0  # the residual of nnf itself, numbered first
 
     # Universal states: every (allowed) letter leads only to universal states; merge them
     # into true.
-    full = allowed
-    if _DNF_TRUE in index and allowed:
-        t = index[_DNF_TRUE]
-        universal = {t}
-        changed = True
-        while changed:
-            changed = False
-            for q, g in enumerate(groups):
-                if q in universal:
-                    continue
-                covered = 0
-                ok = True
-                for (dst, _), ls in g.items():
-                    if dst not in universal:
-                        ok = False
-                        break
-                    covered |= ls
-                if ok and covered == full:
-                    universal.add(q)
-                    changed = True
-        for q in range(len(groups)):
-            if q in universal:
-                groups[q] = {(t, 1): full}
-            else:
-                new: dict[tuple[int, int], int] = {}
-                for (dst, acc), ls in groups[q].items():
-                    key = (t, 0) if dst in universal else (dst, acc)
-                    new[key] = new.get(key, 0) | ls
-                groups[q] = new
-        final = {t} if invariant == TRUE else set()
-    else:
-        final = set()
-    return _RawGraph(groups, initial, 1, final, letters, "progression")
+    final: set[int] = set()
+    if _DNF_TRUE in state_id.index and allowed:
+        t = state_id.index[_DNF_TRUE]
+        _merge_into_true(groups, _universal_states(groups, t, allowed), t, allowed)
+        if invariant == TRUE:
+            final = {t}
+    return _RawGraph(groups, initial, 1, final, 1 << len(local), "progression")
