@@ -25,9 +25,9 @@ The semantic checks built on these automata live here too (:mod:`tlnav_lib.logic
 only): :func:`is_satisfiable`, :func:`equivalent` and :func:`vacuous_propositions`.
 
 The parts live in their own modules, all private to the logic stage: the constructions in
-:mod:`~tlnav_lib.logic.progression` and :mod:`~tlnav_lib.logic.tableau`, their shared clean-up in
-:mod:`~tlnav_lib.logic.cleanup`, letter sets and edge guards in :mod:`~tlnav_lib.logic.guards`, and
-the vacuity check's lasso-word probes in :mod:`~tlnav_lib.logic.lasso`.
+``tlnav_lib.logic.progression`` and ``tlnav_lib.logic.tableau``, their shared clean-up in
+``tlnav_lib.logic.cleanup``, letter sets and edge guards in ``tlnav_lib.logic.guards``, and
+the vacuity check's lasso-word probes in ``tlnav_lib.logic.lasso``.
 """
 
 from __future__ import annotations
