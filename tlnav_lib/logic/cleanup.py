@@ -2,8 +2,8 @@
 
 A construction returns a :class:`_RawGraph`; :func:`_finish` prunes the states that cannot reach
 an accepting cycle, merges bisimilar states, strips acceptance marks that cannot matter and
-renumbers the states in breadth-first order from the initial one (state numbering and edge
-order of every automaton are fixed here).
+renumbers the states in breadth-first order from the initial one (the final state numbering).
+:class:`_Interner` numbers the states while a construction explores them.
 """
 
 from __future__ import annotations
