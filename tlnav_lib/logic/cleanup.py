@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections import deque
 from typing import Literal, NamedTuple
 
+__all__: list[str] = []  # private to the logic stage: no public names
+
 
 class _Interner:
     """Numbers distinct hashable keys 0, 1, 2, ... in order of first appearance (automaton states)."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from .ltl import FALSE, TRUE, Formula
 
+__all__: list[str] = []  # private to the logic stage: no public names
+
 
 def _var_masks(n: int) -> list[int]:
     """masks[x] = set of letters (over n variables) in which variable x is true."""

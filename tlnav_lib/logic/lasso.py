@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from .ltl import Formula
 
+__all__: list[str] = []  # private to the logic stage: no public names
+
 
 def _probe_words(atoms: list[str], name: str, value: bool) -> list[tuple[tuple[frozenset, ...], int]]:
     """Short lasso words ``(letters, loop)`` over ``atoms`` in which ``name`` is ``value`` at the

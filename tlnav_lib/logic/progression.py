@@ -15,6 +15,8 @@ from .cleanup import _Interner, _RawGraph
 from .guards import _var_masks
 from .ltl import TRUE, Formula, _bottom_up
 
+__all__: list[str] = []  # private to the logic stage: no public names
+
 # A residual obligation is a positive Boolean combination of "elements" (NNF subformulas
 # whose top operator is not & or |), kept as its minimal DNF: a frozenset of cubes, each a
 # frozenset of elements. {} is false, {frozenset()} is true. Monotone functions have a

@@ -13,6 +13,8 @@ from .cleanup import _Interner, _RawGraph
 from .guards import _var_masks
 from .ltl import Formula, _bottom_up
 
+__all__: list[str] = []  # private to the logic stage: no public names
+
 
 def _conjuncts(f: Formula) -> frozenset:
     """Top-level conjuncts of ``f`` as a set of obligations (``true`` -> empty set)."""
