@@ -3,8 +3,8 @@
 This module is pure syntax and imports nothing else of tlnav_lib but its errors. The semantic
 checks that need an automaton (:func:`~tlnav_lib.logic.automata.translate`,
 :func:`~tlnav_lib.logic.automata.is_satisfiable`, :func:`~tlnav_lib.logic.automata.equivalent`,
-:func:`~tlnav_lib.logic.automata.vacuous_propositions`) live in :mod:`tlnav_lib.logic.automata`; they are
-still readable as ``ltl.translate`` etc. for code written before they moved.
+:func:`~tlnav_lib.logic.automata.vacuous_propositions`) live in :mod:`tlnav_lib.logic.automata`, which
+imports this module (never the other way round).
 
 The spec language is LTL over named propositions (the scenario's region names and ``obstacle``)::
 
@@ -756,15 +756,23 @@ def is_syntactically_cosafe(f: Formula) -> bool:
     return True
 
 
-#: Names that moved to :mod:`tlnav_lib.logic.automata` (they need an automaton), still readable here.
-_MOVED_TO_AUTOMATA = frozenset({"translate", "is_satisfiable", "equivalent", "vacuous_propositions"})
+def _bottom_up(root: Formula, needs, value, memo: dict):
+    """``memo[root]`` computed children first, with an explicit stack instead of recursion.
 
-
-def __getattr__(name: str):
-    # Resolved on first use, after both modules are loaded, so importing ltl never imports
-    # automata (which imports ltl): no cycle.
-    if name in _MOVED_TO_AUTOMATA:
-        from . import automata
-
-        return getattr(automata, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    ``needs(e)`` lists the subformulas whose values ``value(e)`` reads from ``memo``; each
+    distinct subformula is evaluated once. Formulas can be thousands of levels deep (long
+    ``&``/``|`` chains do not count towards the parser's nesting limit), so no Python recursion.
+    """
+    if root in memo:
+        return memo[root]
+    stack: list[tuple[Formula, bool]] = [(root, False)]
+    while stack:
+        e, ready = stack.pop()
+        if e in memo:
+            continue
+        if ready:
+            memo[e] = value(e)
+        else:
+            stack.append((e, True))
+            stack.extend((c, False) for c in needs(e) if c not in memo)
+    return memo[root]
