@@ -56,7 +56,7 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
         simulate_unicycle,
         zoh_double_integrator,
     )
-    from .tracking.labels import Goal, LabelBounds, label_bounds
+    from .tracking.labels import LabelBounds, label_bounds
     from .logic.ltl import Formula, atom, is_syntactically_cosafe, parse_ltl, to_nnf
     from .world.maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map, parse_text_map, save_text_map
     from .apps.metrics import evaluate_planners, table1
@@ -65,7 +65,8 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
     from .pipeline import PipelineResult, run
     from .apps.playground import PlaygroundController, SpecFeedback
     from .apps.plotting import plot_map
-    from .planning.product import ReferencePlan, plan_reference
+    from .planning.product import plan_reference
+    from .planning.reference import Goal, ReferencePlan
     from .apps.reproduce import run_all
     from .world.scenario import (
         ControllerSettings,
@@ -78,7 +79,8 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
         scenario_from_dict,
         scenario_to_toml,
     )
-    from .check.spec_check import LabelWord, SpecVerdict, check_spec, holds, label_word, verify_trajectory
+    from .check.spec_check import SpecVerdict, check_spec, label_word, verify_trajectory
+    from .logic.words import LabelWord, holds
     from .logic.stl import (
         Robustness,
         SafetyRobustness,
@@ -100,7 +102,8 @@ _MODULES = {
     "planning.transition_system": ("TransitionSystem", "build_transition_system"),
     "logic.ltl": ("Formula", "atom", "is_syntactically_cosafe", "parse_ltl", "to_nnf"),
     "logic.automata": ("Automaton", "Edge", "equivalent", "is_satisfiable", "translate", "vacuous_propositions"),
-    "planning.product": ("plan_reference", "ReferencePlan"),
+    "planning.product": ("plan_reference",),
+    "planning.reference": ("ReferencePlan", "Goal"),
     "planning.nusmv": ("to_smv", "parse_trace", "run_nusmv"),
     "vehicle.dynamics": ("zoh_double_integrator", "continuous_double_integrator", "feedback_linearize",
                  "accelerations_from_unicycle", "linear_rollout", "simulate_unicycle", "UnicycleTrajectory"),
@@ -108,8 +111,9 @@ _MODULES = {
             "goal_robustness", "phi_robustness", "Robustness"),
     "tracking.milp": ("track", "MilpSettings", "TrackingResult"),
     "pipeline": ("run", "PipelineResult"),
-    "check.spec_check": ("check_spec", "verify_trajectory", "label_word", "holds", "SpecVerdict", "LabelWord"),
-    "tracking.labels": ("label_bounds", "LabelBounds", "Goal"),
+    "check.spec_check": ("check_spec", "verify_trajectory", "label_word", "SpecVerdict"),
+    "logic.words": ("holds", "LabelWord"),
+    "tracking.labels": ("label_bounds", "LabelBounds"),
     "apps.reproduce": ("run_all",),
     "apps.plotting": ("plot_map",),
     "planning.baselines": ("plan_astar", "rrt_star", "RRTStarSettings"),

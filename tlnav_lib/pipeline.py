@@ -14,15 +14,16 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Mapping, NotRequired, TypedDict, cast, overload
+from typing import TYPE_CHECKING, Mapping, NotRequired, TypedDict, cast
 
 import numpy as np
 
 from .errors import ConfigError, InfeasibleError, NoPlanError, SpecViolationError
-from .tracking.labels import Goal, deepest_in_visit, labels_of
 from .world.maps import Box, GridMap
-from .world.scenario import OBSTACLE, ControllerSettings, Scenario
+from .world.scenario import Scenario
 from .logic.stl import Robustness, phi_robustness
+from .planning.reference import (Goal, ReferencePlan, deepest_in_visit, labels_of, milp_goals, reference_word,
+                                 rest_instead_of_cycle, retime, spec_regions, steps_per_move)
 from .planning.transition_system import TransitionSystem, build_transition_system
 
 if TYPE_CHECKING:
@@ -30,13 +31,11 @@ if TYPE_CHECKING:
 
     from .logic.ltl import Formula
     from .tracking.milp import MilpSettings, Tracker, TrackingResult
-    from .planning.product import ReferencePlan
-    from .check.spec_check import LabelWord, SpecVerdict
+    from .check.spec_check import SpecVerdict
     from .tracking.stl_milp import StlMilpResult
 
 __all__ = [
-    "STAGES", "RHO_DEFINITIONS", "PipelineTimings", "PipelineResult", "spec_regions", "milp_goals", "reference_word",
-    "rest_instead_of_cycle", "retime", "steps_per_move", "MAX_REROUTES", "run", "preview", "verify_result",
+    "STAGES", "RHO_DEFINITIONS", "PipelineTimings", "PipelineResult", "MAX_REROUTES", "run", "preview", "verify_result",
 ]
 
 STAGES = ("full", "ltl")
@@ -172,182 +171,6 @@ def _num(v: float) -> float | None:
 
 def _list(a: ArrayLike) -> list:
     return np.asarray(a, dtype=float).tolist()
-
-
-def spec_regions(scenario: Scenario, spec: str) -> dict[str, Box]:
-    """The scenario's regions that ``spec`` names (``{name: Box}``, scenario order; no ``obstacle``).
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario whose regions are looked up.
-    spec : str
-        An LTL spec in tlnav's syntax (:func:`tlnav_lib.logic.ltl.parse_ltl`); its propositions that are
-        not regions of the scenario are left out.
-    """
-    from .logic.ltl import parse_ltl
-
-    names = parse_ltl(spec).atoms()
-    return {n: r.box for n, r in scenario.regions.items() if n in names and n != OBSTACLE}
-
-
-def milp_goals(scenario: Scenario, plan: ReferencePlan,
-               regions: dict[str, Box] | None = None) -> tuple[np.ndarray, tuple[Goal, ...], tuple[str, ...]]:
-    """Reference waypoints and the goal visits (:class:`~tlnav_lib.tracking.labels.Goal`) for the MILP from a reference plan.
-
-    Every visit counts, not only the first: each maximal run of waypoints inside a region the spec
-    names (``regions``, default :func:`spec_regions`) is one visit, with the index where it begins,
-    in path order. The MILP enters each visit ``goal_margin_m`` deep; the label-preserving bounds
-    (:mod:`tlnav_lib.tracking.labels`) keep the whole motion in the reference's sequence of labels. The whole
-    reference is tracked, a lasso's cycle included.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario the plan was made on.
-    plan : ReferencePlan
-        The LTL stage's result (:class:`~tlnav_lib.planning.product.ReferencePlan`): its ``path`` (cell
-        centres, metres) and ``spec`` are used.
-    regions : dict, optional
-        ``{name: Box}`` of the regions that count as goals; default: those ``plan.spec`` names
-        (:func:`spec_regions`).
-
-    Returns
-    -------
-    reference : ndarray, shape (N, 2)
-    goals : tuple of Goal
-    warnings : tuple of str
-    """
-    ref = np.asarray(plan.path, dtype=float).reshape(-1, 2)
-    regions = spec_regions(scenario, plan.spec) if regions is None else regions
-    goals = []
-    if regions and len(ref):
-        inside = labels_of(ref, regions)  # (N, R)
-        starts = inside & ~np.vstack([np.zeros((1, inside.shape[1]), bool), inside[:-1]])
-        for k, r in zip(*np.nonzero(starts)):
-            name = list(regions)[r]
-            goals.append(Goal(name, regions[name], int(k)))
-    return ref, tuple(goals), ()
-
-
-def _letters(ref: np.ndarray, regions: dict[str, Box]) -> list[frozenset[str]]:
-    names = list(regions)
-    inside = labels_of(ref, regions) if names else np.zeros((len(ref), 0), bool)
-    return [frozenset(n for n, b in zip(names, row) if b) for row in inside]
-
-
-def reference_word(ref: np.ndarray, regions: dict[str, Box], loop_start: int | None) -> LabelWord:
-    """The reference's label word (a :class:`~tlnav_lib.check.spec_check.LabelWord`); it rests at its end if not a lasso.
-
-    Parameters
-    ----------
-    ref : ndarray, shape (N, 2)
-        Reference waypoints in metres (N >= 1), one letter each.
-    regions : dict
-        ``{name: Box}``: the propositions of the letters (a waypoint's letter is the set of regions
-        it lies in).
-    loop_start : int or None
-        Index into ``ref`` where a lasso's cycle starts (``ref[loop_start]`` equals ``ref[-1]``,
-        which is not repeated in the loop); None: the word ends with its last letter for ever.
-    """
-    from .check.spec_check import LabelWord
-
-    letters = _letters(ref, regions)
-    if loop_start is None:
-        return LabelWord(prefix=tuple(letters[:-1]), loop=(letters[-1],))
-    return LabelWord(prefix=tuple(letters[:loop_start]), loop=tuple(letters[loop_start:-1]) or (letters[-1],))
-
-
-def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict[str, Box], loop_start: int | None) -> bool:
-    """Whether stopping at the lasso's loop point for ever satisfies ``spec`` as well as its cycle does.
-
-    The grid has no self-loops, so a reach-avoid lasso closes with a 2-cycle; a vehicle can stay.
-    Checked with the independent evaluator of :mod:`tlnav_lib.check.spec_check` on the reference's labels.
-
-    Parameters
-    ----------
-    spec : str
-        The LTL spec in tlnav's syntax.
-    ref : ndarray, shape (N, 2)
-        The lasso's waypoints in metres.
-    regions : dict
-        ``{name: Box}`` giving the waypoints' labels.
-    loop_start : int or None
-        Index into ``ref`` where the cycle starts; None (no cycle) returns False.
-    """
-    from .check.spec_check import LabelWord, holds
-
-    if loop_start is None:
-        return False
-    letters = _letters(ref, regions)
-    return holds(spec, LabelWord(prefix=tuple(letters[:loop_start]), loop=(letters[loop_start],)))
-
-
-@overload
-def retime(ref: np.ndarray, steps_per_move: int, labels: None = None) -> np.ndarray: ...
-@overload
-def retime(ref: np.ndarray, steps_per_move: int, labels: ArrayLike) -> tuple[np.ndarray, np.ndarray]: ...
-def retime(ref: np.ndarray, steps_per_move: int,
-           labels: ArrayLike | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """The reference with every move split into ``steps_per_move`` equal steps (m, one per MILP step).
-
-    With ``labels`` ((N, R) bool, one row per waypoint) also returns the re-timed waypoints'
-    labels: each takes the label of the nearer of its move's two cells (the later one at the
-    midpoint), so a waypoint on a region's edge is not read as in both regions.
-
-    Parameters
-    ----------
-    ref : ndarray, shape (N, 2)
-        Reference waypoints in metres.
-    steps_per_move : int
-        Steps per move (see :func:`steps_per_move`); 1 or less, or fewer than two waypoints,
-        returns ``ref`` unchanged.
-    labels : array_like of bool, shape (N, R), optional
-        ``labels[k, r]``: waypoint ``k`` lies in region ``r``.
-
-    Returns
-    -------
-    ndarray, shape ((N - 1) * steps_per_move + 1, 2)
-        The re-timed waypoints, metres; with ``labels``, the pair ``(waypoints, labels)``, the
-        labels of shape ``((N - 1) * steps_per_move + 1, R)``.
-    """
-    n = int(steps_per_move)
-    if n <= 1 or len(ref) < 2:
-        return ref if labels is None else (ref, np.asarray(labels, bool))
-    j = np.arange(n) / n
-    seg = ref[:-1, None, :] + j[None, :, None] * (ref[1:] - ref[:-1])[:, None, :]
-    out = np.vstack([seg.reshape(-1, 2), ref[-1:]])
-    if labels is None:
-        return out
-    lab = np.asarray(labels, bool)
-    src = np.arange(len(ref) - 1)[:, None] + (j[None, :] >= 0.5)
-    return out, np.vstack([lab[src.ravel()], lab[-1:]])
-
-
-def steps_per_move(ref: np.ndarray, controller: ControllerSettings) -> int:
-    """MILP steps per reference move so that the reference asks for at most half of ``v_max``.
-
-    One waypoint per step (the paper's setting) moves one cell per ``dt``: 1 m/s on a 1 m grid
-    at dt = 1 s. A shorter ``dt`` or a coarser grid would ask for more than the vehicle can do,
-    so each move is split into equal steps.
-
-    Parameters
-    ----------
-    ref : ndarray, shape (N, 2)
-        Reference waypoints in metres; the longest move (L-infinity, per axis) decides.
-    controller : ControllerSettings
-        Uses ``v_max`` (m/s) and ``dt`` (s).
-
-    Returns
-    -------
-    int
-        At least 1 (also for fewer than two waypoints).
-    """
-    if len(ref) < 2:
-        return 1
-    move = float(np.max(np.abs(np.diff(ref, axis=0))))
-    speed = 0.5 * float(controller.v_max)
-    return max(1, int(math.ceil(move / (speed * float(controller.dt)) - 1e-9)))
 
 
 def _has_next(f: str | Formula) -> bool:

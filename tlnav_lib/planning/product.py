@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Iterable, Sequence, TYPE_CHECKING
 
 import numpy as np
@@ -51,6 +51,7 @@ from scipy.sparse import csgraph, csr_matrix
 from ..logic import automata, ltl
 from ..errors import ConfigError, NoPlanError, UnknownPropositionError
 from ..logic.ltl import OBSTACLE
+from .reference import ReferencePlan
 
 if TYPE_CHECKING:
     from ..logic.automata import Automaton
@@ -68,67 +69,6 @@ ENGINES = ("compiled", "networkx")
 #: Memory budget of a product search, bytes: a product whose estimate
 #: (:func:`product_memory_estimate`) exceeds it is refused up front with a NoPlanError.
 MEMORY_LIMIT_BYTES = 4 * 2**30
-
-
-@dataclass(frozen=True)
-class ReferencePlan:
-    """The symbolic planner's result: a grid path that satisfies the spec.
-
-    Attributes
-    ----------
-    spec : str
-        The specification as parsed (printed back in tlnav's ASCII syntax).
-    formula : ltl.Formula
-        The parsed specification (before simplification with respect to the map).
-    cells : tuple of (int, int)
-        Grid cells ``(i, j)`` of the path, the start first; 4-connected consecutive cells.
-    path : ndarray, shape (N, 2)
-        Cell centres in metres (the reference path for the tracking MILP).
-    loop_start : int or None
-        Index into ``cells`` where the lasso's cycle starts (``cells[loop_start] == cells[-1]``);
-        ``None`` for a co-safe spec, whose plan is a finite good prefix.
-    region_visits : tuple of (str, int)
-        Each proposition of the spec that the path visits, in order of first entry, with the index
-        into ``cells`` of that first entry.
-    cosafe : bool
-        Whether the (simplified) spec was co-safe, so a finite prefix suffices.
-    automaton_states : int
-        Number of states of the Büchi automaton searched.
-    product_states_explored : int
-        Product states reached by the searches (a size measure of the work done).
-    warnings : tuple of str
-        Notes for the user: vacuous propositions, simplifications made with respect to the map.
-    timings : dict
-        Seconds: ``translate_s`` (LTL -> automaton), ``search_s`` (product search), ``ltl_s``
-        (the whole call, parsing and checks included).
-    """
-
-    spec: str
-    formula: object
-    cells: tuple
-    path: np.ndarray
-    loop_start: int | None
-    region_visits: tuple
-    cosafe: bool
-    automaton_states: int
-    product_states_explored: int
-    warnings: tuple = ()
-    timings: dict = field(default_factory=dict)
-
-    @property
-    def num_moves(self) -> int:
-        """Number of moves along the path (``len(cells) - 1``)."""
-        return len(self.cells) - 1
-
-    @property
-    def prefix(self) -> tuple:
-        """Cells before the cycle (all cells for a co-safe plan)."""
-        return self.cells if self.loop_start is None else self.cells[: self.loop_start]
-
-    @property
-    def cycle(self) -> tuple:
-        """Cells of the cycle, from ``loop_start`` up to the last cell excluded (empty if co-safe)."""
-        return () if self.loop_start is None else self.cells[self.loop_start : -1]
 
 
 @dataclass(frozen=True)

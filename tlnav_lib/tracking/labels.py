@@ -48,13 +48,13 @@ MILP as variable bounds (samples) and one block of inequalities (control points)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, NamedTuple, TYPE_CHECKING
+from typing import Mapping, TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InfeasibleError
 from ..world.maps import Box
-from ..logic.stl import box_margin
+from ..planning.reference import Goal, deepest_in_visit, labels_of
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -112,64 +112,10 @@ class LabelBounds:
                            self.changes[offset : offset + steps])
 
 
-class Goal(NamedTuple):
-    """One visit of a goal region along a reference path, as the tracking MILP takes it.
-
-    A tuple, so ``name, box, step = goal`` works and a plain ``(name, Box, step)`` triple can be
-    passed wherever a Goal is asked for.
-    """
-
-    #: The region's name in the scenario (e.g. ``"g1"``).
-    name: str
-    #: The region's box (metres).
-    box: Box
-    #: Index of the reference waypoint (the MILP's time step) where the visit begins.
-    step: int
-
-
 def _boxes(regions: Mapping[str, Box]) -> tuple[tuple, np.ndarray]:
     names = tuple(regions)
     arr = np.array([[b.x_min, b.x_max, b.y_min, b.y_max] for b in regions.values()], dtype=float).reshape(-1, 4)
     return names, arr
-
-
-def labels_of(points: ArrayLike, regions: Mapping[str, Box]) -> np.ndarray:
-    """``(N, R)`` bool: which closed region boxes hold each point ``(N, 2)`` (m).
-
-    Parameters
-    ----------
-    points : array_like, shape (N, 2)
-        Positions in metres.
-    regions : mapping str -> Box
-        The region boxes, in the order of the result's columns.
-    """
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
-    _, r = _boxes(regions)
-    return (
-        (p[:, None, 0] >= r[None, :, 0]) & (p[:, None, 0] <= r[None, :, 1])
-        & (p[:, None, 1] >= r[None, :, 2]) & (p[:, None, 1] <= r[None, :, 3])
-    )
-
-
-def deepest_in_visit(points: ArrayLike, box: Box, k: int) -> int:
-    """Index of the point deepest (L∞, m) inside ``box`` during the visit that begins at index ``k``.
-
-    The visit is the run of points from ``k`` on that stay in the closed box; ``k`` itself is
-    returned when ``points[k]`` is outside it.
-
-    Parameters
-    ----------
-    points : array_like, shape (N, 2)
-        Positions in metres.
-    box : Box
-        The region.
-    k : int
-        Index where the visit begins.
-    """
-    d = box_margin(box, np.asarray(points, dtype=float)[k:])
-    out = np.flatnonzero(d < 0)
-    run = d[: out[0]] if len(out) else d
-    return int(k) + (int(np.argmax(run)) if len(run) else 0)
 
 
 def _outside(p: np.ndarray, r: np.ndarray) -> np.ndarray:
