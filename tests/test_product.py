@@ -495,7 +495,7 @@ def test_many_goals_have_no_vacuous_proposition():
 def test_lasso_threshold_rounds_match_brute_force(seed, greedy, direct, batch_bytes, monkeypatch):
     # the threshold rounds alone (no greedy upper bound), the greedy bound with the smallest
     # steps, and one anchor per pass: each exact against the brute-force lasso on Spot's automaton
-    from tlnav_lib.planning import product
+    from tlnav_lib.planning import lasso as product  # the lasso search's knobs live in planning.lasso
 
     monkeypatch.setattr(product, "_GREEDY_TRIES", greedy)
     monkeypatch.setattr(product, "_DIRECT_SLACK", direct)
@@ -518,7 +518,7 @@ def test_bfs_tree_matches_csgraph():
     from scipy.sparse import random as sparse_random
     from scipy.sparse.csgraph import dijkstra
 
-    from tlnav_lib.planning.product import _FAR, _bfs_tree
+    from tlnav_lib.planning.lasso import _FAR, _bfs_tree
 
     for seed in range(5):
         g = sparse_random(300, 300, density=0.01, random_state=seed, format="csr")
