@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING, Mapping, NamedTuple, overload
 
 import numpy as np
 
+from ..logic.ltl import OBSTACLE
 from ..logic.stl import box_margin
 from ..logic.words import LabelWord, holds
 from ..world.maps import Box
-from ..world.scenario import OBSTACLE
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
