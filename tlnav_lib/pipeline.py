@@ -14,24 +14,37 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Mapping, NotRequired, TypedDict, cast
+from typing import TYPE_CHECKING, Mapping, NamedTuple, NotRequired, TypedDict, cast
 
 import numpy as np
 
 from .errors import ConfigError, InfeasibleError, NoPlanError, SpecViolationError
+from .logic.stl import Robustness, phi_robustness
+from .planning.reference import (
+    Goal,
+    ReferencePlan,
+    deepest_in_visit,
+    labels_of,
+    milp_goals,
+    reference_word,
+    rest_instead_of_cycle,
+    retime,
+    spec_regions,
+    steps_per_move,
+)
+from .planning.transition_system import TransitionSystem, build_transition_system
+from .vehicle.trajectory import TRAJECTORY_FIELDS, Trajectory
 from .world.maps import Box, GridMap
 from .world.scenario import Scenario
-from .logic.stl import Robustness, phi_robustness
-from .planning.reference import (Goal, ReferencePlan, deepest_in_visit, labels_of, milp_goals, reference_word,
-                                 rest_instead_of_cycle, retime, spec_regions, steps_per_move)
-from .planning.transition_system import TransitionSystem, build_transition_system
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-    from .logic.ltl import Formula
-    from .tracking.milp import MilpSettings, Tracker, TrackingResult
     from .check.spec_check import SpecVerdict
+    from .logic.ltl import Formula
+    from .logic.timed import TimedConstraints, TimedSpec
+    from .planning.timed_route import RouteChoice, Schedule
+    from .tracking.milp import MilpSettings, Tracker, TrackingResult
     from .tracking.stl_milp import StlMilpResult
 
 __all__ = [
@@ -82,13 +95,12 @@ class PipelineResult:
     reference : ndarray, shape (N, 2)
         The waypoints given to the MILP (metres), one per time step.
     goals : tuple of Goal
-        Goal region visits (:class:`~tlnav_lib.tracking.labels.Goal`) with the reference step where each
+        Goal region visits (:class:`~tlnav_lib.planning.reference.Goal`) with the reference step where each
         visit begins.
     rho : Robustness
         ``safety``, ``margin``, ``goal`` in metres (see :data:`RHO_DEFINITIONS`) of the tracked
-        samples (``tracking.rho`` itself), or of the reference path for ``stage="ltl"``.
-    rho_min : float
-        Required clearance (m).
+        samples (``tracking.rho`` itself), or of the reference path for ``stage="ltl"``; its
+        ``rho_min`` is the required clearance (m, also :attr:`rho_min`).
     timings : PipelineTimings
         Seconds: ``ltl_s`` (transition system build if done here + LTL stage), ``milp_s``,
         ``check_s`` (the independent spec check), ``total_s``.
@@ -114,12 +126,25 @@ class PipelineResult:
     reference: np.ndarray
     goals: tuple[Goal, ...]
     rho: Robustness
-    rho_min: float
     timings: PipelineTimings = field(default_factory=lambda: PipelineTimings(ltl_s=0.0, milp_s=0.0, total_s=0.0))
     warnings: tuple[str, ...] = ()
     verdict: SpecVerdict | None = None
     loop_start: int | None = None
     timed: dict | None = None
+
+    @property
+    def rho_min(self) -> float:
+        """The required clearance to the walls (m): ``rho.rho_min``."""
+        return self.rho.rho_min
+
+    @property
+    def trajectory(self) -> Trajectory | None:
+        """The tracked samples (``tracking.trajectory``); None for ``stage="ltl"``."""
+        tr = self.tracking
+        if tr is None:
+            return None
+        # the same samples as the tracking result's own Trajectory (tracking.trajectory)
+        return Trajectory(**{k: getattr(tr, k) for k in TRAJECTORY_FIELDS})
 
     @property
     def spec_satisfied(self) -> bool | None:
@@ -131,7 +156,7 @@ class PipelineResult:
         plan, tr = self.plan, self.tracking
         traj = uni = milp = None
         if tr is not None:
-            traj = {k: _list(getattr(tr, k)) for k in ("t", "x", "y", "vx", "vy", "ax", "ay")}
+            traj = {k: _list(getattr(tr, k)) for k in TRAJECTORY_FIELDS}
             u = tr.unicycle
             if u is not None:
                 uni = {k: _list(getattr(u, k)) for k in ("t", "x", "y", "theta", "v", "omega")}
@@ -406,13 +431,71 @@ def preview(scenario: Scenario, *, trackers: dict, ts: TransitionSystem | None =
                 verify=verify, trackers=trackers, reroute=False, preview=True)
 
 
+#: The note of a spec that uses X (next).
+_NEXT_NOTE = ("the spec uses X (next): the trajectory is checked on its label word with repeats removed, "
+              "so X reads as 'at the next change of label', not 'one time step later'")
+
+
+class _Timing(NamedTuple):
+    """The timed variant of a reference (:mod:`tlnav_lib.logic.timed`): the route and schedules chosen for the
+    spec, and what the MILP's extra rows (its timed conjuncts) and the timed evidence read."""
+
+    #: The spec as written.
+    text: str
+    spec: TimedSpec
+    choice: RouteChoice
+    #: Required robustness (m) of every timed operator.
+    min_robustness: float
+    #: Every region of the scenario, by name.
+    boxes: dict[str, Box]
+
+
+class _Reference(NamedTuple):
+    """The LTL stage's outcome as the rest of the chain reads it."""
+
+    plan: ReferencePlan
+    #: The regions the spec names (the reference's labels and goals).
+    regions: dict[str, Box]
+    #: Notes of the LTL stage beyond the plan's own warnings.
+    notes: tuple[str, ...]
+    uses_next: bool
+    #: A timed spec's route, schedules and extra rows; None for an LTL spec.
+    timing: _Timing | None = None
+
+    @property
+    def spec(self) -> str:
+        """The LTL the result is checked on: the plan's, or a timed spec's untimed abstraction (the user's task,
+        not the visiting order chosen for it)."""
+        return self.plan.spec if self.timing is None else self.timing.spec.untimed
+
+
+class _Tracked(NamedTuple):
+    """The MILP stage's outcome (for ``stage="ltl"``: the reference's, untracked)."""
+
+    #: The plan tracked (re-planned around the passages the safe corridor could not follow).
+    plan: ReferencePlan
+    tracking: TrackingResult | None
+    #: The waypoints the MILP tracked, one per step (m).
+    reference: np.ndarray
+    goals: tuple[Goal, ...]
+    loop_start: int | None
+    notes: tuple[str, ...]
+    #: A timed spec's schedule that was tracked.
+    schedule: Schedule | None = None
+
+
 def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_settings: MilpSettings | None,
          reference: ReferencePlan | None, spec: str | None, verify: bool, trackers: dict | None, reroute: bool | None,
          preview: bool) -> PipelineResult | None:
-    """:func:`run` (``preview=False``, never None) and :func:`preview`."""
+    """:func:`run` (``preview=False``, never None) and :func:`preview`: one chain for LTL and timed specs.
+
+    LTL stage (:func:`_plan_stage`; a timed spec's reference is the route and schedules chosen for it), MILP
+    stage (:func:`_track_rerouted`; a timed spec's schedules with its timed conjuncts as extra rows,
+    :func:`_track_timed`), evidence (the independent check; a timed spec's robustness, :func:`_timed_evidence`),
+    then the result is judged (:func:`_judge`).
+    """
     if stage not in STAGES:
         raise ConfigError(f"unknown pipeline stage {stage!r}; use one of {', '.join(STAGES)}")
-    from .planning.product import plan_reference
     from .logic.timed import is_timed
 
     if preview and trackers is None:
@@ -421,84 +504,240 @@ def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_se
     text = spec if spec is not None else scenario.spec
     if preview and is_timed(text):
         return None  # a timed spec's MILP is not kept between runs
-    if reference is None and is_timed(text):
-        return _run_timed(scenario, text, stage=stage, ts=ts, milp_settings=milp_settings, verify=verify, t0=t0)
-    if reroute is None:
-        reroute = reference is None
+    r = _plan_stage(scenario, text, ts, reference, timed=reference is None and is_timed(text))
+    t_ltl = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    if stage != "full":
+        tracked: _Tracked | None = _untracked(scenario, r)
+    elif r.timing is not None:
+        tracked = _track_timed(scenario, r, r.timing, milp_settings)
+    else:
+        tracked = _track_rerouted(scenario, r, milp_settings, trackers, preview,
+                                  reference is None if reroute is None else reroute)
+    if tracked is None:
+        return None
+    t_milp = time.perf_counter() - t1 if stage == "full" else 0.0
+    r = r._replace(plan=tracked.plan)
+    rho = tracked.tracking.rho if tracked.tracking is not None else phi_robustness(  # the MILP measured its samples
+        scenario.grid_map, tracked.reference, tracked.goals, float(scenario.controller.rho_min))
+    evidence = None if r.timing is None else _timed_evidence(scenario, r.timing, tracked)
+    verdict, timings = _verify_and_time(scenario, r.spec, tracked.reference, tracked.tracking, tracked.loop_start,
+                                        verify, t_ltl, t_milp, t0)
+    result = PipelineResult(scenario=scenario.name, plan=r.plan, tracking=tracked.tracking,
+                            reference=tracked.reference, goals=tracked.goals, rho=rho, timings=timings,
+                            warnings=tuple(r.plan.warnings) + r.notes + tracked.notes, verdict=verdict,
+                            loop_start=tracked.loop_start, timed=None if evidence is None else evidence[0])
+    return _judge(result, r, milp_settings, evidence if verify and stage == "full" else None)
+
+
+def _plan_stage(scenario: Scenario, text: str, ts: TransitionSystem | None, reference: ReferencePlan | None,
+                timed: bool) -> _Reference:
+    """The LTL stage: the plan of ``text`` (or the given ``reference``); for a timed spec, the route and the
+    schedules that meet its windows (:func:`~tlnav_lib.planning.timed_route.choose_route`)."""
+    from .planning.product import plan_reference
+
+    if timed:
+        from .logic.timed import DEFAULT_MIN_ROBUSTNESS, parse_timed_spec
+        from .planning.timed_route import choose_route
+
+        c = scenario.controller
+        m = getattr(scenario, "min_robustness", None)
+        m = DEFAULT_MIN_ROBUSTNESS if m is None else float(m)
+        tspec = parse_timed_spec(text, tuple(scenario.regions), float(c.dt))
+        if ts is None:
+            ts = build_transition_system(scenario)
+        boxes = {n: r.box for n, r in scenario.regions.items()}
+        # (a lasso whose loop point can be a resting place is cut there by choose_route; a real recurrence is
+        # refused)
+        choice = choose_route(ts, tspec, boxes, c, scenario.start, margin=m)
+        return _Reference(choice.plan, spec_regions(scenario, tspec.untimed), (choice.note,), False,
+                          _Timing(text, tspec, choice, m, boxes))
     if reference is None:
         if ts is None:
             ts = build_transition_system(scenario)
-        plan = plan_reference(ts, spec if spec is not None else scenario.spec)
+        plan = plan_reference(ts, text)
     else:
         plan = reference
-    t_ltl = time.perf_counter() - t0
-    regions = spec_regions(scenario, plan.spec)
-    notes: tuple[str, ...] = ()
     uses_next = _has_next(plan.spec)
-    if uses_next:
-        notes += ("the spec uses X (next): the trajectory is checked on its label word with repeats removed, "
-                  "so X reads as 'at the next change of label', not 'one time step later'",)
-    rho_min = float(scenario.controller.rho_min)
-    tracking = None
-    t_milp = 0.0
-    if stage == "full":
-        t1 = time.perf_counter()
-        blocked: list[tuple[int, ...]] = []
-        while True:
+    return _Reference(plan, spec_regions(scenario, plan.spec), (_NEXT_NOTE,) if uses_next else (), uses_next)
+
+
+def _untracked(scenario: Scenario, r: _Reference) -> _Tracked:
+    """``stage="ltl"``: the reference itself (a timed spec's first, slowest schedule) instead of a tracked motion."""
+    if r.timing is not None:
+        sc = r.timing.choice.schedules[0]
+        return _Tracked(r.plan, None, sc.reference, _schedule_goals(sc, r.regions), None, (), sc)
+    ref, goals, notes = milp_goals(scenario, r.plan, r.regions)
+    return _Tracked(r.plan, None, ref, goals, r.plan.loop_start, notes)
+
+
+def _track_rerouted(scenario: Scenario, r: _Reference, milp_settings: MilpSettings | None, trackers: dict | None,
+                    preview: bool, reroute: bool) -> _Tracked | None:
+    """The MILP stage of an LTL spec (:func:`_track_plan`); where the safe corridor cannot follow the reference,
+    that cell is blocked on the planning grid and the LTL stage re-plans (at most :data:`MAX_REROUTES` times)."""
+    from .planning.product import plan_reference
+
+    plan = r.plan
+    blocked: list[tuple[int, ...]] = []
+    while True:
+        try:
+            out = _track_plan(scenario, plan, r.regions, milp_settings, trackers, preview)
+            if out is None:
+                return None
+            break
+        except InfeasibleError as e:
+            cell = _passage_cell(e, plan)
+            if cell is None or not reroute or len(blocked) >= MAX_REROUTES:
+                if blocked:
+                    e.args = (f"{e.args[0]} (after blocking {len(blocked)} place(s) the safe corridor could not "
+                              f"follow, at cells {', '.join(map(str, blocked))}, and re-planning)",)
+                raise
+            blocked.append(cell)
+            occ = np.array(scenario.inflated_map.occupied, copy=True)
+            occ[tuple(np.array(blocked).T)] = True
+            ts2 = build_transition_system(scenario, grid_map=GridMap(occ, scenario.inflated_map.cell_size))
             try:
-                out = _track_plan(scenario, plan, regions, milp_settings, trackers, preview)
-                if out is None:
-                    return None
-                tracking, ref, goals, loop_start, more = out
-                break
-            except InfeasibleError as e:
-                cell = _passage_cell(e, plan)
-                if cell is None or not reroute or len(blocked) >= MAX_REROUTES:
-                    if blocked:
-                        e.args = (f"{e.args[0]} (after blocking {len(blocked)} place(s) the safe corridor could not "
-                                  f"follow, at cells {', '.join(map(str, blocked))}, and re-planning)",)
-                    raise
-                blocked.append(cell)
-                occ = np.array(scenario.inflated_map.occupied, copy=True)
-                occ[tuple(np.array(blocked).T)] = True
-                ts2 = build_transition_system(scenario, grid_map=GridMap(occ, scenario.inflated_map.cell_size))
-                try:
-                    plan = plan_reference(ts2, plan.spec)
-                except NoPlanError as no:
-                    raise InfeasibleError(f"{e.args[0]}; blocking that passage on the planning grid leaves no other "
-                                          f"route ({no})") from None
-        notes += more
-        if blocked:
-            notes += (f"re-planned {len(blocked)} time(s): at cells {', '.join(map(str, blocked))} the safe corridor "
-                      f"(rho_min = {rho_min:g} m) could not follow the reference (a passage too narrow, or a region "
-                      "edge too close to a wall), so they were blocked on the planning grid",)
-        t_milp = time.perf_counter() - t1
-        rho = tracking.rho  # measured by the MILP stage on its samples (stl.phi_robustness)
-    else:
-        ref, goals, more = milp_goals(scenario, plan, regions)
-        loop_start = plan.loop_start
-        notes += more
-        rho = phi_robustness(scenario.grid_map, ref, goals, rho_min)
-    verdict, timings = _verify_and_time(scenario, plan.spec, ref, tracking, loop_start, verify, t_ltl, t_milp, t0)
-    result = PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=goals,
-                            rho=rho, rho_min=rho_min, timings=timings,
-                            warnings=tuple(plan.warnings) + notes, verdict=verdict, loop_start=loop_start)
-    if verdict is not None and not verdict.satisfied and milp_settings is not None and not milp_settings.safety:
+                plan = plan_reference(ts2, plan.spec)
+            except NoPlanError as no:
+                raise InfeasibleError(f"{e.args[0]}; blocking that passage on the planning grid leaves no other "
+                                      f"route ({no})") from None
+    tracking, ref, goals, loop_start, notes = out
+    if blocked:
+        notes += (f"re-planned {len(blocked)} time(s): at cells {', '.join(map(str, blocked))} the safe corridor "
+                  f"(rho_min = {float(scenario.controller.rho_min):g} m) could not follow the reference (a passage "
+                  "too narrow, or a region edge too close to a wall), so they were blocked on the planning grid",)
+    return _Tracked(plan, tracking, ref, goals, loop_start, notes)
+
+
+def _schedule_goals(sc: Schedule, regions: dict[str, Box]) -> tuple[Goal, ...]:
+    """A schedule's region visits among ``regions`` (the spec's), as the MILP's goals."""
+    return tuple(g._replace(box=regions[g.name]) for g in sc.goals if g.name in regions)
+
+
+def _timed_rows(scenario: Scenario, tm: _Timing, tref: np.ndarray, tlab: np.ndarray, regions: dict[str, Box],
+                settings: MilpSettings) -> TimedConstraints:
+    """A timed spec's extra rows for the MILP tracking one schedule: its timed conjuncts, with the schedule's
+    label bounds (within the map, ``rho_min`` from its edge when safe) to fold predicates and bound big-M."""
+    from .logic.timed import TimedConstraints
+    from .tracking.labels import label_bounds
+
+    bounds = label_bounds(tref, regions, tol=settings.tolerance_m * 1e-3, labels=tlab).sample.copy() if regions \
+        else np.tile([-np.inf, np.inf, -np.inf, np.inf], (len(tref), 1))
+    edge = float(scenario.controller.rho_min) if settings.safety else 0.0
+    gm = scenario.grid_map
+    bounds[:, 0] = np.maximum(bounds[:, 0], edge)
+    bounds[:, 2] = np.maximum(bounds[:, 2], edge)
+    bounds[:, 1] = np.minimum(bounds[:, 1], gm.width - edge)
+    bounds[:, 3] = np.minimum(bounds[:, 3], gm.height - edge)
+    return TimedConstraints(tm.spec, tm.boxes, bounds, tm.min_robustness)
+
+
+def _track_timed(scenario: Scenario, r: _Reference, tm: _Timing, milp_settings: MilpSettings | None) -> _Tracked:
+    """The MILP stage of a timed spec: each schedule of the route in turn (slowest first), tracked in one MILP
+    over its whole horizon (the windows are absolute times) with the timed conjuncts as extra rows."""
+    from .errors import TimingError
+    from .tracking.milp import MilpSettings, track
+
+    settings = milp_settings or MilpSettings()
+    path = np.asarray(r.plan.path, float)
+    lab_path = labels_of(path, r.regions) if r.regions else np.zeros((len(path), 0), bool)
+    tracking = None
+    errors: list[str] = []
+    for sc in tm.choice.schedules:
+        tref, tlab = sc.reference, lab_path[sc.source]
+        H = len(tref) - 1
+        tgoals = _schedule_goals(sc, r.regions)
+        st = replace(settings, max_horizon_steps=max(settings.max_horizon_steps, H))
+        timing = _timed_rows(scenario, tm, tref, tlab, r.regions, st)
+        try:
+            tracking = track(scenario.grid_map, tref, goals=tgoals, start=scenario.start, controller=scenario.controller,
+                             settings=st, regions=r.regions, reference_labels=tlab if r.regions else None,
+                             timing=timing)
+            break
+        except TimingError as e:
+            errors.append(f"at {sc.speed_fraction:g} v_max: {e}")
+        except InfeasibleError as e:
+            errors.append(f"at {sc.speed_fraction:g} v_max: {str(e).splitlines()[0]}")
+    if tracking is None:
+        raise TimingError(f"the tracking MILP cannot meet the timing of '{tm.text}' along the route "
+                          f"({tm.choice.note}): " + "; ".join(errors))
+    notes: tuple[str, ...] = ()
+    if H > settings.max_horizon_steps:
+        notes += (f"the timed reference ({H} steps) was tracked in one MILP horizon, not in windows of "
+                  f"{settings.max_horizon_steps} steps: the windows are absolute times",)
+    notes += tuple(tracking.warnings)
+    if errors:
+        notes += (f"slower schedules could not be tracked ({'; '.join(errors)})",)
+    return _Tracked(r.plan, tracking, tref, tgoals, None, notes, sc)
+
+
+def _timed_evidence(scenario: Scenario, tm: _Timing, tracked: _Tracked) -> tuple[dict, float, list[dict]]:
+    """A timed spec's evidence on the tracked samples (the schedule's, for ``stage="ltl"``): the result's ``timed``
+    dict, the robustness (m) of the whole timed spec and the witness of each bounded operator."""
+    from .logic.stl import robustness
+    from .logic.timed import timed_signals, witnesses
+
+    assert tracked.schedule is not None  # a timed spec's reference is a schedule
+    pos = tracked.tracking.positions if tracked.tracking is not None else tracked.reference
+    sig = timed_signals(pos, tm.boxes, scenario.grid_map, float(scenario.controller.rho_min))
+    rho_spec = float(robustness(tm.spec.formula, sig))
+    ops = witnesses(tm.spec, sig)
+    choice = tm.choice
+    timed = dict(spec=tm.text, untimed=tm.spec.untimed, robustness=_num(rho_spec), min_robustness=tm.min_robustness,
+                 operators=[{k: (_num(v) if k == "robustness" else v) for k, v in o.items()} for o in ops],
+                 route=choice.note, order=list(choice.order), candidates=[dict(x) for x in choice.candidates],
+                 speed_fraction=tracked.schedule.speed_fraction,
+                 horizon_s=(len(tracked.reference) - 1) * float(scenario.controller.dt))
+    return timed, rho_spec, ops
+
+
+def _judge(result: PipelineResult, r: _Reference, milp_settings: MilpSettings | None,
+           evidence: tuple[dict, float, list[dict]] | None) -> PipelineResult:
+    """The result, or SpecViolationError when the independent check (and, for a timed spec's tracked result,
+    ``evidence``: its robustness and witnesses) rejects it; with safety off a violation is only a warning."""
+    verdict = result.verdict
+    failed = verdict is not None and not verdict.satisfied
+    safety_off = milp_settings is not None and not milp_settings.safety
+    if r.timing is not None:
+        return result if evidence is None else _judge_timed(result, r.timing, evidence, failed, safety_off)
+    if verdict is None or verdict.satisfied:
+        return result
+    if safety_off:
         # the user asked for the authors' tracking LP without wall constraints: a violation is
         # the expected finding, not a bug
         return replace(result, warnings=result.warnings + (
             f"safety is off (MilpSettings.safety=False, the authors' LP): the trajectory does not satisfy the spec: "
             f"{verdict.describe()}",))
-    if verdict is not None and not verdict.satisfied:
-        what = "tracked trajectory" if tracking is not None else "reference path"
-        if uses_next:
-            raise SpecViolationError(
-                f"the {what} does not satisfy the spec '{plan.spec}' read on its label word with repeats removed: "
-                f"{verdict.describe()}; the spec uses X (next), which label-preserving tracking keeps only up to "
-                "repeated labels (write the spec without X, e.g. with F/U)", result)
+    what = "tracked trajectory" if result.tracking is not None else "reference path"
+    if r.uses_next:
         raise SpecViolationError(
-            f"internal error (please report): the {what} does not satisfy the spec '{plan.spec}': {verdict.describe()}",
-            result)
+            f"the {what} does not satisfy the spec '{r.plan.spec}' read on its label word with repeats removed: "
+            f"{verdict.describe()}; the spec uses X (next), which label-preserving tracking keeps only up to "
+            "repeated labels (write the spec without X, e.g. with F/U)", result)
+    raise SpecViolationError(
+        f"internal error (please report): the {what} does not satisfy the spec '{r.plan.spec}': "
+        f"{verdict.describe()}", result)
+
+
+def _judge_timed(result: PipelineResult, tm: _Timing, evidence: tuple[dict, float, list[dict]], failed: bool,
+                 safety_off: bool) -> PipelineResult:
+    """:func:`_judge` of a timed spec's tracked result: every top-level timed conjunct that is a bounded operator
+    was encoded with margin ``min_robustness``, and the whole timed spec must hold."""
+    _, rho_spec, ops = evidence
+    m = tm.min_robustness
+    top = {id(cj) for cj in tm.spec.timed_conjuncts()}
+    at = {(q.line, q.column) for q in tm.spec.operators if id(q.formula) in top}
+    weak = [o for o in ops if (o["line"], o["column"]) in at and o["robustness"] < m - 1e-5]
+    if safety_off and (rho_spec < 0 or failed):
+        return replace(result, warnings=result.warnings + (
+            f"safety is off (MilpSettings.safety=False, the authors' LP): robustness of the timed spec "
+            f"{rho_spec:.4g} m",))
+    if failed or rho_spec < 0 or weak:
+        why = result.verdict.describe() if failed and result.verdict is not None else (
+            f"robustness {rho_spec:.4g} m of the whole timed spec" if rho_spec < 0 else
+            ", ".join(f"{o['operator']} has robustness {o['robustness']:.4g} m < {m:g} m" for o in weak))
+        raise SpecViolationError(f"internal error (please report): the tracked trajectory does not satisfy the timed "
+                                 f"spec '{tm.text}': {why}", result)
     return result
 
 
@@ -537,109 +776,3 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking: Trac
                                  rho_min=float(scenario.controller.rho_min), dt=float(scenario.controller.dt),
                                  loop_start=loop_start)
     return check_spec(spec, reference_word(ref, regions, loop_start))
-
-
-def _run_timed(scenario: Scenario, text: str, *, stage: str, ts: TransitionSystem | None,
-               milp_settings: MilpSettings | None, verify: bool, t0: float) -> PipelineResult:
-    """:func:`run` for a timed spec (:mod:`tlnav_lib.logic.timed`): route, schedule, MILP with the timing, evidence."""
-    from .errors import TimingError
-    from .tracking.labels import label_bounds, labels_of
-    from .tracking.milp import MilpSettings
-    from .logic.timed import DEFAULT_MIN_ROBUSTNESS, TimedConstraints, parse_timed_spec, timed_signals, witnesses
-    from .planning.timed_route import choose_route
-
-    c = scenario.controller
-    dt, rho_min = float(c.dt), float(c.rho_min)
-    m = getattr(scenario, "min_robustness", None)
-    m = DEFAULT_MIN_ROBUSTNESS if m is None else float(m)
-    tspec = parse_timed_spec(text, tuple(scenario.regions), dt)
-    if ts is None:
-        ts = build_transition_system(scenario)
-    all_boxes = {n: r.box for n, r in scenario.regions.items()}
-    choice = choose_route(ts, tspec, all_boxes, c, scenario.start, margin=m)
-    plan = choice.plan
-    regions = spec_regions(scenario, tspec.untimed)
-    # (a lasso whose loop point can be a resting place was cut there by choose_route; a real
-    # recurrence was refused)
-    t_ltl = time.perf_counter() - t0
-    notes: tuple[str, ...] = (choice.note,)
-    settings = milp_settings or MilpSettings()
-    path = np.asarray(plan.path, float)
-    lab_path = labels_of(path, regions) if regions else np.zeros((len(path), 0), bool)
-    tracking = None
-    t1 = time.perf_counter()
-    errors: list[str] = []
-    sc = choice.schedules[0]
-    if stage == "full":
-        from .tracking.milp import track
-
-        for sc in choice.schedules:
-            tref, tlab = sc.reference, lab_path[sc.source]
-            H = len(tref) - 1
-            tgoals = tuple(g._replace(box=regions[g.name]) for g in sc.goals if g.name in regions)
-            # one MILP over the whole horizon: the windows are absolute times (no receding windows)
-            st = replace(settings, max_horizon_steps=max(settings.max_horizon_steps, H))
-            bounds = label_bounds(tref, regions, tol=st.tolerance_m * 1e-3, labels=tlab).sample.copy() if regions \
-                else np.tile([-np.inf, np.inf, -np.inf, np.inf], (len(tref), 1))
-            edge = rho_min if st.safety else 0.0
-            gm = scenario.grid_map
-            bounds[:, 0] = np.maximum(bounds[:, 0], edge)
-            bounds[:, 2] = np.maximum(bounds[:, 2], edge)
-            bounds[:, 1] = np.minimum(bounds[:, 1], gm.width - edge)
-            bounds[:, 3] = np.minimum(bounds[:, 3], gm.height - edge)
-            timing = TimedConstraints(tspec, all_boxes, bounds, m)
-            try:
-                tracking = track(gm, tref, goals=tgoals, start=scenario.start, controller=c, settings=st,
-                                 regions=regions, reference_labels=tlab if regions else None, timing=timing)
-                break
-            except TimingError as e:
-                errors.append(f"at {sc.speed_fraction:g} v_max: {e}")
-            except InfeasibleError as e:
-                errors.append(f"at {sc.speed_fraction:g} v_max: {str(e).splitlines()[0]}")
-        if tracking is None:
-            raise TimingError(f"the tracking MILP cannot meet the timing of '{text}' along the route ({choice.note}): "
-                              + "; ".join(errors))
-        if H > settings.max_horizon_steps:
-            notes += (f"the timed reference ({H} steps) was tracked in one MILP horizon, not in windows of "
-                      f"{settings.max_horizon_steps} steps: the windows are absolute times",)
-        notes += tuple(tracking.warnings)
-        if errors:
-            notes += (f"slower schedules could not be tracked ({'; '.join(errors)})",)
-        ref = tref
-        pos = tracking.positions
-        rho = tracking.rho
-    else:
-        ref = pos = sc.reference
-        tgoals = tuple(g._replace(box=regions[g.name]) for g in sc.goals if g.name in regions)
-        rho = phi_robustness(scenario.grid_map, ref, tgoals, rho_min)
-    t_milp = time.perf_counter() - t1
-    sig = timed_signals(pos, all_boxes, scenario.grid_map, rho_min)
-    from .logic.stl import robustness
-
-    rho_spec = float(robustness(tspec.formula, sig))
-    ops = witnesses(tspec, sig)
-    timed = dict(spec=text, untimed=tspec.untimed, robustness=_num(rho_spec), min_robustness=m,
-                 operators=[{k: (_num(v) if k == "robustness" else v) for k, v in o.items()} for o in ops],
-                 route=choice.note, order=list(choice.order), candidates=[dict(x) for x in choice.candidates],
-                 speed_fraction=sc.speed_fraction, horizon_s=(len(ref) - 1) * dt)
-    # the user's task (its untimed abstraction), not the visiting order chosen for it
-    verdict, timings = _verify_and_time(scenario, tspec.untimed, ref, tracking, None, verify, t_ltl, t_milp, t0)
-    result = PipelineResult(scenario=scenario.name, plan=plan, tracking=tracking, reference=ref, goals=tgoals,
-                            rho=rho, rho_min=rho_min, timings=timings, warnings=tuple(plan.warnings) + notes,
-                            verdict=verdict, loop_start=None, timed=timed)
-    if verify and stage == "full":
-        # every top-level timed conjunct that is a bounded operator was encoded with margin m
-        top = {id(cj) for cj in tspec.timed_conjuncts()}
-        at = {(q.line, q.column) for q in tspec.operators if id(q.formula) in top}
-        weak = [o for o in ops if (o["line"], o["column"]) in at and o["robustness"] < m - 1e-5]
-        if not settings.safety and (rho_spec < 0 or (verdict is not None and not verdict.satisfied)):
-            return replace(result, warnings=result.warnings + (
-                f"safety is off (MilpSettings.safety=False, the authors' LP): robustness of the timed spec "
-                f"{rho_spec:.4g} m",))
-        if (verdict is not None and not verdict.satisfied) or rho_spec < 0 or weak:
-            why = verdict.describe() if verdict is not None and not verdict.satisfied else (
-                f"robustness {rho_spec:.4g} m of the whole timed spec" if rho_spec < 0 else
-                ", ".join(f"{o['operator']} has robustness {o['robustness']:.4g} m < {m:g} m" for o in weak))
-            raise SpecViolationError(f"internal error (please report): the tracked trajectory does not satisfy the timed "
-                                     f"spec '{text}': {why}", result)
-    return result

@@ -445,9 +445,10 @@ def _completion_tables(m, k, src_of, dst, acc):
             done = src_of[~without & ((marks | acc) == full)]
             rows.append(np.full(done.size, size, dtype=np.int32))
             cols.append((marks * m + done).astype(np.int32))
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        g = csr_matrix((np.ones(rows.size, dtype=np.float64), (rows, cols)), shape=(size + 1,) * 2)
+        heads, tails = np.concatenate(rows), np.concatenate(cols)
         del rows, cols
+        g = csr_matrix((np.ones(heads.size, dtype=np.float64), (heads, tails)), shape=(size + 1,) * 2)
+        del heads, tails
         d, par = _bfs_from_root(g, size)
         del g
         reached = d[:size] < _FAR
@@ -634,10 +635,12 @@ def _greedy_cycle(part: _AcceptingPart, p: int) -> list:
     full = (1 << k) - 1
     path = [p]
     if k:
-        j = min(range(k), key=lambda i: (int(part.complete[i][p]) + int(part.from_dst[i][p]), i))
+        complete, complete_parent = part.complete, part.complete_parent
+        assert complete is not None and complete_parent is not None  # built before any greedy cycle
+        j = min(range(k), key=lambda i: (int(complete[i][p]) + int(part.from_dst[i][p]), i))
         x = p
-        while part.complete_parent[j][x] >= 0:
-            x = int(part.complete_parent[j][x])
+        while complete_parent[j][x] >= 0:
+            x = int(complete_parent[j][x])
             path.append(x % m)
         u, marks = x % m, x // m
         e = np.arange(part.indptr[u], part.indptr[u + 1])

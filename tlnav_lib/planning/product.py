@@ -191,7 +191,7 @@ def _shortest_accepting_cycle(g, v, full, limit):
     Returns the list of product states from ``v`` to ``v`` or ``None``.
     """
     start = (v, -1)  # the -1 mark set keeps the start distinct from (v, 0) reached again
-    parent = {start: None}
+    parent: dict[tuple, tuple | None] = {start: None}
     frontier = [start]
     depth = 0
     while frontier and (limit is None or depth < limit):
