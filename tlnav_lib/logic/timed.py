@@ -152,6 +152,11 @@ class TimedSpec:
         A trajectory that rests at its end for ever has, on its samples up to at least this one,
         the same robustness as the infinite resting motion (``inf`` when an unbounded operator
         holds a bounded one: then no finite number of samples is enough by this argument).
+
+        Examples
+        --------
+        >>> parse_timed_spec("F[3,9] G[0,4] g1", ("g1",), dt=1.0).latest_window_start  # G's window opens by 9
+        9.0
         """
         return _latest_window_start(self.formula)
 
