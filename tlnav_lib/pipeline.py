@@ -23,12 +23,12 @@ from .logic.stl import Robustness, phi_robustness
 from .planning.reference import (
     Goal,
     ReferencePlan,
-    deepest_in_visit,
+    hold_steps,
     labels_of,
     milp_goals,
+    milp_reference,
     reference_word,
     rest_instead_of_cycle,
-    retime,
     spec_regions,
     steps_per_move,
 )
@@ -268,30 +268,11 @@ def _track_plan(scenario: Scenario, plan: ReferencePlan, regions: dict[str, Box]
                   "after the prefix satisfies the spec as well",)
         loop_start = None
     c = scenario.controller
-    # Time to speed up and to brake: the reference moves at v_max / 2 from its first waypoint on,
-    # but the vehicle starts at rest, and the last move may end at rest in the goal, goal_margin
-    # deep. So the first waypoint is held for this many steps, and so is the last (lasso: its loop
-    # point is held instead of the end, which must come back to it at rest).
-    hold = int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
+    hold = hold_steps(c)
     n = steps_per_move(ref, c)
     lab0 = labels_of(ref, regions) if regions else np.zeros((len(ref), 0), bool)
     for attempt in range(2):
-        tref, tlab = retime(ref, n, lab0)
-        # extra copies of some waypoints: the first (speed up), each goal visit's deepest one (go
-        # goal_margin deep and come out again) and, without a cycle, the last (brake)
-        extra = np.zeros(len(tref), dtype=int)
-        if len(tref) > 1:
-            extra[0] += hold
-            for g in goals:
-                extra[deepest_in_visit(ref, g.box, g.step) * n] += hold
-            if loop_start is None:
-                extra[-1] += hold
-        idx = np.repeat(np.arange(len(tref)), 1 + extra)
-        first = np.concatenate([[0], np.cumsum(1 + extra)[:-1]])  # new index of each waypoint's first copy
-        last = first + extra  # ... and of its last copy
-        tref, tlab = tref[idx], tlab[idx]
-        tgoals = tuple(g._replace(step=int(first[g.step * n])) for g in goals)
-        tloop = None if loop_start is None else int(last[loop_start * n])
+        tref, tlab, tgoals, tloop, idx = milp_reference(ref, goals, loop_start, lab0, n, hold)
         if preview:
             assert trackers is not None  # pipeline.preview requires them
             # the re-timing the last full run solved: the first, or the doubled one if the first failed

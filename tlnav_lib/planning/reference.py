@@ -6,7 +6,8 @@ spec names (:func:`spec_regions`), the waypoints' labels (:func:`labels_of`) and
 (:class:`Goal`, :func:`milp_goals`, :func:`deepest_in_visit`), the reference's label word
 (:func:`reference_word`, a :class:`~tlnav_lib.logic.words.LabelWord`), whether a lasso's cycle
 may be replaced by resting at its loop point (:func:`rest_instead_of_cycle`), and its re-timing
-to the MILP's steps (:func:`steps_per_move`, :func:`retime`).
+to the MILP's steps (:func:`steps_per_move`, :func:`retime`, with the holds of :func:`hold_steps`:
+:func:`milp_reference`).
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ if TYPE_CHECKING:
     from ..world.scenario import ControllerSettings, Scenario
 
 __all__ = [
-    "ReferencePlan", "Goal", "labels_of", "deepest_in_visit", "spec_regions", "milp_goals", "reference_word",
-    "rest_instead_of_cycle", "retime", "steps_per_move",
+    "ReferencePlan", "Goal", "MilpReference", "labels_of", "deepest_in_visit", "spec_regions", "milp_goals",
+    "reference_word", "rest_instead_of_cycle", "retime", "steps_per_move", "hold_steps", "milp_reference",
 ]
 
 
@@ -319,3 +320,93 @@ def steps_per_move(ref: np.ndarray, controller: ControllerSettings) -> int:
     move = float(np.max(np.abs(np.diff(ref, axis=0))))
     speed = 0.5 * float(controller.v_max)
     return max(1, int(math.ceil(move / (speed * float(controller.dt)) - 1e-9)))
+
+
+def hold_steps(controller: ControllerSettings) -> int:
+    """Steps to speed up from rest to ``v_max`` (or to brake from it): ``⌈v_max / (u_max · dt)⌉``.
+
+    The reference moves at ``v_max / 2`` from its first waypoint on, but the vehicle starts at
+    rest, and the last move may end at rest in the goal, ``goal_margin`` deep: so the reference
+    holds its first waypoint, and its last (a lasso: its loop point), this many steps.
+
+    Parameters
+    ----------
+    controller : ControllerSettings
+        Uses ``v_max`` (m/s), ``u_max`` (m/s²) and ``dt`` (s).
+
+    Examples
+    --------
+    >>> from tlnav_lib.world.scenario import ControllerSettings
+    >>> hold_steps(ControllerSettings(v_max=2.0, u_max=1.0, dt=0.5))
+    4
+    """
+    c = controller
+    return int(math.ceil(float(c.v_max) / (float(c.u_max) * float(c.dt)) - 1e-9))
+
+
+class MilpReference(NamedTuple):
+    """A reference re-timed for the tracking MILP (:func:`milp_reference`): one waypoint per MILP step."""
+
+    #: ``(K, 2)`` waypoints (m), one per MILP step.
+    waypoints: np.ndarray
+    #: ``(K, R)`` bool: the waypoints' labels (the columns of the regions given).
+    labels: np.ndarray
+    #: The goal visits with their steps in the re-timed reference.
+    goals: tuple[Goal, ...]
+    #: Step where the cycle starts (the last copy of the loop point), or None.
+    loop_start: int | None
+    #: ``(K,)``: for each step, its waypoint of :func:`retime`'s result (before the holds); the
+    #: grid waypoint is that index ``// steps_per_move``.
+    source: np.ndarray
+
+
+def milp_reference(ref: np.ndarray, goals: tuple[Goal, ...], loop_start: int | None, labels: ArrayLike,
+                   per_move: int, hold: int) -> MilpReference:
+    """The reference the MILP tracks: :func:`retime` into ``per_move`` steps per move, with holds.
+
+    Extra copies of some waypoints, ``hold`` each: the first (speed up from rest), each goal
+    visit's deepest one (go ``goal_margin`` deep and come out again) and, without a cycle, the
+    last (brake); a goal's step becomes its first waypoint's first copy, the loop start its loop
+    point's last copy.
+
+    Parameters
+    ----------
+    ref : ndarray, shape (N, 2)
+        The reference waypoints (m), e.g. :func:`milp_goals`'s.
+    goals : tuple of Goal
+        Its goal visits (steps index ``ref``).
+    loop_start : int or None
+        Index into ``ref`` where a lasso's cycle starts; None: the reference rests at its end.
+    labels : array_like of bool, shape (N, R)
+        The waypoints' labels (:func:`labels_of`).
+    per_move : int
+        Steps per move (:func:`steps_per_move`).
+    hold : int
+        Steps of each hold (:func:`hold_steps`).
+
+    Returns
+    -------
+    MilpReference
+
+    Examples
+    --------
+    >>> ref = np.array([[0.5, 0.5], [1.5, 0.5]])
+    >>> r = milp_reference(ref, (), None, np.zeros((2, 0), bool), per_move=2, hold=1)
+    >>> r.waypoints[:, 0].tolist(), r.source.tolist()
+    ([0.5, 0.5, 1.0, 1.5, 1.5], [0, 0, 1, 2, 2])
+    """
+    n = per_move
+    tref, tlab = retime(ref, n, labels)
+    extra = np.zeros(len(tref), dtype=int)
+    if len(tref) > 1:
+        extra[0] += hold
+        for g in goals:
+            extra[deepest_in_visit(ref, g.box, g.step) * n] += hold
+        if loop_start is None:
+            extra[-1] += hold
+    idx = np.repeat(np.arange(len(tref)), 1 + extra)
+    first = np.concatenate([[0], np.cumsum(1 + extra)[:-1]])  # new index of each waypoint's first copy
+    last = first + extra  # ... and of its last copy
+    tgoals = tuple(g._replace(step=int(first[g.step * n])) for g in goals)
+    tloop = None if loop_start is None else int(last[loop_start * n])
+    return MilpReference(tref[idx], tlab[idx], tgoals, tloop, idx)

@@ -31,7 +31,7 @@ from ..logic.ltl import OBSTACLE
 from ..logic.stl import Always, Eventually, Not, Predicate, Until
 from ..logic.timed import TimedOperator, TimedSpec, labels_satisfy, witnesses
 from .product import plan_reference
-from .reference import Goal, ReferencePlan, deepest_in_visit, labels_of, rest_instead_of_cycle
+from .reference import Goal, ReferencePlan, deepest_in_visit, hold_steps, labels_of, rest_instead_of_cycle
 
 __all__ = [
     "Schedule", "RouteChoice", "axis_time", "earliest_arrival_bound", "schedule", "choose_route", "SPEED_FRACTIONS",
@@ -306,7 +306,7 @@ def schedule(path, regions: Mapping, spec: TimedSpec, controller, *,
     dt, u_max, v_max = float(controller.dt), float(controller.u_max), float(controller.v_max)
     v = speed_fraction * v_max
     a = ACCEL_FRACTION * u_max
-    hold = int(math.ceil(v_max / (u_max * dt) - 1e-9))
+    hold = hold_steps(controller)
     names = tuple(regions)
     visits = _route_visits(path, regions)
     # no hold at the start: the speed profile itself ramps up from rest (the untimed pipeline's
