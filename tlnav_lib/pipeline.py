@@ -2,7 +2,12 @@
 
 :func:`run` is what every front end calls (``tlnav plan``, the notebooks, ``tlnav reproduce``)::
 
-    scenario -> transition system -> plan_reference (LTL) -> track (MILP) -> PipelineResult
+    scenario -> transition system -> plan_reference (LTL) -> reference -> track (MILP) -> spec check -> PipelineResult
+
+A timed spec (:mod:`tlnav_lib.logic.timed`) runs the same chain: its reference is the route and the
+schedules :func:`~tlnav_lib.planning.timed_route.choose_route` picks for it, and the MILP gets its
+timed conjuncts as extra rows (:class:`~tlnav_lib.logic.timed.TimedConstraints`); its evidence adds
+the robustness of the whole timed spec and a witness per bounded operator.
 
 A :class:`~tlnav_lib.planning.transition_system.TransitionSystem` built once can be passed in again to
 re-plan other specs on the same map without rebuilding it (the paper's remark that re-planning

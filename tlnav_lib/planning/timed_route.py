@@ -285,7 +285,7 @@ def schedule(path, regions: Mapping, spec: TimedSpec, controller, *,
     Parameters
     ----------
     path : array_like, shape (M, 2)
-        The grid route's waypoints ``(x, y)`` in metres (e.g. a :class:`~tlnav_lib.planning.product.ReferencePlan`'s
+        The grid route's waypoints ``(x, y)`` in metres (e.g. a :class:`~tlnav_lib.planning.reference.ReferencePlan`'s
         ``path``, cut at its loop point).
     regions : mapping of str to Box
         The regions the labels are computed for (the columns of :attr:`Schedule.labels`, in this
