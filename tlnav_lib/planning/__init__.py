@@ -11,3 +11,5 @@ schedule. :mod:`~tlnav_lib.planning.nusmv` is the NuSMV interchange, and
 It may import :mod:`tlnav_lib.world`, :mod:`tlnav_lib.logic` and :mod:`tlnav_lib.vehicle` (and
 :mod:`tlnav_lib.errors`), never tracking, check, pipeline, io or apps.
 """
+
+__all__: list[str] = []  # the stage's names live in its modules (tlnav_lib.planning.product, ...)
