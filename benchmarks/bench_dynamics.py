@@ -2,7 +2,7 @@
 
 Run: python benchmarks/bench_dynamics.py [--repeat 5]
 Plans the Complex paper scenario with ``pipeline.run``, then simulates the unicycle under the
-tracking MILP's accelerations (cleaned of solver round-off as ``milp._simulate`` does) with the
+tracking MILP's accelerations (cleaned of solver round-off as ``vehicle.dynamics.simulate_inputs`` does) with the
 closed form (the default), the per-interval adaptive solve at its default tolerances (the old
 default path) and at rtol = atol = 1e-11 (the oracle).  Prints best and median seconds of
 --repeat runs, heading resets, and the largest distance of each from the oracle on the fine grid.
@@ -40,7 +40,7 @@ def main():
     scenario = paper_scenario("complex")
     tracking = pipeline.run(scenario).tracking
     u = np.column_stack([tracking.ax, tracking.ay])
-    u = np.where(np.abs(u) < 1e-7, 0.0, u)  # as milp._simulate: solver round-off at rest is no command
+    u = np.where(np.abs(u) < 1e-7, 0.0, u)  # as simulate_inputs: solver round-off at rest is no command
     x0, y0 = (float(c) for c in tracking.positions[0])
     dt = float(scenario.controller.dt)
     sim = (u[:, 0], u[:, 1], dt, x0, y0)

@@ -16,7 +16,7 @@ import pytest
 from cvxpy.constraints.nonpos import Inequality
 from test_milp import bfs_reference
 
-from tlnav_lib.tracking import bnb, milp
+from tlnav_lib.tracking import bnb, highs, milp
 
 from tlnav_lib import paper_scenario
 from tlnav_lib.tracking.milp import MilpSettings, track
@@ -65,7 +65,7 @@ def _expression_rows(built, dt: float) -> list:
 
 def _relaxation_and_optimum(problem) -> tuple[float, float]:
     data, _, inverse = problem.get_problem_data(cp.HIGHS)
-    with milp._highs_session():
+    with highs.highs_session():
         search = bnb.Search(data, 60.0)
         st, _ = search.root()
         out = search.run(1e-9, float("inf"), 20_000)

@@ -343,7 +343,7 @@ def test_search_against_enumeration_on_random_box_choices(seed):
     truth = _enumerated_optimum(lo, hi, target)
     lp = _box_choice_program(seed, relax=True)[0]
     lp.solve(solver=cp.HIGHS)
-    with milp._highs_session():  # HiGHS's thread pool as the tracker leaves it (cvxpy's solves above set it)
+    with highs.highs_session():  # HiGHS's thread pool as the tracker leaves it (cvxpy's solves above set it)
         search = bnb.Search(data, 30.0)
         st, _ = search.root()
         out = search.run(1e-6, float("inf"), 10_000)

@@ -35,13 +35,15 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import os
+import sys
 import threading
 
 import numpy as np
 
 from ..errors import SolveCancelledError
 
-__all__ = ["CancelToken", "cancel_scope", "solve_via_data"]
+__all__ = ["CancelToken", "cancel_scope", "highs_session", "solve_via_data"]
 
 _TOKEN: contextvars.ContextVar[CancelToken | None] = contextvars.ContextVar("tlnav_highs_cancel", default=None)
 
@@ -120,6 +122,43 @@ def cancel_scope(token: CancelToken):
         yield token
     finally:
         _TOKEN.reset(reset)
+
+
+@contextlib.contextmanager
+def highs_session():
+    """Run HiGHS with its native banner silenced and a thread pool sized for this solve.
+
+    HiGHS prints a copyright banner from C++ straight to file descriptor 1 (the library must not
+    print), and its global thread pool keeps the ``threads`` value of the process's first solve
+    (a later solve asking for another count fails), so the pool is reset first.
+
+    Yields
+    ------
+    None
+        The block runs with file descriptor 1 sent to ``os.devnull`` (restored afterwards); where
+        the process has no usable descriptor 1 (embedded interpreters) only the pool is reset.
+
+    Examples
+    --------
+    >>> with highs_session():
+    ...     pass
+    """
+    import highspy
+
+    highspy.Highs.resetGlobalScheduler(True)
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no usable fd 1 (embedded interpreters)
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def solve_via_data(solver, data: dict, warm_start: bool, verbose: bool, solver_opts: dict, solver_cache=None) -> dict:

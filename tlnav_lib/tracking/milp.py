@@ -56,10 +56,7 @@ limit without a solution raises :class:`~tlnav_lib.errors.SolverError`.
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
@@ -70,8 +67,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import bnb, highs
+from .highs import highs_session
 from .corridor import FreeBoxes, free_boxes_along
-from ..vehicle.dynamics import simulate_unicycle, zoh_double_integrator
+from ..vehicle.dynamics import simulate_inputs, zoh_double_integrator
 from ..errors import ConfigError, InfeasibleError, SolveCancelledError, SolverError, TimeLimitError, TlnavError
 from .labels import LabelBounds, LabelChanges, deepest_in_visit, label_bounds, label_changes, labels_of
 from ..world.maps import Box, GridMap
@@ -1447,7 +1445,7 @@ class _Compiled:
             sol.value_valid = True
             cache = {solver.name(): (None, None, {"model_status": "kOptimal", "solution": sol})}
         t0 = time.perf_counter()
-        with _highs_session():
+        with highs_session():
             try:
                 raw = highs.solve_via_data(solver, data, start is not None, False, dict(opts), solver_cache=cache)
             except cp.error.SolverError as exc:
@@ -1468,32 +1466,6 @@ def _solve(built: _Built, settings: MilpSettings, chain=None) -> tuple[str, floa
     start = _start_binaries(built, chain) if (settings.mip_start and built.num_binaries and chain is not None) else {}
     status, solve_s = comp.solve(_highs_options(built, settings), start)
     return status, comp.compile_s, solve_s
-
-
-@contextlib.contextmanager
-def _highs_session():
-    """Run HiGHS with its native banner silenced and a thread pool sized for this solve.
-
-    HiGHS prints a copyright banner from C++ straight to file descriptor 1 (the library must not
-    print), and its global thread pool keeps the ``threads`` value of the process's first solve
-    (a later solve asking for another count fails), so the pool is reset first.
-    """
-    import highspy
-
-    highspy.Highs.resetGlobalScheduler(True)
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError, AttributeError):  # no usable fd 1 (embedded interpreters)
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
-            yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1816,7 +1788,7 @@ def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infe
     """
     s = ctx.settings
     t0 = time.perf_counter()
-    with _highs_session():
+    with highs_session():
         try:
             search = bnb.Search(comp.data, float(s.time_limit_s))
         except ValueError:  # general integers: HiGHS's MILP
@@ -1837,7 +1809,7 @@ def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infe
     if not has_start and s.mip_start and chain is not None:
         start_vals = _start_binaries(built, _rounded_boxes(built, ctx.shr, chain, float(ctx.controller.dt)))
         has_start = bool(start_vals)
-    with _highs_session(), search.running():
+    with highs_session(), search.running():
         if has_start:
             search.try_incumbent(comp._start_vector(start_vals)[search.bools])
         out = search.run(float(s.mip_gap), t0 + float(s.time_limit_s), _BNB_MAX_NODES)
@@ -2382,7 +2354,7 @@ class Tracker:
             uni, uni_d = None, math.nan
             if s.simulate:
                 t0 = time.perf_counter()
-                uni = _simulate(X, U, controller, self.simulator)
+                uni = simulate_inputs(X, U, controller, self.simulator)
                 if uni is not None:
                     uni_d = _min_wall_distance(gm, np.stack([uni.x, uni.y], axis=1), getattr(uni, "sample_index", None))
                 timings["simulate_s"] += time.perf_counter() - t0
@@ -2675,14 +2647,6 @@ def _min_wall_distance(grid_map: GridMap, pts: np.ndarray, anchors=None) -> floa
     return best
 
 
-def _simulate(X, U, controller, simulator: Callable | None = None):
-    """Simulate the real unicycle under the MILP's accelerations, starting at rest at ``x_0``."""
-    sim = simulator or simulate_unicycle
-    # Solver round-off (|a| ~ 1e-9) at rest would make the vehicle spin in place: drop it.
-    a = np.where(np.abs(U) < 1e-7, 0.0, U)
-    return sim(a[:, 0], a[:, 1], float(controller.dt), float(X[0, 0]), float(X[0, 1]))
-
-
 def _diagnose(win: _Window, ctrl, settings: MilpSettings, grid_map: GridMap, rho_min: float) -> str:
     """Name the constraint the dynamics cannot meet, from an elastic re-solve of window ``win``."""
     H = len(win.ref) - 1
@@ -2724,3 +2688,9 @@ def _diagnose(win: _Window, ctrl, settings: MilpSettings, grid_map: GridMap, rho
         f"(reference step {k} of {H}, waypoint {_fmt(ref[k])}) with {limits}: it would leave the safe "
         f"corridor by {sv[k]:.2f} m there (the safe corridor there is too narrow, or turns too sharply, for rho_min and these limits)"
     )
+
+
+# The names stl_milp.py imported from here before highs_session and simulate_inputs became public
+# (kept until it imports them from tracking.highs and vehicle.dynamics).
+_highs_session = highs_session
+_simulate = simulate_inputs
