@@ -154,13 +154,13 @@ def test_issue9_no_other_route_names_the_blocked_passage():
 # ---- resource limits of the tracking stage ------------------------------------------------------
 def test_issue9_time_limit_without_solution_is_no_plan(monkeypatch, tmp_path):
     """A time-out is exit 1 (no plan) naming --time-limit, not exit 2 (bad input)."""
-    from tlnav_lib.tracking import milp
+    from tlnav_lib.tracking import windows
 
     def no_solution(*a, **k):
         raise TimeLimitError("HiGHS stopped with status 'user_limit' without a usable solution: raise the time "
                              "limit (tlnav plan --time-limit)")
 
-    monkeypatch.setattr(milp, "_solve_window_once", no_solution)
+    monkeypatch.setattr(windows, "_solve_window_once", no_solution)
     rc = cli.main(["plan", str(data_path("scenarios", "simple.toml")), "--time-limit", "0.01",
                    "--out", str(tmp_path / "r.json")])
     assert rc == cli.EXIT_NO_PLAN

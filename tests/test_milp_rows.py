@@ -17,6 +17,7 @@ from cvxpy.constraints.nonpos import Inequality
 from test_milp import bfs_reference
 
 from tlnav_lib.tracking import bnb, highs, milp
+from tlnav_lib.tracking import solve as milp_solve
 
 from tlnav_lib import paper_scenario
 from tlnav_lib.tracking.milp import MilpSettings, track
@@ -24,14 +25,14 @@ from tlnav_lib.tracking.milp import MilpSettings, track
 
 def _built_problems(sc, ref, goals, **settings) -> list:
     seen: list = []
-    real = milp._Compiled.__init__
+    real = milp_solve._Compiled.__init__
 
     def spy(self, built):
         seen.append(built)
         real(self, built)
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(milp._Compiled, "__init__", spy)
+    mp.setattr(milp_solve._Compiled, "__init__", spy)
     try:
         track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller,
               settings=MilpSettings(**settings))
@@ -106,7 +107,7 @@ def test_a_kept_problem_re_solved_at_another_rho_min_matches_a_fresh_build():
     ctrl = dataclasses.replace(sc.controller, rho_min=1.15)
     compiled = []
     mp = pytest.MonkeyPatch()
-    mp.setattr(milp._Compiled, "__init__", lambda self, built: compiled.append(built))
+    mp.setattr(milp_solve._Compiled, "__init__", lambda self, built: compiled.append(built))
     try:
         again = tr.track(ctrl)
     finally:

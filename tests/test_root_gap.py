@@ -19,7 +19,9 @@ import itertools
 
 import cvxpy as cp
 
-from tlnav_lib.tracking import bnb, highs, milp
+from tlnav_lib.tracking import bnb, highs
+from tlnav_lib.tracking import solve as milp_solve
+from tlnav_lib.tracking import windows as milp_windows
 
 from tlnav_lib import paper_scenario
 from tlnav_lib.errors import InfeasibleError, SolveCancelledError
@@ -46,13 +48,13 @@ def _recomputed_J(res, ctrl):
 def _spy_solves(monkeypatch) -> list:
     """Record what each HiGHS call solves: "relax" (LP relaxation), "fixed" (LP, binaries fixed), "milp"."""
     calls: list[str] = []
-    real = milp._Compiled.solve
+    real = milp_solve._Compiled.solve
 
     def spy(self, opts, start=None, relax=False, fix=None):
         calls.append("relax" if relax else "fixed" if fix else "milp")
         return real(self, opts, start, relax=relax, fix=fix)
 
-    monkeypatch.setattr(milp._Compiled, "solve", spy)
+    monkeypatch.setattr(milp_solve._Compiled, "solve", spy)
     real_run = bnb.Search.run
 
     def spy_run(self, *a, **k):
@@ -80,7 +82,7 @@ def test_a_start_proven_by_the_relaxation_is_the_answer(complex_task, monkeypatc
     assert abs(_recomputed_J(res, sc.controller) - res.J) <= 1e-9 * res.J
     check_solution(res, sc.grid_map, goals, sc.start, sc.controller)
     # the old path: HiGHS gets the start and proves it at its root node
-    monkeypatch.setattr(milp, "_complete_start", lambda ctx, built, comp, opts, start, lp: (False, start))
+    monkeypatch.setattr(milp_solve, "_complete_start", lambda ctx, built, comp, opts, start, lp: (False, start))
     calls.clear()
     highs = _solve(sc, ref, goals, branch_and_bound=False)
     assert calls == ["relax", "milp"]
@@ -160,7 +162,7 @@ def test_a_window_without_a_safe_continuation_is_solved_again_with_a_longer_look
 def test_without_the_fallback_the_same_windows_are_refused(monkeypatch):
     sc = paper_scenario("simple")
     ref, goals = bfs_reference(sc, ["g1"])
-    monkeypatch.setattr(milp, "_FALLBACK_LOOKAHEAD_STEPS", 0)
+    monkeypatch.setattr(milp_windows, "_FALLBACK_LOOKAHEAD_STEPS", 0)
     with pytest.raises(InfeasibleError, match="window of steps"):
         _solve(sc, ref, goals, **SHORT)
 
@@ -249,7 +251,7 @@ def test_highs_takes_over_when_the_search_runs_out_of_nodes(monkeypatch):
     the answer is still within 1 % of the 1e-6-gap optimum, with HiGHS's bound."""
     sc = paper_scenario("simple")
     ref, goals = bfs_reference(sc, ["g1"])
-    monkeypatch.setattr(milp, "_BNB_MAX_NODES", 1)
+    monkeypatch.setattr(milp_solve, "_BNB_MAX_NODES", 1)
     calls = _spy_solves(monkeypatch)
     res = _solve(sc, ref, goals)
     assert calls[-2:] == ["bnb", "milp"]
@@ -284,7 +286,7 @@ def test_a_milp_above_the_binary_limit_goes_to_highs(monkeypatch):
     search (here the limit is lowered below Simple's 32 binaries)."""
     sc = paper_scenario("simple")
     ref, goals = bfs_reference(sc, ["g1"])
-    monkeypatch.setattr(milp, "_BNB_MAX_BINARIES", 10)
+    monkeypatch.setattr(milp_solve, "_BNB_MAX_BINARIES", 10)
     calls = _spy_solves(monkeypatch)
     res = _solve(sc, ref, goals)
     assert "bnb" not in calls and calls[0] == "relax" and calls[-1] == "milp"
