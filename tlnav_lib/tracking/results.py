@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..logic.stl import Robustness
+from ..vehicle.trajectory import Trajectory
 
 __all__ = ["TrackingResult", "TrackingSizes", "TrackingTimings"]
 
@@ -88,12 +89,11 @@ class TrackingResult:
 
     Attributes
     ----------
-    t : ndarray, shape (H+1,)
-        Sample times in seconds (``k * dt``).
-    x, y, vx, vy : ndarray, shape (H+1,)
-        Positions (m) and velocities (m/s) of the double integrator at the samples.
-    ax, ay : ndarray, shape (H,)
-        Accelerations (m/s²) held over ``[t_k, t_{k+1})``.
+    trajectory : Trajectory
+        The samples of the double integrator (:class:`~tlnav_lib.vehicle.trajectory.Trajectory`):
+        times ``k * dt`` (s), positions (m), velocities (m/s), and the accelerations (m/s²) held
+        over ``[t_k, t_{k+1})``. The read-only properties ``t, x, y, vx, vy, ax, ay`` and
+        ``positions`` are its arrays.
     reference : ndarray, shape (H+1, 2)
         The reference waypoints ``τ_k`` (m).
     J : float
@@ -142,13 +142,7 @@ class TrackingResult:
         proven within ``mip_gap`` of the optimum; :attr:`lp_gap` bounds how far it is.
     """
 
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    vx: np.ndarray
-    vy: np.ndarray
-    ax: np.ndarray
-    ay: np.ndarray
+    trajectory: Trajectory
     reference: np.ndarray
     J: float
     sum_u1: float
@@ -169,9 +163,44 @@ class TrackingResult:
     preview: bool = False
 
     @property
+    def t(self) -> np.ndarray:
+        """Sample times ``(H+1,)`` in seconds (``trajectory.t``)."""
+        return self.trajectory.t
+
+    @property
+    def x(self) -> np.ndarray:
+        """Sample x positions ``(H+1,)`` in metres (``trajectory.x``)."""
+        return self.trajectory.x
+
+    @property
+    def y(self) -> np.ndarray:
+        """Sample y positions ``(H+1,)`` in metres (``trajectory.y``)."""
+        return self.trajectory.y
+
+    @property
+    def vx(self) -> np.ndarray:
+        """Sample x velocities ``(H+1,)`` in m/s (``trajectory.vx``)."""
+        return self.trajectory.vx
+
+    @property
+    def vy(self) -> np.ndarray:
+        """Sample y velocities ``(H+1,)`` in m/s (``trajectory.vy``)."""
+        return self.trajectory.vy
+
+    @property
+    def ax(self) -> np.ndarray:
+        """x accelerations ``(H,)`` in m/s², held over ``[t_k, t_{k+1})`` (``trajectory.ax``)."""
+        return self.trajectory.ax
+
+    @property
+    def ay(self) -> np.ndarray:
+        """y accelerations ``(H,)`` in m/s², held over ``[t_k, t_{k+1})`` (``trajectory.ay``)."""
+        return self.trajectory.ay
+
+    @property
     def positions(self) -> np.ndarray:
         """Sample positions ``(H+1, 2)`` in metres."""
-        return np.stack([self.x, self.y], axis=1)
+        return self.trajectory.positions
 
     @property
     def lp_gap(self) -> float | None:

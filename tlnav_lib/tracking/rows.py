@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..vehicle.dynamics import zoh_double_integrator
+from ..world.scenario import ControllerSettings
 from .geometry import _ends_in, _Goal, _visit_step
 from .settings import MODES, MilpSettings
 
@@ -97,8 +98,8 @@ class _Builder:
     :meth:`build`.
     """
 
-    def __init__(self, win: _Window, ctrl, settings: MilpSettings, mode: str = "track", width: float = 0.0,
-                 height: float = 0.0, margin: float | None = None):
+    def __init__(self, win: _Window, ctrl: ControllerSettings, settings: MilpSettings, mode: str = "track",
+                 width: float = 0.0, height: float = 0.0, margin: float | None = None):
         if mode not in MODES:
             raise ValueError(f"unknown build mode {mode!r}")
         self.win, self.settings, self.mode = win, settings, mode
@@ -581,7 +582,7 @@ class _Builder:
         self.objective = self.q1 * cp.sum(cp.abs(self.u)) + self.q2 * cp.sum(cp.abs(self.pos - self.win.ref))
 
 
-def _build(win: _Window, ctrl, settings: MilpSettings, mode: str = "track", width: float = 0.0,
+def _build(win: _Window, ctrl: ControllerSettings, settings: MilpSettings, mode: str = "track", width: float = 0.0,
            height: float = 0.0, margin: float | None = None) -> _Built:
     """The cvxpy problem of window ``win`` in ``mode`` (see :data:`MODES` and :class:`_Builder`); with
     ``margin`` (the boxes' shrink, m) its box data move with a Parameter (:meth:`_Builder.numbers`)."""

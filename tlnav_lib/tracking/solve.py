@@ -18,6 +18,7 @@ from cvxpy import settings as cps
 
 from ..errors import ConfigError, SolverError, TimeLimitError, TlnavError
 from ..world.maps import GridMap
+from ..world.scenario import ControllerSettings
 from . import bnb, highs
 from .geometry import _box_str, _fmt
 from .highs import highs_session
@@ -188,13 +189,12 @@ class _Context:
     """What the windows of one round of Algorithm 1 share."""
 
     grid_map: GridMap
-    controller: Any
+    controller: ControllerSettings
     settings: MilpSettings
     shr: np.ndarray | None
     cands: list | None
     chain: np.ndarray | None
     margin: float
-    rho_min: float
     timings: dict
     raw: np.ndarray | None = None  # the obstacle-free boxes before shrinking (B, 4), with shr
     labels: Any = None  # LabelBounds of the whole horizon, or None
@@ -205,6 +205,11 @@ class _Context:
     timing: Any = None  # track(timing=...): extra constraints of a timed spec, or None
     fixed: Any = None  # Tracker.preview: (box per segment, goal binaries or None) to fix, else None
     warm: Any = None  # the same, of the previous solution: the MILP's start where it fits (HiGHS's path: no LP relaxation)
+
+    @property
+    def rho_min(self) -> float:
+        """The controller's ``rho_min`` (m)."""
+        return float(self.controller.rho_min)
 
 
 def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain, infeasible, offset: int,
@@ -506,8 +511,9 @@ def _solve_fixed(ctx: _Context, built: _Built, comp: _Compiled, opts: dict) -> f
     return lp
 
 
-def _diagnose(win: _Window, ctrl, settings: MilpSettings, grid_map: GridMap, rho_min: float) -> str:
+def _diagnose(win: _Window, ctrl: ControllerSettings, settings: MilpSettings, grid_map: GridMap) -> str:
     """Name the constraint the dynamics cannot meet, from an elastic re-solve of window ``win``."""
+    rho_min = float(ctrl.rho_min)
     H = len(win.ref) - 1
     ref, gs = win.ref, win.goals
     limits = (

@@ -16,8 +16,9 @@ import numpy as np
 from ..errors import ConfigError, InfeasibleError, SolveCancelledError
 from ..logic.stl import phi_robustness
 from ..vehicle.dynamics import simulate_inputs
+from ..vehicle.trajectory import Trajectory
 from ..world.maps import Box, GridMap
-from ..world.scenario import controller_settings
+from ..world.scenario import ControllerSettings, controller_settings
 from .corridor import FreeBoxes, free_boxes_along
 from .geometry import (
     _candidates,
@@ -148,11 +149,10 @@ class Tracker:
             As :func:`track`.
         """
         t_all = time.perf_counter()
-        controller = controller_settings(controller)  # checked once, where the settings are made
-        rho_min = float(controller.rho_min)
+        controller = _controller_settings(controller)  # checked once, here at the public entry
         limits = [float(controller.dt), float(controller.u_max), float(controller.v_max)]
         if self.H == 0:
-            return _at_rest(self.grid_map, self.ref, self.start, self.goals, controller, rho_min, t_all)
+            return _at_rest(self.grid_map, self.ref, self.start, self.goals, controller, t_all)
         if tuple(limits) != self._limits:  # the dynamics changed: nothing compiled can be re-used
             self._problems, self._limits = {}, tuple(limits)
         timings = dict(boxes_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0, lp_relaxation_s=0.0, lp_bound_s=0.0)
@@ -162,7 +162,7 @@ class Tracker:
         timings["boxes_s"] += time.perf_counter() - t0
         warm, self._assignment = self._assignment, None
         try:
-            r = self._algorithm_1(controller, rho_min, timings, warm=warm)
+            r = self._algorithm_1(controller, timings, warm=warm)
         except SolveCancelledError:  # a cancelled track is no answer: the last solution's boxes still hold
             self._assignment = warm
             raise
@@ -171,7 +171,7 @@ class Tracker:
             self._assignment = (r.parts[0].box_of_segment.copy(),
                                 None if zg is None else np.round(np.asarray(zg.value, float)))
         lp_bound = self._lp_bound(r, timings)
-        return self._result(r, controller, rho_min, lp_bound, timings, t_all)
+        return self._result(r, controller, lp_bound, timings, t_all)
 
     @property
     def has_solution(self) -> bool:
@@ -204,17 +204,16 @@ class Tracker:
             infeasible fixed LP.
         """
         t_all = time.perf_counter()
-        controller = controller_settings(controller)
+        controller = _controller_settings(controller)
         limits = (float(controller.dt), float(controller.u_max), float(controller.v_max))
         if self._assignment is None or self.H == 0 or limits != self._limits:
             return None
         timings = dict(boxes_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0, lp_relaxation_s=0.0, lp_bound_s=0.0)
-        rho_min = float(controller.rho_min)
         try:
-            r = self._algorithm_1(controller, rho_min, timings, fixed=self._assignment)
+            r = self._algorithm_1(controller, timings, fixed=self._assignment)
         except (_NoPreview, InfeasibleError):
             return None
-        return self._result(r, controller, rho_min, r.lp_bound, timings, t_all, preview=True)
+        return self._result(r, controller, r.lp_bound, timings, t_all, preview=True)
 
     # ---- Algorithm 1 ------------------------------------------------------------------------
     def _corridor(self, margin: float, rho_min: float):
@@ -311,7 +310,7 @@ class Tracker:
                 + ("; ..." if len(moved) > 5 else ""))
         return ch.bounds(steps), note
 
-    def _algorithm_1(self, controller, rho_min: float, timings: dict, fixed=None, warm=None) -> _Rounds:
+    def _algorithm_1(self, controller: ControllerSettings, timings: dict, fixed=None, warm=None) -> _Rounds:
         """Solve, simulate the unicycle, tighten by the violation; at most ``max_rounds`` rounds.
 
         ``fixed``: :meth:`preview`'s binaries to fix (each round solves LPs instead of the MILP).
@@ -319,6 +318,7 @@ class Tracker:
         ``MilpSettings.lp_bound``, the LP relaxation is not solved); a later round starts from the
         round before."""
         s, gm = self.settings, self.grid_map
+        rho_min = float(controller.rho_min)
         extra = 0.0
         warnings: list[str] = []
         rounds = 0
@@ -332,7 +332,7 @@ class Tracker:
                 t0 = time.perf_counter()
                 shr, cands, chain, goals, labels, note = self._corridor(margin, rho_min)
                 timings["boxes_s"] += time.perf_counter() - t0
-            ctx = _Context(gm, controller, s, shr, cands, chain, margin, rho_min, timings,
+            ctx = _Context(gm, controller, s, shr, cands, chain, margin, timings,
                            labels=labels, loop_start=self.loop_start, reuse=self._problems, timing=self.timing,
                            fixed=fixed, raw=self._free.bounds if s.safety and self._free is not None else None, warm=warm)
             if note is not None:
@@ -388,9 +388,10 @@ class Tracker:
         return r.lp_bound
 
     # ---- the result -------------------------------------------------------------------------
-    def _result(self, r: _Rounds, controller, rho_min: float, lp_bound, timings: dict, t_all: float,
+    def _result(self, r: _Rounds, controller: ControllerSettings, lp_bound, timings: dict, t_all: float,
                 preview: bool = False) -> TrackingResult:
         s, gm, ref, H = self.settings, self.grid_map, self.ref, self.H
+        rho_min = float(controller.rho_min)
         X, U, parts = r.X, r.U, r.parts
         pos = X[:, :2]
         q1, q2 = float(controller.q1), float(controller.q2)
@@ -424,13 +425,8 @@ class Tracker:
         timings["milp_s"] = time.perf_counter() - t_all
         dt = float(controller.dt)
         return TrackingResult(
-            t=np.arange(H + 1) * dt,
-            x=X[:, 0].copy(),
-            y=X[:, 1].copy(),
-            vx=X[:, 2].copy(),
-            vy=X[:, 3].copy(),
-            ax=U[:, 0].copy(),
-            ay=U[:, 1].copy(),
+            trajectory=Trajectory(t=np.arange(H + 1) * dt, x=X[:, 0].copy(), y=X[:, 1].copy(), vx=X[:, 2].copy(),
+                                  vy=X[:, 3].copy(), ax=U[:, 0].copy(), ay=U[:, 1].copy()),
             reference=ref.copy(),
             J=q1 * sum_u1 + q2 * err,
             sum_u1=sum_u1,
@@ -457,8 +453,20 @@ def _previewable(settings: MilpSettings, r: _Rounds) -> bool:
     return bool(settings.safety and len(r.parts) == 1 and r.ctx.shr is not None)
 
 
-def _at_rest(grid_map, ref, start, goals, controller, rho_min, t_all) -> TrackingResult:
+def _controller_settings(controller) -> ControllerSettings:
+    """``controller`` as :class:`~tlnav_lib.world.scenario.ControllerSettings`, converted and checked once
+    (:func:`~tlnav_lib.world.scenario.controller_settings`), at the public entries :meth:`Tracker.track`
+    and :meth:`Tracker.preview`; a ConfigError names the type of anything else."""
+    try:
+        return controller_settings(controller)
+    except ConfigError as exc:
+        raise ConfigError(f"the controller must be a ControllerSettings (or have its attributes), "
+                          f"got {type(controller).__name__}: {exc}") from None
+
+
+def _at_rest(grid_map, ref, start, goals, controller: ControllerSettings, t_all) -> TrackingResult:
     """The trajectory of a task already done at the start: one sample, at rest (no solve)."""
+    rho_min = float(controller.rho_min)
     pos = np.asarray(start, float).reshape(1, 2)
     d = float(grid_map.signed_distance(pos)[0])
     if d < rho_min:
@@ -469,7 +477,8 @@ def _at_rest(grid_map, ref, start, goals, controller, rho_min, t_all) -> Trackin
     z = np.zeros(1)
     e = np.zeros((0,))
     return TrackingResult(
-        t=z.copy(), x=pos[:, 0].copy(), y=pos[:, 1].copy(), vx=z.copy(), vy=z.copy(), ax=e, ay=e.copy(),
+        trajectory=Trajectory(t=z.copy(), x=pos[:, 0].copy(), y=pos[:, 1].copy(), vx=z.copy(), vy=z.copy(), ax=e,
+                              ay=e.copy()),
         reference=np.asarray(ref, float).copy(), J=0.0, sum_u1=0.0,
         tracking_error=float(np.abs(pos - ref).sum()), max_tracking_error=float(np.linalg.norm(pos - ref, axis=1).max()),
         rho=phi_robustness(grid_map, pos, goals, rho_min, unicycle_safety=d),

@@ -139,7 +139,7 @@ def _solve_window_once(ctx: _Context, ref, start, v0, goals, terminal, offset):
 
     def infeasible():
         try:
-            msg = _diagnose(win, ctx.controller, settings, ctx.grid_map, ctx.rho_min)
+            msg = _diagnose(win, ctx.controller, settings, ctx.grid_map)
         except _EmptyStep:
             msg = "the tracking MILP is infeasible"
         if offset:
