@@ -52,6 +52,18 @@ goal cannot be reached. If the MILP is still infeasible (the dynamics cannot fol
 in time), an elastic version with slacks on the safety and goal constraints is solved and the step
 needing the largest slack is named. Both raise :class:`~tlnav_lib.errors.InfeasibleError`; a time
 limit without a solution raises :class:`~tlnav_lib.errors.SolverError`.
+
+Modules
+-------
+This module is the entry point, :func:`track`, and re-exports the public names of the modules the
+MILP is written in: :mod:`~tlnav_lib.tracking.settings` (:class:`MilpSettings`,
+:data:`HIGHS_DEFAULTS`, :data:`MODES`), :mod:`~tlnav_lib.tracking.results` (:class:`TrackingResult`,
+:class:`TrackingSizes`, :class:`TrackingTimings`) and :mod:`~tlnav_lib.tracking.tracker`
+(:class:`Tracker`, Algorithm 1's loop). Behind them, private to the stage:
+:mod:`~tlnav_lib.tracking.geometry` (the box chain, candidate boxes, moved label changes),
+:mod:`~tlnav_lib.tracking.rows` (the row builder), :mod:`~tlnav_lib.tracking.solve` (compile, HiGHS,
+branch and bound, warm starts, the previews' fixed binaries, the diagnosis of an infeasible MILP)
+and :mod:`~tlnav_lib.tracking.windows` (one MILP, or receding windows for long horizons).
 """
 
 from __future__ import annotations
@@ -60,6 +72,7 @@ from typing import Callable, Iterable
 
 from ..vehicle.dynamics import simulate_inputs
 from ..world.maps import GridMap
+from ..world.scenario import ControllerSettings
 from .highs import highs_session
 from .results import TrackingResult, TrackingSizes, TrackingTimings
 from .settings import HIGHS_DEFAULTS, MODES, MilpSettings
@@ -75,7 +88,7 @@ def track(
     *,
     goals: Iterable = (),
     start=None,
-    controller,
+    controller: ControllerSettings,
     settings: MilpSettings | None = None,
     regions=None,
     loop_start: int | None = None,
@@ -102,7 +115,9 @@ def track(
     start : (float, float), optional
         Start position (m); default the first waypoint. The vehicle starts at rest.
     controller : ControllerSettings
-        ``dt`` (s), ``u_max`` (m/s²), ``v_max`` (m/s), ``rho_min`` (m), ``q1``, ``q2``.
+        ``dt`` (s), ``u_max`` (m/s²), ``v_max`` (m/s), ``rho_min`` (m), ``q1``, ``q2``. Another object
+        with these attributes is converted once (:func:`~tlnav_lib.world.scenario.controller_settings`,
+        which checks every value); anything else is a :class:`~tlnav_lib.errors.ConfigError`.
     settings : MilpSettings, optional
     regions : mapping of str to Box, optional
         The scenario's named regions: the motion is made *label-preserving* (see

@@ -173,8 +173,8 @@ class MilpSettings:
                 raise ConfigError(f"MilpSettings.{name} must be a non-negative integer, got {v!r}")
 
 
-#: What :class:`_Builder` builds: ``"track"`` the tracking MILP of the paper; ``"elastic"`` the
+#: What :class:`~tlnav_lib.tracking.rows._Builder` builds: ``"track"`` the tracking MILP of the paper; ``"elastic"`` the
 #: same dynamics with slacks on the safe-box and goal constraints (minimising the slacks), to name
 #: the constraint an infeasible MILP cannot meet. The LP relaxation is not a separate build: it is
-#: the compiled MILP solved with integrality dropped (``_Compiled.solve``).
+#: the compiled MILP solved with integrality dropped (``tlnav_lib.tracking.solve._Compiled.solve``).
 MODES = ("track", "elastic")

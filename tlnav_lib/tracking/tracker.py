@@ -130,7 +130,7 @@ class Tracker:
         # (box per segment, goal binaries) of the last track(), for preview()
         self._assignment: tuple[np.ndarray, np.ndarray | None] | None = None
 
-    def track(self, controller) -> TrackingResult:
+    def track(self, controller: ControllerSettings) -> TrackingResult:
         """Track the reference with ``controller``.
 
         Parameters
@@ -178,7 +178,7 @@ class Tracker:
         """Whether the last :meth:`track` solved (so :meth:`preview` has its boxes to fix)."""
         return self._assignment is not None
 
-    def preview(self, controller) -> TrackingResult | None:
+    def preview(self, controller: ControllerSettings) -> TrackingResult | None:
         """A quick safe trajectory for ``controller``: the last :meth:`track`'s boxes, re-optimised.
 
         The binaries of the MILP are fixed to the box assignment of the last solution of
