@@ -35,13 +35,15 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import os
+import sys
 import threading
 
 import numpy as np
 
 from ..errors import SolveCancelledError
 
-__all__ = ["CancelToken", "cancel_scope", "solve_via_data"]
+__all__ = ["CancelToken", "cancel_scope", "solve_via_data", "highs_session"]
 
 _TOKEN: contextvars.ContextVar[CancelToken | None] = contextvars.ContextVar("tlnav_highs_cancel", default=None)
 
@@ -227,3 +229,36 @@ def solve_via_data(solver, data: dict, warm_start: bool, verbose: bool, solver_o
     if solver_cache is not None:
         solver_cache[name] = (h, data, results)
     return results
+
+
+@contextlib.contextmanager
+def highs_session():
+    """Run HiGHS with its native banner silenced and a thread pool sized for this solve.
+
+    HiGHS prints a copyright banner from C++ straight to file descriptor 1 (the library must not
+    print), and its global thread pool keeps the ``threads`` value of the process's first solve
+    (a later solve asking for another count fails), so the pool is reset first. Wrap every
+    HiGHS solve of tlnav (the tracking MILP, the STL MILP, the branch and bound) in it.
+
+    Yields
+    ------
+    None
+        File descriptor 1 goes to ``os.devnull`` inside the block (unchanged where the process has
+        no usable fd 1) and is restored after it.
+    """
+    import highspy
+
+    highspy.Highs.resetGlobalScheduler(True)
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no usable fd 1 (embedded interpreters)
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "continuous_double_integrator", "zoh_double_integrator", "accelerations_from_unicycle",
-    "feedback_linearize", "linear_rollout", "UnicycleTrajectory", "simulate_unicycle",
+    "feedback_linearize", "linear_rollout", "UnicycleTrajectory", "simulate_unicycle", "simulate_inputs",
 ]
 
 
@@ -653,3 +653,31 @@ def simulate_unicycle(ax: ArrayLike, ay: ArrayLike, dt: float, x0: float, y0: fl
         max_deviation=float(deviation.max()), heading_resets=resets, dt=dt, v_eps=float(v_eps),
         timings={"simulate_s": time.perf_counter() - started},
     )
+
+
+def simulate_inputs(X, U, controller, simulator: Callable | None = None):
+    """Simulate the real unicycle under a MILP's accelerations, starting at rest at ``x_0``.
+
+    Solver round-off (``|a| < 1e-7`` m/s²) is dropped first: at rest it would make the vehicle spin
+    in place.
+
+    Parameters
+    ----------
+    X : ndarray, shape (H+1, 4)
+        The MILP's states ``px, py, vx, vy`` (m, m/s); only the start ``X[0, :2]`` is read.
+    U : ndarray, shape (H, 2)
+        Accelerations ``ax, ay`` (m/s²) held over each step.
+    controller : ControllerSettings
+        Gives ``dt`` (s).
+    simulator : callable, optional
+        ``simulator(ax, ay, dt, x0, y0)``; default :func:`simulate_unicycle`.
+
+    Returns
+    -------
+    UnicycleTrajectory
+        (or what ``simulator`` returns).
+    """
+    sim = simulator or simulate_unicycle
+    # Solver round-off (|a| ~ 1e-9) at rest would make the vehicle spin in place: drop it.
+    a = np.where(np.abs(U) < 1e-7, 0.0, U)
+    return sim(a[:, 0], a[:, 1], float(controller.dt), float(X[0, 0]), float(X[0, 1]))
