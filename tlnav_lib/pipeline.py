@@ -722,8 +722,8 @@ def _run_timed(scenario: Scenario, text: str, *, stage: str, ts: TransitionSyste
     from .errors import TimingError
     from .tracking.labels import label_bounds, labels_of
     from .tracking.milp import MilpSettings
-    from .logic.timed import (DEFAULT_MIN_ROBUSTNESS, TimedConstraints, choose_route, parse_timed_spec, timed_signals,
-                        witnesses)
+    from .logic.timed import DEFAULT_MIN_ROBUSTNESS, choose_route, parse_timed_spec, timed_signals, witnesses
+    from .tracking.timed_rows import TimedConstraints
 
     c = scenario.controller
     dt, rho_min = float(c.dt), float(c.rho_min)

@@ -23,7 +23,9 @@ with a tight ``M`` from per-step position bounds (the box reachable from the sta
 world). Conjunctions and disjunctions are linear constraints on continuous ``w ∈ [0, 1]``
 (``w <= z_i``, ``w <= Σ z_i``), so only predicates carry binaries; parts of the formula that must hold
 (the top conjunction, ``G`` below it) are written as hard constraints with no binary at all;
-predicates that always or never hold within the bounds are folded away.
+predicates that always or never hold within the bounds are folded away. The encoder is
+:class:`tlnav_lib.tracking.stl_encoding.StlEncoder`, shared with the tracking MILP's timed rows
+(:mod:`tlnav_lib.tracking.timed_rows`).
 
 The map as STL
 --------------
@@ -45,31 +47,47 @@ from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
 
-from . import highs
-from ..vehicle.dynamics import zoh_double_integrator
 from ..errors import ConfigError, InfeasibleError, SolverError, SpecError
+from ..logic.stl import (
+    Always,
+    And,
+    Arith,
+    Const,
+    Eventually,
+    Implies,
+    Negate,
+    Not,
+    Num,
+    Or,
+    Predicate,
+    Until,
+    Var,
+    box_margin,
+    parse_stl,
+    robustness,
+)
+from ..vehicle.dynamics import simulate_inputs, zoh_double_integrator
+from ..vehicle.trajectory import Trajectory
 from ..world.maps import Box, GridMap
-from .milp import HIGHS_DEFAULTS, _highs_session, _simulate
 from ..world.scenario import DISCRETIZATIONS, STL_MILP_OBJECTIVES
-from ..logic.stl import (Always, And, Arith, Const, Eventually, Implies, Negate, Not, Num, Or, Predicate, Until, Var,
-                  box_margin, parse_stl, robustness)
+from . import highs
+from .highs import highs_session
+from .milp import HIGHS_DEFAULTS
+from .stl_encoding import POSITION_SIGNALS, RowSet, StlEncoder, predicate_rows, row_range
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
     from ..logic.ltl import Formula as LtlFormula
+    from ..logic.stl import Formula
     from ..world.scenario import ControllerSettings, Scenario
-    from ..logic.stl import Formula, _Formula
 
 __all__ = [
     "StlMilpSettings", "StlMilpResult", "synthesize", "synthesize_scenario", "scenario_settings", "scenario_formula",
     "stl_horizon", "ltl_to_stl", "wall_rectangles", "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
 ]
 
-#: Signals of the position (metres).
-POSITION_SIGNALS = ("x", "y")
 #: The objectives and discretisations (the scenario file's contract, :mod:`tlnav_lib.world.scenario`).
 OBJECTIVES = STL_MILP_OBJECTIVES
 
@@ -162,10 +180,10 @@ class StlMilpResult:
         ``q1 Σ‖u_k‖₁`` of the solution (the input part of the tracking MILP's J).
     sum_u1 : float
         ``Σ‖u_k‖₁`` (m/s²).
-    t, x, y, vx, vy : ndarray, shape (H+1,)
-        Samples (s, m, m/s); empty without a solution.
-    ax, ay : ndarray, shape (H,)
-        Accelerations held over each step (m/s²).
+    trajectory : Trajectory
+        The samples ``t, x, y, vx, vy`` (s, m, m/s; shape (H+1,)) and the accelerations ``ax, ay``
+        held over each step (m/s²; shape (H,)); every array empty without a solution. The
+        read-only properties ``t, x, y, vx, vy, ax, ay`` and ``positions`` delegate to it.
     rho : dict
         ``safety``: min distance of the samples to the walls (m; NaN without a map), ``margin``:
         safety − rho_min, ``unicycle_safety``: the same for the simulated unicycle.
@@ -191,13 +209,7 @@ class StlMilpResult:
     robustness_check: float
     J: float
     sum_u1: float
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    vx: np.ndarray
-    vy: np.ndarray
-    ax: np.ndarray
-    ay: np.ndarray
+    trajectory: Trajectory
     rho: dict
     sizes: dict
     timings: dict
@@ -213,16 +225,51 @@ class StlMilpResult:
         return self.status in ("optimal", "time_limit")
 
     @property
+    def t(self) -> np.ndarray:
+        """Sample times ``(H+1,)`` in seconds (of :attr:`trajectory`)."""
+        return self.trajectory.t
+
+    @property
+    def x(self) -> np.ndarray:
+        """Sample x positions ``(H+1,)`` in metres."""
+        return self.trajectory.x
+
+    @property
+    def y(self) -> np.ndarray:
+        """Sample y positions ``(H+1,)`` in metres."""
+        return self.trajectory.y
+
+    @property
+    def vx(self) -> np.ndarray:
+        """Sample x velocities ``(H+1,)`` in m/s."""
+        return self.trajectory.vx
+
+    @property
+    def vy(self) -> np.ndarray:
+        """Sample y velocities ``(H+1,)`` in m/s."""
+        return self.trajectory.vy
+
+    @property
+    def ax(self) -> np.ndarray:
+        """x accelerations ``(H,)`` in m/s², held over each step."""
+        return self.trajectory.ax
+
+    @property
+    def ay(self) -> np.ndarray:
+        """y accelerations ``(H,)`` in m/s², held over each step."""
+        return self.trajectory.ay
+
+    @property
     def positions(self) -> np.ndarray:
         """Sample positions ``(H+1, 2)`` in metres."""
-        return np.stack([self.x, self.y], axis=1)
+        return self.trajectory.positions
 
     def to_json(self) -> dict:
         """Plain JSON-serialisable dictionary in the shape of ``tlnav plan``'s output."""
         num = lambda v: None if v is None or not math.isfinite(float(v)) else float(v)  # noqa: E731
         traj = uni = None
         if self.solved:
-            traj = {k: np.asarray(getattr(self, k), float).tolist() for k in ("t", "x", "y", "vx", "vy", "ax", "ay")}
+            traj = self.trajectory.to_json()
             if self.unicycle is not None:
                 uni = {k: np.asarray(getattr(self.unicycle, k), float).tolist()
                        for k in ("t", "x", "y", "theta", "v", "omega")}
@@ -392,205 +439,8 @@ def _fold(op, a, b):
 
 
 # ---------------------------------------------------------------------------------------------
-# Predicates as linear forms
-# ---------------------------------------------------------------------------------------------
-def _linear(e, regions) -> dict:
-    """``e`` as {signal: coefficient, "": constant}; SpecError if not affine."""
-    if isinstance(e, Num):
-        return {"": float(e.value)}
-    if isinstance(e, Var):
-        return {e.name: 1.0}
-    if isinstance(e, Negate):
-        return {k: -v for k, v in _linear(e.arg, regions).items()}
-    if isinstance(e, Arith):
-        a, b = _linear(e.left, regions), _linear(e.right, regions)
-        if e.op in "+-":
-            s = 1.0 if e.op == "+" else -1.0
-            out = dict(a)
-            for k, v in b.items():
-                out[k] = out.get(k, 0.0) + s * v
-            return out
-        const_a, const_b = set(a) <= {""}, set(b) <= {""}
-        if e.op == "*" and (const_a or const_b):
-            c, other = (a.get("", 0.0), b) if const_a else (b.get("", 0.0), a)
-            return {k: c * v for k, v in other.items()}
-        if e.op == "/" and const_b and b.get("", 0.0) != 0:
-            return {k: v / b[""] for k, v in a.items()}
-    raise SpecError(f"predicate term {e} is not affine in the signals: the STL MILP needs linear predicates")
-
-
-def _rows_of(pred: Predicate, positive: bool, boxes: dict) -> tuple[str, list]:
-    """Rows ``(a_x, a_y, b)`` of a predicate: ("and", rows) means ``min_i a_i·p + b_i``, ("or", rows) max."""
-    lhs, rhs = _linear(pred.lhs, boxes), _linear(pred.rhs, boxes)
-    s = 1.0 if pred.op in (">", ">=") else -1.0
-    if not positive:
-        s = -s
-    lin = {k: s * lhs.get(k, 0.0) - s * rhs.get(k, 0.0) for k in set(lhs) | set(rhs)}
-    unknown = sorted(k for k in lin if k and k not in POSITION_SIGNALS and k not in boxes)
-    if unknown:
-        raise SpecError(f"predicate {pred} reads {', '.join(unknown)}: the STL MILP knows x, y and the regions "
-                        f"{', '.join(sorted(boxes)) or '(none)'}")
-    reg = [k for k in lin if k in boxes and lin[k] != 0]
-    if len(reg) > 1:
-        raise SpecError(f"predicate {pred} combines regions {', '.join(reg)}: use one region per predicate")
-    ax_, ay_, c = lin.get("x", 0.0), lin.get("y", 0.0), lin.get("", 0.0)
-    if not reg:
-        return "and", [(ax_, ay_, c)]
-    k = lin[reg[0]]
-    b = boxes[reg[0]]
-    sides = [(1.0, 0.0, -b.x_min), (-1.0, 0.0, b.x_max), (0.0, 1.0, -b.y_min), (0.0, -1.0, b.y_max)]
-    rows = [(ax_ + k * sx, ay_ + k * sy, c + k * sc) for sx, sy, sc in sides]
-    return ("and" if k > 0 else "or"), rows
-
-
-def _row_range(row, lo, hi) -> tuple[float, float]:
-    """min and max of ``a·p + b`` over the box ``lo <= p <= hi``."""
-    a = np.array(row[:2])
-    mn = row[2] + float(np.sum(np.minimum(a * lo, a * hi)))
-    mx = row[2] + float(np.sum(np.maximum(a * lo, a * hi)))
-    return mn, mx
-
-
-# ---------------------------------------------------------------------------------------------
 # The MILP
 # ---------------------------------------------------------------------------------------------
-class _Rows:
-    """Sparse rows ``Σ coef · var + const >= 0`` over the blocks x (flat, C order), z, w and ρ."""
-
-    def __init__(self):
-        self.r = {"x": [], "z": [], "w": [], "rho": []}
-        self.c = {"x": [], "z": [], "w": [], "rho": []}
-        self.v = {"x": [], "z": [], "w": [], "rho": []}
-        self.const: list[float] = []
-
-    def add(self, terms, const: float) -> None:
-        i = len(self.const)
-        for block, idx, coef in terms:
-            if coef != 0.0:
-                self.r[block].append(i)
-                self.c[block].append(idx)
-                self.v[block].append(coef)
-        self.const.append(float(const))
-
-    def matrix(self, block: str, ncols: int):
-        return sp.csr_matrix((self.v[block], (self.r[block], self.c[block])), shape=(len(self.const), max(ncols, 1)))
-
-
-class _Encoder:
-    """The formula at each sample as constraints on binaries (see the module docstring)."""
-
-    def __init__(self, boxes, lo, hi, rho_lo, rho_hi, rows: _Rows, H: int):
-        self.boxes, self.lo, self.hi = boxes, lo, hi
-        self.rho_lo, self.rho_hi = rho_lo, rho_hi
-        self.rows, self.H = rows, H
-        self.nz = self.nw = 0
-        self.memo: dict = {}
-
-    # literals: True, False, ("z", i) or ("w", i)
-    def _atom_terms(self, row, t):
-        return [("x", 4 * t, row[0]), ("x", 4 * t + 1, row[1]), ("rho", 0, -1.0)]
-
-    def atom(self, kind, rows, t, required):
-        lo, hi = self.lo[t], self.hi[t]
-        ranges = [_row_range(r, lo, hi) for r in rows]
-        if kind == "or":
-            return self.junction("or", [lambda req, r=r: self.atom("and", [r], t, req) for r in rows], required)
-        if any(mx < self.rho_lo for _, mx in ranges):
-            return False
-        live = [(r, mn) for r, (mn, _) in zip(rows, ranges) if mn < self.rho_hi]
-        if not live:
-            return True
-        if required:
-            for r, _ in live:
-                self.rows.add(self._atom_terms(r, t), r[2])
-            return True
-        z = self.nz
-        self.nz += 1
-        for r, mn in live:
-            M = self.rho_hi - mn
-            self.rows.add(self._atom_terms(r, t) + [("z", z, -M)], r[2] + M)
-        return ("z", z)
-
-    def junction(self, kind, makers, required):
-        if kind == "and" and required:
-            for mk in makers:
-                if mk(True) is False:
-                    return False
-            return True
-        lits = []
-        for mk in makers:
-            lit = mk(False)
-            if lit is (kind == "or"):  # True in a disjunction, False in a conjunction decides it
-                return lit
-            if lit is not (kind == "and"):
-                lits.append(lit)
-        if not lits:
-            return kind == "and"
-        if len(lits) == 1 and not required:
-            return lits[0]
-        if kind == "or" and required:
-            if len(lits) == 1:
-                return _require_literal(self, lits[0])
-            self.rows.add([(b, i, 1.0) for b, i in lits], -1.0)
-            return True
-        w = self.nw
-        self.nw += 1
-        if kind == "and":
-            for b, i in lits:
-                self.rows.add([(b, i, 1.0), ("w", w, -1.0)], 0.0)
-        else:
-            self.rows.add([(b, i, 1.0) for b, i in lits] + [("w", w, -1.0)], 0.0)
-        return ("w", w)
-
-    def window(self, t, lo, hi):
-        last = self.H if hi is None else min(t + hi, self.H)
-        return range(t + lo, last + 1)
-
-    def enc(self, f, t, pos=True, required=False):
-        key = (id(f), t, pos, required)
-        if key in self.memo:
-            return self.memo[key]
-        out = self._enc(f, t, pos, required)
-        self.memo[key] = out
-        return out
-
-    def _enc(self, f, t, pos, required):
-        E = self.enc
-        if isinstance(f, Const):
-            return f.value == pos
-        if isinstance(f, Predicate):
-            kind, rows = _rows_of(f, pos, self.boxes)
-            return self.atom(kind, rows, t, required)
-        if isinstance(f, Not):
-            return E(f.arg, t, not pos, required)
-        if isinstance(f, (And, Or, Implies)):
-            left_pos = pos if not isinstance(f, Implies) else not pos  # a -> b is !a | b
-            conjunctive = isinstance(f, And) == pos if not isinstance(f, Implies) else not pos
-            makers = [lambda req: E(f.left, t, left_pos, req), lambda req: E(f.right, t, pos, req)]
-            return self.junction("and" if conjunctive else "or", makers, required)
-        if isinstance(f, (Always, Eventually)):
-            kind = "and" if isinstance(f, Always) == pos else "or"
-            makers = [lambda req, s=s: E(f.arg, s, pos, req) for s in self.window(t, f.lo, f.hi)]
-            return self.junction(kind, makers, required)
-        if isinstance(f, Until):
-            # ρ = max_{t'} min(ψ(t'), min_{t <= t'' < t'} φ(t''))
-            outer, inner = ("or", "and") if pos else ("and", "or")
-
-            def branch(s):
-                return lambda req: self.junction(
-                    inner, [lambda r2: E(f.right, s, pos, r2)] + [lambda r2, q=q: E(f.left, q, pos, r2) for q in range(t, s)], req)
-
-            return self.junction(outer, [branch(s) for s in self.window(t, f.lo, f.hi)], required)
-        raise SpecError(f"not an STL formula: {f!r}")
-
-
-def _require_literal(enc: _Encoder, lit):
-    """A required disjunction with one live literal: that literal must be 1."""
-    b, i = lit
-    enc.rows.add([(b, i, 1.0)], -1.0)
-    return True
-
-
 def _reach(H: int, dt: float, u_max: float, v_max: float) -> np.ndarray:
     """Upper bound (m, per axis) on the distance from a start at rest after k steps, k = 0..H."""
     k = np.arange(H + 1)
@@ -610,7 +460,7 @@ def _dynamics(dt: float, discretization: str):
     return A, B
 
 
-def _walls_rows(rows: _Rows, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0):
+def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0):
     """Per step, wall and side one binary; the points of the step on that side. Returns (#binaries, #hard)."""
     nz = nz0
     for k in range(H):
@@ -626,7 +476,7 @@ def _walls_rows(rows: _Rows, walls, grow, lo, hi, qlo, qhi, H, dt, with_control,
             for sx, sy, c in sides:
                 mins, ok = [], True
                 for plo, phi, _, _ in pts:
-                    mn, mx = _row_range((sx, sy, c), plo, phi)
+                    mn, mx = row_range((sx, sy, c), plo, phi)
                     if mx < 0:
                         ok = False
                         break
@@ -701,18 +551,83 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
         HiGHS failed.
     """
     t_all = time.perf_counter()
-    settings = settings or StlMilpSettings()
+    s = _setup(spec, regions, start, controller, settings or StlMilpSettings(), grid_map, bounds)
+    t0 = time.perf_counter()
+    rows = RowSet()
+    enc = StlEncoder(s.boxes, s.lo, s.hi, s.rho_lo, s.rho_hi, rows, s.H)
+    top = enc.encode(s.formula, 0, True, True)
+    spec_binaries = enc.nz
+    walls: tuple = ()
+    wall_bins = 0
+    if grid_map is not None:
+        walls = wall_rectangles(grid_map)
+        wall_bins = _walls_rows(rows, walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H, s.dt,
+                                s.control_points, enc.nz)
+    if top is False:
+        return _failed("infeasible", s.formula, s.H, walls, spec_binaries, wall_bins, t_all,
+                       ("the spec cannot hold within the horizon from this start (decided before solving)",))
+    prog = _program(s, rows, enc.nz + wall_bins, enc.nw)
+    build_s = time.perf_counter() - t0
+    status, compile_s, solve_s, info, values = _solve_highs(prog.problem, s.settings, prog.nz > 0)
+    timings = dict(build_s=build_s, compile_s=compile_s, solve_s=solve_s, simulate_s=0.0)
+    sm = prog.problem.size_metrics
+    sizes = dict(variables=int(sm.num_scalar_variables), binaries=int(prog.nz),
+                 constraints=int(sm.num_scalar_eq_constr + sm.num_scalar_leq_constr), horizon=s.H,
+                 wall_rectangles=len(walls), wall_binaries=int(wall_bins), spec_binaries=int(spec_binaries))
+    return _result(s, prog, status, info, values, sizes, timings, walls, t_all)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What :func:`synthesize` reads: the formula, the limits and the bounds (m) of every step."""
+
+    formula: Formula
+    boxes: dict
+    settings: StlMilpSettings
+    controller: Any
+    grid_map: GridMap | None
+    H: int
+    dt: float
+    u_max: float
+    v_max: float
+    q1: float
+    rho_min: float
+    start: np.ndarray
+    world: np.ndarray  # (2, 2): lower and upper corner of the allowed positions
+    lo: np.ndarray  # (H+1, 2): per-step position bounds (reachable from the start at rest)
+    hi: np.ndarray
+    qlo: np.ndarray  # (H+1, 2): bounds of the ZOH control points
+    qhi: np.ndarray
+    rho_lo: float
+    rho_hi: float
+
+    @property
+    def control_points(self) -> bool:
+        """Whether the ZOH Bézier control points are kept safe too (the arc, not only the chord)."""
+        return self.settings.continuous_safety and self.settings.discretization == "zoh"
+
+
+def _setup(spec, regions, start, controller, settings: StlMilpSettings, grid_map, bounds) -> _Setup:
+    """Parse, read the controller and bound the positions and the robustness (big-M needs them)."""
     boxes = _boxes(regions)
     dt, u_max, v_max = (float(getattr(controller, n)) for n in ("dt", "u_max", "v_max"))
-    q1 = float(controller.q1)
     rho_min = float(controller.rho_min) if grid_map is not None else 0.0
     H = int(settings.horizon)
     formula = parse_stl(spec, set(boxes) | set(POSITION_SIGNALS), dt=dt) if isinstance(spec, str) else spec
     start = np.asarray(start, float).reshape(2)
-    warnings: list[str] = []
+    world = _world(grid_map, bounds, start, rho_min, settings.tolerance_m)
+    d = _reach(H, dt, u_max, v_max)[:, None]
+    lo = np.maximum(start - d, world[0])
+    hi = np.minimum(start + d, world[1])
+    qlo, qhi = np.maximum(lo - v_max * dt / 2, world[0]), np.minimum(hi + v_max * dt / 2, world[1])
+    rho_lo, rho_hi = _rho_bounds(formula, boxes, world, settings)
+    return _Setup(formula=formula, boxes=boxes, settings=settings, controller=controller, grid_map=grid_map, H=H,
+                  dt=dt, u_max=u_max, v_max=v_max, q1=float(controller.q1), rho_min=rho_min, start=start,
+                  world=world, lo=lo, hi=hi, qlo=qlo, qhi=qhi, rho_lo=rho_lo, rho_hi=rho_hi)
 
-    # world box and per-step position bounds
-    tol = settings.tolerance_m
+
+def _world(grid_map, bounds, start: np.ndarray, rho_min: float, tol: float) -> np.ndarray:
+    """The allowed positions ``[[x_min, y_min], [x_max, y_max]]`` (m); the start must be inside."""
     if grid_map is not None:
         m = rho_min + tol
         world = np.array([[m, m], [grid_map.width - m, grid_map.height - m]])
@@ -728,129 +643,126 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
     if not ((world[0] <= start) & (start <= world[1])).all():
         raise InfeasibleError(f"the start ({start[0]:.2f}, {start[1]:.2f}) is outside the allowed positions "
                               f"[{world[0, 0]:g}, {world[1, 0]:g}] x [{world[0, 1]:g}, {world[1, 1]:g}] m")
-    d = _reach(H, dt, u_max, v_max)[:, None]
-    lo = np.maximum(start - d, world[0])
-    hi = np.minimum(start + d, world[1])
-    qlo, qhi = np.maximum(lo - v_max * dt / 2, world[0]), np.minimum(hi + v_max * dt / 2, world[1])
+    return world
 
-    # robustness range: any predicate's value over the world bounds it
+
+def _rho_bounds(formula, boxes, world: np.ndarray, settings: StlMilpSettings) -> tuple[float, float]:
+    """Bounds on ρ (m): any predicate's value over the world bounds it; fixed with objective ``"input"``."""
     span = []
     stack = [formula]
     while stack:
         g = stack.pop()
         if isinstance(g, Predicate):
             for pos in (True, False):
-                span += [_row_range(r, world[0], world[1])[1] for r in _rows_of(g, pos, boxes)[1]]
+                span += [row_range(r, world[0], world[1])[1] for r in predicate_rows(g, pos, boxes)[1]]
         for name in ("arg", "left", "right"):
             if hasattr(g, name) and not isinstance(getattr(g, name), (Var, Num, Arith, Negate)):
                 stack.append(getattr(g, name))
     r_cap = max(span) if span else 0.0
     if settings.objective == "robustness":
         rho_lo = -r_cap if settings.min_robustness is None else float(settings.min_robustness)
-        rho_hi = max(r_cap, rho_lo)
-    else:
-        assert settings.min_robustness is not None  # StlMilpSettings requires it with objective 'input'
-        rho_lo = rho_hi = float(settings.min_robustness)
+        return rho_lo, max(r_cap, rho_lo)
+    assert settings.min_robustness is not None  # StlMilpSettings requires it with objective 'input'
+    return float(settings.min_robustness), float(settings.min_robustness)
 
-    t0 = time.perf_counter()
-    rows = _Rows()
-    enc = _Encoder(boxes, lo, hi, rho_lo, rho_hi, rows, H)
-    top = enc.enc(formula, 0, True, True)
-    spec_binaries = enc.nz
-    walls: tuple = ()
-    wall_bins = 0
-    ctrl_pts = settings.continuous_safety and settings.discretization == "zoh"
-    if grid_map is not None:
-        walls = wall_rectangles(grid_map)
-        wall_bins = _walls_rows(rows, walls, rho_min + tol, lo, hi, qlo, qhi, H, dt, ctrl_pts, enc.nz)
-    nz, nw = enc.nz + wall_bins, enc.nw
-    if top is False:
-        return _failed("infeasible", formula, H, walls, spec_binaries, wall_bins, t_all,
-                       ("the spec cannot hold within the horizon from this start (decided before solving)",))
 
-    xlb = np.concatenate([lo, np.full((H + 1, 2), -v_max)], axis=1)
-    xub = np.concatenate([hi, np.full((H + 1, 2), v_max)], axis=1)
-    xlb[0] = xub[0] = [start[0], start[1], 0.0, 0.0]
-    if settings.end_at_rest:
+@dataclass(frozen=True)
+class _Program:
+    """The cvxpy problem of :func:`synthesize` and the variables its result reads."""
+
+    problem: cp.Problem
+    x: cp.Variable  # (H+1, 4): px, py, vx, vy
+    u: cp.Variable  # (H, 2): ax, ay
+    rho: cp.Variable | None  # None: ρ fixed to rho_lo (objective "input")
+    nz: int  # binaries: the spec's and the walls'
+
+
+def _program(s: _Setup, rows: RowSet, nz: int, nw: int) -> _Program:
+    """Variables with their bounds, the dynamics, the encoded rows and the objective."""
+    H = s.H
+    xlb = np.concatenate([s.lo, np.full((H + 1, 2), -s.v_max)], axis=1)
+    xub = np.concatenate([s.hi, np.full((H + 1, 2), s.v_max)], axis=1)
+    xlb[0] = xub[0] = [s.start[0], s.start[1], 0.0, 0.0]
+    if s.settings.end_at_rest:
         xlb[H, 2:] = xub[H, 2:] = 0.0
     x = cp.Variable((H + 1, 4), name="x", bounds=[xlb, xub])
-    u = cp.Variable((H, 2), name="u", bounds=[np.full((H, 2), -u_max), np.full((H, 2), u_max)])
+    u = cp.Variable((H, 2), name="u", bounds=[np.full((H, 2), -s.u_max), np.full((H, 2), s.u_max)])
     z = cp.Variable(nz, name="z", boolean=True) if nz else None
     w = cp.Variable(nw, name="w", bounds=[np.zeros(nw), np.ones(nw)]) if nw else None
-    rho = cp.Variable(name="rho", bounds=[rho_lo, rho_hi]) if settings.objective == "robustness" else None
-    A, B = _dynamics(dt, settings.discretization)
+    rho = cp.Variable(name="rho", bounds=[s.rho_lo, s.rho_hi]) if s.settings.objective == "robustness" else None
+    A, B = _dynamics(s.dt, s.settings.discretization)
     cons = [x[1:] == x[:-1] @ A.T + u @ B.T]
-    if ctrl_pts and grid_map is not None:  # the control points stay inside the map too
-        q = x[:-1, 0:2] + (dt / 2) * x[:-1, 2:4]
-        cons += [q >= world[0], q <= world[1]]
+    if s.control_points and s.grid_map is not None:  # the control points stay inside the map too
+        q = x[:-1, 0:2] + (s.dt / 2) * x[:-1, 2:4]
+        cons += [q >= s.world[0], q <= s.world[1]]
     if rows.const:
-        expr = rows.matrix("x", 4 * (H + 1)) @ cp.reshape(x, (4 * (H + 1),), order="C") + np.array(rows.const)
-        if z is not None:
-            expr = expr + rows.matrix("z", nz) @ z
-        if w is not None:
-            expr = expr + rows.matrix("w", nw) @ w
-        rc = np.asarray(rows.matrix("rho", 1).todense()).ravel()
-        if rho is not None:
-            expr = expr + rc * rho
-        else:
-            expr = expr + rc * rho_lo
-        cons.append(expr >= 0)
-    effort = q1 * cp.sum(cp.abs(u))
+        cons.append(_rows_constraint(rows, x, z, w, rho, s.rho_lo, H))
+    effort = s.q1 * cp.sum(cp.abs(u))
     objective: cp.Maximize | cp.Minimize
     if rho is not None:
-        eps = 1e-3 / max(1.0, q1 * 2 * H * u_max)  # tie-break: at most 1 mm of robustness
+        eps = 1e-3 / max(1.0, s.q1 * 2 * H * s.u_max)  # tie-break: at most 1 mm of robustness
         objective = cp.Maximize(rho - eps * effort)
     else:
         objective = cp.Minimize(effort)
-    problem = cp.Problem(objective, cons)
-    build_s = time.perf_counter() - t0
+    return _Program(cp.Problem(objective, cons), x, u, rho, nz)
 
-    status, compile_s, solve_s, info, values = _solve_highs(problem, settings, nz > 0)
-    timings = dict(build_s=build_s, compile_s=compile_s, solve_s=solve_s, simulate_s=0.0)
-    sm = problem.size_metrics
-    sizes = dict(variables=int(sm.num_scalar_variables), binaries=int(nz),
-                 constraints=int(sm.num_scalar_eq_constr + sm.num_scalar_leq_constr), horizon=H,
-                 wall_rectangles=len(walls), wall_binaries=int(wall_bins), spec_binaries=int(spec_binaries))
+
+def _rows_constraint(rows: RowSet, x, z, w, rho, rho_fixed: float, H: int):
+    """The rows of the spec and the walls as one vector constraint ``A_x x + A_z z + A_w w + a ρ + c >= 0``."""
+    expr = rows.matrix("x", 4 * (H + 1)) @ cp.reshape(x, (4 * (H + 1),), order="C") + np.array(rows.const)
+    if z is not None:
+        expr = expr + rows.matrix("z", z.size) @ z
+    if w is not None:
+        expr = expr + rows.matrix("w", w.size) @ w
+    rc = np.asarray(rows.matrix("rho", 1).todense()).ravel()
+    if rho is not None:
+        expr = expr + rc * rho
+    else:
+        expr = expr + rc * rho_fixed
+    return expr >= 0
+
+
+def _result(s: _Setup, prog: _Program, status: str, info, values, sizes: dict, timings: dict, walls: tuple,
+            t_all: float) -> StlMilpResult:
+    """The solution read back, checked (robustness of the samples) and simulated."""
     if values is None:
         timings["total_s"] = time.perf_counter() - t_all
-        return StlMilpResult(status=status, formula=str(formula), robustness=math.nan, robustness_check=math.nan,
-                             J=math.nan, sum_u1=math.nan, t=np.zeros(0), x=np.zeros(0), y=np.zeros(0),
-                             vx=np.zeros(0), vy=np.zeros(0), ax=np.zeros(0), ay=np.zeros(0),
+        return StlMilpResult(status=status, formula=str(s.formula), robustness=math.nan, robustness_check=math.nan,
+                             J=math.nan, sum_u1=math.nan, trajectory=Trajectory.empty(),
                              rho=dict(safety=math.nan, margin=math.nan, unicycle_safety=math.nan),
-                             sizes=sizes, timings=timings, walls=walls, warnings=tuple(warnings))
-    X, U = values[x], values[u]
-    rho_val = float(values[rho]) if rho is not None else rho_lo
+                             sizes=sizes, timings=timings, walls=walls)
+    X, U = values[prog.x], values[prog.u]
+    rho_val = float(values[prog.rho]) if prog.rho is not None else s.rho_lo
     pos = X[:, :2]
-    check = robustness(formula, stl_signals(pos, boxes))
+    check = robustness(s.formula, stl_signals(pos, s.boxes))
     sum_u1 = float(np.abs(U).sum())
     uni, uni_d = None, math.nan
-    if settings.simulate:
+    grid_map = s.grid_map
+    if s.settings.simulate:
         t1 = time.perf_counter()
-        uni = _simulate(X, U, controller)
+        uni = simulate_inputs(X, U, s.controller)
         if uni is not None and grid_map is not None:
             uni_d = float(np.min(grid_map.signed_distance(np.stack([uni.x, uni.y], axis=1))))
         timings["simulate_s"] = time.perf_counter() - t1
     safety = float(np.min(grid_map.signed_distance(pos))) if grid_map is not None else math.nan
-    gap = getattr(info, "mip_gap", None) if nz else 0.0
-    bound = getattr(info, "mip_dual_bound", None) if nz else None
+    gap = getattr(info, "mip_gap", None) if prog.nz else 0.0
+    bound = getattr(info, "mip_dual_bound", None) if prog.nz else None
     timings["total_s"] = time.perf_counter() - t_all
     return StlMilpResult(
-        status=status, formula=str(formula), robustness=rho_val, robustness_check=float(check),
-        J=q1 * sum_u1, sum_u1=sum_u1, t=np.arange(H + 1) * dt,
-        x=X[:, 0].copy(), y=X[:, 1].copy(), vx=X[:, 2].copy(), vy=X[:, 3].copy(), ax=U[:, 0].copy(), ay=U[:, 1].copy(),
-        rho=dict(safety=safety, margin=safety - rho_min, unicycle_safety=uni_d),
+        status=status, formula=str(s.formula), robustness=rho_val, robustness_check=float(check),
+        J=s.q1 * sum_u1, sum_u1=sum_u1, trajectory=Trajectory.from_states(np.arange(s.H + 1) * s.dt, X.copy(), U.copy()),
+        rho=dict(safety=safety, margin=safety - s.rho_min, unicycle_safety=uni_d),
         sizes=sizes, timings=timings, gap=None if gap is None or not math.isfinite(gap) else float(gap),
         mip_bound=None if bound is None or not math.isfinite(bound) else float(bound),
-        unicycle=uni, walls=walls, warnings=tuple(warnings),
+        unicycle=uni, walls=walls,
     )
 
 
 def _failed(status, formula, H, walls, spec_bins, wall_bins, t_all, warnings) -> StlMilpResult:
-    e = np.zeros(0)
     sizes = dict(variables=0, binaries=int(spec_bins + wall_bins), constraints=0, horizon=H, wall_rectangles=len(walls),
                  wall_binaries=int(wall_bins), spec_binaries=int(spec_bins))
     return StlMilpResult(status=status, formula=str(formula), robustness=math.nan, robustness_check=math.nan,
-                         J=math.nan, sum_u1=math.nan, t=e, x=e, y=e, vx=e, vy=e, ax=e, ay=e,
+                         J=math.nan, sum_u1=math.nan, trajectory=Trajectory.empty(),
                          rho=dict(safety=math.nan, margin=math.nan, unicycle_safety=math.nan), sizes=sizes,
                          timings=dict(build_s=0.0, compile_s=0.0, solve_s=0.0, simulate_s=0.0,
                                       total_s=time.perf_counter() - t_all),
@@ -872,7 +784,7 @@ def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     try:
-        with _highs_session():
+        with highs_session():
             raw = highs.solve_via_data(chain.solver, data, False, False, dict(opts))
     except cp.error.SolverError as exc:
         raise SolverError(f"HiGHS failed on the STL MILP: {exc}") from None
@@ -892,7 +804,7 @@ def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
     return "no_solution", compile_s, solve_s, info, None
 
 
-def stl_horizon(formula: _Formula) -> int | None:
+def stl_horizon(formula) -> int | None:
     """Samples after ``t = 0`` that the formula reads (its bounded horizon), None if an operator is unbounded.
 
     ``G[a,b] φ`` and ``F[a,b] φ`` read ``b + horizon(φ)``, ``φ U[a,b] ψ`` ``b + max``; predicates 0.
@@ -929,7 +841,7 @@ def scenario_formula(scenario: Scenario, *, spec: str | LtlFormula | None = None
 
     ``stl`` (text, bounds in seconds), else the LTL ``spec`` (:func:`ltl_to_stl`), else the
     scenario's ``[spec] stl``, else its LTL spec. A timed spec (:func:`tlnav_lib.logic.timed.is_timed`) is
-    read by :func:`tlnav_lib.logic.timed.timed_milp_formula`.
+    read by :func:`tlnav_lib.tracking.timed_rows.timed_milp_formula`.
 
     Parameters
     ----------
@@ -946,7 +858,8 @@ def scenario_formula(scenario: Scenario, *, spec: str | LtlFormula | None = None
     -------
     Formula
     """
-    from ..logic.timed import is_timed, timed_milp_formula
+    from ..logic.timed import is_timed
+    from .timed_rows import timed_milp_formula
 
     names = set(scenario.regions) | set(POSITION_SIGNALS)
     if stl is not None:
