@@ -6,7 +6,7 @@
 
 A timed spec (:mod:`tlnav_lib.logic.timed`) runs the same chain: its reference is the route and the
 schedules :func:`~tlnav_lib.planning.timed_route.choose_route` picks for it, and the MILP gets its
-timed conjuncts as extra rows (:class:`~tlnav_lib.logic.timed.TimedConstraints`); its evidence adds
+timed conjuncts as extra rows (:class:`~tlnav_lib.tracking.timed_rows.TimedConstraints`); its evidence adds
 the robustness of the whole timed spec and a witness per bounded operator.
 
 A :class:`~tlnav_lib.planning.transition_system.TransitionSystem` built once can be passed in again to
@@ -47,7 +47,8 @@ if TYPE_CHECKING:
 
     from .check.spec_check import SpecVerdict
     from .logic.ltl import Formula
-    from .logic.timed import TimedConstraints, TimedSpec
+    from .logic.timed import TimedSpec
+    from .tracking.timed_rows import TimedConstraints
     from .planning.timed_route import RouteChoice, Schedule
     from .tracking.milp import MilpSettings, Tracker, TrackingResult
     from .tracking.stl_milp import StlMilpResult
@@ -604,7 +605,7 @@ def _timed_rows(scenario: Scenario, tm: _Timing, tref: np.ndarray, tlab: np.ndar
                 settings: MilpSettings) -> TimedConstraints:
     """A timed spec's extra rows for the MILP tracking one schedule: its timed conjuncts, with the schedule's
     label bounds (within the map, ``rho_min`` from its edge when safe) to fold predicates and bound big-M."""
-    from .logic.timed import TimedConstraints
+    from .tracking.timed_rows import TimedConstraints
     from .tracking.labels import label_bounds
 
     bounds = label_bounds(tref, regions, tol=settings.tolerance_m * 1e-3, labels=tlab).sample.copy() if regions \

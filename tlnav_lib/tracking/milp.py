@@ -70,10 +70,8 @@ from __future__ import annotations
 
 from typing import Callable, Iterable
 
-from ..vehicle.dynamics import simulate_inputs
 from ..world.maps import GridMap
 from ..world.scenario import ControllerSettings
-from .highs import highs_session
 from .results import TrackingResult, TrackingSizes, TrackingTimings
 from .settings import HIGHS_DEFAULTS, MODES, MilpSettings
 from .tracker import Tracker
@@ -133,7 +131,7 @@ def track(
         == reference[-1]``): the vehicle rests there and comes back to the same point at rest, so the
         motion of the cycle can be repeated forever.
     timing : object, optional
-        Extra constraints of a timed spec (:class:`tlnav_lib.logic.timed.TimedConstraints`): its
+        Extra constraints of a timed spec (:class:`tlnav_lib.tracking.timed_rows.TimedConstraints`): its
         ``constraints(x, offset, relax)`` is added to every MILP built. Timed specs need the whole
         horizon in one MILP (``settings.max_horizon_steps >= len(reference) - 1``).
     simulator : callable, optional
@@ -155,9 +153,3 @@ def track(
     return Tracker(grid_map, reference, goals=goals, start=start, settings=settings, regions=regions,
                    loop_start=loop_start, reference_labels=reference_labels, simulator=simulator,
                    timing=timing).track(controller)
-
-
-# The names stl_milp.py imported from here before highs_session and simulate_inputs became public
-# (kept until it imports them from tracking.highs and vehicle.dynamics).
-_highs_session = highs_session
-_simulate = simulate_inputs

@@ -44,7 +44,7 @@ class _Window:
     there, and the last sample comes back to it), or before the window at ``point`` (the last sample
     comes back to that point). ``shr`` (B, 4) are the shrunk safe boxes and ``cands`` the candidate
     box indices of each segment (None without safety). ``timing`` adds a timed spec's constraints
-    (:class:`tlnav_lib.logic.timed.TimedConstraints`, see :meth:`_Builder.add_timed_spec`).
+    (:class:`tlnav_lib.tracking.timed_rows.TimedConstraints`, see :meth:`_Builder.add_timed_spec`).
     """
 
     ref: np.ndarray
