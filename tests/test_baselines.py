@@ -21,7 +21,7 @@ from tlnav_lib.planning.baselines import (
 )
 from tlnav_lib.errors import NoPlanError
 from tlnav_lib.world.maps import GridMap
-from tlnav_lib.apps.metrics import heading_changes
+from tlnav_lib.check.metrics import heading_changes
 
 
 def dijkstra_oracle(occ, start, goal):

@@ -20,7 +20,7 @@ from nbclient import NotebookClient
 from oracles import brute_force_wall_distance
 from tlnav_lib import data_path, paper_scenario
 from tlnav_lib.apps import reproduce
-from tlnav_lib.apps.metrics import PLANNERS
+from tlnav_lib.apps.evaluate import PLANNERS
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK = ROOT / "notebooks" / "06_figures_and_table1.ipynb"

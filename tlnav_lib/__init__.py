@@ -59,7 +59,7 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
     from .tracking.labels import Goal, LabelBounds, label_bounds
     from .logic.ltl import Formula, atom, is_syntactically_cosafe, parse_ltl, to_nnf
     from .world.maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map, parse_text_map, save_text_map
-    from .apps.metrics import evaluate_planners, table1
+    from .apps.evaluate import evaluate_planners, table1
     from .tracking.milp import MilpSettings, TrackingResult, track
     from .planning.nusmv import parse_trace, run_nusmv, to_smv
     from .pipeline import PipelineResult, run
@@ -113,7 +113,7 @@ _MODULES = {
     "apps.reproduce": ("run_all",),
     "apps.plotting": ("plot_map",),
     "planning.baselines": ("plan_astar", "rrt_star", "RRTStarSettings"),
-    "apps.metrics": ("evaluate_planners", "table1"),
+    "apps.evaluate": ("evaluate_planners", "table1"),
     "apps.playground": ("PlaygroundController", "SpecFeedback"),
 }
 #: name -> module, for names imported on first use.

@@ -756,7 +756,8 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
     from .. import pipeline
     from ..planning.baselines import path_length, plan_astar, rrt_star
     from ..world.maps import load_movingai_map
-    from .metrics import heading_changes, track_baseline
+    from ..check.metrics import heading_changes
+    from .evaluate import track_baseline
     from ..world.scenario import scenario_from_dict
     from ..planning.transition_system import build_transition_system
 

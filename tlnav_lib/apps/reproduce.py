@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Mapping
 
-from . import metrics, plotting
+from . import evaluate, plotting
 from ..world.scenario import figures_path, paper_scenario
 from ..planning.transition_system import build_transition_system
 
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from ..planning.baselines import RRTStarSettings
-    from .metrics import PlannerRun
+    from .evaluate import PlannerRun
     from ..tracking.milp import MilpSettings
     from ..world.scenario import Scenario
     from ..planning.transition_system import TransitionSystem
@@ -67,7 +67,7 @@ class ReproduceResult:
     Attributes
     ----------
     table : pandas.DataFrame
-        Table 1 (:func:`tlnav_lib.apps.metrics.table1`).
+        Table 1 (:func:`tlnav_lib.apps.evaluate.table1`).
     runs : dict
         ``{map: {planner: PlannerRun}}``.
     replanning : pandas.DataFrame
@@ -168,7 +168,7 @@ def table1_display(table: pd.DataFrame, times: bool = True) -> pd.DataFrame:
     Parameters
     ----------
     table : pandas.DataFrame
-        Table 1 as :func:`tlnav_lib.apps.metrics.table1` returns it (index (map, planner)).
+        Table 1 as :func:`tlnav_lib.apps.evaluate.table1` returns it (index (map, planner)).
     times : bool
         Include our measured seconds (``T s (ours)``, ``T plan s``, ``T track s``).
 
@@ -212,7 +212,7 @@ def explain_timings(table: pd.DataFrame, replanning: pd.DataFrame | None, timing
     Parameters
     ----------
     table : pandas.DataFrame
-        Table 1 (:func:`tlnav_lib.apps.metrics.table1`).
+        Table 1 (:func:`tlnav_lib.apps.evaluate.table1`).
     replanning : pandas.DataFrame or None
         :func:`replanning_benchmark`'s result; None leaves the re-planning times out.
     timings : dict of str to float, optional
@@ -299,7 +299,7 @@ def explain_differences(table: pd.DataFrame, runs: Mapping[str, Mapping[str, Pla
     Parameters
     ----------
     table : pandas.DataFrame
-        Table 1 (:func:`tlnav_lib.apps.metrics.table1`).
+        Table 1 (:func:`tlnav_lib.apps.evaluate.table1`).
     runs : dict
         ``{map: {planner: PlannerRun}}`` (:attr:`ReproduceResult.runs`); the numbers quoted are
         read from ``table``.
@@ -407,7 +407,7 @@ def run_all(out_dir: str | Path | None = None, progress: Callable[[str], None] |
                 step(f"{key}: {done[-1]} done")
             done.append(next(names))
 
-        runs[key] = metrics.evaluate_planners(sc, key, ts=systems[key], milp_settings=milp_settings,
+        runs[key] = evaluate.evaluate_planners(sc, key, ts=systems[key], milp_settings=milp_settings,
                                               rrt_settings=rrt_settings, progress=note)
         step(f"{key}: {done[-1]} done")
         timings[f"{key}_s"] = time.perf_counter() - t0
@@ -435,7 +435,7 @@ def run_all(out_dir: str | Path | None = None, progress: Callable[[str], None] |
     timings["figures_s"] = time.perf_counter() - t0
     step("figures written")
 
-    table = metrics.table1(runs)
+    table = evaluate.table1(runs)
     csv = {"float_format": f"%.{CSV_DECIMALS}f", "lineterminator": "\n"}
     table.drop(columns=list(TIME_COLUMNS)).to_csv(out / "table1.csv", **csv)
     disp = table1_display(table, times=False)

@@ -10,7 +10,8 @@ For each planner the path whose numbers are reported is:
 ρ is ``min_k d(p_k)``, the smallest distance (m) of the path's samples to the walls of the
 **non-inflated** map: the ``safety`` of the :class:`~tlnav_lib.logic.stl.Robustness` that the MILP (or,
 for ``"LTL"``, :func:`tlnav_lib.pipeline.run`) measured; T is planning + tracking time (s);
-J the MILP cost ``q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁``.
+J the MILP cost ``q1 Σ‖u‖₁ + q2 Σ‖y − τ‖₁``. The heading changes are counted by
+:func:`tlnav_lib.check.metrics.heading_changes`.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Callable, TYPE_CHECKING
 import numpy as np
 
 from .. import pipeline
+from ..check.metrics import heading_changes
 from ..planning.baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
 from ..tracking.labels import Goal
 from ..world.scenario import data_path
@@ -36,55 +38,10 @@ if TYPE_CHECKING:
     from ..logic.stl import Robustness
     from ..planning.transition_system import TransitionSystem
 
-__all__ = [
-    "PLANNERS", "HEADING_TOL_DEG", "heading_changes", "total_turning", "PlannerRun", "track_baseline",
-    "evaluate_planners", "table1",
-]
+__all__ = ["PLANNERS", "PlannerRun", "track_baseline", "evaluate_planners", "table1"]
 
 #: Row order of Table 1 (the paper's).
 PLANNERS = ("RRT*", "A*", "LTL + MILP", "LTL")
-
-#: Turns smaller than this (degrees) do not count as heading changes.
-HEADING_TOL_DEG = 1.0
-
-
-def heading_changes(path: ArrayLike, tol_deg: float = HEADING_TOL_DEG) -> int:
-    """Number of vertices of the polyline where the heading turns by more than ``tol_deg`` degrees.
-
-    Zero-length steps (the vehicle standing still) are skipped.
-
-    Parameters
-    ----------
-    path : array_like, shape (N, 2)
-        Positions in metres.
-    tol_deg : float
-        Smallest turn that counts, degrees (:data:`HEADING_TOL_DEG`).
-    """
-    return int((_turns(path) > math.radians(tol_deg)).sum())
-
-
-def total_turning(path: ArrayLike) -> float:
-    """Sum of the absolute heading changes along the polyline, radians.
-
-    Parameters
-    ----------
-    path : array_like, shape (N, 2)
-        Positions in metres.
-    """
-    return float(_turns(path).sum())
-
-
-def _turns(path) -> np.ndarray:
-    """Absolute heading change (radians, in [0, pi]) at each vertex of the polyline, repeated
-    points skipped."""
-    p = np.asarray(path, dtype=float).reshape(-1, 2)
-    d = np.diff(p, axis=0)
-    d = d[np.linalg.norm(d, axis=1) > 1e-9]
-    if len(d) < 2:
-        return np.zeros(0)
-    h = np.arctan2(d[:, 1], d[:, 0])
-    return np.abs((np.diff(h) + math.pi) % (2 * math.pi) - math.pi)
-
 
 @dataclass(frozen=True)
 class PlannerRun:
@@ -112,8 +69,9 @@ class PlannerRun:
     length : float
         Length of ``path`` in metres.
     heading_changes : int
-        Number of heading changes of ``path`` (turns above :data:`HEADING_TOL_DEG`, the function
-        :func:`heading_changes`); the paper's "smoothness" column. ``smoothness`` is kept as an
+        Number of heading changes of ``path`` (turns above
+        :data:`~tlnav_lib.check.metrics.HEADING_TOL_DEG`, the function
+        :func:`~tlnav_lib.check.metrics.heading_changes`); the paper's "smoothness" column. ``smoothness`` is kept as an
         alias.
     tracking : TrackingResult or None
     details : dict
