@@ -56,7 +56,8 @@ if TYPE_CHECKING:
     from matplotlib.image import AxesImage
 
     from ..world.maps import Box, GridMap
-    from .playground import PlanJob, _Cancellable
+    from .playground import PlanJob
+    from .playground_jobs import _Cancellable
 
 #: A mouse stroke while the button is down: (mode, first point, last point, cells changed so far).
 _Drag = tuple[str, tuple[float, float], tuple[float, float], int]
