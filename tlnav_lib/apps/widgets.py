@@ -14,25 +14,22 @@ is shown as a PNG image widget and the mouse handlers can be called directly
 (:meth:`PlaygroundApp.on_press` / ``on_motion`` / ``on_release`` take matplotlib-like events).
 
 Every widget carries a CSS class ``tlnav-<name>`` so browser tests can find it.
+
+The figure is drawn by :class:`~tlnav_lib.apps.widgets_figure.FigureView` (the app's base class)
+and the HTML pieces come from :mod:`tlnav_lib.apps.widgets_html`; both are re-exported here.
 """
 
 from __future__ import annotations
 
 import html
-import io
-import math
-import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable
 
-import matplotlib
-import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle
 
-from ..tracking.highs import CancelToken, cancel_scope
 from ..errors import SolveCancelledError, TlnavError
-from .plotting import mark_time_windows
+from ..tracking.highs import CancelToken, cancel_scope
+from ..world.scenario import figures_path
 from .playground import (
     STAGE_LABELS,
     Debouncer,
@@ -41,26 +38,24 @@ from .playground import (
     PlaygroundResult,
     Status,
     display_path,
-    format_number,
     guess_map_kind,
     result_details,
-    result_summary,
 )
-from ..world.scenario import figures_path
+from .widgets_figure import FigureView, _interactive_backend
+from .widgets_html import _CSS, STATUS_COLORS, metrics_html, result_html, status_html
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
 
-    from matplotlib.artist import Artist
-    from matplotlib.backend_bases import DrawEvent, MouseEvent, RendererBase
-    from matplotlib.image import AxesImage
+    from matplotlib.backend_bases import MouseEvent
 
-    from ..world.maps import Box, GridMap
     from .playground import PlanJob
     from .playground_jobs import _Cancellable
 
+
 #: A mouse stroke while the button is down: (mode, first point, last point, cells changed so far).
 _Drag = tuple[str, tuple[float, float], tuple[float, float], int]
+
 
 #: Slider ranges: name -> (label, min, max, step).
 SLIDERS = {
@@ -74,109 +69,6 @@ SLIDERS = {
 MODES = ("paint", "erase", "start", "region")
 MAP_CHOICES = (("Simple (paper, Example A)", "simple"), ("Complex (paper, Example B)", "complex"),
                ("Empty grid", "empty"))
-#: Colours of the status kinds.
-STATUS_COLORS = {"info": "#333", "busy": "#a60", "ok": "#070", "warning": "#a60", "error": "#b00"}
-
-# The spinner shows only for plans longer than 0.3 s (a delayed fade-in); the upload button's
-# label is drawn by CSS because ipywidgets always appends the file count "(1)" to it.
-_CSS = """<style>
-.tlnav-spinner{display:inline-block;width:11px;height:11px;margin-right:6px;vertical-align:-1px;
-  border:2px solid #a60;border-right-color:transparent;border-radius:50%;opacity:0;
-  animation:tlnav-spin .8s linear infinite,tlnav-show 0s .3s forwards}
-@keyframes tlnav-spin{to{transform:rotate(360deg)}}
-@keyframes tlnav-show{to{opacity:1}}
-.tlnav-busy-text{opacity:0;animation:tlnav-show 0s .3s forwards;color:#a60;font-size:12px}
-.tlnav-upload{font-size:0 !important}
-.tlnav-upload i{font-size:var(--jp-widgets-font-size,13px)}
-.tlnav-upload::after{content:"Upload map";font-size:var(--jp-widgets-font-size,13px);margin-left:4px}
-.tlnav-stale-badge{background:#fff3cd;border:1px solid #e0b84c;color:#6b4e00;padding:2px 8px;
-  border-radius:4px;display:inline-block}
-.tlnav-result-stale{opacity:.45}
-.tlnav-metrics-table td{padding:1px 6px;line-height:1.35}
-.tlnav-pass{color:#070} .tlnav-fail{color:#b00}
-</style>"""
-
-
-def _interactive_backend() -> bool:
-    """Whether figures made with pyplot are ipympl canvases (``%matplotlib widget``)."""
-    return "ipympl" in matplotlib.get_backend().lower() or "widget" in matplotlib.get_backend().lower()
-
-
-def status_html(status: Status) -> str:
-    """The status line as HTML (class ``tlnav-status-<kind>``; a spinner while busy).
-
-    Parameters
-    ----------
-    status : Status
-        The controller's status line (:class:`~tlnav_lib.apps.playground.Status`); its text is
-        escaped, and shown preformatted when it has several lines (a caret under a spec error).
-    """
-    color = STATUS_COLORS.get(status.kind, "#333")
-    body = html.escape(status.text)
-    if "\n" in status.text:
-        body = f"<pre style='margin:0;color:{color};white-space:pre-wrap'>{body}</pre>"
-    spin = "<span class='tlnav-spinner'></span>" if status.kind == "busy" else ""
-    return f"<span class='tlnav-status-{status.kind}' style='color:{color}'>{spin}{body}</span>"
-
-
-def metrics_html(rows: Iterable[tuple] | dict[str, object], columns: int = 2) -> str:
-    """A compact HTML table of ``rows``: ``(name, text)`` or ``(name, text, kind)``, or a dict.
-
-    Parameters
-    ----------
-    rows : sequence of tuple or dict
-        ``(name, text)`` or ``(name, text, kind)`` rows, kind ``"ok"`` or ``"fail"`` colouring
-        the value (as :func:`~tlnav_lib.apps.playground.result_summary` returns them); or a dict
-        ``{name: value}``, numbers shown with :func:`~tlnav_lib.apps.playground.format_number`.
-    columns : int, optional
-        Name/value column pairs side by side (default 2); the rows fill them column by column.
-    """
-    items = [(k, format_number(v) if not isinstance(v, str) else v) for k, v in rows.items()] \
-        if isinstance(rows, dict) else list(rows)
-    n = -(-len(items) // columns) if items else 0
-    trs = []
-    for r in range(n):
-        tds = []
-        for c in range(columns):
-            k = c * n + r
-            if k < len(items):
-                name, text, *kind = items[k]
-                cls = {"ok": " class='tlnav-pass'", "fail": " class='tlnav-fail'"}.get(kind[0] if kind else "", "")
-                tds.append(f"<td>{html.escape(name)}</td>"
-                           f"<td style='padding-right:22px'><b{cls}>{html.escape(text)}</b></td>")
-        trs.append("<tr>" + "".join(tds) + "</tr>")
-    return (f"<table class='tlnav-metrics-table' style='font-size:12px;border-collapse:collapse'>"
-            f"{''.join(trs)}</table>")
-
-
-def result_html(result: PlaygroundResult | None, stale: bool = False) -> str:
-    """The result panel: what a researcher reads first, then the pipeline's warnings.
-
-    Parameters
-    ----------
-    result : PlaygroundResult or None
-        The result shown; None gives "no plan yet".
-    stale : bool, optional
-        Mark the panel out of date (CSS class ``tlnav-result-stale``: dimmed); default False.
-    """
-    if result is None:
-        return "<i>no plan yet: press Plan</i>"
-    out = metrics_html(result_summary(result), columns=2)
-    if result.warnings:
-        items = "".join(f"<li>{html.escape(w)}</li>" for w in result.warnings)
-        out += (f"<div style='font-size:12px;color:#a60;margin-top:2px'>warnings:"
-                f"<ul style='margin:0;padding-left:18px'>{items}</ul></div>")
-    cls = "tlnav-result tlnav-result-stale" if stale else "tlnav-result"
-    return f"<div class='{cls}'>{out}</div>"
-
-
-def _nice_top(value: float) -> float:
-    """``value`` rounded up to a quarter of its decade (2.3 -> 2.5, 37 -> 37.5): an axis top that
-    a re-plan with a slightly different maximum keeps."""
-    if not value > 0:
-        return 1.0
-    step = 10.0 ** math.floor(math.log10(value)) / 4
-    return math.ceil(value / step - 1e-9) * step
 
 
 class _OwnerThread:
@@ -197,6 +89,7 @@ class _OwnerThread:
         import threading
 
         self.ident = threading.get_ident()
+        self.loop: asyncio.AbstractEventLoop | None
         try:
             self.loop = asyncio.get_running_loop()
         except RuntimeError:
@@ -219,7 +112,7 @@ class _OwnerThread:
         return on_owner
 
 
-class PlaygroundApp:
+class PlaygroundApp(FigureView):
     """The playground: map editor, spec box, settings, Plan button, figure and result panel.
 
     Parameters
@@ -277,12 +170,31 @@ class PlaygroundApp:
                  replan_delay_s: float = 0.05, interrupt: bool = True, stale_delay_s: float = 1.0) -> None:
         import ipywidgets as W
 
+        self._init_state(controller, stage, out_dir, debounce_s, call_later, background, post, replan_delay_s,
+                         interrupt, stale_delay_s)
+        self._build_map_panel(W)
+        self._build_edit_panel(W)
+        self._build_spec_panel(W)
+        self._build_sliders(W)
+        self._build_plan_panel(W)
+        self._build_result_panel(W)
+        self._build_export_panel(W)
+        self._build_figure(W)
+        self._tag_widgets()
+        self._build_layout(W)
+        self._sync_from_controller()
+
+    def _init_state(self, controller: PlaygroundController | None, stage: str, out_dir: str | Path | None,
+                    debounce_s: float, call_later: Callable[[float, Callable[[], None]], _Cancellable] | None,
+                    background: bool | None, post: Callable[[Callable[[], object]], object] | None,
+                    replan_delay_s: float, interrupt: bool, stale_delay_s: float) -> None:
+        """The controller, the debouncers and the plan bookkeeping (the constructor's arguments)."""
         self._owner = _OwnerThread()
         self.ctl = controller if controller is not None else PlaygroundController()
         self.ctl.set_stage(stage)
         self.out_dir = Path(out_dir) if out_dir is not None else figures_path().parent / "playground"
         self._drag: _Drag | None = None  # while the button is down
-        self._map_image: AxesImage | None = None  # the artists are made by _init_artists on the first redraw
+        self._map_image = None  # the artists are made by _init_artists on the first redraw
         self._syncing = False
         self.busy = False
         self.spec_debounce = Debouncer(debounce_s, call_later)
@@ -301,7 +213,8 @@ class PlaygroundApp:
         self.previews_shown = 0
         self.last_feedback = self.ctl.spec_feedback
 
-        # -- map choice and upload ------------------------------------------------------------
+    def _build_map_panel(self, W: Any) -> None:
+        """Map choice, empty-grid size, reload and upload."""
         self.map_choice = W.Dropdown(options=MAP_CHOICES, value="simple", description="Map",
                                      style={"description_width": "34px"}, layout=W.Layout(width="290px"))
         small = {"description_width": "22px"}
@@ -318,7 +231,8 @@ class PlaygroundApp:
         self.load_button.on_click(self._owned(lambda _: self._load_choice()))
         self.upload.observe(self._owned(lambda ch: self._load_upload()), names="value")
 
-        # -- editing ------------------------------------------------------------------------
+    def _build_edit_panel(self, W: Any) -> None:
+        """Mouse mode, region name and region removal."""
         # labels as separate widgets: a ToggleButtons' own description sits on a row of its own
         self.mode = W.ToggleButtons(options=MODES, value="paint",
                                     style={"button_width": "62px"}, layout=W.Layout(width="auto"),
@@ -332,14 +246,16 @@ class PlaygroundApp:
                                              layout=W.Layout(width="90px"), tooltip="delete the chosen region")
         self.region_remove_button.on_click(self._owned(lambda _: self._remove_region()))
 
-        # -- spec ---------------------------------------------------------------------------
+    def _build_spec_panel(self, W: Any) -> None:
+        """The spec box and its feedback."""
         self.spec_text = W.Textarea(value=self.ctl.spec, description="LTL spec",
                                     continuous_update=True, layout=W.Layout(width="620px", height="48px"))
         # a fixed height, so a multi-line error does not push the settings down while typing
         self.spec_feedback = W.HTML(layout=W.Layout(height="5.4em", overflow="auto", width="720px"))
         self.spec_text.observe(self._owned(lambda ch: self._spec_typed()), names="value")
 
-        # -- settings -----------------------------------------------------------------------
+    def _build_sliders(self, W: Any) -> None:
+        """One slider per setting of :data:`SLIDERS`."""
         self.sliders = {}
         for name, (label, lo, hi, step) in SLIDERS.items():
             v = min(max(self.ctl.get_param(name), lo), hi)
@@ -349,6 +265,9 @@ class PlaygroundApp:
             sl.add_class(f"tlnav-{name}")
             sl.observe(self._owned(lambda ch, name=name: self._param_changed(name, ch["new"])), names="value")
             self.sliders[name] = sl
+
+    def _build_plan_panel(self, W: Any) -> None:
+        """Stage, Plan button, automatic re-plan, status line, spinner and stale badge."""
         self.stage = W.ToggleButtons(options=tuple((v, k) for k, v in STAGE_LABELS.items()), value=self.ctl.stage,
                                      style={"button_width": "96px"}, layout=W.Layout(width="auto"))
         self.stage.observe(self._owned(lambda ch: self._stage_changed()), names="value")
@@ -360,13 +279,17 @@ class PlaygroundApp:
         self.status = W.HTML()
         self.busy_indicator = W.HTML(layout=W.Layout(width="150px"))
         self.stale_badge = W.HTML()
+
+    def _build_result_panel(self, W: Any) -> None:
+        """The result table and the details fold-out."""
         self.metrics = W.HTML()
         self.details_html = W.HTML()
         self.details = W.Accordion(children=[self.details_html], layout=W.Layout(width="720px"))
         self.details.set_title(0, "details: sizes and stage times")
         self.details.selected_index = None
 
-        # -- export -------------------------------------------------------------------------
+    def _build_export_panel(self, W: Any) -> None:
+        """File name and the save buttons."""
         self.save_name = W.Text(value="my_scenario", description="File name",
                                 style={"description_width": "initial"}, layout=W.Layout(width="220px"))
         self.save_toml_button = W.Button(description="Save TOML", icon="save")
@@ -376,50 +299,13 @@ class PlaygroundApp:
         self.save_smv_button.on_click(self._owned(lambda _: self.save_smv()))
         self.save_fig_button.on_click(self._owned(lambda _: self.save_figure()))
 
-        # -- figure -------------------------------------------------------------------------
+    def _build_figure(self, W: Any) -> None:
+        """The figure: the map and the robustness plot, on ipympl's canvas or as a PNG image widget."""
         # ipympl's Canvas (an ipywidget and a FigureCanvas; ipympl ships no type information) or
         # matplotlib's FigureCanvasAgg, whose PNG goes into an ipywidgets Image
-        self.canvas: Any
-        self.figure_widget: Any
         self.interactive = _interactive_backend()
         if self.interactive:
-            import matplotlib.pyplot as plt
-
-            with plt.ioff():
-                self.figure = plt.figure(figsize=(8.6, 4.0))
-            # The app sends (or asks for) every frame itself; see _settle. The figure leaves
-            # pyplot's list (as ipympl's own show() does outside interactive mode): IPython's
-            # post_execute hook, run after every widget message on that message's thread, would
-            # otherwise find it stale while this app's thread is drawing and ask for a full render.
-            self.figure.stale_callback = None
-            from matplotlib._pylab_helpers import Gcf
-
-            manager = self.figure.canvas.manager
-            if manager is not None:
-                Gcf.figs.pop(int(manager.num), None)
-                cid = getattr(manager, "_cidgcf", None)
-                if cid is not None:  # a click would make it pyplot's active figure again
-                    self.figure.canvas.mpl_disconnect(cid)
-            self.canvas = self.figure.canvas
-            self.canvas.header_visible = False
-            self.canvas.toolbar_visible = False
-            self.canvas.footer_visible = False
-            self.canvas.resizable = False
-            self.canvas.capture_scroll = False
-            self.figure_widget = self.canvas
-            for ev, fn in (("button_press_event", self.on_press), ("motion_notify_event", self.on_motion),
-                           ("button_release_event", self.on_release)):
-                self.canvas.mpl_connect(ev, fn)
-            # The front end's canvas messages (mouse events, and "draw" after draw_idle: a full render)
-            # are handled on the app's thread too, never beside a frame it is drawing.
-            for comm in (self.canvas, getattr(self.canvas, "toolbar", None)):
-                if comm is not None and hasattr(comm, "on_msg") and hasattr(self.canvas, "_handle_message"):
-                    comm.on_msg(self.canvas._handle_message, remove=True)
-                    comm.on_msg(self._owned(self.canvas._handle_message))
-            drag_id = getattr(getattr(self.canvas, "toolbar", None), "_id_drag", None)
-            if drag_id is not None:
-                # the toolbar is hidden: its coordinate read-out would send one more message per mouse move
-                self.canvas.mpl_disconnect(drag_id)
+            self._build_ipympl_canvas()
         else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -432,6 +318,48 @@ class PlaygroundApp:
         self.ax_rho = self.figure.add_subplot(gs[1])
         self.figure.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.92)
 
+    def _build_ipympl_canvas(self) -> None:
+        """The interactive canvas (``%matplotlib widget``): mouse events, and its messages on the app's thread."""
+        import matplotlib.pyplot as plt
+
+        with plt.ioff():
+            self.figure = plt.figure(figsize=(8.6, 4.0))
+        # The app sends (or asks for) every frame itself; see _settle. The figure leaves
+        # pyplot's list (as ipympl's own show() does outside interactive mode): IPython's
+        # post_execute hook, run after every widget message on that message's thread, would
+        # otherwise find it stale while this app's thread is drawing and ask for a full render.
+        self.figure.stale_callback = None
+        from matplotlib._pylab_helpers import Gcf
+
+        manager = self.figure.canvas.manager
+        if manager is not None:
+            Gcf.figs.pop(int(manager.num), None)
+            cid = getattr(manager, "_cidgcf", None)
+            if cid is not None:  # a click would make it pyplot's active figure again
+                self.figure.canvas.mpl_disconnect(cid)
+        self.canvas = self.figure.canvas
+        self.canvas.header_visible = False
+        self.canvas.toolbar_visible = False
+        self.canvas.footer_visible = False
+        self.canvas.resizable = False
+        self.canvas.capture_scroll = False
+        self.figure_widget = self.canvas
+        for ev, fn in (("button_press_event", self.on_press), ("motion_notify_event", self.on_motion),
+                       ("button_release_event", self.on_release)):
+            self.canvas.mpl_connect(ev, fn)
+        # The front end's canvas messages (mouse events, and "draw" after draw_idle: a full render)
+        # are handled on the app's thread too, never beside a frame it is drawing.
+        for comm in (self.canvas, getattr(self.canvas, "toolbar", None)):
+            if comm is not None and hasattr(comm, "on_msg") and hasattr(self.canvas, "_handle_message"):
+                comm.on_msg(self.canvas._handle_message, remove=True)
+                comm.on_msg(self._owned(self.canvas._handle_message))
+        drag_id = getattr(getattr(self.canvas, "toolbar", None), "_id_drag", None)
+        if drag_id is not None:
+            # the toolbar is hidden: its coordinate read-out would send one more message per mouse move
+            self.canvas.mpl_disconnect(drag_id)
+
+    def _tag_widgets(self) -> None:
+        """A CSS class ``tlnav-<name>`` on every widget (for browser tests)."""
         for w, cls in ((self.plan_button, "plan"), (self.status, "status"), (self.metrics, "metrics"),
                        (self.spec_text, "spec"), (self.spec_feedback, "spec-feedback"), (self.mode, "mode"),
                        (self.map_choice, "map"), (self.load_button, "load"), (self.stage, "stage"),
@@ -440,6 +368,8 @@ class PlaygroundApp:
                        (self.empty_nx, "nx"), (self.empty_ny, "ny"), (self.busy_indicator, "busy")):
             w.add_class(f"tlnav-{cls}")
 
+    def _build_layout(self, W: Any) -> None:
+        """The whole app as one widget (:attr:`widget`)."""
         row = W.HBox
         self.widget = W.VBox([
             W.HTML(_CSS),
@@ -459,7 +389,6 @@ class PlaygroundApp:
             row([self.save_name, self.save_toml_button, self.save_smv_button, self.save_fig_button]),
         ])
         self.widget.add_class("tlnav-playground")
-        self._sync_from_controller()
 
     def _auto_replan_toggled(self, change: dict) -> None:
         if change["new"]:
@@ -896,386 +825,6 @@ class PlaygroundApp:
         self._recheck_spec()
         self._after_edit()
 
-    # -- drawing --------------------------------------------------------------------------------
-    #: Seconds between two picture updates during a stroke (the stroke's end always redraws).
-    STROKE_FRAME_S = 0.1
-
-    def _map_picture(self) -> np.ndarray:
-        """The map as the image shows it: 1 wall, 0.5 inflation, 0 free; shape (ny, nx)."""
-        gm = self.ctl.grid_map
-        if self.ctl.inflate_radius <= 0:
-            return gm.occupied.T.astype(float)
-        return np.where(gm.occupied.T, 1.0, np.where(self.ctl.inflated_map.occupied.T, 0.5, 0.0))
-
-    def _init_artists(self) -> None:
-        """Create every artist once; :meth:`redraw` only updates them (no ``ax.clear()`` per plan)."""
-        from matplotlib.colors import ListedColormap
-
-        ax, r = self.ax_map, self.ax_rho
-        gm = self.ctl.grid_map
-        self._map_image = ax.imshow(np.zeros(gm.occupied.T.shape), origin="lower", extent=gm.extent,
-                                    cmap=ListedColormap(["white", "#c8c8c8", "black"]), vmin=0, vmax=1,
-                                    interpolation="nearest", zorder=0)
-        self._map_key: tuple[GridMap, float] | None = None
-        self._region_artists: list[Artist] = []
-        self._region_key: tuple[tuple[str, Box], ...] | None = None
-        (self._start_dot,) = ax.plot([], [], "o", color="tab:blue", markersize=7, zorder=6)
-        (self._ref_line,) = ax.plot([], [], "-", color="tab:blue", lw=1.2, label="LTL path", zorder=3)
-        (self._milp_line,) = ax.plot([], [], ".-", color="tab:red", lw=1.2, ms=3, label="MILP trajectory", zorder=4)
-        (self._uni_line,) = ax.plot([], [], "--", color="tab:purple", lw=1.0, label="unicycle", zorder=4)
-        ax.set_xlabel("x [m]", fontsize=9)
-        ax.set_ylabel("y [m]", fontsize=9)
-        ax.tick_params(labelsize=8)
-        ax.set_aspect("equal")
-        (self._d_uni,) = r.plot([], [], "--", color="tab:purple", lw=1.0, label="unicycle")
-        (self._d_samples,) = r.plot([], [], ".-", color="tab:red", ms=3, label="MILP samples")
-        (self._d_min,) = r.plot([], [], "v", color="k")
-        self._rho_min_line = r.axhline(0.0, color="k", ls=":", lw=1, label="ρ_min")
-        self._rho_label = r.annotate("", (0, 0), textcoords="offset points", xytext=(8, -16), fontsize=9,
-                                     va="top", bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.85})
-        r.set_xlabel("path step", fontsize=9)
-        r.set_ylabel("distance to walls d(x) [m]", fontsize=9)
-        r.tick_params(labelsize=8)
-        self._press_plan = r.text(0.5, 0.5, "press Plan", ha="center", va="center", transform=r.transAxes,
-                                  color="gray")
-        self._stale_texts = [axis.text(0.5, 0.5, "out of date:\npress Plan", ha="center", va="center",
-                                       transform=axis.transAxes, fontsize=13, color="#a60", zorder=10,
-                                       bbox={"boxstyle": "round", "fc": "#fff3cd", "ec": "#e0b84c", "alpha": 0.9})
-                             for axis in (ax, r)]
-        self._legend_key: tuple | None = None
-        self._band: Rectangle | None = None
-        self._window_artists: list = []  # a timed spec's windows on the robustness plot (mark_time_windows)
-        self._window_key: tuple | None = None  # (result, alpha) the window marks were drawn for
-        # What changes with every plan is "animated": the result lines, curves, labels and legends of
-        # both axes and the robustness plot's title. A full render draws the rest (map, axes, ticks)
-        # once and keeps it as the background (_on_draw); a new result restores it and draws only
-        # these (redraw's fast path). The robustness axes' limits are rounded up (_nice_top), so a
-        # re-plan usually keeps them and with them the background.
-        for art in (self._ref_line, self._milp_line, self._uni_line, *self._stale_texts, self._d_uni,
-                    self._d_samples, self._d_min, self._rho_min_line, self._rho_label, r.title):
-            art.set_animated(True)
-        self._rho_limits: tuple[tuple[float, float], tuple[float, float]] | None = None
-        self._static_version = 0  # bumped whenever the background (map layer) changes
-        self._background: tuple[object, int, tuple[float, float]] | None = None  # (pixels, static version, size)
-        self.fast_frames = 0  # frames sent by the fast path (tests, benchmark)
-        self.canvas.mpl_connect("draw_event", self._on_draw)
-
-    def _animated_map_artists(self) -> list[Artist]:
-        arts: list[Artist] = [self._ref_line, self._milp_line, self._uni_line, self._stale_texts[0]]
-        legend = self.ax_map.get_legend()
-        if legend is not None:
-            arts.append(legend)
-        return sorted(arts, key=lambda a: a.get_zorder())
-
-    def _animated_rho_artists(self) -> list[Artist]:
-        r = self.ax_rho
-        arts = [self._d_uni, self._d_samples, self._d_min, self._rho_min_line, self._rho_label, self._stale_texts[1],
-                *self._window_artists, r.title]
-        if r.get_legend() is not None:
-            arts.append(r.get_legend())
-        return sorted(arts, key=lambda a: a.get_zorder())
-
-    def _draw_animated(self, renderer: RendererBase) -> None:
-        for art in (*self._animated_map_artists(), *self._animated_rho_artists()):
-            if art.get_visible():
-                art.draw(renderer)
-
-    def _on_draw(self, event: DrawEvent) -> None:
-        """After every full render: keep the background, then draw the animated artists on top."""
-        renderer = event.renderer
-        if self.canvas.is_saving():  # savefig: the axes draw their animated artists themselves
-            self._settle()
-            return
-        if renderer is getattr(self.canvas, "renderer", None) and hasattr(self.canvas, "copy_from_bbox"):
-            self._background = (self.canvas.copy_from_bbox(self.figure.bbox), self._static_version,
-                                (renderer.width, renderer.height))
-        self._draw_animated(renderer)
-        self._settle()
-
-    def _settle(self) -> None:
-        """Mark the figure drawn: the app sends (or asks for) every frame itself.
-
-        IPython's ``post_execute`` hook, which ipykernel runs after every widget message, redraws
-        every pyplot figure still marked stale; drawing the animated artists after the figure's own
-        draw (a legend placing itself) marks it stale again, so without this each frame would ask
-        for another one, for ever.
-        """
-        self.figure.stale = False
-
-    def _fast_frame(self) -> bool:
-        """Send a frame drawing only the animated artists over the kept background; False if it cannot."""
-        if not (self.interactive and getattr(self.canvas, "syncing_data_url", True) is False):
-            return False
-        bg = self._background
-        if bg is None or bg[1] != self._static_version:
-            return False
-        renderer = self.canvas.get_renderer()
-        if (renderer.width, renderer.height) != bg[2]:
-            return False
-        self.canvas.restore_region(bg[0])
-        self._draw_animated(renderer)
-        self.canvas.blit(self.figure.bbox)
-        self.fast_frames += 1
-        self._settle()
-        return True
-
-    def _map_layer_key(self) -> tuple:
-        return (self.ctl.grid_map, self.ctl.inflate_radius)
-
-    def _update_map_layer(self) -> None:
-        """Map picture, regions and start: only what changed since the last call."""
-        ax, gm = self.ax_map, self.ctl.grid_map
-        key = self._map_layer_key()
-        image = self._map_image
-        assert image is not None  # made by _init_artists
-        if key != self._map_key:
-            if self._map_key is None or self._map_key[0].shape != gm.shape or self._map_key[0].cell_size != gm.cell_size:
-                image.set_extent(gm.extent)
-                ax.set_xlim(0, gm.width)
-                ax.set_ylim(0, gm.height)
-            image.set_data(self._map_picture())
-            self._map_key = key
-            self._static_version += 1
-        regions = tuple((n, reg.box) for n, reg in self.ctl.regions.items())
-        if regions != self._region_key:
-            for a in self._region_artists:
-                a.remove()
-            self._region_artists = []
-            for name, b in regions:
-                self._region_artists.append(ax.add_patch(Rectangle(
-                    (b.x_min, b.y_min), b.x_max - b.x_min, b.y_max - b.y_min, facecolor=(0.2, 0.7, 0.2, 0.45),
-                    edgecolor="black", linewidth=0.8, zorder=2)))
-                self._region_artists.append(ax.text(b.x_max + 0.5, b.y_max + 0.5, name, fontsize=8, zorder=5))
-            self._region_key = regions
-            self._static_version += 1
-        start = (self.ctl.start[0], self.ctl.start[1])
-        if tuple(np.ravel(self._start_dot.get_xdata())) != (start[0],) or \
-                tuple(np.ravel(self._start_dot.get_ydata())) != (start[1],):
-            self._start_dot.set_data([start[0]], [start[1]])
-            self._static_version += 1
-        if self.ax_map.get_title() != self.ctl.name:
-            ax.set_title(self.ctl.name, fontsize=10)
-            self._static_version += 1
-
-    def _update_map_image(self) -> None:
-        """While a stroke is drawn: update only the map picture (the inflation follows on release).
-
-        On the ipympl canvas only the map axes' artists are re-drawn onto the last frame and
-        blitted (no full-figure render per mouse move), at most every :attr:`STROKE_FRAME_S`.
-        """
-        gm = self.ctl.grid_map
-        image = self._map_image
-        shown = None if image is None else image.get_array()
-        if image is None or shown is None or shown.shape != gm.occupied.T.shape:
-            self.redraw()
-            return
-        old = np.asarray(shown)
-        img = np.where(gm.occupied.T, 1.0, np.where(old == 1.0, 0.0, old))
-        if self.ctl.inflate_radius <= 0:
-            img = gm.occupied.T.astype(float)
-        image.set_data(img)
-        self._map_key = None  # the inflation is redrawn on release
-        self._static_version += 1
-        # counted from the end of the last frame, so queued mouse moves are handled between frames
-        if time.perf_counter() - getattr(self, "_last_frame", 0.0) < self.STROKE_FRAME_S:
-            self._settle()  # the next frame (or the release) draws it: no full draw per mouse move
-            return
-        if not (self.interactive and self._blit_map()):
-            self._show()
-        self._last_frame = time.perf_counter()
-
-    def _blit_map(self) -> bool:
-        """Draw the map axes' artists onto the canvas's last frame and send only that part."""
-        try:
-            ax = self.ax_map
-            artists: list[Artist] = [a for a in (self._map_image,) if a is not None]
-            artists += [*ax.patches, *ax.lines, *ax.texts]
-            legend = ax.get_legend()
-            if legend is not None:
-                artists.append(legend)
-            self.canvas.get_renderer()
-            for a in sorted(artists, key=lambda a: a.get_zorder()):
-                if a.get_visible():
-                    ax.draw_artist(a)
-            # a whole frame, not a diff: a diff the front end drops would corrupt the picture
-            self.canvas._force_full = True
-            self.canvas.blit(ax.bbox)
-            self._settle()
-            return True
-        except Exception:  # a backend without blitting: fall back to a full draw
-            return False
-
-    def _draw_rubber_band(self, p0: tuple[float, float], p1: tuple[float, float]) -> None:
-        band = self._band
-        if band is None:
-            band = self._band = Rectangle((0, 0), 0, 0, fill=False, ls="--", ec="tab:orange", lw=1.5, zorder=7)
-            self.ax_map.add_patch(band)
-        band.set_bounds(min(p0[0], p1[0]), min(p0[1], p1[1]), abs(p1[0] - p0[0]), abs(p1[1] - p0[1]))
-        band.set_visible(True)
-        self._static_version += 1
-        self._show()
-
-    def redraw(self, now: bool = False) -> None:
-        """Update the map, regions, start, the last result (dimmed when out of date) and the robustness plot.
-
-        Only the artists' data change (``set_data``); the figure is built once.
-
-        Parameters
-        ----------
-        now : bool
-            Render and send the frame at once (after a plan) instead of asking the front end for a
-            draw.
-        """
-        self.stale_redraw.cancel()  # this frame shows the state: no deferred out-of-date frame after it
-        if getattr(self, "_map_image", None) is None:
-            self._init_artists()
-        self._update_map_layer()
-        if self._band is not None and self._band.get_visible():
-            self._band.set_visible(False)
-            self._static_version += 1
-        r = self.ax_rho
-        gm = self.ctl.grid_map
-        res = self.ctl.last_result
-        stale = self.ctl.is_stale
-        a = 0.25 if stale else 1.0  # out-of-date results are dimmed
-        title = "safety robustness" + (" (out of date)" if stale else "")
-        if r.get_title() != title:
-            r.set_title(title, fontsize=10, color="#a60" if stale else "black")
-        shown = res is not None and res.scenario.grid_map.shape == gm.shape
-        result_artists = (self._ref_line, self._milp_line, self._uni_line, self._d_uni, self._d_samples,
-                          self._d_min, self._rho_min_line, self._rho_label)
-        self._mark_windows(res if shown else None, a)
-        if not shown:
-            for art in result_artists:
-                art.set_visible(False)
-            for text in self._stale_texts:
-                text.set_visible(False)
-            self._set_static_visible(self._press_plan, True)
-            self._set_legends(())
-            if not self._fast_frame():
-                self._show(now)
-            return
-        assert res is not None  # shown
-        self._set_static_visible(self._press_plan, False)
-        ref = np.asarray(res.reference.path)
-        self._ref_line.set_data(ref[:, 0], ref[:, 1])
-        self._ref_line.set_alpha(0.8 * a)
-        self._ref_line.set_visible(True)
-        tr = res.tracking
-        uni = None if tr is None else tr.unicycle
-        if tr is not None:
-            self._milp_line.set_data(tr.x, tr.y)
-            t = np.asarray(tr.t, dtype=float)
-            self._d_samples.set_color("tab:red")
-            self._d_samples.set_label("MILP samples")
-        else:
-            t = np.arange(len(res.distances), dtype=float)
-            self._d_samples.set_color("tab:blue")
-            self._d_samples.set_label("LTL path")
-        self._milp_line.set_visible(tr is not None)
-        self._d_samples.set_data(t, res.distances)
-        if uni is not None:
-            if res.unicycle_curve is not None:
-                tu, du = res.unicycle_curve
-            else:
-                tu, du = uni.t, res.scenario.grid_map.signed_distance(np.column_stack([uni.x, uni.y]))
-            self._uni_line.set_data(uni.x, uni.y)
-            self._d_uni.set_data(tu, du)
-        self._uni_line.set_visible(uni is not None)
-        self._d_uni.set_visible(uni is not None)
-        rho_min = res.scenario.controller.rho_min
-        self._rho_min_line.set_ydata([rho_min, rho_min])
-        self._rho_min_line.set_label(f"ρ_min = {format_number(rho_min)} m")
-        k = int(np.argmin(res.distances))
-        self._d_min.set_data([t[k]], [res.distances[k]])
-        right = t[k] > 0.6 * t[-1]  # keep the label inside the axes
-        # below the marker, on a white box, so the dotted ρ_min line does not strike it through
-        lab = self._rho_label
-        lab.xy = (t[k], res.distances[k])
-        lab.set_text(f"ρ = {format_number(res.rho)} m")
-        lab.set_position((-8 if right else 8, -16))
-        lab.set_horizontalalignment("right" if right else "left")
-        for art in (self._milp_line, self._uni_line, self._d_uni, self._d_samples, self._d_min,
-                    self._rho_min_line, lab):
-            art.set_alpha(a)
-        self._d_samples.set_visible(True)
-        self._d_min.set_visible(True)
-        self._rho_min_line.set_visible(True)
-        lab.set_visible(True)
-        # limits from the data (the robustness curve's time axis changes with dt and the plan)
-        t_end = float(max(t[-1], uni.t[-1] if uni is not None else 0.0, 1.0))
-        d_top = float(max(np.max(res.distances), rho_min, np.max(du) if uni is not None else 0.0))
-        limits = ((-0.02 * t_end, 1.02 * t_end), (0.0, _nice_top(1.08 * d_top + 0.05)))
-        if limits != self._rho_limits:  # new ticks: the background is drawn again
-            r.set_xlim(*limits[0])
-            r.set_ylim(*limits[1])
-            self._rho_limits = limits
-            self._static_version += 1
-        xlabel = "time [s]" if tr is not None else "path step"
-        if r.get_xlabel() != xlabel:
-            r.set_xlabel(xlabel, fontsize=9)
-            self._static_version += 1
-        for text in self._stale_texts:
-            text.set_visible(stale)
-        self._set_legends([art for art in (self._ref_line, self._milp_line, self._uni_line) if art.get_visible()],
-                          [art for art in (self._d_uni, self._d_samples, self._rho_min_line) if art.get_visible()])
-        if not self._fast_frame():
-            self._show(now)
-
-    def _set_static_visible(self, art: Artist, visible: bool) -> None:
-        if art.get_visible() != visible:
-            art.set_visible(visible)
-            self._static_version += 1
-
-    def _mark_windows(self, res: PlaygroundResult | None, alpha: float) -> None:
-        """Shade a timed spec's time windows on the robustness plot (and where each is satisfied)."""
-        key = (res, alpha)  # the result itself (not its id, which a new result could reuse)
-        if self._window_key is not None and key[0] is self._window_key[0] and alpha == self._window_key[1]:
-            return  # the same result, equally dimmed: its marks are already there
-        self._window_key = key
-        for art in self._window_artists:
-            art.remove()
-        self._window_artists = []
-        timed = None if res is None or res.pipeline is None else res.pipeline.timed
-        if not timed or res is None or res.tracking is None:
-            return
-        r = self.ax_rho
-        before = set(r.get_children())
-        mark_time_windows(r, timed["operators"])
-        self._window_artists = [c for c in r.get_children() if c not in before]
-        for art in self._window_artists:
-            art.set_alpha(alpha * (art.get_alpha() if art.get_alpha() is not None else 1.0))
-            art.set_animated(True)
-
-    def _set_legends(self, map_artists: Sequence[Artist], rho_artists: Sequence[Artist] = ()) -> None:
-        """Legends of both axes, rebuilt only when their entries change."""
-        key = (tuple(a.get_label() for a in map_artists), tuple(a.get_label() for a in rho_artists),
-               tuple(round(float(a.get_alpha() or 1.0), 2) for a in map_artists))
-        if key == self._legend_key:
-            return
-        self._legend_key = key
-        for axis, arts, kw in ((self.ax_map, map_artists, {"framealpha": 0.8}), (self.ax_rho, rho_artists, {})):
-            old = axis.get_legend()
-            if old is not None:
-                old.remove()
-            if arts:
-                leg = axis.legend(arts, [str(x.get_label()) for x in arts], fontsize=7, loc="best", **kw)
-                leg.set_animated(True)
-
-    def _show(self, now: bool = False) -> None:
-        if self.interactive:
-            # render and send the frame at once (no round trip to the front end), but only once the
-            # front end is there: before that, ipympl would store the frame as an unusable data URL
-            if now and getattr(self.canvas, "syncing_data_url", True) is False:
-                self.canvas.draw()
-            else:
-                self.canvas.draw_idle()
-            self._settle()  # drawn, or asked for: post_execute must not ask again
-        else:
-            buf = io.BytesIO()
-            self.figure.savefig(buf, format="png", dpi=80)
-            self.figure_widget.value = buf.getvalue()
-
 
 def playground(**kwargs) -> PlaygroundApp:
     """Build a :class:`PlaygroundApp` (same arguments)."""
@@ -1283,4 +832,4 @@ def playground(**kwargs) -> PlaygroundApp:
 
 
 __all__ = ["PlaygroundApp", "metrics_html", "result_html", "status_html", "playground", "SLIDERS",
-           "MODES"]
+           "MODES", "STATUS_COLORS", "MAP_CHOICES"]
