@@ -3,21 +3,22 @@
 The pieces, in the order a run uses them:
 
 * **Tasks** (:class:`Task`, :mod:`~tlnav_lib.apps.bench_tasks`): plain data, a start, ``k`` goal
-  boxes and a spec on one map file. :func:`generate_tasks` draws them seeded from any map (all in the start's connected component of
-  the inflated map); :func:`scen_tasks` reads the single-goal problems of a MovingAI ``.scen`` file.
-  :func:`write_task_files` saves each as ``DIR/tasks/TASK_ID.toml`` (the map referenced by a
-  relative path), so any row can be re-run alone with ``tlnav plan``.
+  boxes and a spec on one map file. :func:`generate_tasks` draws them seeded from any map (all in
+  the start's connected component of the inflated map); :func:`scen_tasks` reads the single-goal
+  problems of a MovingAI ``.scen`` file. :func:`write_task_files` saves each as
+  ``DIR/tasks/TASK_ID.toml`` (the map referenced by a relative path), so any row can be re-run alone
+  with ``tlnav plan``.
 * **Jobs** (:class:`Job`, :mod:`~tlnav_lib.apps.bench_jobs`): one (task, planner, settings) triple;
-  :func:`run_job` runs it and returns one result row (a dict of :data:`RESULT_COLUMNS`). Every error becomes a row: the error
-  type and its message.
+  :func:`run_job` runs it and returns one result row (a dict of :data:`RESULT_COLUMNS`). Every error
+  becomes a row: the error type and its message.
 * **The runner** (:func:`run_jobs`, :mod:`~tlnav_lib.apps.runner`): submits the jobs to a Dask
-  ``distributed`` cluster (:func:`open_client`: a ``LocalCluster`` with one single-threaded worker process per core, or an
-  existing scheduler) and appends each row to ``DIR/results.csv`` as soon as it arrives, so an
-  interrupted run resumes where it stopped (:func:`done_keys`). A worker that dies mid-task is
-  replaced and its task retried by Dask; a task that keeps killing workers is recorded as a
-  ``KilledWorker`` row.
-* **Summary and plots** (:mod:`~tlnav_lib.apps.bench_plots`): :func:`summarize` (per map x planner, or
-  per setting for sweeps), :func:`plot_bench`; the sweep's jobs and figures (:func:`sweep_jobs`,
+  ``distributed`` cluster (:func:`open_client`: a ``LocalCluster`` with one single-threaded worker
+  process per core, or an existing scheduler) and appends each row to ``DIR/results.csv`` as soon as
+  it arrives, so an interrupted run resumes where it stopped (:func:`done_keys`). A worker that dies
+  mid-task is replaced and its task retried by Dask; a task that keeps killing workers is recorded
+  as a ``KilledWorker`` row.
+* **Summary and plots** (:mod:`~tlnav_lib.apps.bench_plots`): :func:`summarize` (per map x planner,
+  or per setting for sweeps), :func:`plot_bench`; the sweep's jobs and figures (:func:`sweep_jobs`,
   :func:`plot_sweep`) are in :mod:`~tlnav_lib.apps.sweep`.
 
 ρ is re-measured for every row by :func:`exact_clearance`, a brute-force distance from densely
