@@ -11,7 +11,7 @@ import math
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
@@ -21,10 +21,11 @@ from .bench_tasks import BenchError, Task, task_scenario_doc
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
+
     from ..planning.baselines import RRTStarSettings
-    from ..world.maps import GridMap
     from ..tracking.milp import MilpSettings, TrackingResult
     from ..tracking.stl_milp import StlMilpResult
+    from ..world.maps import GridMap
     from ..world.scenario import Scenario
 
 __all__ = ["PLANNERS", "MILP_PLANNERS", "RESULT_COLUMNS", "LEGACY_COLUMNS", "ARC_SAMPLES", "Job", "make_jobs",

@@ -38,9 +38,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .. import __version__
-
-from . import bench
-from ..logic.automata import translate
 from ..errors import (
     ConfigError,
     InfeasibleError,
@@ -51,7 +48,9 @@ from ..errors import (
     TimeLimitError,
     TlnavError,
 )
+from ..logic.automata import translate
 from ..logic.ltl import parse_ltl
+from . import bench
 
 if TYPE_CHECKING:
     from ..pipeline import PipelineTimings
@@ -142,9 +141,9 @@ _CONTROLLER_OPTIONS = (("rho_min", "m, minimum distance to the walls"), ("q1", "
 def _cmd_plan(args) -> int:
     t_start = time.perf_counter()
     stl_milp = getattr(args, "planner", "two-stage") == "stl-milp"
+    from ..logic.timed import is_timed
     from ..pipeline import run, verify_result  # the scenario, maps and transition system too
     from ..planning.product import plan_reference
-    from ..logic.timed import is_timed
     from ..planning.transition_system import build_transition_system
 
     milp_settings = _milp_settings(args) if args.stage == "full" and not stl_milp else None  # imports cvxpy

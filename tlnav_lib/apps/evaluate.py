@@ -18,25 +18,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from .. import pipeline
 from ..check.metrics import heading_changes
 from ..planning.baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
+from ..planning.transition_system import build_transition_system
 from ..tracking.labels import Goal
 from ..world.scenario import data_path
-from ..planning.transition_system import build_transition_system
 
 if TYPE_CHECKING:
     from pathlib import Path
+
     import pandas as pd
     from numpy.typing import ArrayLike
-    from ..tracking.milp import MilpSettings, TrackingResult
-    from ..world.scenario import Scenario
+
     from ..logic.stl import Robustness
     from ..planning.transition_system import TransitionSystem
+    from ..tracking.milp import MilpSettings, TrackingResult
+    from ..world.scenario import Scenario
 
 __all__ = ["PLANNERS", "PlannerRun", "track_baseline", "evaluate_planners", "table1"]
 

@@ -10,7 +10,7 @@ axes "X [meters]" / "Y [meters]".
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping, Sequence, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 from matplotlib.colors import ListedColormap
@@ -19,6 +19,7 @@ from matplotlib.patches import Rectangle
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+
     from ..world.maps import GridMap
     from ..world.scenario import Scenario
 

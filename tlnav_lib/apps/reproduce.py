@@ -22,18 +22,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Mapping
 
-from . import evaluate, plotting
-from ..world.scenario import figures_path, paper_scenario
 from ..planning.transition_system import build_transition_system
+from ..world.scenario import figures_path, paper_scenario
+from . import evaluate, plotting
 
 if TYPE_CHECKING:
     import pandas as pd
 
     from ..planning.baselines import RRTStarSettings
-    from .evaluate import PlannerRun
+    from ..planning.transition_system import TransitionSystem
     from ..tracking.milp import MilpSettings
     from ..world.scenario import Scenario
-    from ..planning.transition_system import TransitionSystem
+    from .evaluate import PlannerRun
 
 __all__ = [
     "MAPS", "NUM_STEPS", "FIGURE_STEMS", "TABLE_FILES", "ReproduceResult", "expected_files",

@@ -215,6 +215,7 @@ def run_jobs(jobs: Sequence[Job], out_dir: str | Path, *, client: Any=None, sche
 
 def _run_on(client, todo, results: Path, report: RunReport, note) -> RunReport:
     from distributed import as_completed
+
     from ..world.maps import load_movingai_map
 
     report.workers = len(client.scheduler_info().get("workers", {}))
