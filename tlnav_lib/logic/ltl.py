@@ -32,6 +32,7 @@ parentheses and ``parse_ltl(str(f)) == f``.
 from __future__ import annotations
 
 import re
+import zlib
 from typing import Iterable, Mapping
 
 from ..errors import ConfigError, SpecSyntaxError, UnknownPropositionError
@@ -60,6 +61,11 @@ _BINARY = ("&", "|", "->", "<->", "U", "R", "W", "M")
 _PREC = {"->": 1, "<->": 1, "|": 2, "&": 3, "U": 4, "R": 4, "W": 4, "M": 4,
          "!": 5, "X": 5, "F": 5, "G": 5, "true": 6, "false": 6, "ap": 6}
 _RIGHT_ASSOC = {"->", "<->", "U", "R", "W", "M"}
+
+
+def _stable_hash(text: str | None) -> int:
+    """A hash of ``text`` that is the same in every process (unlike ``hash`` of a str or None)."""
+    return 0 if text is None else zlib.crc32(text.encode())
 
 
 class Formula:
@@ -101,8 +107,11 @@ class Formula:
         object.__setattr__(self, "op", op)
         object.__setattr__(self, "children", tuple(children))
         object.__setattr__(self, "name", name)
-        # Formulas live in sets and dict keys during translation: hash once.
-        object.__setattr__(self, "_hash", hash((op, self.children, name)))
+        # Formulas live in sets and dict keys during translation: hash once, and the same way in every
+        # process (str and None hashes vary between processes, and with them the order in which sets
+        # of formulas are walked: the automaton's states and edges would be numbered differently).
+        object.__setattr__(self, "_hash", hash((_stable_hash(op), tuple(c._hash for c in self.children),
+                                                 _stable_hash(name))))
 
     def __setattr__(self, key, value):
         raise AttributeError("Formula is immutable")
