@@ -47,6 +47,6 @@ def pytest_sessionfinish(session, exitstatus):
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
-# Notebook 06 runs the whole reproduction (Figures 1-5 and Table 1); tests/test_reproduce.py executes
+# Notebook 06 runs the whole reproduction (Figures 1-5 and Table 1); tests/apps/test_reproduce.py executes
 # it once and checks what it computed and wrote, so nbmake does not run it a second time.
 collect_ignore = ["notebooks/06_figures_and_table1.ipynb"]

@@ -24,7 +24,7 @@ with ``interrupt=False`` (the running plan finishes first, as before) and ``inte
 (its HiGHS solve is stopped: :mod:`tlnav_lib.tracking.highs`).
 
 Part 2 (``--browser``): JupyterLab + headless Chromium on notebook 07 (the harness of
-``tests/test_browser.py``), timed in the page: Plan click -> new plot on Complex, slider key press
+``tests/apps/test_browser.py``), timed in the page: Plan click -> new plot on Complex, slider key press
 (automatic re-plan on) -> new plot on Complex, and paint stroke (mouse-up) -> stroke on the canvas.
 
 Part 2b (``--breakdown``): the same notebook in the browser, with the kernel's side timed too
@@ -203,7 +203,7 @@ def supersede_table(repeat: int) -> None:
 
 
 def _harness():
-    spec = importlib.util.spec_from_file_location("tlnav_browser_harness", REPO / "tests" / "test_browser.py")
+    spec = importlib.util.spec_from_file_location("tlnav_browser_harness", REPO / "tests" / "apps" / "test_browser.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

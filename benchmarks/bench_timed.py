@@ -3,7 +3,7 @@ and the Complex deadline scenario (untimed plan vs timed plan).
 
 Run: python benchmarks/bench_timed.py [--time-limit 120] [--skip-complex]
 
-Small tasks: a 24 x 12 m room with a wall (the tests' room, ``tests/test_timed_pipeline.py``), timed
+Small tasks: a 24 x 12 m room with a wall (the tests' room, ``tests/test_pipeline_timed.py``), timed
 specs solved both ways; the monolithic MILP minimises q1 Σ‖u‖₁ subject to robustness >= 0.05 m over
 H = the spec's last window + 1 samples. Printed per task: wall-clock seconds of each, the speed-up,
 binaries, and each trajectory's robustness of the same spec (stl.py, box-margin signals).

@@ -236,7 +236,7 @@ def test_inflate_radius_option_is_the_scenarios_inflate_radius(tmp_path):
 
 def test_reproduce_progress_is_plain_lines_off_a_terminal(monkeypatch, capsys, tmp_path):
     # issue 13: tqdm only on a terminal; a CI log gets one plain line per step, no carriage returns.
-    # The reproduction itself is replaced (tests/test_reproduce.py runs it): only the progress is checked.
+    # The reproduction itself is replaced (tests/apps/test_reproduce.py runs it): only the progress is checked.
     from types import SimpleNamespace
 
     from tlnav_lib.apps import reproduce

@@ -22,7 +22,7 @@ from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import run
 from tlnav_lib.world.scenario import load_scenario
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "data" / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "data" / "scenarios"
 OPTS = {"time_limit": 30.0, "threads": 1, "mip_rel_gap": 0.0}
 
 

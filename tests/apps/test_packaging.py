@@ -23,7 +23,7 @@ import pytest
 import tlnav_lib
 from tlnav_lib.apps import reproduce
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SOURCE_DATA = ROOT / "tlnav_lib" / "data"
 pytestmark = pytest.mark.slow
 
@@ -124,7 +124,7 @@ def test_sdist_is_the_source_tree_the_tests_need(dist, tmp_path, venv):
     # module imports, with tests/oracles.py and both conftest.py files) and the map tests run
     bin_dir, _ = venv
     tree = tmp_path / prefix.rstrip("/")
-    for args in (["--collect-only", "tests"], ["tests/test_maps.py"]):
+    for args in (["--collect-only", "tests"], ["tests/world/test_maps.py"]):
         r = subprocess.run([bin_dir / "python", "-m", "pytest", "-q", "-p", "no:cacheprovider", *args], cwd=tree,
                            env=_clean_env(), capture_output=True, text=True, timeout=900)
         assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]

@@ -20,7 +20,7 @@ from tlnav_lib.planning.transition_system import TransitionSystem, build_transit
 def _data(name):
     from pathlib import Path
 
-    return (Path(__file__).parent / "data" / name).read_text()
+    return (Path(__file__).parents[1] / "data" / name).read_text()
 
 
 def parse_model(text):

@@ -22,7 +22,7 @@ from tlnav_lib import data_path, paper_scenario
 from tlnav_lib.apps import reproduce
 from tlnav_lib.apps.metrics import PLANNERS
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOK = ROOT / "notebooks" / "06_figures_and_table1.ipynb"
 
 DUMP_CELL = """
