@@ -55,6 +55,7 @@ def planned(request):
     return sc, trackers, first, {"last": first}  # last: the full run the trackers hold the solution of
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("change", [{"q1": 8.0}, {"q2": 0.3}, {"rho_min": 1.1}])
 def test_preview_is_safe_checked_bounded_and_refined_to_a_fresh_run(planned, change):
     sc0, trackers, first, kept = planned

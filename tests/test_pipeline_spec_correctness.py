@@ -359,6 +359,7 @@ def check_result(sc, res, kind, ab):
     assert res.spec_satisfied is True
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(random_case())

@@ -190,6 +190,7 @@ def test_order_is_changed_when_the_shortest_route_misses_a_deadline():
     check_motion(s, r.tracking)
 
 
+@pytest.mark.slow
 def test_cli_exit_1_and_json(tmp_path):
     doc = tmp_path / "room.toml"
     from tlnav_lib.world.maps import save_text_map
@@ -229,6 +230,7 @@ rho_min = {RHO_MIN}
     assert inside(xy[:31], "b").any() and m["robustness"] >= 0
 
 
+@pytest.mark.slow
 def test_monolithic_stl_milp_solves_the_same_timed_task():
     from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
     from tlnav_lib.logic.stl import robustness

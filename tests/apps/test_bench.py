@@ -178,6 +178,7 @@ def test_summary_numbers():
 
 
 # ---------------------------------------------------------------------------------- on Dask
+@pytest.mark.slow
 def test_rows_on_the_cluster_equal_rows_run_alone(small_map, tmp_path, client):
     """Each row checked: exact clearance >= rho_min on every success, the spec verdict, and the same
     numbers as running the job in this process."""
@@ -245,6 +246,7 @@ def _cli(*args):
     return [sys.executable, "-m", "tlnav_lib", *map(str, args)]
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_to_the_same_rows(small_map, tmp_path, client):
     """Kill ``tlnav bench`` (SIGKILL) once a few rows are written; the same command then finishes the
     rest, and the rows equal those of an uninterrupted run (computed alone, job by job)."""
@@ -273,6 +275,7 @@ def test_interrupted_run_resumes_to_the_same_rows(small_map, tmp_path, client):
     assert len(list((out / "tasks").glob("*.toml"))) == 3 and (out / "summary.csv").is_file()
 
 
+@pytest.mark.slow
 def test_sweep_cli(small_map, tmp_path, client):
     scen = tmp_path / "task.toml"
     task = _tasks(small_map, 1)[0]
@@ -357,6 +360,7 @@ def test_rrt_settings_share_the_time_limit_among_the_legs():
     assert bench.rrt_settings(120.0, 3).range_m == d.range_m and bench.rrt_settings(120.0, 3).seed == d.seed
 
 
+@pytest.mark.slow
 def test_rrtstar_milp_row(small_map):
     """An ``rrtstar-milp`` row through the runner: tracked, spec-checked, and its exact clearance
     recomputed here by brute force over the flown ZOH arcs (no runner or MILP numbers)."""
@@ -368,6 +372,7 @@ def test_rrtstar_milp_row(small_map):
     assert row["plan_s"] > 0 and math.isclose(row["total_s"], row["plan_s"] + row["track_s"])
 
 
+@pytest.mark.slow
 def test_milp_time_limit_below_the_row_limit_returns_the_incumbent_with_its_gap():
     """random-64-64-20 (a choice of box at most steps): HiGHS stops at the 3 s per-solve limit, the
     row succeeds within its 120 s limit, and its mip_gap is HiGHS's bound against the J kept."""
@@ -381,6 +386,7 @@ def test_milp_time_limit_below_the_row_limit_returns_the_incumbent_with_its_gap(
     assert 0.05 < row["mip_gap"] < 1.0 and row["total_s"] < 120.0
 
 
+@pytest.mark.slow
 def test_a_paper_scenario_with_an_image_map_is_a_sweep_task(tmp_path):
     """``tlnav sweep`` on the paper's Simple scenario (an image map): the task file written into
     ``tasks/`` loads (through the scenario loader, with its map path made relative) to the same map,

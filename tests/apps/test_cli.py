@@ -49,6 +49,7 @@ def test_plan_lasso_spec(tmp_path):
     assert res["reference_cells"][res["loop_start"]] == res["reference_cells"][-1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, code, words", [
     (["plan", SIMPLE, "--stage", "ltl", "--spec", "F g1 & G !g1"], 1, "unsatisfiable"),
     (["plan", "/nonexistent/x.toml", "--stage", "ltl"], 2, "does not exist"),
@@ -61,6 +62,7 @@ def test_exit_codes_and_one_line_errors(args, code, words):
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, spec, where", [
     (["plan", SIMPLE, "--stage", "ltl", "--spec"], "F g1 &  F gg2", "gg2"),  # issue 13: the caret was at the end
     (["plan", SIMPLE, "--stage", "ltl", "--spec"], "F (g1 &", None),  # end of formula
@@ -76,6 +78,7 @@ def test_spec_errors_show_the_spec_line_with_a_caret_under_the_place(args, spec,
     assert caret.index("^") - src.index(spec[0]) == col
 
 
+@pytest.mark.slow
 def test_smv_and_hoa():
     r = run_cli("smv", SIMPLE, "--chunk")
     assert r.returncode == 0 and r.stdout.startswith("MODULE main")
@@ -94,6 +97,7 @@ def test_parser_extensible():
     assert args.stage == "full"
 
 
+@pytest.mark.slow
 def test_plan_full_with_overrides_keeps_the_new_rho_min(tmp_path):
     """`tlnav plan --rho-min 1.5 --q2 1`: the full pipeline's JSON, its trajectory checked here by
     brute force against every wall cell of the raw map."""
@@ -145,6 +149,7 @@ def test_no_solution_errors_share_a_parent_and_bad_arguments_are_value_errors():
         plan_reference(ts, "F g1", engine="fast")
 
 
+@pytest.mark.slow
 def test_bad_override_is_one_line_exit_2():
     r = run_cli("plan", SIMPLE, "--dt", "-1")
     assert r.returncode == 2
@@ -258,6 +263,7 @@ def test_reproduce_progress_is_plain_lines_off_a_terminal(monkeypatch, capsys, t
     assert lines[-1].startswith(f"reproduce: {reproduce.NUM_STEPS}/{reproduce.NUM_STEPS} step ")
 
 
+@pytest.mark.slow
 def test_plan_takes_a_shipped_scenario_by_name(tmp_path):
     # `tlnav plan simple` (e.g. after a wheel install, with no repository around) plans the packaged
     # data/scenarios/simple.toml: the same reference as when that file is given by its path

@@ -236,6 +236,7 @@ class _Event:
         self.inaxes, self.xdata, self.ydata, self.button = ax, x, y, button
 
 
+@pytest.mark.slow
 def test_widgets_plan_button_and_sliders(tmp_path):
     from tlnav_lib.apps.widgets import PlaygroundApp
 
@@ -271,6 +272,7 @@ def test_widgets_plan_button_and_sliders(tmp_path):
     assert load_scenario(tmp_path / "my_scenario.toml").controller.rho_min == 1.3
 
 
+@pytest.mark.slow
 def test_widgets_mouse_editing_and_errors(tmp_path):
     from tlnav_lib.apps.widgets import PlaygroundApp
 
@@ -350,6 +352,7 @@ def test_export_smv_follows_edits(corridor):
     assert {int(v) for v in re.findall(r"x\.state = (\d+)", spec_line)} == goal
 
 
+@pytest.mark.slow
 def test_plan_button_disabled_and_status_while_planning(tmp_path):
     from tlnav_lib.apps.widgets import PlaygroundApp
 
@@ -517,6 +520,7 @@ def test_issue14_no_numpy_reprs_in_status_text(corridor, tmp_path):
         assert "np." not in t and "float64" not in t and "array(" not in t, t
 
 
+@pytest.mark.slow
 def test_issue14_every_action_writes_its_own_status(tmp_path):
     from tlnav_lib.apps.widgets import PlaygroundApp
 
@@ -558,6 +562,7 @@ def test_issue14_every_action_writes_its_own_status(tmp_path):
                              "remove_region": ("nope",)}[name]).action == name
 
 
+@pytest.mark.slow
 def test_issue14_spec_check_debounced_and_paint_updates_only_the_image(tmp_path):
     from tlnav_lib.apps.widgets import PlaygroundApp
 
@@ -624,6 +629,7 @@ def test_issue14_auto_replan_coalesced(tmp_path):
     assert calls == [2] and d.calls == 1 and not d.pending
 
 
+@pytest.mark.slow
 def test_issue14_map_picker_loads_on_choice(tmp_path):
     from tlnav_lib.apps.widgets import PlaygroundApp
 
@@ -639,6 +645,7 @@ def test_issue14_map_picker_loads_on_choice(tmp_path):
     assert app.ctl.grid_map.shape == (16, 20)
 
 
+@pytest.mark.slow
 def test_issue14_layout_and_labels(tmp_path):
     from tlnav_lib.apps.widgets import PlaygroundApp
 

@@ -19,6 +19,8 @@ import pytest
 from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import run
 
+pytestmark = pytest.mark.slow  # every test waits for real pipeline runs in a worker thread
+
 
 class Posted:
     """Stands in for ``loop.call_soon_threadsafe``: the worker queues, :meth:`run_next` runs on this thread."""

@@ -22,6 +22,8 @@ from tlnav_lib import data_path, paper_scenario
 from tlnav_lib.apps import reproduce
 from tlnav_lib.apps.metrics import PLANNERS
 
+pytestmark = pytest.mark.slow  # the whole reproduction (notebook 06)
+
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOK = ROOT / "notebooks" / "06_figures_and_table1.ipynb"
 

@@ -7,6 +7,10 @@ sent (the kept background plus the result artists).
 
 from __future__ import annotations
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a fresh interpreter with ipympl per test
+
 
 SCRIPT = r'''
 import io, numpy as np, matplotlib

@@ -11,6 +11,10 @@ for pixel. Run in a subprocess with ipympl's backend (the other widget tests use
 
 from __future__ import annotations
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a fresh interpreter with ipympl per test
+
 
 SCRIPT = r'''
 import asyncio, threading, time

@@ -101,6 +101,7 @@ def _rtamt_robustness(text: str, signals: dict[str, np.ndarray]) -> np.ndarray:
     return np.array([value for _, value in spec.evaluate(data)], dtype=float)
 
 
+@pytest.mark.slow
 def test_random_formulas_match_rtamt():
     rng = np.random.default_rng(20240601)
     checked = 0

@@ -187,6 +187,7 @@ def test_latest_window_start_against_brute_force_padding():
             assert robustness(t.formula, sig) == robustness(t.formula, pad), text
 
 
+@pytest.mark.slow
 def test_playground_robustness_plot_marks_the_time_windows(tmp_path):
     # issue 15: the playground's robustness plot shades each timed operator's window and marks the
     # sample where it holds. Oracles: the window from the spec text (F[0,90] g3 at the top level is

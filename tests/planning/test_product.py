@@ -353,6 +353,7 @@ def test_simple_map_paper_spec():
     check_path(sc, plans[0], sc.spec)
 
 
+@pytest.mark.slow
 def test_complex_any_order_and_ordered(complex_ts):
     sc, ts = complex_ts
     anyo = [plan_reference(ts, sc.spec, engine=e) for e in ("compiled", "networkx")]

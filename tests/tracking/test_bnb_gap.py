@@ -63,6 +63,7 @@ def _spy_solves(monkeypatch) -> list:
     return calls
 
 
+@pytest.mark.slow
 def test_a_start_proven_by_the_relaxation_is_the_answer(complex_task, monkeypatch):
     """On Complex the rounded relaxation's boxes are within 1 % of the LP relaxation: that start is
     returned with the relaxation as its bound and HiGHS's MILP is not run. The bound is a true lower
@@ -100,6 +101,7 @@ def test_a_start_outside_the_gap_still_goes_to_highs():
     check_solution(res, sc.grid_map, goals, sc.start, sc.controller)
 
 
+@pytest.mark.slow
 def test_a_preview_within_the_gap_ends_the_re_plan(complex_task, monkeypatch):
     """The playground's path (warm start): after a preview whose LP with the old boxes is within
     1 % of the LP relaxation (doubling q2 on Complex: 0.89 % measured), the full re-plan solves
@@ -143,6 +145,7 @@ def test_a_preview_outside_the_gap_goes_on_to_the_milp(complex_task, monkeypatch
 SHORT = dict(max_horizon_steps=30, window_steps_commit=10, lookahead_steps=0)
 
 
+@pytest.mark.slow
 def test_a_window_without_a_safe_continuation_is_solved_again_with_a_longer_look_ahead():
     """With no look-ahead, a window on Simple ends too fast before a turn and the next window has
     no safe motion; the window is solved again looking 50 steps ahead, and the stitched result
@@ -165,6 +168,7 @@ def test_without_the_fallback_the_same_windows_are_refused(monkeypatch):
         _solve(sc, ref, goals, **SHORT)
 
 
+@pytest.mark.slow
 def test_the_default_windows_match_one_window_on_complex(complex_task):
     """The default windows (120 committed steps, 20 of look-ahead) over Complex's reference forced
     into windows give J within 2 % of the one-window MILP, safely."""
@@ -225,6 +229,7 @@ def test_search_proves_an_integer_infeasible_program_infeasible():
     assert search.run(1e-2, float("inf"), 100).status == "infeasible"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, order", [("simple", ["g1"]), ("complex", ["g1", "g2"])])
 def test_our_search_against_highs_on_the_paper_maps(name, order, monkeypatch):
     """The tracking MILP solved by our search: within 1 % of HiGHS's 1e-6-gap optimum, its bound
@@ -244,6 +249,7 @@ def test_our_search_against_highs_on_the_paper_maps(name, order, monkeypatch):
     check_solution(ours, sc.grid_map, goals, sc.start, sc.controller)
 
 
+@pytest.mark.slow
 def test_highs_takes_over_when_the_search_runs_out_of_nodes(monkeypatch):
     """With a budget of one node the search stops, and HiGHS's MILP finishes from its incumbent:
     the answer is still within 1 % of the 1e-6-gap optimum, with HiGHS's bound."""
@@ -279,6 +285,7 @@ def test_a_token_cancelled_during_the_search_stops_it(monkeypatch):
     assert seen == [1]  # the root had been solved, under the same token
 
 
+@pytest.mark.slow
 def test_a_milp_above_the_binary_limit_goes_to_highs(monkeypatch):
     """Above ``_BNB_MAX_BINARIES`` HiGHS's MILP solves it from the rounded relaxation, as before our
     search (here the limit is lowered below Simple's 32 binaries)."""
@@ -332,6 +339,7 @@ def _enumerated_optimum(lo, hi, target) -> float:
     return best
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(5))
 def test_search_against_enumeration_on_random_box_choices(seed):
     """Disjunctive programs shaped like the tracking MILP (a box choice per point, chained points):

@@ -121,6 +121,7 @@ def test_a_token_cancelled_before_the_solve_stops_it_before_highs_runs():
     assert highs.solve_via_data(chain.solver, data, False, False, dict(OPTS))["model_status"] == "kOptimal"
 
 
+@pytest.mark.slow
 def test_a_plan_under_a_token_never_cancelled_equals_the_plain_plan():
     sc = load_scenario(SCENARIOS / "complex.toml")
     plain = run(sc)
@@ -161,6 +162,7 @@ def _cancel_berlin(settings, started_before, wait_s):
     return out, token, started
 
 
+@pytest.mark.slow
 def test_cancel_from_another_thread_stops_a_running_berlin_milp():
     """HiGHS's own MILP (``branch_and_bound=False``): each window solves the LP relaxation, the
     start's LP, then the MILP; the second window's MILP is cancelled 0.05 s after it started."""
@@ -193,6 +195,7 @@ def test_cancel_from_another_thread_stops_our_branch_and_bound(monkeypatch):
     assert "result" not in out
 
 
+@pytest.mark.slow
 def test_a_cancelled_track_keeps_the_last_solution_for_the_preview():
     from tlnav_lib.apps.playground import PlaygroundController
     from tlnav_lib.world.scenario import paper_scenario

@@ -109,6 +109,7 @@ def test_simple_solution_is_safe_and_feasible(simple, simple_result):
     assert math.isclose(simple_result.rho.goal, depth.max(), abs_tol=1e-9)  # F g1: deepest sample
 
 
+@pytest.mark.slow
 def test_complex_solution_is_safe_and_feasible(complex_):
     sc, ref, goals = complex_
     res = track(sc.grid_map, ref, goals=goals, start=sc.start, controller=sc.controller)
@@ -178,6 +179,7 @@ def test_free_boxes_are_maximal_and_free():
         assert j1 == 24 or occ[i0 : i1 + 1, j1 + 1].any()
 
 
+@pytest.mark.slow
 def test_large_rho_min_is_kept_or_the_place_is_named(complex_):
     sc, ref, goals = complex_
     # rho_min = 3 m still fits the Complex map's corridors (8 m wide): a verified safe trajectory

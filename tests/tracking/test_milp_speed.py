@@ -34,6 +34,7 @@ def test_default_gap_is_kept_against_a_tight_gap_oracle(simple):
     check_solution(res, sc.grid_map, goals, sc.start, sc.controller)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("budget", [0, 4])
 def test_windows_against_one_window_on_a_generated_snake(budget):
     """A generated long corridor tracked in windows is as safe as the one-window MILP and its J
@@ -57,6 +58,7 @@ def test_windows_against_one_window_on_a_generated_snake(budget):
     assert win.J <= one.J * 1.05
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("change", [{"q1": 14.0}, {"q2": 0.8}, {"rho_min": 1.2}])
 def test_tracker_resolve_equals_a_fresh_solve(simple, change):
     """A Tracker re-solve after a change of q1, q2 or rho_min (re-using the boxes and the compiled
@@ -119,6 +121,7 @@ def test_min_wall_distance_equals_the_unpruned_minimum_on_random_curves():
     assert free_curves >= 3
 
 
+@pytest.mark.slow
 def test_pipeline_with_a_tracker_cache_gives_the_results_of_a_fresh_run():
     """pipeline.run(trackers=...) (the playground's wiring): after a change of q1 the MILP stage
     re-uses its Tracker (no new compilation) and returns what a run without the cache returns."""
@@ -164,6 +167,7 @@ def _grow_cell_by_cell(grid_map, seeds, orders):
     return np.array(out, dtype=np.int64).reshape(-1, 4)
 
 
+@pytest.mark.slow
 def test_free_box_growth_equals_cell_by_cell_growth_on_random_maps():
     """corridor.grow_free_boxes (bisection along one axis per phase) grows the same rectangles as
     the cell-by-cell definition, for every growth order, on 150 random maps."""

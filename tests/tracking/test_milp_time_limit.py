@@ -16,6 +16,8 @@ from tlnav_lib import pipeline
 from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.world.scenario import data_path, scenario_from_dict
 
+pytestmark = pytest.mark.slow  # MILPs on a cluttered 64 x 64 map
+
 RHO_MIN = 0.25
 
 

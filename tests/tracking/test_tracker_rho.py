@@ -85,6 +85,7 @@ def test_rho_change_on_a_generated_map_equals_a_fresh_tracker(seed, rho0, rho1, 
     assert tight.J * (1 - 1e-6) - 1e-9 <= again.J <= tight.J * (1 + SETTINGS.mip_gap) + 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, rho1", [("simple", 0.8), ("simple", 1.3), ("complex", 1.2)])
 def test_rho_change_on_the_paper_maps_re_solves_the_kept_problem(name, rho1):
     """The paper's maps keep their candidate boxes over this range: one compiled problem serves both
@@ -122,6 +123,7 @@ def test_preview_after_a_rho_change_that_changes_the_candidates():
         assert_same(full, Tracker(g, ref, goals=goals, start=tuple(ref[0]), settings=SETTINGS).track(ctrl1))
 
 
+@pytest.mark.slow
 def test_pipeline_preview_after_a_rho_change_uses_the_kept_problem():
     sc = paper_scenario("complex")
     trackers: dict = {}
@@ -136,6 +138,7 @@ def test_pipeline_preview_after_a_rho_change_uses_the_kept_problem():
     assert_safe(pre.tracking, sc.grid_map, sc1.controller)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task, change", [
     ("random4", {"rho_min": 0.3}),  # the candidates stay: the previous boxes are the start
     ("random4", {"rho_min": 0.4}),  # they change: the previous boxes may not fit (then the LP relaxation)

@@ -94,6 +94,7 @@ def test_issue9_goal_margin_from_the_command_line(tmp_path):
 
 
 # ---- 5. the horizon follows dt ------------------------------------------------------------------
+@pytest.mark.slow
 def test_issue9_short_dt_is_re_timed_not_refused(tmp_path):
     """simple.toml --dt 0.1 used to ask for 10 m/s; the reference is now split into steps."""
     out = tmp_path / "r.json"
@@ -189,6 +190,7 @@ def test_issue9_patrol_lasso_is_flown_and_repeatable():
 
 
 # ---- the reported Paris task -------------------------------------------------------------------
+@pytest.mark.slow
 def test_issue9_paris_3goals_is_feasible():
     """../shared/movingai/paris_3goals_regression.toml: the windowed MILP refused goal 'b'."""
     sc = load_scenario(data_path("scenarios", "paris_3goals_regression.toml"))

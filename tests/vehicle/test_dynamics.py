@@ -239,6 +239,7 @@ def test_random_commands_reach_the_singular_cases():
     assert sum((np.abs(r.v) < V_EPS).any() for r in runs) >= 8
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None, derandomize=True)
 @given(speed=st.floats(0.05, 2.0), heading=st.floats(-np.pi, np.pi), tau=st.floats(0.05, 0.95),
        miss=st.floats(0.01, 0.99), side=st.sampled_from([-1.0, 1.0]),

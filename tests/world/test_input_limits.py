@@ -139,6 +139,7 @@ def _long_disjunction(n):
     return " | ".join(["g1"] * n)
 
 
+@pytest.mark.slow
 def test_issue9_5000_term_disjunction_parses_prints_and_rewrites():
     f = parse_ltl("F (" + _long_disjunction(5000) + ")")
     assert f.atoms() == {"g1"} and f.size() == 5000
@@ -162,6 +163,7 @@ def test_issue9_deep_formulas_built_in_code_print_substitute_and_nnf():
     assert f == Formula("X", f.children)  # equality is not recursive
 
 
+@pytest.mark.slow
 def test_issue9_5000_term_disjunction_plans(small_ts):
     # automata.py (progression, _dnf, _is_propositional) and the vacuity check
     # (ltl._lasso_positions) used to recurse once per term.
@@ -170,11 +172,13 @@ def test_issue9_5000_term_disjunction_plans(small_ts):
         assert plan.cells[-1] in ((3, 2), (0, 3))
 
 
+@pytest.mark.slow
 def test_issue9_5000_term_conjunction_plans(small_ts):
     plan = plan_reference(small_ts, " & ".join(["F g1"] * 5000))
     assert plan.cells[-1] == (3, 2) and len(plan.cells) == 6
 
 
+@pytest.mark.slow
 def test_issue9_nesting_one_under_the_limit_plans_and_one_over_is_refused(small_ts):
     from tlnav_lib.planning.nusmv import to_smv
     from tlnav_lib.check.spec_check import LabelWord, holds
@@ -190,6 +194,7 @@ def test_issue9_nesting_one_under_the_limit_plans_and_one_over_is_refused(small_
             plan_reference(small_ts, deep)
 
 
+@pytest.mark.slow
 def test_issue9_u_chain_one_under_the_limit_plans(small_ts):
     text = " U ".join(["!g2"] * (MAX_NESTING - 1)) + " U g1"
     assert parse_ltl(text).size() == 2 * (MAX_NESTING - 1)  # 499 U and 499 !
@@ -376,6 +381,7 @@ from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra.numpy import arrays  # noqa: E402
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(occ=arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12)),
                   elements=st.booleans() | st.just(False)),
@@ -388,6 +394,7 @@ def test_issue9_fast_inflation_equals_the_old_definition(occ, s, radius):
     assert np.array_equal(gm.inflate(r).occupied, old_inflate(gm, r))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("s, r", [(1.0, 1.5), (0.3, 0.45), (0.1, 0.73), (1.0, 7.2), (0.5, 2.5), (1.0, 60.0)])
 def test_issue9_fast_inflation_equals_the_old_definition_on_a_larger_map(s, r):
     occ = np.random.default_rng(3).random((150, 120)) < 0.03
@@ -395,6 +402,7 @@ def test_issue9_fast_inflation_equals_the_old_definition_on_a_larger_map(s, r):
     assert np.array_equal(gm.inflate(r).occupied, old_inflate(gm, r))
 
 
+@pytest.mark.slow
 def test_issue9_inflating_3000_by_3000_cells_is_fast():
     import time
 
@@ -446,6 +454,7 @@ def test_issue9_controller_settings_at_the_range_ends_are_accepted():
     ControllerSettings(dt=60.0, q1=1e6, q2=0.0, u_max=1e3, v_max=1e3, rho_min=999.0)
 
 
+@pytest.mark.slow
 def test_issue9_cli_dt_override_out_of_range():
     import subprocess
     import sys

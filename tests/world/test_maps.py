@@ -73,6 +73,7 @@ def test_centre_distances_on_demand_are_the_field_at_those_cells(occ, s, seed):
     np.testing.assert_array_equal(m.centre_distance(cells), m.distance_field()[cells[:, 0], cells[:, 1]])
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(occ=grids, radius=st.floats(0.0, 3.0), s=st.sampled_from([0.5, 1.0]))
 def test_inflation_is_a_euclidean_disc(occ, radius, s):
