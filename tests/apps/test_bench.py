@@ -202,6 +202,7 @@ def test_rows_on_the_cluster_equal_rows_run_alone(small_map, tmp_path, client):
     assert all(f.stat().st_size > 0 for f in files) and len(files) == 3
 
 
+@pytest.mark.slow  # starts the module's LocalCluster (the cluster tests are all slow)
 def test_a_failed_task_is_a_row(small_map, tmp_path, client):
     tasks = _tasks(small_map, 1)
     rows = bench.run_jobs(bench.sweep_jobs(tasks[0], {"rho_min": [0.25, 3.0]}), tmp_path, client=client).rows
@@ -215,6 +216,7 @@ def test_a_failed_task_is_a_row(small_map, tmp_path, client):
     assert len(bench.read_results(tmp_path / "results.csv")) == 2
 
 
+@pytest.mark.slow  # starts the module's LocalCluster (the cluster tests are all slow)
 def test_killed_worker_does_not_stop_the_run(small_map, tmp_path, client):
     """SIGKILL a worker process while it runs a task: Dask retries the task elsewhere and the run ends
     with one row per job, equal to the rows of an undisturbed run."""
@@ -319,6 +321,7 @@ def _legacy_header() -> list:
     return [{v: k for k, v in bench.LEGACY_COLUMNS.items()}.get(c, c) for c in bench.RESULT_COLUMNS]
 
 
+@pytest.mark.slow  # starts the module's LocalCluster (the cluster tests are all slow)
 def test_results_written_with_the_old_inflate_column_are_read_and_resumed(small_map, tmp_path, client):
     """A ``results.csv`` from before the rename (column ``inflate``): its rows are read under the new
     name, a resume skips them, and the rows it appends line up with a header rewritten to the new
