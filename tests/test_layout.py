@@ -196,7 +196,7 @@ def cycles(root: Path) -> list[str]:
     for component in nx.strongly_connected_components(graph):
         if len(component) < 2:
             continue
-        cycle = nx.find_cycle(graph.subgraph(component))
+        cycle = nx.find_cycle(graph.subgraph(component), source=min(component))
         path = " -> ".join(f"{a} (line {graph.edges[a, b]['line']})" for a, b in cycle) + f" -> {cycle[0][0]}"
         out.append(f"{len(component)} modules import each other: {', '.join(sorted(component))}; e.g. {path}")
     return sorted(out)
@@ -259,6 +259,21 @@ def code_lines(source_lines: list[str], node: ast.FunctionDef | ast.AsyncFunctio
                if i not in skip and source_lines[i - 1].strip() and not source_lines[i - 1].strip().startswith("#"))
 
 
+def _functions(tree: ast.Module):
+    """``(qualified name, node)`` of every function and method, nested ones included."""
+    stack: list[tuple[str, ast.AST]] = [("", tree)]
+    while stack:
+        prefix, node = stack.pop()
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                name = f"{prefix}{child.name}"
+                if not isinstance(child, ast.ClassDef):
+                    yield name, child
+                stack.append((name + ".", child))
+            else:
+                stack.append((prefix, child))
+
+
 def size_violations(root: Path) -> list[str]:
     """Modules over ``MAX_MODULE_LINES`` lines and functions over ``MAX_FUNCTION_CODE_LINES`` code lines."""
     out = []
@@ -266,12 +281,11 @@ def size_violations(root: Path) -> list[str]:
         lines = module.path.read_text(encoding="utf-8").splitlines()
         if len(lines) > MAX_MODULE_LINES:
             out.append(f"module {module.name}: {len(lines)} lines (at most {MAX_MODULE_LINES})")
-        for node in ast.walk(module.tree):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                n = code_lines(lines, node)
-                if n > MAX_FUNCTION_CODE_LINES:
-                    out.append(f"function {module.name}.{node.name} (line {node.lineno}): {n} lines of code "
-                               f"(at most {MAX_FUNCTION_CODE_LINES})")
+        for qualname, node in _functions(module.tree):
+            n = code_lines(lines, node)
+            if n > MAX_FUNCTION_CODE_LINES:
+                out.append(f"function {module.name}.{qualname} (line {node.lineno}): {n} lines of code "
+                           f"(at most {MAX_FUNCTION_CODE_LINES})")
     return sorted(out)
 
 
@@ -385,11 +399,15 @@ def test_the_checker_counts_code_lines_without_docstring_blanks_and_comments(tmp
         "errors.py": ('@decorated\ndef ok():\n    """Doc.\n\n    More.\n    """\n    # a comment\n\n' + body(99)
                       + "def long():\n" + body(100)),
         "big.py": "x = 1\n" * 1001,
+        "world/maps.py": "class GridMap:\n    def inflate(self):\n        def grow():\n"
+                         + "".join(f"            y{i} = {i}\n" for i in range(100)),
     })
     source = (root / "errors.py").read_text().splitlines()
     tree = ast.parse("\n".join(source))
     assert [code_lines(source, f) for f in tree.body] == [100, 101]
     assert size_violations(root) == [
         "function tlnav_lib.errors.long (line 108): 101 lines of code (at most 100)",
+        "function tlnav_lib.world.maps.GridMap.inflate (line 2): 102 lines of code (at most 100)",
+        "function tlnav_lib.world.maps.GridMap.inflate.grow (line 3): 101 lines of code (at most 100)",
         "module tlnav_lib.big: 1001 lines (at most 1000)",
     ]
