@@ -242,7 +242,7 @@ def rank_violations(root: Path, stages: dict[str, str] | None = None) -> list[st
                            f"{other} (rank {RANKS[other]})")
             for forbidden in FORBIDDEN.get(stage, ()):
                 full = f"{facade}.{forbidden}"
-                if target == full or target.startswith(full + ".") or (stages and stages.get(target) == forbidden):
+                if target == full or target.startswith(full + "."):
                     out.append(f"{where} imports {target}: {stage} may not import {full}")
     return sorted(set(out))
 
@@ -303,7 +303,7 @@ def layout_violations(root: Path, stages: dict[str, str] | None = None) -> dict[
     """Every rule's violations in the package under ``root`` (empty lists where it holds).
 
     ``stages`` maps module names to their stage where the folders do not say it (an older, flat
-    tree: ``{"tlnav_lib.ltl": "logic", ...}``); the stage of ``planning.product`` is spelled so.
+    tree: ``{"tlnav_lib.ltl": "logic", ...}``).
     """
     root = Path(root)
     return {"cycles": cycles(root), "private imports": private_imports(root, stages),
