@@ -179,6 +179,7 @@ def test_summary_numbers():
 
 
 # ---------------------------------------------------------------------------------- on Dask
+@pytest.mark.slow
 def test_rows_on_the_cluster_equal_rows_run_alone(small_map, tmp_path, client):
     """Each row checked: exact clearance >= rho_min on every success, the spec verdict, and the same
     numbers as running the job in this process."""
@@ -202,6 +203,7 @@ def test_rows_on_the_cluster_equal_rows_run_alone(small_map, tmp_path, client):
     assert all(f.stat().st_size > 0 for f in files) and len(files) == 3
 
 
+@pytest.mark.slow  # starts the module's LocalCluster (the cluster tests are all slow)
 def test_a_failed_task_is_a_row(small_map, tmp_path, client):
     tasks = _tasks(small_map, 1)
     rows = bench.run_jobs(bench.sweep_jobs(tasks[0], {"rho_min": [0.25, 3.0]}), tmp_path, client=client).rows
@@ -215,6 +217,7 @@ def test_a_failed_task_is_a_row(small_map, tmp_path, client):
     assert len(bench.read_results(tmp_path / "results.csv")) == 2
 
 
+@pytest.mark.slow  # starts the module's LocalCluster (the cluster tests are all slow)
 def test_killed_worker_does_not_stop_the_run(small_map, tmp_path, client):
     """SIGKILL a worker process while it runs a task: Dask retries the task elsewhere and the run ends
     with one row per job, equal to the rows of an undisturbed run."""
@@ -246,6 +249,7 @@ def _cli(*args):
     return [sys.executable, "-m", "tlnav_lib", *map(str, args)]
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_to_the_same_rows(small_map, tmp_path, client):
     """Kill ``tlnav bench`` (SIGKILL) once a few rows are written; the same command then finishes the
     rest, and the rows equal those of an uninterrupted run (computed alone, job by job)."""
@@ -274,6 +278,7 @@ def test_interrupted_run_resumes_to_the_same_rows(small_map, tmp_path, client):
     assert len(list((out / "tasks").glob("*.toml"))) == 3 and (out / "summary.csv").is_file()
 
 
+@pytest.mark.slow
 def test_sweep_cli(small_map, tmp_path, client):
     scen = tmp_path / "task.toml"
     task = _tasks(small_map, 1)[0]
@@ -317,6 +322,7 @@ def _legacy_header() -> list:
     return [{v: k for k, v in bench.LEGACY_COLUMNS.items()}.get(c, c) for c in bench.RESULT_COLUMNS]
 
 
+@pytest.mark.slow  # starts the module's LocalCluster (the cluster tests are all slow)
 def test_results_written_with_the_old_inflate_column_are_read_and_resumed(small_map, tmp_path, client):
     """A ``results.csv`` from before the rename (column ``inflate``): its rows are read under the new
     name, a resume skips them, and the rows it appends line up with a header rewritten to the new
@@ -358,6 +364,7 @@ def test_rrt_settings_share_the_time_limit_among_the_legs():
     assert bench.rrt_settings(120.0, 3).range_m == d.range_m and bench.rrt_settings(120.0, 3).seed == d.seed
 
 
+@pytest.mark.slow
 def test_rrtstar_milp_row(small_map):
     """An ``rrtstar-milp`` row through the runner: tracked, spec-checked, and its exact clearance
     recomputed here by brute force over the flown ZOH arcs (no runner or MILP numbers)."""
@@ -369,6 +376,7 @@ def test_rrtstar_milp_row(small_map):
     assert row["plan_s"] > 0 and math.isclose(row["total_s"], row["plan_s"] + row["track_s"])
 
 
+@pytest.mark.slow
 def test_milp_time_limit_below_the_row_limit_returns_the_incumbent_with_its_gap():
     """random-64-64-20 (a choice of box at most steps): HiGHS stops at the 3 s per-solve limit, the
     row succeeds within its 120 s limit, and its mip_gap is HiGHS's bound against the J kept."""
@@ -382,6 +390,7 @@ def test_milp_time_limit_below_the_row_limit_returns_the_incumbent_with_its_gap(
     assert 0.05 < row["mip_gap"] < 1.0 and row["total_s"] < 120.0
 
 
+@pytest.mark.slow
 def test_a_paper_scenario_with_an_image_map_is_a_sweep_task(tmp_path):
     """``tlnav sweep`` on the paper's Simple scenario (an image map): the task file written into
     ``tasks/`` loads (through the scenario loader, with its map path made relative) to the same map,

@@ -17,6 +17,8 @@ from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.io.paths import data_path
 from tlnav_lib.io.scenario_toml import scenario_from_dict
 
+pytestmark = pytest.mark.slow  # MILPs on a cluttered 64 x 64 map
+
 RHO_MIN = 0.25
 
 
