@@ -19,8 +19,8 @@ import networkx as nx
 import numpy as np
 
 from tlnav_lib import build_transition_system, paper_scenario
-from tlnav_lib.world.maps import Box, GridMap
 from tlnav_lib.tracking.milp import MilpSettings, track
+from tlnav_lib.world.maps import Box, GridMap
 from tlnav_lib.world.scenario import ControllerSettings
 
 

@@ -45,9 +45,9 @@ import statistics
 import time
 from pathlib import Path
 
-from tlnav_lib.pipeline import run
 from tlnav_lib.apps.playground import PlaygroundController
 from tlnav_lib.io.scenario_toml import load_scenario, paper_scenario
+from tlnav_lib.pipeline import run
 
 REPO = Path(__file__).resolve().parent.parent
 #: Slider values visited (each a change from the one before); the default is restored after each parameter.

@@ -24,11 +24,11 @@ import statistics
 import time
 
 t_import = time.perf_counter()
-from tlnav_lib.tracking import milp as milp_module
 from tlnav_lib import paper_scenario, pipeline
-from tlnav_lib.tracking.milp import MilpSettings, Tracker
 from tlnav_lib.io.paths import data_path
 from tlnav_lib.io.scenario_toml import load_scenario
+from tlnav_lib.tracking import milp as milp_module
+from tlnav_lib.tracking.milp import MilpSettings, Tracker
 
 t_import = time.perf_counter() - t_import
 

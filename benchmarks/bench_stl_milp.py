@@ -31,10 +31,10 @@ import time
 import numpy as np
 
 from tlnav_lib import paper_scenario, pipeline
-from tlnav_lib.world.maps import GridMap
 from tlnav_lib.io.paths import figures_path
 from tlnav_lib.logic.stl import robustness
 from tlnav_lib.tracking.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize_scenario, wall_rectangles
+from tlnav_lib.world.maps import GridMap
 
 GOAL_MARGIN = 0.5
 

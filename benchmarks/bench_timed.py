@@ -19,13 +19,13 @@ import time
 import numpy as np
 
 from tlnav_lib import pipeline
-from tlnav_lib.world.maps import Box, GridMap
 from tlnav_lib.io.paths import data_path
 from tlnav_lib.io.scenario_toml import load_scenario
-from tlnav_lib.world.scenario import ControllerSettings, Region, Scenario
 from tlnav_lib.logic.stl import robustness
-from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
 from tlnav_lib.logic.timed import parse_timed_spec
+from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.world.scenario import ControllerSettings, Region, Scenario
 
 TASKS = ("F[0,30] b & F[5,15] d", "F[10,20] a & G[0,25] !d", "F[0,40] G[0,5] c")
 

@@ -12,12 +12,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-from oracles import brute_force_wall_distance, dense_zoh, edge_distance
 
 from tlnav_lib import paper_scenario
 from tlnav_lib.errors import ConfigError
-from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import preview, run
+from tlnav_lib.tracking.milp import MilpSettings
+
+from oracles import brute_force_wall_distance, dense_zoh, edge_distance
 
 
 def with_controller(sc, **change):

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from tlnav_lib import build_transition_system, paper_scenario, plan_reference
-from tlnav_lib.tracking.labels import Goal
-from tlnav_lib.tracking.milp import TrackingSizes, TrackingTimings
+from tlnav_lib.logic.stl import Robustness
 from tlnav_lib.pipeline import RHO_DEFINITIONS, run
 from tlnav_lib.planning.reference import milp_goals, spec_regions
-from tlnav_lib.logic.stl import Robustness
+from tlnav_lib.tracking.labels import Goal
+from tlnav_lib.tracking.milp import TrackingSizes, TrackingTimings
 
 from oracles import brute_force_wall_distance, edge_distance
 

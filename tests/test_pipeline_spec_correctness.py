@@ -22,8 +22,8 @@ from hypothesis import strategies as st
 import tlnav_lib.pipeline as pipeline
 from tlnav_lib.apps.cli import EXIT_NO_PLAN, EXIT_OK, EXIT_SPEC_VIOLATED, main
 from tlnav_lib.errors import InfeasibleError, NoPlanError, TimeLimitError
-from tlnav_lib.world.maps import Box
 from tlnav_lib.pipeline import run
+from tlnav_lib.world.maps import Box
 
 from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario, spot_holds
 

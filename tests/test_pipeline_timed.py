@@ -17,8 +17,8 @@ from scipy.linalg import expm
 
 from tlnav_lib.apps import cli
 from tlnav_lib.errors import TimingError
-from tlnav_lib.pipeline import run
 from tlnav_lib.logic.stl import Always, And, Eventually, Implies, Not, Or, Predicate, Until
+from tlnav_lib.pipeline import run
 
 from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario
 
@@ -232,8 +232,8 @@ rho_min = {RHO_MIN}
 
 @pytest.mark.slow
 def test_monolithic_stl_milp_solves_the_same_timed_task():
-    from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
     from tlnav_lib.logic.stl import robustness
+    from tlnav_lib.tracking.stl_milp import StlMilpSettings, stl_signals, synthesize
 
     s = room()
     spec = "F[0,30] b & F[5,15] d"  # visit d between 5 s and 15 s, reach b by 30 s

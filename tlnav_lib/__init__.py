@@ -45,34 +45,15 @@ from .errors import (
 )
 
 if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type checkers and IDEs
-    from .logic.automata import Automaton, Edge, equivalent, is_satisfiable, translate, vacuous_propositions
-    from .planning.baselines import RRTStarSettings, plan_astar, rrt_star
-    from .vehicle.dynamics import (
-        UnicycleTrajectory,
-        accelerations_from_unicycle,
-        continuous_double_integrator,
-        feedback_linearize,
-        linear_rollout,
-        simulate_unicycle,
-        zoh_double_integrator,
-    )
-    from .tracking.labels import LabelBounds, label_bounds
-    from .logic.ltl import Formula, atom, is_syntactically_cosafe, parse_ltl, to_nnf
-    from .world.maps import Box, GridMap, load_image_map, load_movingai_map, load_text_map, parse_text_map, save_text_map
     from .apps.evaluate import evaluate_planners, table1
-    from .tracking.milp import MilpSettings, TrackingResult, track
-    from .planning.nusmv import parse_trace, run_nusmv, to_smv
-    from .pipeline import PipelineResult, run
     from .apps.playground import PlaygroundController, SpecFeedback
     from .apps.plotting import plot_map
-    from .planning.product import plan_reference
-    from .planning.reference import Goal, ReferencePlan
     from .apps.reproduce import run_all
+    from .check.spec_check import SpecVerdict, check_spec, label_word, verify_trajectory
     from .io.paths import data_path, figures_path
     from .io.scenario_toml import load_scenario, paper_scenario, scenario_from_dict, scenario_to_toml
-    from .world.scenario import ControllerSettings, Region, Scenario
-    from .check.spec_check import SpecVerdict, check_spec, label_word, verify_trajectory
-    from .logic.words import LabelWord, holds
+    from .logic.automata import Automaton, Edge, equivalent, is_satisfiable, translate, vacuous_propositions
+    from .logic.ltl import Formula, atom, is_syntactically_cosafe, parse_ltl, to_nnf
     from .logic.stl import (
         Robustness,
         SafetyRobustness,
@@ -83,7 +64,34 @@ if TYPE_CHECKING:  # what _LAZY imports on first use, spelled out for type check
         robustness_signal,
         safety_robustness,
     )
+    from .logic.words import LabelWord, holds
+    from .pipeline import PipelineResult, run
+    from .planning.baselines import RRTStarSettings, plan_astar, rrt_star
+    from .planning.nusmv import parse_trace, run_nusmv, to_smv
+    from .planning.product import plan_reference
+    from .planning.reference import Goal, ReferencePlan
     from .planning.transition_system import TransitionSystem, build_transition_system
+    from .tracking.labels import LabelBounds, label_bounds
+    from .tracking.milp import MilpSettings, TrackingResult, track
+    from .vehicle.dynamics import (
+        UnicycleTrajectory,
+        accelerations_from_unicycle,
+        continuous_double_integrator,
+        feedback_linearize,
+        linear_rollout,
+        simulate_unicycle,
+        zoh_double_integrator,
+    )
+    from .world.maps import (
+        Box,
+        GridMap,
+        load_image_map,
+        load_movingai_map,
+        load_text_map,
+        parse_text_map,
+        save_text_map,
+    )
+    from .world.scenario import ControllerSettings, Region, Scenario
 
 #: module -> the names it provides, imported on first use (keeps ``import tlnav_lib`` fast).
 _MODULES = {

@@ -48,10 +48,10 @@ if TYPE_CHECKING:
     from .check.spec_check import SpecVerdict
     from .logic.ltl import Formula
     from .logic.timed import TimedSpec
-    from .tracking.timed_rows import TimedConstraints
     from .planning.timed_route import RouteChoice, Schedule
     from .tracking.milp import MilpSettings, Tracker, TrackingResult
     from .tracking.stl_milp import StlMilpResult
+    from .tracking.timed_rows import TimedConstraints
 
 __all__ = [
     "STAGES", "RHO_DEFINITIONS", "PipelineTimings", "PipelineResult", "MAX_REROUTES", "run", "preview", "verify_result",
@@ -605,8 +605,8 @@ def _timed_rows(scenario: Scenario, tm: _Timing, tref: np.ndarray, tlab: np.ndar
                 settings: MilpSettings) -> TimedConstraints:
     """A timed spec's extra rows for the MILP tracking one schedule: its timed conjuncts, with the schedule's
     label bounds (within the map, ``rho_min`` from its edge when safe) to fold predicates and bound big-M."""
-    from .tracking.timed_rows import TimedConstraints
     from .tracking.labels import label_bounds
+    from .tracking.timed_rows import TimedConstraints
 
     bounds = label_bounds(tref, regions, tol=settings.tolerance_m * 1e-3, labels=tlab).sample.copy() if regions \
         else np.tile([-np.inf, np.inf, -np.inf, np.inf], (len(tref), 1))

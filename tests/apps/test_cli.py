@@ -101,11 +101,11 @@ def test_parser_extensible():
 def test_plan_full_with_overrides_keeps_the_new_rho_min(tmp_path):
     """`tlnav plan --rho-min 1.5 --q2 1`: the full pipeline's JSON, its trajectory checked here by
     brute force against every wall cell of the raw map."""
+    import time
+
     import numpy as np
 
     from tlnav_lib import paper_scenario
-
-    import time
 
     out = tmp_path / "full.json"
     wall = time.perf_counter()
@@ -141,8 +141,8 @@ def test_no_solution_errors_share_a_parent_and_bad_arguments_are_value_errors():
         assert issubclass(cls, errors.NoSolutionError) and issubclass(cls, errors.TlnavError)
     assert issubclass(errors.TimeLimitError, errors.SolverError)
     assert issubclass(errors.ConfigError, ValueError) and issubclass(errors.ConfigError, errors.TlnavError)
-    from tlnav_lib.planning.product import plan_reference
     from tlnav_lib import build_transition_system, paper_scenario
+    from tlnav_lib.planning.product import plan_reference
 
     ts = build_transition_system(paper_scenario("simple"))
     with pytest.raises(errors.ConfigError, match="unknown engine 'fast'"):

@@ -19,8 +19,8 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from tlnav_lib import MapError, NoPlanError, ScenarioError, load_scenario
-from tlnav_lib.world.maps import GridMap
 from tlnav_lib.apps.playground import PlaygroundController, guess_map_kind
+from tlnav_lib.world.maps import GridMap
 
 from oracles import brute_force_wall_distance
 

@@ -16,8 +16,8 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from tlnav_lib.tracking.milp import MilpSettings
 from tlnav_lib.pipeline import run
+from tlnav_lib.tracking.milp import MilpSettings
 
 pytestmark = pytest.mark.slow  # every test waits for real pipeline runs in a worker thread
 
@@ -212,8 +212,8 @@ def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(a
     (kInterrupt), its plan is dropped without an error, and the latest settings are planned at
     once. Each LP of the search is made 20 ms slower (a longer solve, as on a bigger map), so the
     move lands while it runs."""
-    from tlnav_lib.tracking import bnb
     from tlnav_lib.errors import SolveCancelledError
+    from tlnav_lib.tracking import bnb
 
     real_lp = bnb.Search._solve
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tlnav_lib.apps.playground import PlaygroundController
 from tlnav_lib.errors import ScenarioError
 from tlnav_lib.pipeline import run
-from tlnav_lib.apps.playground import PlaygroundController
 
 
 def fresh(c: PlaygroundController, stage: str):
@@ -157,9 +157,9 @@ def test_background_job_api_matches_plan(room):
 
 def test_unicycle_curve_is_exact_at_its_samples():
     """The plot's unicycle robustness curve: a subset of the simulated samples, distances exact."""
-    from oracles import brute_force_wall_distance, edge_distance
-
     from tlnav_lib.apps.playground import CURVE_SAMPLES
+
+    from oracles import brute_force_wall_distance, edge_distance
 
     c = PlaygroundController()  # the paper's Simple map: ~10 unicycle samples per MILP step
     r = c.plan(stage="milp")

@@ -17,10 +17,11 @@ import pandas as pd
 import pytest
 from nbclient import NotebookClient
 
-from oracles import brute_force_wall_distance
 from tlnav_lib import data_path, paper_scenario
 from tlnav_lib.apps import reproduce
 from tlnav_lib.apps.evaluate import PLANNERS
+
+from oracles import brute_force_wall_distance
 
 pytestmark = pytest.mark.slow  # the whole reproduction (notebook 06)
 

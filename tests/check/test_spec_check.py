@@ -13,10 +13,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tlnav_lib.errors import TlnavError
-from tlnav_lib.logic.ltl import Formula, atom, parse_ltl
-from tlnav_lib.world.maps import Box, GridMap
-from tlnav_lib.world.scenario import OBSTACLE
 from tlnav_lib.check.spec_check import (
     LabelWord,
     TrajectoryError,
@@ -25,6 +21,10 @@ from tlnav_lib.check.spec_check import (
     label_word,
     verify_trajectory,
 )
+from tlnav_lib.errors import TlnavError
+from tlnav_lib.logic.ltl import Formula, atom, parse_ltl
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.world.scenario import OBSTACLE
 
 spot = pytest.importorskip("spot")
 

@@ -8,8 +8,8 @@ import re
 import pytest
 import spot
 
-from tlnav_lib.logic.automata import Automaton, equivalent, is_satisfiable, translate, vacuous_propositions
 from tlnav_lib.errors import UnknownPropositionError
+from tlnav_lib.logic.automata import Automaton, equivalent, is_satisfiable, translate, vacuous_propositions
 from tlnav_lib.logic.ltl import FALSE, TRUE, Formula, is_syntactically_cosafe, parse_ltl
 
 UNARY = ["!", "X", "F", "G"]

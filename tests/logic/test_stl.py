@@ -2,19 +2,36 @@
 
 from __future__ import annotations
 
-import math
 import itertools
+import math
 
 import numpy as np
 import pytest
 
 from tlnav_lib.errors import SpecError, SpecSyntaxError
-from tlnav_lib.world.maps import Box, GridMap
 from tlnav_lib.logic.stl import (
-    Always, And, Eventually, Implies, Not, Num, Or, Predicate, Until, Var, Arith, box_depth,
-    goal_robustness, map_signals, parse_stl, phi_robustness, robustness, robustness_signal,
-    safety_robustness, sequenced_reach_formula,
+    Always,
+    And,
+    Arith,
+    Eventually,
+    Implies,
+    Not,
+    Num,
+    Or,
+    Predicate,
+    Until,
+    Var,
+    box_depth,
+    goal_robustness,
+    map_signals,
+    parse_stl,
+    phi_robustness,
+    robustness,
+    robustness_signal,
+    safety_robustness,
+    sequenced_reach_formula,
 )
+from tlnav_lib.world.maps import Box, GridMap
 
 rtamt = pytest.importorskip("rtamt")
 

@@ -15,8 +15,8 @@ import pytest
 import spot
 
 from tlnav_lib.logic.automata import translate
-from tlnav_lib.logic.tableau import _tableau
 from tlnav_lib.logic.ltl import is_syntactically_cosafe, parse_ltl, to_nnf
+from tlnav_lib.logic.tableau import _tableau
 
 
 def chain(op: str, n: int, atoms=None) -> str:

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from tlnav_lib.errors import ScenarioError, SpecSyntaxError
-from tlnav_lib.logic.ltl import parse_ltl
-from tlnav_lib.world.maps import Box
 from tlnav_lib.io.scenario_toml import load_scenario, scenario_from_dict
+from tlnav_lib.logic.ltl import parse_ltl
 from tlnav_lib.logic.stl import parse_stl
 from tlnav_lib.logic.timed import MAX_TIMED_STEPS, is_timed, labels_satisfy, parse_timed_spec
 from tlnav_lib.planning.timed_route import axis_time, earliest_arrival_bound
+from tlnav_lib.world.maps import Box
 
 REGIONS = ("g1", "g2", "g3")
 

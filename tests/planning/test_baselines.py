@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 from scipy.sparse.csgraph import dijkstra
 
 from tlnav_lib import paper_scenario
+from tlnav_lib.check.metrics import heading_changes
+from tlnav_lib.errors import NoPlanError
 from tlnav_lib.planning.baselines import (
     RRTStarSettings,
     astar_grid,
@@ -19,9 +21,7 @@ from tlnav_lib.planning.baselines import (
     rrt_star,
     segment_collision,
 )
-from tlnav_lib.errors import NoPlanError
 from tlnav_lib.world.maps import GridMap
-from tlnav_lib.check.metrics import heading_changes
 
 
 def dijkstra_oracle(occ, start, goal):

@@ -15,8 +15,6 @@ from tlnav_lib.planning.product import plan_reference
 from tlnav_lib.planning.transition_system import TransitionSystem, build_transition_system
 
 
-
-
 def _data(name):
     from pathlib import Path
 

@@ -10,21 +10,18 @@ safety and goal checks of ``check_solution``, and J recomputed from the returned
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
+import cvxpy as cp
 import numpy as np
 import pytest
 from test_milp import bfs_reference, check_solution
 
-import itertools
-
-import cvxpy as cp
-
+from tlnav_lib import paper_scenario
+from tlnav_lib.errors import InfeasibleError, SolveCancelledError
 from tlnav_lib.tracking import bnb, highs
 from tlnav_lib.tracking import solve as milp_solve
 from tlnav_lib.tracking import windows as milp_windows
-
-from tlnav_lib import paper_scenario
-from tlnav_lib.errors import InfeasibleError, SolveCancelledError
 from tlnav_lib.tracking.milp import MilpSettings, Tracker, track
 
 

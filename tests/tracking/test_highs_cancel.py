@@ -16,11 +16,11 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tlnav_lib.tracking import highs
 from tlnav_lib.errors import SolveCancelledError, TlnavError
-from tlnav_lib.tracking.milp import MilpSettings
-from tlnav_lib.pipeline import run
 from tlnav_lib.io.scenario_toml import load_scenario
+from tlnav_lib.pipeline import run
+from tlnav_lib.tracking import highs
+from tlnav_lib.tracking.milp import MilpSettings
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "data" / "scenarios"
 OPTS = {"time_limit": 30.0, "threads": 1, "mip_rel_gap": 0.0}

@@ -164,11 +164,11 @@ def _flown_runs(res, regions):
 
 
 def test_label_change_moved_where_the_corridor_misses_the_label():
-    from oracles import brute_force_wall_distance, edge_distance, spot_holds
-
     from tlnav_lib.errors import InfeasibleError
-    from tlnav_lib.tracking.milp import MilpSettings
     from tlnav_lib.pipeline import run
+    from tlnav_lib.tracking.milp import MilpSettings
+
+    from oracles import brute_force_wall_distance, edge_distance, spot_holds
 
     sc = _shift_scenario()
     with pytest.raises(InfeasibleError, match="reference's label there"):
@@ -187,9 +187,9 @@ def test_label_change_moved_where_the_corridor_misses_the_label():
 def test_ordered_visits_keep_their_order_when_a_change_moves():
     """Two regions in order (g0 first, on the way): the moved change keeps g0 before g1, and the
     flown word (dense) is the reference's with repeats."""
-    from oracles import brute_force_wall_distance, edge_distance, spot_holds
-
     from tlnav_lib.pipeline import run
+
+    from oracles import brute_force_wall_distance, edge_distance, spot_holds
 
     regions = {"g0": [2, 6, 6, 9], "g1": [10, 15, 12, 14]}
     sc = _shift_scenario("F(g0 & F g1)", regions)
@@ -206,8 +206,8 @@ def test_ordered_visits_keep_their_order_when_a_change_moves():
 
 def test_a_shift_too_short_is_refused_with_the_window_named():
     from tlnav_lib.errors import InfeasibleError
-    from tlnav_lib.tracking.milp import MilpSettings
     from tlnav_lib.pipeline import run
+    from tlnav_lib.tracking.milp import MilpSettings
 
     with pytest.raises(InfeasibleError, match=r"even with each label change moved up to 1 steps .*label_shift_steps"):
         run(_shift_scenario(), milp_settings=MilpSettings(label_shift_steps=1))

@@ -16,13 +16,13 @@ import pytest
 from scipy.linalg import expm
 
 from tlnav_lib import build_transition_system, paper_scenario
-from tlnav_lib.tracking.corridor import free_boxes_along
 from tlnav_lib.errors import InfeasibleError, TlnavError
+from tlnav_lib.tracking.corridor import free_boxes_along
+from tlnav_lib.tracking.milp import MilpSettings, track
+from tlnav_lib.world.maps import Box, GridMap
+from tlnav_lib.world.scenario import ControllerSettings
 
 from oracles import brute_force_wall_distance as brute_wall_distance
-from tlnav_lib.world.maps import Box, GridMap
-from tlnav_lib.tracking.milp import MilpSettings, track
-from tlnav_lib.world.scenario import ControllerSettings
 
 
 # ---- independent oracles ---------------------------------------------------------------------

@@ -16,10 +16,9 @@ import pytest
 from cvxpy.constraints.nonpos import Inequality
 from test_milp import bfs_reference
 
+from tlnav_lib import paper_scenario
 from tlnav_lib.tracking import bnb, highs, milp
 from tlnav_lib.tracking import solve as milp_solve
-
-from tlnav_lib import paper_scenario
 from tlnav_lib.tracking.milp import MilpSettings, track
 
 

@@ -97,8 +97,8 @@ def test_min_wall_distance_equals_the_unpruned_minimum_on_random_curves():
     over every point (itself checked against brute force in test_maps), on random wiggly curves
     through a generated map with anchors every 10 points, as the unicycle's samples; where a
     curve stays in free space, also against brute force over every wall square."""
-    from tlnav_lib.world.maps import GridMap
     from tlnav_lib.tracking.geometry import _min_wall_distance
+    from tlnav_lib.world.maps import GridMap
 
     rng = np.random.default_rng(7)
     g = GridMap(rng.random((30, 20)) < 0.02)

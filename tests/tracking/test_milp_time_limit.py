@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import pytest
 
-from oracles import brute_force_wall_distance, dense_zoh, edge_distance
-from tlnav_lib.apps import bench
 from tlnav_lib import pipeline
-from tlnav_lib.tracking.milp import MilpSettings
+from tlnav_lib.apps import bench
 from tlnav_lib.io.paths import data_path
 from tlnav_lib.io.scenario_toml import scenario_from_dict
+from tlnav_lib.tracking.milp import MilpSettings
+
+from oracles import brute_force_wall_distance, dense_zoh, edge_distance
 
 pytestmark = pytest.mark.slow  # MILPs on a cluttered 64 x 64 map
 

@@ -16,13 +16,14 @@ import dataclasses
 import networkx as nx
 import numpy as np
 import pytest
-from oracles import brute_force_wall_distance, dense_zoh, edge_distance
 
 from tlnav_lib import paper_scenario
-from tlnav_lib.world.maps import Box, GridMap
-from tlnav_lib.tracking.milp import MilpSettings, Tracker
 from tlnav_lib.pipeline import preview, run
+from tlnav_lib.tracking.milp import MilpSettings, Tracker
+from tlnav_lib.world.maps import Box, GridMap
 from tlnav_lib.world.scenario import ControllerSettings
+
+from oracles import brute_force_wall_distance, dense_zoh, edge_distance
 
 
 def random_task(seed: int, nx_: int = 20, ny_: int = 14, p: float = 0.08):

@@ -13,15 +13,14 @@ import pytest
 
 from tlnav_lib.apps import cli
 from tlnav_lib.errors import InfeasibleError, TimeLimitError
-from tlnav_lib.tracking.labels import label_bounds, labels_of
-from tlnav_lib.world.maps import Box
-from tlnav_lib.tracking.milp import MilpSettings
-from tlnav_lib.pipeline import run
 from tlnav_lib.io.paths import data_path
 from tlnav_lib.io.scenario_toml import load_scenario, paper_scenario
+from tlnav_lib.pipeline import run
+from tlnav_lib.tracking.labels import label_bounds, labels_of
+from tlnav_lib.tracking.milp import MilpSettings
+from tlnav_lib.world.maps import Box
 
 from oracles import brute_force_wall_distance, dense_zoh, edge_distance, make_scenario, spot, spot_holds
-
 
 scenario = make_scenario
 

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from tlnav_lib.vehicle.dynamics import (
-    accelerations_from_unicycle, continuous_double_integrator, feedback_linearize, linear_rollout,
-    simulate_unicycle, zoh_double_integrator,
-)
 from tlnav_lib.errors import TlnavError
+from tlnav_lib.vehicle.dynamics import (
+    accelerations_from_unicycle,
+    continuous_double_integrator,
+    feedback_linearize,
+    linear_rollout,
+    simulate_unicycle,
+    zoh_double_integrator,
+)
 
 METHODS = ["closed_form", "adaptive"]
 

@@ -180,8 +180,8 @@ def test_issue9_5000_term_conjunction_plans(small_ts):
 
 @pytest.mark.slow
 def test_issue9_nesting_one_under_the_limit_plans_and_one_over_is_refused(small_ts):
-    from tlnav_lib.planning.nusmv import to_smv
     from tlnav_lib.check.spec_check import LabelWord, holds
+    from tlnav_lib.planning.nusmv import to_smv
 
     # MAX_NESTING - 1 = 499 X: an odd number of moves, like the 5 from the start to g1.
     text = "X " * (MAX_NESTING - 1) + "g1"
@@ -311,6 +311,7 @@ def test_issue9_grid_map_with_huge_cell_size_is_refused():
 @pytest.mark.parametrize("extra", ["shape = [100000, 100000]", "upsample = 2000", "shape = [10000, 10000]\nupsample = 3"])
 def test_issue9_huge_shape_or_upsample_refused_with_memory_estimate(tmp_path, extra):
     from PIL import Image
+
     from tlnav_lib import load_scenario
     from tlnav_lib.world.maps import MAX_CELLS
 
@@ -497,8 +498,8 @@ def test_issue9_smv_chunk_without_free_cells_is_refused():
 
 def test_issue9_smv_empty_model_is_never_written(small_ts, monkeypatch):
     # With the margin and start checks no chunk can be empty any more; the writer still refuses one.
-    from tlnav_lib.planning import nusmv
     from tlnav_lib.errors import NuSMVError
+    from tlnav_lib.planning import nusmv
 
     monkeypatch.setattr(nusmv, "_chunk_box", lambda *a: (10, 9, 10, 9))
     with pytest.raises(NuSMVError, match="holds no free cell: nothing to model"):

@@ -280,8 +280,8 @@ def _run_into(row: dict, job: Job, grid_map) -> None:
 
 def _job_scenario(job: Job, grid_map) -> Scenario:
     """The job's validated scenario (the task's, with the job's controller overrides)."""
-    from ..world.maps import load_movingai_map
     from ..io.scenario_toml import scenario_from_dict
+    from ..world.maps import load_movingai_map
 
     task = job.task
     doc = task_scenario_doc(task)

@@ -24,10 +24,10 @@ import numpy as np
 
 from .. import pipeline
 from ..check.metrics import heading_changes
+from ..io.paths import data_path
 from ..planning.baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
 from ..planning.transition_system import build_transition_system
 from ..tracking.labels import Goal
-from ..io.paths import data_path
 
 if TYPE_CHECKING:
     from pathlib import Path

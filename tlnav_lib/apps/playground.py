@@ -49,8 +49,8 @@ from ..errors import (
     TimeLimitError,
     TlnavError,
 )
-from ..world.maps import save_text_map
 from ..io.scenario_toml import paper_scenario, scenario_to_toml
+from ..world.maps import save_text_map
 from ..world.scenario import Scenario
 from .playground_jobs import CURVE_SAMPLES, Debouncer, PlanRunner
 from .playground_state import (

@@ -27,6 +27,7 @@ from ..errors import (
     TlnavError,
     UnknownPropositionError,
 )
+from ..io.scenario_toml import paper_scenario
 from ..world.maps import Box, GridMap, load_image_map, load_movingai_map, parse_text_map
 from ..world.scenario import (
     OBSTACLE,
@@ -36,7 +37,6 @@ from ..world.scenario import (
     region_name_problem,
     validate_scenario,
 )
-from ..io.scenario_toml import paper_scenario
 
 if TYPE_CHECKING:
     from ..check.spec_check import SpecVerdict

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Mapping
 
-from ..planning.transition_system import build_transition_system
 from ..io.paths import figures_path
 from ..io.scenario_toml import paper_scenario
+from ..planning.transition_system import build_transition_system
 from . import evaluate, plotting
 
 if TYPE_CHECKING:

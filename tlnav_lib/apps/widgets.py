@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Any, Callable
 from matplotlib.figure import Figure
 
 from ..errors import SolveCancelledError, TlnavError
-from ..tracking.highs import CancelToken, cancel_scope
 from ..io.paths import figures_path
+from ..tracking.highs import CancelToken, cancel_scope
 from .playground import (
     STAGE_LABELS,
     Debouncer,

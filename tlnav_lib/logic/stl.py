@@ -71,9 +71,9 @@ from .stl_syntax import (
     Predicate,
     Until,
     Var,
-    _Formula as _Formula,  # the nodes' base class, for type hints elsewhere
     parse_stl,
 )
+from .stl_syntax import _Formula as _Formula  # the nodes' base class, for type hints elsewhere
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

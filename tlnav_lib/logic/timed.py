@@ -52,8 +52,24 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..errors import SpecError, SpecSyntaxError
-from .stl import (Always, And, Const, Eventually, Formula, Implies, Not, Num, Or, Predicate, Until, Var, box_margin,
-                  parse_stl, robustness, robustness_signal)
+from .stl import (
+    Always,
+    And,
+    Const,
+    Eventually,
+    Formula,
+    Implies,
+    Not,
+    Num,
+    Or,
+    Predicate,
+    Until,
+    Var,
+    box_margin,
+    parse_stl,
+    robustness,
+    robustness_signal,
+)
 
 __all__ = [
     "TimedOperator", "TimedSpec", "is_timed", "parse_timed_spec", "timed_signals",

@@ -23,7 +23,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, Iterator, Sequence, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Iterator, Sequence
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from ..world.maps import GridMap
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
+
     from ..world.scenario import Region, Scenario
 
 __all__ = [

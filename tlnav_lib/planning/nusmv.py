@@ -22,12 +22,12 @@ import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Mapping, TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, Mapping
 
 import numpy as np
 
-from ..logic import ltl
 from ..errors import NuSMVError, UnknownPropositionError
+from ..logic import ltl
 
 if TYPE_CHECKING:
     from ..world.scenario import Scenario

@@ -43,21 +43,22 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Iterable, Sequence, TYPE_CHECKING
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 from scipy.sparse import csgraph
 
-from ..logic import automata, ltl
 from ..errors import ConfigError, NoPlanError, UnknownPropositionError
+from ..logic import automata, ltl
 from ..logic.ltl import OBSTACLE
 from .lasso import _COMPLETION_MAX_SETS, SearchResult, _adjacency, _search_compiled, letter_map
 from .reference import ReferencePlan
 
 if TYPE_CHECKING:
+    import networkx as nx
+
     from ..logic.automata import Automaton
     from .transition_system import TransitionSystem
-    import networkx as nx
 
 __all__ = [
     "ENGINES", "MEMORY_LIMIT_BYTES", "ReferencePlan", "SearchResult", "letter_map", "build_product_graph",

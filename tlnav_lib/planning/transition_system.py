@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
-from ..world.maps import GridMap
 from ..errors import ScenarioError
+from ..world.maps import GridMap
 from ..world.scenario import MAX_REGIONS, OBSTACLE, Region, Scenario
 
 if TYPE_CHECKING:

@@ -194,8 +194,8 @@ def solve_via_data(solver, data: dict, warm_start: bool, verbose: bool, solver_o
     import highspy as hp
     from cvxpy import settings as s
     from cvxpy.error import SolverError
-    from cvxpy.reductions.solvers.conic_solvers.highs_conif import unpack_highs_options_inplace
     from cvxpy.reductions.solvers.conic_solvers.conic_solver import dims_to_solver_dict
+    from cvxpy.reductions.solvers.conic_solvers.highs_conif import unpack_highs_options_inplace
 
     h = hp.Highs()
     inf = h.inf

@@ -48,13 +48,13 @@ MILP as variable bounds (samples) and one block of inequalities (control points)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, TYPE_CHECKING
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..world.maps import Box
 from ..planning.reference import Goal, deepest_in_visit, labels_of
+from ..world.maps import Box
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
