@@ -71,23 +71,6 @@ nitpick_ignore_regex = [("py:class", r".*")]
 # name them; they resolve once the coordinator adds the modules' automodule (the ".. TODO-merge"
 # comments at the top of docs/api/*.rst list them). Delete this list after the merge, so that a
 # wrong name fails the build again.
-_PENDING_MERGE = [
-    ("py:mod", "tlnav_lib.io"),
-    ("py:mod", "tlnav_lib.planning.reference"),
-    ("py:mod", "tlnav_lib.planning.timed_route"),
-    ("py:mod", "tlnav_lib.check.metrics"),
-    ("py:mod", "tlnav_lib.apps.evaluate"),
-    ("py:mod", "tlnav_lib.tracking.timed_rows"),
-    ("py:func", "tlnav_lib.io.paths.data_path"),
-    ("py:func", "tlnav_lib.io.paths.figures_path"),
-    ("py:func", "tlnav_lib.io.scenario_toml.load_scenario"),
-    ("py:func", "tlnav_lib.io.scenario_toml.paper_scenario"),
-    ("py:func", "tlnav_lib.io.scenario_toml.scenario_from_dict"),
-    ("py:func", "tlnav_lib.io.scenario_toml.scenario_to_toml"),
-    ("py:func", "tlnav_lib.io.scenario_toml.validate_scenario"),
-    ("py:func", "tlnav_lib.tracking.timed_rows.timed_milp_formula"),
-]
-nitpick_ignore = list(_PENDING_MERGE)
 # "more than one target found" for words of type descriptions such as "path" or "name".
 suppress_warnings = ["ref.python"]
 add_module_names = False

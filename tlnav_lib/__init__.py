@@ -1,11 +1,14 @@
 """tlnav: Temporal Logic Guided Safe Navigation (Parameshwaran & Wang, IFAC 2024), reproduced.
 
-The pipeline, one module per stage::
+The package is laid out as the pipeline it runs, one subpackage per stage (a stage imports only the
+stages below it, and only their public names; ``tests/test_layout.py`` enforces it)::
 
-    maps -> transition_system -> ltl / automata -> product -> milp (dynamics, stl)
-         -> metrics / plotting -> reproduce
+    world (maps, regions, scenario types) -> logic (LTL, automata, STL, timed specs)
+      -> planning (transition system, product and lasso search, the reference, NuSMV, A*, RRT*)
+      -> tracking (corridor, labels, the tracking MILP, the STL MILP; vehicle: dynamics, Trajectory)
+      -> check (the independent spec check, metrics) -> pipeline -> io (scenario files) -> apps
 
-``pipeline.run(scenario)`` runs both stages; ``tlnav`` (``cli.py``) is the command line. Every
+``pipeline.run(scenario)`` runs both stages; ``tlnav`` (``apps/cli.py``) is the command line. Every
 name below except the exceptions is imported from its module when first used, so
 ``import tlnav_lib`` loads none of numpy, scipy, networkx, cvxpy or matplotlib; ``__all__``,
 ``dir(tlnav_lib)`` and the ``TYPE_CHECKING`` block show the names to IDEs, mypy and notebook
@@ -147,7 +150,7 @@ __all__ = [
 ]
 
 
-#: Every module of the package (``tlnav_lib.world.maps`` etc. also work without importing them first).
+#: The stage subpackages and top-level modules (``tlnav_lib.world`` etc. work without importing them first).
 _SUBMODULES = frozenset({"world", "logic", "planning", "vehicle", "tracking", "check", "io", "apps", "errors", "pipeline"})
 
 

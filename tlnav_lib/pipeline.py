@@ -38,7 +38,7 @@ from .planning.reference import (
     steps_per_move,
 )
 from .planning.transition_system import TransitionSystem, build_transition_system
-from .vehicle.trajectory import TRAJECTORY_FIELDS, Trajectory
+from .vehicle.trajectory import Trajectory
 from .world.maps import Box, GridMap
 from .world.scenario import Scenario
 
@@ -146,11 +146,7 @@ class PipelineResult:
     @property
     def trajectory(self) -> Trajectory | None:
         """The tracked samples (``tracking.trajectory``); None for ``stage="ltl"``."""
-        tr = self.tracking
-        if tr is None:
-            return None
-        # the same samples as the tracking result's own Trajectory (tracking.trajectory)
-        return Trajectory(**{k: getattr(tr, k) for k in TRAJECTORY_FIELDS})
+        return None if self.tracking is None else self.tracking.trajectory
 
     @property
     def spec_satisfied(self) -> bool | None:
@@ -162,7 +158,7 @@ class PipelineResult:
         plan, tr = self.plan, self.tracking
         traj = uni = milp = None
         if tr is not None:
-            traj = {k: _list(getattr(tr, k)) for k in TRAJECTORY_FIELDS}
+            traj = tr.trajectory.to_json()
             u = tr.unicycle
             if u is not None:
                 uni = {k: _list(getattr(u, k)) for k in ("t", "x", "y", "theta", "v", "omega")}
@@ -759,7 +755,7 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking: Trac
 
     regions = {n: r.box for n, r in scenario.regions.items()}
     if tracking is not None:
-        return verify_trajectory(spec, tracking, regions, grid_map=scenario.grid_map,
+        return verify_trajectory(spec, tracking.trajectory, regions, grid_map=scenario.grid_map,
                                  rho_min=float(scenario.controller.rho_min), dt=float(scenario.controller.dt),
                                  loop_start=loop_start)
     return check_spec(spec, reference_word(ref, regions, loop_start))

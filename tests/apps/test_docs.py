@@ -92,7 +92,8 @@ def test_license_is_the_one_pyproject_names():
 
 def test_every_module_is_in_the_api_reference():
     pages = "".join(p.read_text(encoding="utf-8") for p in (ROOT / "docs" / "api").glob("*.rst"))
-    documented = set(re.findall(r"^\.\. automodule:: tlnav_lib\.(\w+)", pages, re.M))
-    modules = {info.name for info in pkgutil.iter_modules(tlnav_lib.__path__)} - {"__main__"}
+    documented = set(re.findall(r"^\.\. automodule:: tlnav_lib\.([\w.]+)\s*$", pages, re.M))
+    modules = {info.name.removeprefix("tlnav_lib.") for info in pkgutil.walk_packages(tlnav_lib.__path__, "tlnav_lib.")}
+    modules -= {"__main__"}
     assert modules - documented == set(), "add these modules to a stage page of docs/api/"
     assert documented - modules == set(), "these docs/api/ entries name no module"

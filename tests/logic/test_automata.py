@@ -290,3 +290,28 @@ def test_ltl_is_pure_syntax_and_imports_no_automaton():
         assert name not in L.__all__ and name in A.__all__
     with pytest.raises(AttributeError):
         L.no_such_name  # noqa: B018
+
+
+_HOA_SCRIPT = (
+    "from tlnav_lib.logic.automata import translate\n"
+    "for spec in ('G F g1 & G F g2', 'F g1 & F g2 & F g3 & G !obstacle', 'F(g1 & F(g2 & F g3)) & G !obstacle',\n"
+    "             'G(a -> F b) & G F c & !d U e'):\n"
+    "    print(translate(spec).to_hoa())\n"
+)
+
+
+def test_the_automaton_is_the_same_in_every_process():
+    # Formulas hash the same in every process: before, hash(None) (by address) and the salted str
+    # hashes made the walk over sets of formulas, and so the states' and edges' order, change from
+    # one run of `tlnav hoa` to the next.
+    import os
+    import subprocess
+    import sys
+
+    outs = set()
+    for seed in ("0", "1", "12345", "random"):
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        run = subprocess.run([sys.executable, "-c", _HOA_SCRIPT], capture_output=True, text=True, env=env, timeout=120)
+        assert run.returncode == 0, run.stderr
+        outs.add(run.stdout)
+    assert len(outs) == 1

@@ -315,7 +315,7 @@ def _plan_stl_milp(args, scenario) -> int:
     if ltl and settings.discretization == "zoh":
         from ..check.spec_check import verify_trajectory  # scipy (maps)
 
-        verdict = verify_trajectory(ltl, res, scenario.regions, grid_map=scenario.grid_map if scenario.has_grid else None,
+        verdict = verify_trajectory(ltl, res.trajectory, scenario.regions, grid_map=scenario.grid_map if scenario.has_grid else None,
                                     rho_min=float(scenario.controller.rho_min) if scenario.has_grid else 0.0,
                                     dt=float(scenario.controller.dt))
         result["verdict"] = verdict.to_json()

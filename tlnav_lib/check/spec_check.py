@@ -48,6 +48,8 @@ from ..world.maps import Box, GridMap
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
+    from ..vehicle.trajectory import Trajectory
+
 __all__ = [
     "LabelWord",
     "SpecVerdict",
@@ -491,7 +493,7 @@ def check_spec(spec: str | Formula, word: LabelWord) -> SpecVerdict:
     )
 
 
-def verify_trajectory(spec: str | Formula, tracking_like: Any, regions: Mapping, *, grid_map: GridMap | None,
+def verify_trajectory(spec: str | Formula, trajectory: Trajectory | Any, regions: Mapping, *, grid_map: GridMap | None,
                       rho_min: float, dt: float, loop_start: int | None = None) -> SpecVerdict:
     """Check a tracked trajectory against the spec (label word + LTL evaluation).
 
@@ -499,9 +501,10 @@ def verify_trajectory(spec: str | Formula, tracking_like: Any, regions: Mapping,
     ----------
     spec : str or Formula
         The user's LTL spec.
-    tracking_like : object
-        Anything with arrays ``x, y, vx, vy`` (H+1,) and ``ax, ay`` (H,), e.g.
-        :class:`tlnav_lib.tracking.milp.TrackingResult`; an optional ``t`` (H+1,) gives the start time.
+    trajectory : Trajectory
+        The flown samples (:class:`tlnav_lib.vehicle.trajectory.Trajectory`; its ``t[0]`` is the
+        start time). A result that carries one (``TrackingResult``, ``StlMilpResult``,
+        ``PipelineResult``: its ``trajectory``) is read through it.
     regions : mapping
         Region name -> Box or Region.
     grid_map : GridMap or None
@@ -517,9 +520,9 @@ def verify_trajectory(spec: str | Formula, tracking_like: Any, regions: Mapping,
     -------
     SpecVerdict
     """
-    t = getattr(tracking_like, "t", None)
+    tr = getattr(trajectory, "trajectory", trajectory)
+    t = getattr(tr, "t", None)
     t0 = float(np.asarray(t, dtype=float)[0]) if t is not None and len(t) else 0.0
-    word = label_word(tracking_like.x, tracking_like.y, tracking_like.vx, tracking_like.vy,
-                      tracking_like.ax, tracking_like.ay, dt, regions, grid_map=grid_map,
+    word = label_word(tr.x, tr.y, tr.vx, tr.vy, tr.ax, tr.ay, dt, regions, grid_map=grid_map,
                       rho_min=rho_min, loop_start=loop_start, t0=t0)
     return check_spec(spec, word)

@@ -36,6 +36,7 @@ import zlib
 from typing import Iterable, Mapping
 
 from ..errors import ConfigError, SpecSyntaxError, UnknownPropositionError
+from ..world.names import IDENTIFIER_RE, IDENTIFIER_RULE, KEYWORD_MEANINGS, KEYWORDS, OBSTACLE, identifier_problem
 
 __all__ = [
     "Formula",
@@ -355,54 +356,9 @@ def _format(f: Formula, full_parens: bool) -> str:
 # Parsing
 # ----------------------------------------------------------------------------------------
 
-_IDENT_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_KEYWORDS = {
-    "X": "X", "F": "F", "G": "G", "U": "U", "R": "R", "V": "R", "W": "W", "M": "M",
-    "true": "true", "TRUE": "true", "false": "false", "FALSE": "false",
-}
-#: Words the spec language reads as operators or constants, so no proposition can take them.
-KEYWORDS = frozenset(_KEYWORDS)
-#: The proposition that holds on the (inflated) walls; no region may take this name either.
-OBSTACLE = "obstacle"
-#: The one rule for proposition (and so region) names, in words.
-IDENTIFIER_RULE = ("an ASCII letter or '_' followed by ASCII letters, digits or '_', and not one of "
-                   "the LTL keywords " + " ".join(sorted(KEYWORDS, key=lambda w: (len(w), w))))
 #: Deepest nesting the parser accepts: open parentheses, prefix operators and operands waiting
 #: in ``U R W M -> <->`` chains together (``&``/``|`` chains of any length do not nest).
 MAX_NESTING = 500
-
-
-def identifier_problem(name: object) -> str | None:
-    """Why ``name`` cannot be a proposition name (see :data:`IDENTIFIER_RULE`), or None if it can.
-
-    Parameters
-    ----------
-    name : object
-        The candidate name.
-
-    Examples
-    --------
-    >>> identifier_problem("g1") is None
-    True
-    >>> identifier_problem("TRUE")
-    "is the LTL keyword 'TRUE' (the constant true)"
-    """
-    if not isinstance(name, str):
-        return f"must be a string, got {type(name).__name__}"
-    if not name:
-        return "is empty"
-    if not _IDENT_RE.fullmatch(name):
-        if name[0].isdigit():
-            return "starts with a digit"
-        m = _IDENT_RE.match(name)
-        k = len(m.group()) if m else 0
-        return (f"contains {name[k]!r} at position {k + 1}, which is not an ASCII letter, "
-                "digit or '_'")
-    if name in KEYWORDS:
-        meaning = _KEYWORDS[name]
-        what = f"the constant {meaning}" if meaning in ("true", "false") else f"the operator {meaning}"
-        return f"is the LTL keyword {name!r} ({what})"
-    return None
 
 
 def is_identifier(name: object) -> bool:
@@ -451,10 +407,10 @@ def _tokenize(text: str) -> list[_Token]:
             while i < n and text[i] != "\n":
                 i, col = i + 1, col + 1
             continue
-        m = _IDENT_RE.match(text, i)
+        m = IDENTIFIER_RE.match(text, i)
         if m:
             word = m.group()
-            kind = _KEYWORDS.get(word, "ap")
+            kind = KEYWORD_MEANINGS.get(word, "ap")
             tokens.append(_Token(kind, word, line, col))
             i, col = m.end(), col + len(word)
         else:

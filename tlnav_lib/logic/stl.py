@@ -6,7 +6,7 @@ given ``dt`` (they must be whole multiples of ``dt``).  With the authors' ``dt =
 
 Quantitative (space) robustness ``ρ(φ, s, t)`` (Donzé & Maler 2010), operator by operator, exactly
 as rtamt's discrete-time offline interpreter computes it (``rtamt.StlDiscreteTimeSpecification``,
-checked against it in ``tests/test_stl.py``)::
+checked against it in ``tests/logic/test_stl.py``)::
 
     ρ(e1 > e2, t)  = ρ(e1 >= e2, t) = e1(t) - e2(t)
     ρ(e1 < e2, t)  = ρ(e1 <= e2, t) = e2(t) - e1(t)     (strict and non-strict agree, as in rtamt)

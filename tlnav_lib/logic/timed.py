@@ -23,11 +23,11 @@ name ``g`` means "inside ``g``", ``obstacle`` means closer than ``rho_min`` to a
    reference's own label word at the samples is checked against the timed spec (boolean STL).
 3. **Tracking MILP with the timing as constraints.** The timed conjuncts of the spec are encoded
    on the tracking MILP's position samples with the monolithic STL MILP's big-M encoder
-   (:mod:`tlnav_lib.tracking.stl_milp`) with robustness ``>= min_robustness``; the label-preserving bounds
+   (:mod:`tlnav_lib.tracking.stl_encoding`) with robustness ``>= min_robustness``; the label-preserving bounds
    fold every predicate whose sample cannot be in (or out of) its region, so binaries appear only
    on the samples inside ``[a, b]`` that the reference spends in the region (:class:`tlnav_lib.tracking.timed_rows.TimedConstraints`).
 4. **Evidence.** The robustness of the whole timed spec is computed by :mod:`tlnav_lib.logic.stl` on the
-   tracked samples (:func:`timed_robustness`; rtamt agrees, ``tests/test_timed_*.py``), with the sample
+   tracked samples (:func:`timed_robustness`; rtamt agrees, ``tests/logic/test_timed_spec.py``, ``tests/test_pipeline_timed.py``), with the sample
    where each timed operator is satisfied (:func:`witnesses`).
 
 Signals of the robustness: each region ``g`` is its box margin :func:`tlnav_lib.logic.stl.box_margin`

@@ -19,6 +19,8 @@ from .corridor import FreeBoxes
 from .labels import deepest_in_visit
 from .settings import MilpSettings
 
+__all__: list[str] = []  # private helpers of the tracking MILP (tlnav_lib.tracking.milp)
+
 
 @dataclass(frozen=True)
 class _Goal:

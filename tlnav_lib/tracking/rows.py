@@ -19,6 +19,8 @@ from ..world.scenario import ControllerSettings
 from .geometry import _ends_in, _Goal, _visit_step
 from .settings import MODES, MilpSettings
 
+__all__: list[str] = []  # private helpers of the tracking MILP (tlnav_lib.tracking.milp)
+
 
 class _Restructure(Exception):
     """Internal: a kept problem's constants (big-M, goal windows) differ for the new rho_min: build anew."""

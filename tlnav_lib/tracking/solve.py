@@ -25,6 +25,8 @@ from .highs import highs_session
 from .rows import _build, _Built, _weights, _Window
 from .settings import HIGHS_DEFAULTS, MilpSettings
 
+__all__: list[str] = []  # private helpers of the tracking MILP (tlnav_lib.tracking.milp)
+
 
 def _rounded_boxes(relaxed: _Built, shr: np.ndarray | None, chain: np.ndarray, dt: float) -> np.ndarray:
     """Box per segment (H,) for the MIP start: the candidate the LP relaxation's points leave least.

@@ -220,7 +220,15 @@ class RowSet:
         self.const.append(float(const))
 
     def matrix(self, block: str, ncols: int) -> sp.csr_matrix:
-        """The coefficients of one block, shape ``(num_rows, max(ncols, 1))``."""
+        """The coefficients of one block, shape ``(num_rows, max(ncols, 1))``.
+
+        Parameters
+        ----------
+        block : str
+            Which variables the columns are: a key of the row set's blocks (e.g. ``"x"``, ``"z"``).
+        ncols : int
+            Number of columns (variables of that block).
+        """
         return sp.csr_matrix((self._v[block], (self._r[block], self._c[block])),
                              shape=(len(self.const), max(ncols, 1)))
 
@@ -260,7 +268,19 @@ class StlEncoder:
         return [("x", 4 * t, row[0]), ("x", 4 * t + 1, row[1]), ("rho", 0, -1.0)]
 
     def atom(self, kind: str, rows: list[Row], t: int, required: bool) -> Literal:
-        """A predicate's rows (:func:`predicate_rows`) at sample ``t``: at least ρ (required) or a binary."""
+        """A predicate's rows (:func:`predicate_rows`) at sample ``t``: at least ρ (required) or a binary.
+
+        Parameters
+        ----------
+        kind : {"and", "or"}
+            Whether the rows hold together or one of them suffices.
+        rows : list of Row
+            The predicate's half-plane rows.
+        t : int
+            Sample index.
+        required : bool
+            True: the rows must hold (no binary); False: return a literal for them.
+        """
         lo, hi = self.lo[t], self.hi[t]
         ranges = [row_range(r, lo, hi) for r in rows]
         if kind == "or":
@@ -286,6 +306,15 @@ class StlEncoder:
 
         Each maker is called with ``required`` (a required conjunction requires its parts) and
         returns a literal; decided parts fold the junction.
+
+        Parameters
+        ----------
+        kind : {"and", "or"}
+            Conjunction or disjunction.
+        makers : sequence of callables
+            Each builds one part's literal, called with ``required``.
+        required : bool
+            True: the junction must hold; False: return a literal for it.
         """
         if kind == "and" and required:
             for mk in makers:
@@ -325,7 +354,15 @@ class StlEncoder:
         return True
 
     def window(self, t: int, lo: int, hi: int | None) -> range:
-        """Samples ``t + lo .. t + hi`` clipped to ``H`` (``hi=None``: to ``H``)."""
+        """Samples ``t + lo .. t + hi`` clipped to ``H`` (``hi=None``: to ``H``).
+
+        Parameters
+        ----------
+        t : int
+            Sample index the window starts from.
+        lo, hi : int
+            Bounds of the window in samples (``hi=None``: unbounded).
+        """
         last = self.H if hi is None else min(t + hi, self.H)
         return range(t + lo, last + 1)
 

@@ -7,7 +7,7 @@ position of the double integrator and solved as one MILP, the standard approach 
 thread), so the two approaches can be measured side by side (``benchmarks/bench_stl_milp.py``).
 
 STL (the text syntax of :func:`tlnav_lib.logic.stl.parse_stl`, bounds in seconds)
------------------------------------------------------------------------------
+---------------------------------------------------------------------------------
 Signals: ``x``, ``y`` (position, m) and one signal per named region, its signed box margin
 :func:`tlnav_lib.logic.stl.box_margin` ``min(x − x_min, x_max − x, y − y_min, y_max − y)``. A bare region
 name ``g1`` means ``g1 > 0`` ("inside g1"). Predicates must be affine in ``x``, ``y`` plus at most one

@@ -15,6 +15,8 @@ from .geometry import _ends_in, _fmt, _Goal, _passage, _visit_step
 from .rows import _build, _Builder, _Built, _EmptyStep, _Restructure, _Window
 from .solve import _Compiled, _Context, _diagnose, _highs_options, _solve_fixed, _solve_milp
 
+__all__: list[str] = []  # private helpers of the tracking MILP (tlnav_lib.tracking.milp)
+
 
 @dataclass
 class _Part:

@@ -18,13 +18,13 @@ True
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ConfigError, ScenarioError
 from .maps import Box, GridMap
+from .names import IDENTIFIER_RULE, KEYWORDS, OBSTACLE, RESERVED_NAMES, identifier_problem
 
 __all__ = [
     "OBSTACLE", "MAX_REGIONS", "KEYWORDS", "IDENTIFIER_RULE", "RESERVED_NAMES", "DISCRETIZATIONS",
@@ -32,27 +32,10 @@ __all__ = [
     "controller_settings", "NoGridMap", "Scenario", "identifier_problem", "region_name_problem", "validate_scenario",
 ]
 
-#: The proposition that holds on the (inflated) walls; no region may take this name.
-OBSTACLE = "obstacle"
 #: Most regions a scenario may have: the transition system labels each state with an int64
 #: bitmask over the regions and ``obstacle``, and bits 0..62 are what int64 holds without its sign.
 MAX_REGIONS = 62
 
-# ---- names: the spec language's identifier rule, which every region name must follow ------------
-# The same rule as tlnav_lib.logic.ltl's (KEYWORDS, IDENTIFIER_RULE, identifier_problem): the world
-# stage may not import logic, and tests/test_scenario.py checks that the two keyword sets agree.
-_IDENT_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_KEYWORD_MEANINGS = {
-    "X": "X", "F": "F", "G": "G", "U": "U", "R": "R", "V": "R", "W": "W", "M": "M",
-    "true": "true", "TRUE": "true", "false": "false", "FALSE": "false",
-}
-#: Words the spec language reads as operators or constants, so no region can take them.
-KEYWORDS = frozenset(_KEYWORD_MEANINGS)
-#: The one rule for proposition (and so region) names, in words.
-IDENTIFIER_RULE = ("an ASCII letter or '_' followed by ASCII letters, digits or '_', and not one of "
-                   "the LTL keywords " + " ".join(sorted(KEYWORDS, key=lambda w: (len(w), w))))
-#: Names a region may not take (the obstacle proposition and every LTL keyword).
-RESERVED_NAMES = frozenset({OBSTACLE}) | KEYWORDS
 #: ``[controller] discretization``: exact zero-order hold, or forward Euler (stlpy's DoubleIntegrator).
 DISCRETIZATIONS = ("zoh", "euler")
 #: ``[stl_milp] objective``: maximise the robustness, or minimise q1 Σ‖u‖₁ subject to robustness >= bound.
@@ -261,39 +244,6 @@ class Scenario:
         new = replace(self, **changes)
         validate_scenario(new)
         return new
-
-
-def identifier_problem(name: object) -> str | None:
-    """Why ``name`` cannot be a proposition name (see :data:`IDENTIFIER_RULE`), or None if it can.
-
-    Parameters
-    ----------
-    name : object
-        The candidate name.
-
-    Examples
-    --------
-    >>> identifier_problem("g1") is None
-    True
-    >>> identifier_problem("TRUE")
-    "is the LTL keyword 'TRUE' (the constant true)"
-    """
-    if not isinstance(name, str):
-        return f"must be a string, got {type(name).__name__}"
-    if not name:
-        return "is empty"
-    if not _IDENT_RE.fullmatch(name):
-        if name[0].isdigit():
-            return "starts with a digit"
-        m = _IDENT_RE.match(name)
-        k = len(m.group()) if m else 0
-        return (f"contains {name[k]!r} at position {k + 1}, which is not an ASCII letter, "
-                "digit or '_'")
-    if name in KEYWORDS:
-        meaning = _KEYWORD_MEANINGS[name]
-        what = f"the constant {meaning}" if meaning in ("true", "false") else f"the operator {meaning}"
-        return f"is the LTL keyword {name!r} ({what})"
-    return None
 
 
 def region_name_problem(name: object) -> str | None:
