@@ -272,9 +272,10 @@ def test_paper_until_spec_is_just_reach_g3():
 
 
 def test_ltl_is_pure_syntax_and_imports_no_automaton():
-    # issue 13: ltl.py <-> automata.py was an import cycle. ltl.py imports nothing of tlnav_lib
-    # but its errors, not even inside a function; the names that moved to automata are read
-    # from there only (issue 24: ltl's lazy re-export of them, an import inside a function, is gone).
+    # ltl.py <-> automata.py was an import cycle. ltl.py imports nothing of tlnav_lib but its errors
+    # and the naming rule (world.names), not even inside a function; the names that moved to
+    # automata are read from there only (ltl's lazy re-export of them, an import inside a function,
+    # is gone).
     import ast
     import inspect
 
@@ -284,7 +285,7 @@ def test_ltl_is_pure_syntax_and_imports_no_automaton():
     tree = ast.parse(inspect.getsource(L))
     ours = {node.module or alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
             and node.level for alias in node.names}
-    assert ours == {"errors"}
+    assert ours == {"errors", "world.names"}
     for name in ("translate", "is_satisfiable", "equivalent", "vacuous_propositions"):
         assert not hasattr(L, name)
         assert name not in L.__all__ and name in A.__all__
