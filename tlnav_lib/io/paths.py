@@ -1,4 +1,4 @@
-"""Where the package's data and the project's figures are: :func:`data_path`, :func:`figures_path`.
+"""Where the package's data and the project's figures are: ``data_path``, ``figures_path``.
 
 Examples
 --------

@@ -1,4 +1,4 @@
-"""Signal temporal logic (STL) syntax: formula nodes and the text parser :func:`parse_stl`.
+"""Signal temporal logic (STL) syntax: formula nodes and the text parser ``parse_stl``.
 
 Time is the sample index ``t = 0, 1, ..., N-1`` (sample ``t`` is taken at ``t * dt`` seconds).
 Temporal bounds are **in samples**; :func:`parse_stl` converts bounds written in seconds when it is
