@@ -70,7 +70,10 @@ from .stl_syntax import (
     Or,
     Predicate,
     Until,
+    MAX_NESTING,
     Var,
+    check_depth,
+    formula_depth,
     parse_stl,
 )
 from .stl_syntax import _Formula as _Formula  # the nodes' base class, for type hints elsewhere
@@ -82,7 +85,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Var", "Num", "Arith", "Negate", "Expr", "Const", "Predicate", "Not", "And", "Or", "Implies", "Always",
-    "Eventually", "Until", "Formula", "parse_stl", "SignalValue", "robustness_signal", "robustness",
+    "Eventually", "Until", "Formula", "parse_stl", "MAX_NESTING", "formula_depth", "check_depth", "SignalValue", "robustness_signal", "robustness",
     "wall_distance", "box_depth", "box_margin", "map_signals", "SafetyRobustness", "safety_robustness",
     "sequenced_reach_formula", "goal_robustness", "Robustness", "phi_robustness",
 ]
@@ -209,6 +212,8 @@ def robustness_signal(formula: Formula | str, signals: Mapping[str, SignalValue]
     """
     if isinstance(formula, str):
         formula = parse_stl(formula, signals.keys())
+    else:
+        check_depth(formula)
     arrays, n = _prepare_signals(formula, signals)
     return _rho(formula, arrays, n)
 

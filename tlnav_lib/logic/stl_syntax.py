@@ -23,11 +23,11 @@ from typing import Iterable, Literal, Union, overload
 
 import numpy as np
 
-from ..errors import SpecError, SpecSyntaxError
+from ..errors import ConfigError, SpecError, SpecSyntaxError
 
 __all__ = [
     "Var", "Num", "Arith", "Negate", "Expr", "Const", "Predicate", "Not", "And", "Or", "Implies", "Always",
-    "Eventually", "Until", "Formula", "parse_stl",
+    "Eventually", "Until", "Formula", "parse_stl", "MAX_NESTING", "formula_depth", "check_depth",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -235,6 +235,39 @@ def _collect_signals(node, out: set[str]) -> None:
         _collect_signals(node.right, out)
 
 
+def formula_depth(node) -> int:
+    """Depth of a formula's (or an arithmetic expression's) tree; no recursion.
+
+    A leaf (signal, number, ``true``/``false``) is 0 deep, any other node one more than its deepest
+    child: ``d > 1`` is 1 deep, ``F[0,2] (d > 1)`` 2, ``a & b & c`` 3.
+
+    Examples
+    --------
+    >>> formula_depth(parse_stl("F[0,2] (d > 1)"))
+    2
+    """
+    best = 0
+    stack = [(node, 0)]
+    while stack:
+        g, d = stack.pop()
+        kids = [getattr(g, k) for k in ("arg", "left", "right", "lhs", "rhs") if hasattr(g, k)]
+        best = max(best, d + 1 if kids else d)
+        stack.extend((k, d + 1) for k in kids)
+    return best
+
+
+def check_depth(node) -> None:
+    """Refuse (SpecError) a formula built in Python deeper than :data:`MAX_NESTING` levels.
+
+    :func:`parse_stl` refuses such text itself; a formula built from the node classes is checked
+    by the robustness functions before they walk it (they recurse one frame per level).
+    """
+    depth = formula_depth(node)
+    if depth > MAX_NESTING:
+        raise SpecError(f"STL formula {depth} levels deep: at most {MAX_NESTING} are supported (the robustness "
+                        "and the MILP encoders walk the tree recursively)")
+
+
 # --------------------------------------------------------------------------------------------
 # Parser
 # --------------------------------------------------------------------------------------------
@@ -258,6 +291,28 @@ _OR = {"|", "||", "or"}
 _IMPLIES = {"->", "=>", "implies"}
 _KEYWORDS = _ALWAYS | _EVENTUALLY | _UNTIL | {"not", "and", "or", "implies", "true", "false", "inf"}
 _CMP = {">", ">=", "<", "<="}
+_PREC_IMPLIES, _PREC_OR, _PREC_AND, _PREC_UNTIL = 0, 1, 2, 3
+
+#: Deepest formula :func:`parse_stl` accepts: parentheses, prefix operators, the right operands of
+#: ``U`` and ``->`` and every binary operator of a chain (``a & b & c`` is two levels) each count one
+#: level, arithmetic inside a comparison included (redundant parentheses ``((φ))`` count once). Every walk over an STL formula (the parser,
+#: robustness, the timed pipeline's stages, the MILP encoders) recurses at most a few Python frames
+#: per level, so a formula at the limit stays well inside Python's default recursion limit.
+MAX_NESTING = 100
+
+
+def _nesting_message() -> str:
+    return (f"formula nested deeper than {MAX_NESTING} levels (parentheses, prefix operators and each binary "
+            "operator of a chain count one level each); split it or name sub-formulas as regions")
+
+
+def _binary_prec(tok: "_Tok") -> int | None:
+    if tok.kind not in ("op", "ident"):
+        return None
+    for prec, words in ((_PREC_IMPLIES, _IMPLIES), (_PREC_OR, _OR), (_PREC_AND, _AND), (_PREC_UNTIL, _UNTIL)):
+        if tok.text in words:
+            return prec
+    return None
 
 
 @dataclass(frozen=True)
@@ -287,7 +342,29 @@ def _tokenize(text: str) -> list[_Tok]:
             toks.append(_Tok(kind, m.group(), pos))
         pos = m.end()
     toks.append(_Tok("end", "", len(text)))
-    return toks
+    return _drop_doubled_parentheses(toks)
+
+
+def _drop_doubled_parentheses(toks: list[_Tok]) -> list[_Tok]:
+    """Drop the outer pair of every ``(( … ))`` whose two pairs enclose the same text.
+
+    ``((φ))`` reads as ``(φ)`` both as a formula and as an arithmetic expression, so redundant
+    parentheses cost no nesting level. Unbalanced text is left as it is (the parser reports it).
+    """
+    match: dict[int, int] = {}
+    stack: list[int] = []
+    for i, tok in enumerate(toks):
+        if tok.kind == "op" and tok.text == "(":
+            stack.append(i)
+        elif tok.kind == "op" and tok.text == ")":
+            if not stack:
+                return toks
+            match[stack.pop()] = i
+    if stack:
+        return toks
+    drop = {i for i, j in match.items() if match.get(i + 1) == j - 1}
+    drop |= {match[i] for i in drop}
+    return [tok for i, tok in enumerate(toks) if i not in drop] if drop else toks
 
 
 class _Parser:
@@ -297,6 +374,9 @@ class _Parser:
         self.i = 0
         self.signals = signals
         self.dt = dt
+        self.level = 0  # recursive steps of the grammar now open
+        self.depths: dict[int, int] = {}  # id(node) -> depth of its subtree
+        self.keep: list = []
 
     # helpers
     def peek(self) -> _Tok:
@@ -317,44 +397,56 @@ class _Parser:
             raise _Fail(tok.pos, f"expected {what}, found {_describe(tok)}")
         return self.take()
 
-    # grammar
-    def formula(self):
-        left = self.disjunction()
-        if self.at(_IMPLIES):
-            self.take()
-            return Implies(left, self.formula())  # right associative
-        return left
+    # nesting: every recursive step of the grammar goes through `nested`, so the parser's stack
+    # (and every later walk over the tree) stays within MAX_NESTING levels
+    def nested(self, tok: _Tok, parse):
+        if self.level >= MAX_NESTING:
+            raise _Fail(tok.pos, _nesting_message())
+        self.level += 1
+        try:
+            return parse()
+        finally:
+            self.level -= 1
 
-    def disjunction(self):
-        left = self.conjunction()
-        while self.at(_OR):
-            self.take()
-            left = Or(left, self.conjunction())
-        return left
+    def node(self, tok: _Tok, value):
+        """Record ``value``'s depth (a leaf 0, a node 1 + its deepest child); a tree deeper than MAX_NESTING fails at ``tok``."""
+        kids = [getattr(value, k) for k in ("arg", "left", "right", "lhs", "rhs") if hasattr(value, k)]
+        depth = 1 + max(self.depths.get(id(k), 0) for k in kids) if kids else 0  # leaves: 0
+        if depth > MAX_NESTING:
+            raise _Fail(tok.pos, _nesting_message())
+        self.depths[id(value)] = depth
+        self.keep.append(value)  # ids stay valid while the parse runs
+        return value
 
-    def conjunction(self):
-        left = self.until()
-        while self.at(_AND):
-            self.take()
-            left = And(left, self.until())
-        return left
-
-    def until(self):
+    # grammar (precedence climbing): -> (right assoc) < | < & < U[a,b] (right assoc) < prefix operators
+    def formula(self, min_prec: int = 0):
         left = self.unary()
-        if self.at(_UNTIL):
+        while True:
+            tok = self.peek()
+            prec = _binary_prec(tok)
+            if prec is None or prec < min_prec:
+                return left
             self.take()
-            lo, hi = self.interval()
-            return Until(left, self.until(), lo, hi)  # right associative
-        return left
+            if prec == _PREC_UNTIL:
+                lo, hi = self.interval()
+                right = self.nested(tok, lambda: self.formula(_PREC_UNTIL))  # right associative
+                left = self.node(tok, Until(left, right, lo, hi))
+            elif prec == _PREC_IMPLIES:
+                right = self.nested(tok, lambda: self.formula(_PREC_IMPLIES))  # right associative
+                left = self.node(tok, Implies(left, right))
+            else:
+                right = self.formula(prec + 1)
+                left = self.node(tok, (Or if prec == _PREC_OR else And)(left, right))
 
     def unary(self):
+        tok = self.peek()
         if self.at(_NOT):
             self.take()
-            return Not(self.unary())
+            return self.node(tok, Not(self.nested(tok, self.unary)))
         if self.at(_ALWAYS) or self.at(_EVENTUALLY):
             cls = Always if self.take().text in _ALWAYS else Eventually
             lo, hi = self.interval()
-            return cls(self.unary(), lo, hi)
+            return self.node(tok, cls(self.nested(tok, self.unary), lo, hi))
         return self.primary()
 
     def interval(self) -> tuple[int, int | None]:
@@ -398,12 +490,12 @@ class _Parser:
         tok = self.peek()
         if tok.kind == "ident" and tok.text in ("true", "false"):
             self.take()
-            return Const(tok.text == "true")
+            return self.node(tok, Const(tok.text == "true"))
         if tok.kind == "op" and tok.text == "(":
             start = self.i
             try:
                 self.take()
-                inner = self.formula()
+                inner = self.nested(tok, self.formula)
                 self.expect(")", "')'")
                 nxt = self.peek()
                 if not (nxt.kind == "op" and nxt.text in _CMP | {"+", "-", "*", "/"}):
@@ -424,9 +516,9 @@ class _Parser:
         tok = self.peek()
         if tok.kind == "op" and tok.text in _CMP:
             self.take()
-            return Predicate(lhs, tok.text, self.expr())
+            return self.node(tok, Predicate(lhs, tok.text, self.expr()))
         if isinstance(lhs, Var):  # bare signal name: "name > 0"
-            return Predicate(lhs, ">", Num(0.0))
+            return self.node(tok, Predicate(lhs, ">", self.node(tok, Num(0.0))))
         if start_tok.kind == "end":
             raise _Fail(tok.pos, "expected a formula, found the end of the text")
         raise _Fail(tok.pos, f"expected a comparison (>, >=, <, <=) after the expression, found {_describe(tok)}")
@@ -434,15 +526,15 @@ class _Parser:
     def expr(self):
         left = self.term()
         while self.peek().kind == "op" and self.peek().text in ("+", "-"):
-            op = self.take().text
-            left = Arith(op, left, self.term())
+            tok = self.take()
+            left = self.node(tok, Arith(tok.text, left, self.term()))
         return left
 
     def term(self):
         left = self.factor()
         while self.peek().kind == "op" and self.peek().text in ("*", "/"):
-            op = self.take().text
-            left = Arith(op, left, self.factor())
+            tok = self.take()
+            left = self.node(tok, Arith(tok.text, left, self.factor()))
         return left
 
     def factor(self):
@@ -450,20 +542,20 @@ class _Parser:
         if tok.kind == "op" and tok.text == "-":
             self.take()
             if self.peek().kind == "num":  # a negative literal, so that str(Num(-1)) parses back
-                return Num(-float(self.take().text))
-            return Negate(self.factor())
+                return self.node(tok, Num(-float(self.take().text)))
+            return self.node(tok, Negate(self.nested(tok, self.factor)))
         if tok.kind == "num":
             self.take()
-            return Num(float(tok.text))
+            return self.node(tok, Num(float(tok.text)))
         if tok.kind == "ident" and tok.text not in _KEYWORDS:
             self.take()
             if self.signals is not None and tok.text not in self.signals:
                 known = ", ".join(sorted(self.signals)) or "(none)"
                 raise _Fail(tok.pos, f"unknown signal {tok.text!r}; defined signals: {known}")
-            return Var(tok.text)
+            return self.node(tok, Var(tok.text))
         if tok.kind == "op" and tok.text == "(":
             self.take()
-            inner = self.expr()
+            inner = self.nested(tok, self.expr)
             self.expect(")", "')'")
             return inner
         if tok.kind == "end":
@@ -492,7 +584,8 @@ def parse_stl(text: str, signals: Iterable[str] | None = None, *, dt: float | No
     ``e1 op e2`` with ``op`` in ``> >= < <=`` between arithmetic expressions (``+ - * /``,
     numbers, signal names, parentheses), and a bare signal name ``s`` meaning ``s > 0``.
     Reserved words cannot name signals: ``G F U alw ev always eventually until not and or implies
-    true false inf``.
+    true false inf``. A formula may nest at most :data:`MAX_NESTING` levels (parentheses, prefix
+    operators and each binary operator of a chain count one level each).
 
     Parameters
     ----------
@@ -513,13 +606,23 @@ def parse_stl(text: str, signals: Iterable[str] | None = None, *, dt: float | No
     Raises
     ------
     SpecSyntaxError
-        With line, column and a caret under the offending token (including unknown signals).
+        With line, column and a caret under the offending token (including unknown signals and a
+        formula nested deeper than :data:`MAX_NESTING`).
+    ConfigError
+        ``text`` is not a ``str``, ``signals`` is a single string or holds a non-string, or ``dt``
+        is not a positive finite number.
     """
     if not isinstance(text, str):
-        raise SpecError(f"an STL formula must be text, got {type(text).__name__}")
-    if dt is not None and not (math.isfinite(dt) and dt > 0):
-        raise SpecError(f"sampling period dt must be a positive number of seconds, got {dt!r}")
+        raise ConfigError(f"an STL formula must be text (str), got {type(text).__name__}")
+    if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating))
+                           or not (math.isfinite(dt) and dt > 0)):
+        raise ConfigError(f"sampling period dt must be a positive number of seconds, got {dt!r}")
+    if isinstance(signals, (str, bytes)):
+        raise ConfigError(f"signals must be a collection of signal names, not the single string {signals!r}")
     names = None if signals is None else frozenset(signals)
+    if names is not None and not all(isinstance(n, str) for n in names):
+        bad = next(n for n in names if not isinstance(n, str))
+        raise ConfigError(f"signal names must be strings, got {bad!r}")
     try:
         parser = _Parser(text, names, dt)
         result = parser.formula()
