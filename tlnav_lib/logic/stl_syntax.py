@@ -24,6 +24,7 @@ from typing import Iterable, Literal, Union, overload
 import numpy as np
 
 from ..errors import ConfigError, SpecError, SpecSyntaxError
+from ..world.names import STL_KEYWORDS
 
 __all__ = [
     "Var", "Num", "Arith", "Negate", "Expr", "Const", "Predicate", "Not", "And", "Or", "Implies", "Always",
@@ -289,7 +290,8 @@ _NOT = {"!", "~", "not"}
 _AND = {"&", "&&", "and"}
 _OR = {"|", "||", "or"}
 _IMPLIES = {"->", "=>", "implies"}
-_KEYWORDS = _ALWAYS | _EVENTUALLY | _UNTIL | {"not", "and", "or", "implies", "true", "false", "inf"}
+_KEYWORDS = STL_KEYWORDS  # the one naming rule's (tlnav_lib.world.names): no region can take these
+assert _KEYWORDS == _ALWAYS | _EVENTUALLY | _UNTIL | {"not", "and", "or", "implies", "true", "false", "inf"}
 _CMP = {">", ">=", "<", "<="}
 _PREC_IMPLIES, _PREC_OR, _PREC_AND, _PREC_UNTIL = 0, 1, 2, 3
 

@@ -473,7 +473,8 @@ def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, ma
     ------
     TimingError
         A deadline is below its proven earliest-arrival bound (:func:`earliest_arrival_bound`), or
-        no candidate route meets it; the message names the deadline and the earliest arrival.
+        no candidate route meets it; the message names the deadline and the earliest arrival. A
+        region narrower than ``2 * margin`` (no point of it lies ``margin`` deep) is refused so too.
     NoPlanError
         From the LTL stage.
     """
@@ -487,7 +488,15 @@ def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, ma
                                   f"{q.op.text if q.op else 'the spec'} ({q.op.where if q.op else ''}) keeps out from 0 s")
         if q.kind == "keepout" or q.region not in regions:
             continue
-        lb = earliest_arrival_bound(start, getattr(regions[q.region], "box", regions[q.region]), controller, margin)
+        box = getattr(regions[q.region], "box", regions[q.region])
+        lb = earliest_arrival_bound(start, box, controller, margin)
+        if not math.isfinite(lb):  # no point of the region lies margin deep: no robustness can reach it
+            op = q.op
+            raise TimingError(
+                f"{op.text if op else q.region} ({op.where if op else ''}) cannot be met: region {q.region} is "
+                f"{box.x_max - box.x_min:g} m x {box.y_max - box.y_min:g} m, so no point lies {margin:g} m deep in it "
+                f"(every timed operator must hold with robustness {margin:g} m); make {q.region} at least "
+                f"{2 * margin:g} m wide and tall")
         if math.ceil(lb / dt - 1e-9) > q.deadline:
             op = q.op
             raise TimingError(

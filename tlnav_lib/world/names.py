@@ -1,23 +1,27 @@
-"""The one rule for names: proposition (and so region) names, the spec language's keywords, ``obstacle``.
+"""The one rule for names: proposition (and so region) names, the spec languages' keywords, ``obstacle``.
 
-The world stage (region names) and the logic stage (the LTL parser) both follow it, so every region
-name reads back as itself in a spec. Plain Python, no imports beyond ``re``: the command line's
-start-up path reads it.
+The world stage (region names) and the logic stage (the LTL parser, the STL and timed-spec parser)
+all follow it, so every region name reads back as itself in every spec a scenario can carry: an LTL
+spec, a timed spec (``F[0,60] g``) and an STL spec. A word either language reads as an operator or
+a constant (``F``, ``V``, ``TRUE``, ``alw``, ``until``, ``and``, ``inf``, …) is refused as a name,
+with the reason. Plain Python, no imports beyond ``re``: the command line's start-up path reads it.
 
 Examples
 --------
 >>> identifier_problem("g1") is None
 True
->>> "obstacle" in RESERVED_NAMES and "F" in RESERVED_NAMES
+>>> "obstacle" in RESERVED_NAMES and "F" in RESERVED_NAMES and "alw" in RESERVED_NAMES
 True
+>>> identifier_problem("alw")
+"is the STL keyword 'alw' (the operator G, always): timed and STL specs read it as an operator"
 """
 
 from __future__ import annotations
 
 import re
 
-__all__ = ["OBSTACLE", "KEYWORD_MEANINGS", "KEYWORDS", "IDENTIFIER_RE", "IDENTIFIER_RULE", "RESERVED_NAMES",
-           "identifier_problem"]
+__all__ = ["OBSTACLE", "KEYWORD_MEANINGS", "KEYWORDS", "STL_KEYWORD_MEANINGS", "STL_KEYWORDS", "IDENTIFIER_RE",
+           "IDENTIFIER_RULE", "RESERVED_NAMES", "identifier_problem"]
 
 #: The proposition that holds on the (inflated) walls; no region may take this name.
 OBSTACLE = "obstacle"
@@ -26,15 +30,26 @@ KEYWORD_MEANINGS = {
     "X": "X", "F": "F", "G": "G", "U": "U", "R": "R", "V": "R", "W": "W", "M": "M",
     "true": "true", "TRUE": "true", "false": "false", "FALSE": "false",
 }
-#: Words the spec language reads as operators or constants, so no proposition can take them.
+#: Words the LTL parser reads as operators or constants, so no proposition can take them.
 KEYWORDS = frozenset(KEYWORD_MEANINGS)
+#: Words the STL and timed-spec parser (:func:`tlnav_lib.logic.stl.parse_stl`) reads as operators or
+#: constants beyond the LTL keywords (``G F U true false`` are LTL keywords too) -> what they mean.
+STL_KEYWORD_MEANINGS = {
+    "alw": "the operator G, always", "always": "the operator G, always",
+    "ev": "the operator F, eventually", "eventually": "the operator F, eventually",
+    "until": "the operator U", "not": "the operator !", "and": "the operator &", "or": "the operator |",
+    "implies": "the operator ->", "inf": "the unbounded end of a time window",
+}
+#: Words the STL and timed-spec parser reads as operators or constants (``G F U true false`` included).
+STL_KEYWORDS = frozenset(STL_KEYWORD_MEANINGS) | {"G", "F", "U", "true", "false"}
 #: What a proposition name looks like (then it must not be a keyword).
 IDENTIFIER_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 #: The one rule for proposition (and so region) names, in words.
 IDENTIFIER_RULE = ("an ASCII letter or '_' followed by ASCII letters, digits or '_', and not one of "
-                   "the LTL keywords " + " ".join(sorted(KEYWORDS, key=lambda w: (len(w), w))))
-#: Names a region may not take (the obstacle proposition and every LTL keyword).
-RESERVED_NAMES = frozenset({OBSTACLE}) | KEYWORDS
+                   "the LTL keywords " + " ".join(sorted(KEYWORDS, key=lambda w: (len(w), w)))
+                   + " nor of the STL keywords " + " ".join(sorted(STL_KEYWORD_MEANINGS, key=lambda w: (len(w), w))))
+#: Names a region may not take (the obstacle proposition and every LTL and STL keyword).
+RESERVED_NAMES = frozenset({OBSTACLE}) | KEYWORDS | STL_KEYWORDS
 
 
 def identifier_problem(name: object) -> str | None:
@@ -67,4 +82,7 @@ def identifier_problem(name: object) -> str | None:
         meaning = KEYWORD_MEANINGS[name]
         what = f"the constant {meaning}" if meaning in ("true", "false") else f"the operator {meaning}"
         return f"is the LTL keyword {name!r} ({what})"
+    if name in STL_KEYWORD_MEANINGS:
+        return (f"is the STL keyword {name!r} ({STL_KEYWORD_MEANINGS[name]}): timed and STL specs read it as "
+                "an operator")
     return None
