@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..logic.ltl import OBSTACLE, Formula
 from ..logic.words import LabelWord, TrajectoryError, evaluate, format_letter, holds
 from ..world.maps import Box, GridMap
@@ -465,7 +466,17 @@ def check_spec(spec: str | Formula, word: LabelWord) -> SpecVerdict:
     -------
     SpecVerdict
         Never raises on a violation; the caller decides what to do with it.
+
+    Raises
+    ------
+    ConfigError
+        ``spec`` is neither text nor a Formula, or ``word`` is not a :class:`LabelWord`.
     """
+    if not isinstance(spec, (str, Formula)):
+        raise ConfigError(f"check_spec's argument spec must be an LTL formula (str or Formula), got {type(spec).__name__}")
+    if not isinstance(word, LabelWord):
+        raise ConfigError(f"check_spec's argument word must be a LabelWord (e.g. from label_word), got "
+                          f"{type(word).__name__}")
     val = evaluate(spec, word)
     f = val["formula"]
     text = spec if isinstance(spec, str) else str(f)

@@ -56,6 +56,7 @@ import numpy as np
 
 from ..errors import SpecError
 from .stl_syntax import (
+    MAX_NESTING,
     Always,
     And,
     Arith,
@@ -70,10 +71,10 @@ from .stl_syntax import (
     Or,
     Predicate,
     Until,
-    MAX_NESTING,
     Var,
     check_depth,
     formula_depth,
+    name_set,
     parse_stl,
 )
 from .stl_syntax import _Formula as _Formula  # the nodes' base class, for type hints elsewhere
@@ -85,7 +86,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Var", "Num", "Arith", "Negate", "Expr", "Const", "Predicate", "Not", "And", "Or", "Implies", "Always",
-    "Eventually", "Until", "Formula", "parse_stl", "MAX_NESTING", "formula_depth", "check_depth", "SignalValue", "robustness_signal", "robustness",
+    "Eventually", "Until", "Formula", "parse_stl", "MAX_NESTING", "formula_depth", "check_depth", "name_set",
+    "SignalValue", "robustness_signal", "robustness",
     "wall_distance", "box_depth", "box_margin", "map_signals", "SafetyRobustness", "safety_robustness",
     "sequenced_reach_formula", "goal_robustness", "Robustness", "phi_robustness",
 ]

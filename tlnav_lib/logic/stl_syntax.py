@@ -28,7 +28,7 @@ from ..world.names import STL_KEYWORDS
 
 __all__ = [
     "Var", "Num", "Arith", "Negate", "Expr", "Const", "Predicate", "Not", "And", "Or", "Implies", "Always",
-    "Eventually", "Until", "Formula", "parse_stl", "MAX_NESTING", "formula_depth", "check_depth",
+    "Eventually", "Until", "Formula", "parse_stl", "MAX_NESTING", "formula_depth", "check_depth", "name_set",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -575,6 +575,26 @@ def _line_col(text: str, pos: int) -> tuple[int, int]:
     return line, col
 
 
+def name_set(names: Iterable[str], what: str) -> frozenset[str]:
+    """``names`` as a frozenset of strings; ConfigError naming ``what`` for a single string or a non-name.
+
+    Examples
+    --------
+    >>> sorted(name_set(["g1", "g2"], "regions"))
+    ['g1', 'g2']
+    """
+    if isinstance(names, (str, bytes)):
+        raise ConfigError(f"{what} must be a collection of names, not the single string {names!r}")
+    try:
+        out = frozenset(names)
+    except TypeError:
+        raise ConfigError(f"{what} must be a collection of names, got {type(names).__name__}") from None
+    bad = next((n for n in out if not isinstance(n, str)), None)
+    if bad is not None:
+        raise ConfigError(f"{what}: every name must be a string, got {bad!r}")
+    return out
+
+
 def parse_stl(text: str, signals: Iterable[str] | None = None, *, dt: float | None = None) -> Formula:
     """Parse an STL formula from text.
 
@@ -619,12 +639,7 @@ def parse_stl(text: str, signals: Iterable[str] | None = None, *, dt: float | No
     if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating))
                            or not (math.isfinite(dt) and dt > 0)):
         raise ConfigError(f"sampling period dt must be a positive number of seconds, got {dt!r}")
-    if isinstance(signals, (str, bytes)):
-        raise ConfigError(f"signals must be a collection of signal names, not the single string {signals!r}")
-    names = None if signals is None else frozenset(signals)
-    if names is not None and not all(isinstance(n, str) for n in names):
-        bad = next(n for n in names if not isinstance(n, str))
-        raise ConfigError(f"signal names must be strings, got {bad!r}")
+    names = None if signals is None else name_set(signals, "signals")
     try:
         parser = _Parser(text, names, dt)
         result = parser.formula()

@@ -51,7 +51,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..errors import SpecError, SpecSyntaxError
+from ..errors import ConfigError, SpecError, SpecSyntaxError
 from .stl import (
     Always,
     And,
@@ -66,6 +66,7 @@ from .stl import (
     Until,
     Var,
     box_margin,
+    name_set,
     parse_stl,
     robustness,
     robustness_signal,
@@ -241,14 +242,18 @@ def parse_timed_spec(text: str, regions: Sequence[str], dt: float) -> TimedSpec:
 
     Raises
     ------
+    ConfigError
+        ``text`` is not a ``str``, ``regions`` is not a collection of names, ``dt`` is not a
+        positive number.
     SpecSyntaxError
-        With line and column: syntax errors, ``b < a``, a bound that is not a multiple of ``dt``,
+        With line and column: syntax errors (a formula nested deeper than
+        :data:`tlnav_lib.logic.stl.MAX_NESTING` included), ``b < a``, a bound that is not a multiple of ``dt``,
         a window longer than any horizon (:data:`MAX_TIMED_STEPS` samples), an LTL-only operator
         (``X R W M``) next to time bounds, a predicate that is not a region name.
     """
     if not isinstance(text, str):
-        raise SpecError(f"a timed spec must be text, got {type(text).__name__}")
-    names = tuple(regions)
+        raise ConfigError(f"a timed spec must be text (str), got {type(text).__name__}")
+    names = tuple(sorted(name_set(regions, "regions")))
     clean = _strip_comments(text)
     for m in re.finditer(r"\b([A-Za-z_][A-Za-z0-9_]*)\b", clean):
         word = m.group(1)

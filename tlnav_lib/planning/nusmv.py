@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Literal, Mapping
 
 import numpy as np
 
-from ..errors import NuSMVError, UnknownPropositionError
+from ..errors import ConfigError, NuSMVError, UnknownPropositionError
 from ..logic import ltl
 
 if TYPE_CHECKING:
@@ -235,7 +235,7 @@ _LOOP_RE = re.compile(r"^\s*--\s*Loop starts here\s*$")
 _SPEC_RE = re.compile(r"^\s*--\s*specification\s+(.*)\s+is\s+(true|false)\s*$")
 
 
-def parse_trace(text: str, numbering: int | Mapping[int, tuple[int, int]]) -> NuSMVTrace:
+def parse_trace(text: str, numbering: int | Mapping[int, tuple[int, int]], *, ny: int | None = None) -> NuSMVTrace:
     """Read NuSMV's counterexample for ``x.state`` from its printed output.
 
     Parameters
@@ -244,6 +244,9 @@ def parse_trace(text: str, numbering: int | Mapping[int, tuple[int, int]]) -> Nu
         What ``NuSMV model.smv`` printed.
     numbering : int or mapping
         The grid width ``nx`` (cells numbered ``j * nx + i + 1``) or a mapping number -> cell.
+    ny : int, optional
+        The grid height, with an integer ``numbering``: a number beyond the ``nx * ny`` cells is
+        refused (numbers below 1 always are).
 
     Returns
     -------
@@ -259,9 +262,20 @@ def parse_trace(text: str, numbering: int | Mapping[int, tuple[int, int]]) -> Nu
     Raises
     ------
     NuSMVError
-        The specification was true (no counterexample: no path satisfies the spec) or the text
-        holds no trace.
+        The specification was true (no counterexample: no path satisfies the spec), the text
+        holds no trace, or the trace visits a number that is not a cell of the map (the message
+        names it).
+    ConfigError
+        ``text`` is not a ``str``, or ``numbering`` / ``ny`` is not a positive integer or a mapping.
     """
+    if not isinstance(text, str):
+        raise ConfigError(f"parse_trace needs NuSMV's printed output as text (str), got {type(text).__name__}")
+    if not isinstance(numbering, Mapping) and (isinstance(numbering, bool) or not isinstance(numbering, (int, np.integer))
+                                               or numbering < 1):
+        raise ConfigError(f"parse_trace's numbering must be the grid width nx (a positive integer) or a mapping "
+                          f"number -> cell, got {numbering!r}")
+    if ny is not None and (isinstance(ny, bool) or not isinstance(ny, (int, np.integer)) or ny < 1):
+        raise ConfigError(f"parse_trace's ny must be the grid height (a positive integer), got {ny!r}")
     states: list[int | None] = []  # None: a state that does not give x.state (copied below)
     loop_start = None
     pending_loop = False
@@ -295,6 +309,11 @@ def parse_trace(text: str, numbering: int | Mapping[int, tuple[int, int]]) -> Nu
     known = [s for s in states if s is not None]  # all of them: a state without x.state copies the last
     assert len(known) == len(states)
     if isinstance(numbering, (int, np.integer)):
+        top = None if ny is None else int(numbering) * int(ny)
+        bad = next((s for s in known if s < 1 or (top is not None and s > top)), None)
+        if bad is not None:
+            size = "" if ny is None else f" (a map of {int(numbering)} x {int(ny)} cells numbers them 1..{top})"
+            raise NuSMVError(f"NuSMV's trace visits x.state = {bad}, which is not a cell of the map{size}")
         cells = tuple(number_cell(s, int(numbering)) for s in known)
     else:
         try:
@@ -368,4 +387,5 @@ def plan_with_nusmv(ts_or_scenario: TransitionSystem | Scenario, spec: str, *, c
         Seconds NuSMV may run.
     """
     ts = _transition_system(ts_or_scenario)
-    return parse_trace(run_nusmv(to_smv(ts, spec, chunk=chunk), executable, timeout), ts.grid_map.nx)
+    return parse_trace(run_nusmv(to_smv(ts, spec, chunk=chunk), executable, timeout), ts.grid_map.nx,
+                       ny=ts.grid_map.ny)

@@ -441,6 +441,9 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
 
     Raises
     ------
+    ConfigError
+        ``spec`` is neither text nor an ``ltl.Formula``, ``ts`` is not a transition system, or
+        ``engine`` is unknown.
     SpecSyntaxError, UnknownPropositionError
         The spec does not parse or names an undefined proposition.
     NoPlanError
@@ -453,6 +456,11 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
     every run of ``ts`` gives them that value. ``F g1 & G !obstacle`` so becomes the co-safe
     ``F g1``; the plan's ``warnings`` record the replacement.
     """
+    if not isinstance(spec, (str, ltl.Formula)):
+        raise ConfigError(f"plan_reference's argument spec must be an LTL formula (str or ltl.Formula), "
+                          f"got {type(spec).__name__}")
+    if not (hasattr(ts, "propositions") and hasattr(ts, "csr")):
+        raise ConfigError(f"plan_reference's argument ts must be a TransitionSystem, got {type(ts).__name__}")
     if engine not in ENGINES:
         raise ConfigError(f"unknown engine {engine!r}; use one of {', '.join(ENGINES)}")
     t0 = time.perf_counter()
