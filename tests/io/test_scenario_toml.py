@@ -234,7 +234,10 @@ def test_issue13_reserved_names_are_the_parsers_keywords_and_obstacle():
     from tlnav_lib.logic import ltl
     from tlnav_lib.world.scenario import RESERVED_NAMES
 
-    assert RESERVED_NAMES == ltl.KEYWORDS | {ltl.OBSTACLE}
+    from tlnav_lib.world.names import STL_KEYWORDS
+
+    # the LTL keywords, obstacle and (R12) the STL/timed-spec keywords: one rule for names
+    assert RESERVED_NAMES == ltl.KEYWORDS | {ltl.OBSTACLE} | STL_KEYWORDS
     assert {"V", "TRUE", "FALSE"} <= RESERVED_NAMES
     # the parser's own reading: V is the release operator, TRUE/FALSE the constants
     assert ltl.parse_ltl("a V b") == ltl.parse_ltl("a R b")
