@@ -232,9 +232,8 @@ def test_stlpy_example_scenarios_load():
 # ---- issue 13: RESERVED_NAMES copied the LTL keywords by hand and missed V, TRUE and FALSE ------
 def test_issue13_reserved_names_are_the_parsers_keywords_and_obstacle():
     from tlnav_lib.logic import ltl
-    from tlnav_lib.world.scenario import RESERVED_NAMES
-
     from tlnav_lib.world.names import STL_KEYWORDS
+    from tlnav_lib.world.scenario import RESERVED_NAMES
 
     # the LTL keywords, obstacle and (R12) the STL/timed-spec keywords: one rule for names
     assert RESERVED_NAMES == ltl.KEYWORDS | {ltl.OBSTACLE} | STL_KEYWORDS

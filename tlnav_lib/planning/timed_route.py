@@ -437,6 +437,37 @@ def _late_text(q: _Req, k, dt, plan, controller, regions) -> str:
     return f"{what} {q.deadline * dt:g} s of {op.text if op else q.region}{where}: {route}"
 
 
+def _refuse_impossible_windows(reqs, regions: Mapping, controller, start, margin: float) -> None:
+    """Before any planning: a keep-out holding the start, a goal with no point ``margin`` deep, a
+    deadline below its proven earliest-arrival bound (:func:`earliest_arrival_bound`): TimingError."""
+    dt = float(controller.dt)
+    for q in reqs:
+        if q.kind == "keepout" and q.a == 0 and q.region in regions:
+            box = getattr(regions[q.region], "box", regions[q.region])
+            if box.contains(np.asarray(start, float))[0]:
+                raise TimingError(f"the start {tuple(float(c) for c in start)} is inside {q.region}, which "
+                                  f"{q.op.text if q.op else 'the spec'} ({q.op.where if q.op else ''}) keeps out from 0 s")
+        if q.kind == "keepout" or q.region not in regions:
+            continue
+        box = getattr(regions[q.region], "box", regions[q.region])
+        lb = earliest_arrival_bound(start, box, controller, margin)
+        if not math.isfinite(lb):  # no point of the region lies margin deep: no robustness can reach it
+            op = q.op
+            raise TimingError(
+                f"{op.text if op else q.region} ({op.where if op else ''}) cannot be met: region {q.region} is "
+                f"{box.x_max - box.x_min:g} m x {box.y_max - box.y_min:g} m, so no point lies {margin:g} m deep in it "
+                f"(every timed operator must hold with robustness {margin:g} m); make {q.region} at least "
+                f"{2 * margin:g} m wide and tall")
+        if math.ceil(lb / dt - 1e-9) > q.deadline:
+            op = q.op
+            raise TimingError(
+                f"the deadline {q.deadline * dt:g} s of {op.text if op else q.region} ({op.where if op else ''}) "
+                f"cannot be met: the earliest possible arrival {margin:g} m deep in {q.region} is {lb:.2f} s "
+                f"(straight-line distance from the start {tuple(round(float(c), 3) for c in start)} at most "
+                f"v_max = {controller.v_max:g} m/s per axis, from rest with u_max = {controller.u_max:g} m/s²; "
+                "walls only make it later)")
+
+
 def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, margin: float = 0.0,
                  max_orders: int = 24):
     """Plan the untimed abstraction, then pick a route (visiting order) and schedules that meet the windows.
@@ -480,31 +511,7 @@ def choose_route(ts, spec: TimedSpec, regions: Mapping, controller, start, *, ma
     """
     dt = float(controller.dt)
     reqs = _requirements(spec)
-    for q in reqs:
-        if q.kind == "keepout" and q.a == 0 and q.region in regions:
-            box = getattr(regions[q.region], "box", regions[q.region])
-            if box.contains(np.asarray(start, float))[0]:
-                raise TimingError(f"the start {tuple(float(c) for c in start)} is inside {q.region}, which "
-                                  f"{q.op.text if q.op else 'the spec'} ({q.op.where if q.op else ''}) keeps out from 0 s")
-        if q.kind == "keepout" or q.region not in regions:
-            continue
-        box = getattr(regions[q.region], "box", regions[q.region])
-        lb = earliest_arrival_bound(start, box, controller, margin)
-        if not math.isfinite(lb):  # no point of the region lies margin deep: no robustness can reach it
-            op = q.op
-            raise TimingError(
-                f"{op.text if op else q.region} ({op.where if op else ''}) cannot be met: region {q.region} is "
-                f"{box.x_max - box.x_min:g} m x {box.y_max - box.y_min:g} m, so no point lies {margin:g} m deep in it "
-                f"(every timed operator must hold with robustness {margin:g} m); make {q.region} at least "
-                f"{2 * margin:g} m wide and tall")
-        if math.ceil(lb / dt - 1e-9) > q.deadline:
-            op = q.op
-            raise TimingError(
-                f"the deadline {q.deadline * dt:g} s of {op.text if op else q.region} ({op.where if op else ''}) "
-                f"cannot be met: the earliest possible arrival {margin:g} m deep in {q.region} is {lb:.2f} s "
-                f"(straight-line distance from the start {tuple(round(float(c), 3) for c in start)} at most "
-                f"v_max = {controller.v_max:g} m/s per axis, from rest with u_max = {controller.u_max:g} m/s²; "
-                "walls only make it later)")
+    _refuse_impossible_windows(reqs, regions, controller, start, margin)
     base = plan_reference(ts, spec.untimed)
     names = set(spec.regions)
     order0 = _first_order(base, names)
