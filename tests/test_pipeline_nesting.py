@@ -35,7 +35,7 @@ def margin_a(xy):
     return np.minimum.reduce([xy[:, 0] - x0, x1 - xy[:, 0], xy[:, 1] - y0, y1 - xy[:, 1]])
 
 
-def test_deep_specs_are_refused_at_the_limit_with_the_place_and_planned_at_it():
+def test_deep_specs_are_refused_past_the_nesting_limit_with_the_place():
     # over the limit: a SpecSyntaxError naming the limit and pointing into the text, never RecursionError
     over = {
         "parentheses": "F[0,40] " + "(a & " * MAX_NESTING + "a" + ")" * MAX_NESTING,
@@ -53,7 +53,11 @@ def test_deep_specs_are_refused_at_the_limit_with_the_place_and_planned_at_it():
     for n in (200, 2000):
         f = parse_stl("F[0,4] " + "(" * n + "a" + ")" * n, {"a"})
         assert f == parse_stl("F[0,4] a", {"a"}) and formula_depth(f) == 2
-    # at the limit, every stage: parser, untimed LTL, schedule, MILP encoder, robustness, witnesses
+
+
+@pytest.mark.slow
+def test_a_timed_spec_at_the_nesting_limit_goes_through_every_stage():
+    # parser, untimed LTL, schedule, MILP encoder, robustness, witnesses
     chain = " & ".join(["F[0,40] a"] * (MAX_NESTING - 1))  # 98 '&' + F + the predicate = 100 levels
     nots = "F[0,40] " + "!" * (MAX_NESTING - 2) + "a"  # an even number of '!': F[0,40] a
     for text in (chain, nots):

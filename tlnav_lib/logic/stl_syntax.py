@@ -305,7 +305,7 @@ MAX_NESTING = 100
 
 def _nesting_message() -> str:
     return (f"formula nested deeper than {MAX_NESTING} levels (parentheses, prefix operators and each binary "
-            "operator of a chain count one level each); split it or name sub-formulas as regions")
+            "operator of a chain count one level each)")
 
 
 def _binary_prec(tok: "_Tok") -> int | None:
