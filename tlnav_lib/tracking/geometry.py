@@ -28,6 +28,9 @@ class _Goal:
     box: Box
     index: int
     margin: float | None = None  # how deep (m) the visit must go; None: MilpSettings.goal_margin_m
+    # the deep sample: False, the first copy of the reference's deepest waypoint; True, the middle
+    # of that waypoint's copies (its hold), which leaves half the hold to go in and half to come out
+    mid_hold: bool = False
 
 
 def _ends_in(goals, ref) -> bool:
@@ -379,8 +382,22 @@ def _normalize_goals(goals, H) -> list[_Goal]:
 
 
 def _visit_step(g: _Goal, ref: np.ndarray) -> int:
-    """The step where the reference is deepest inside goal ``g`` during the visit starting at ``g.index``."""
-    return deepest_in_visit(ref, g.box, g.index)
+    """The step where the reference is deepest inside goal ``g`` during the visit starting at ``g.index``.
+
+    With ``g.mid_hold``, the middle of the run of copies of that waypoint (the reference holds a
+    goal's deepest waypoint to go ``goal_margin_m`` deep and come out again).
+    """
+    c = deepest_in_visit(ref, g.box, g.index)
+    if not g.mid_hold or len(ref) < 2:
+        return c
+    same = np.all(ref == ref[c], axis=1)
+    lo = c
+    while lo > 0 and same[lo - 1]:
+        lo -= 1
+    hi = c
+    while hi + 1 < len(ref) and same[hi + 1]:
+        hi += 1
+    return (lo + hi + 1) // 2
 
 
 def _goal_margins(goals, ref, shr, cands, labels, settings) -> list:

@@ -148,15 +148,52 @@ def _apply_outside(b: np.ndarray, mask: np.ndarray, side: np.ndarray, r: np.ndar
         b[:, col] = fn(b[:, col], red)
 
 
+def _anchors(ref: np.ndarray, regions: Mapping[str, Box], at: np.ndarray, lab: np.ndarray) -> np.ndarray:
+    """``(M, 2)``: for each query (waypoint ``at[i]``, label ``lab[i]``) the nearest waypoint that has that label.
+
+    The sides the bounds keep a sample beyond (which side of a region it is outside of, which side an
+    arc crosses) are read off a point that has the sample's label. A waypoint's label need not be
+    the closed boxes holding it: a re-timed path's in-between waypoints take the label of the nearer
+    grid cell (:func:`tlnav_lib.planning.reference.retime`), and where a region is not aligned with
+    the cells such a waypoint lies inside a region its label is out of (or the converse). Its
+    sides would then be read from the wrong place (a region "between" two waypoints that are both
+    out of it, while one of them is in the box). The nearest waypoint (by index, the later on a
+    tie, as ``retime`` takes the later cell at a move's midpoint) whose boxes give exactly that
+    label is its grid cell, or an in-between waypoint closer to it; with none, the waypoint itself.
+    """
+    at = np.asarray(at, dtype=np.int64)
+    out = ref[at].copy()
+    if len(at) == 0 or lab.shape[1] == 0:
+        return out
+    geo = labels_of(ref, regions)
+    idx = np.arange(len(ref))
+    uniq, inv = np.unique(lab, axis=0, return_inverse=True)
+    inv = np.asarray(inv).reshape(-1)
+    for u in range(len(uniq)):
+        q = np.flatnonzero(inv == u)
+        ok = (geo == uniq[u][None, :]).all(axis=1)
+        if not ok.any():
+            continue
+        prev = np.maximum.accumulate(np.where(ok, idx, -1))
+        nxt = np.minimum.accumulate(np.where(ok, idx, len(ref))[::-1])[::-1]
+        k = at[q]
+        p, n = prev[k], nxt[k]
+        dp = np.where(p >= 0, k - p, np.iinfo(np.int64).max)
+        dn = np.where(n < len(ref), n - k, np.iinfo(np.int64).max)
+        out[q] = ref[np.where(dn <= dp, np.minimum(n, len(ref) - 1), np.maximum(p, 0))]
+    return out
+
+
 def _pair_bounds(pa: np.ndarray, pb: np.ndarray, la: np.ndarray, lb: np.ndarray, r: np.ndarray,
                  tol: float) -> tuple:
     """The bounds one step puts on its two samples and its control point, vectorised over M steps.
 
-    ``pa``, ``pb`` (M, 2) are the step's waypoints, ``la``, ``lb`` (M, R) the labels its two samples
-    must have, ``r`` (R, 4) the region boxes. Returns ``(start, end, control, thin)``: the bounds
-    (M, 4) of the first sample, the second sample and the control point (see the module
+    ``pa``, ``pb`` (M, 2) are points with the step's two labels (its waypoints, or :func:`_anchors`'
+    points where a waypoint's boxes are not its label), ``la``, ``lb`` (M, R) the labels its two
+    samples must have, ``r`` (R, 4) the region boxes. Returns ``(start, end, control, thin)``: the
+    bounds (M, 4) of the first sample, the second sample and the control point (see the module
     docstring), and ``thin`` (M, R), a region in neither label that no common side keeps the two
-    waypoints out of (the bound is kept, on the side they are least inside of).
+    points out of (the bound is kept, on the side they are least inside of).
     """
     m = len(pa)
     free = np.tile([-np.inf, np.inf, -np.inf, np.inf], (m, 1)).astype(float)
@@ -226,7 +263,8 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
     control = free[:-1].copy()
     if len(names) == 0 or n == 0:
         return LabelBounds(names, inside, sample, control, np.zeros(max(n - 1, 0), dtype=np.int64))
-    start, end, control, thin = _pair_bounds(ref[:-1], ref[1:], inside[:-1], inside[1:], r, tol)
+    anchor = ref if labels is None else _anchors(ref, regions, np.arange(n), inside)
+    start, end, control, thin = _pair_bounds(anchor[:-1], anchor[1:], inside[:-1], inside[1:], r, tol)
     if strict and thin.any():
         k, q = np.argwhere(thin)[0]
         raise InfeasibleError(
@@ -367,7 +405,8 @@ def label_changes(reference: ArrayLike, regions: Mapping[str, Box], labels: Arra
     _, r = _boxes(regions)
     letters = lab[np.concatenate([[0], steps + 1]).astype(int)]
     if len(r) and len(ks):
-        start, end, _, _ = _pair_bounds(ref[ks], ref[ks + 1], letters[a], letters[b], r, tol)
+        start, end, _, _ = _pair_bounds(_anchors(ref, regions, ks, letters[a]), _anchors(ref, regions, ks + 1, letters[b]),
+                                        letters[a], letters[b], r, tol)
     else:
         start = end = np.tile([-np.inf, np.inf, -np.inf, np.inf], (len(ks), 1)).astype(float)
     return LabelChanges(ref, regions, lab, steps, lo, hi, float(tol), ks, a, b, start, end)

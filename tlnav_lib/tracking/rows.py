@@ -147,7 +147,7 @@ class _Builder:
         tol = s.tolerance_m
         goals = [
             _Goal(g.name, g.box.shrink(max(tol, s.goal_margin_m) if g.margin is None else g.margin)
-                  or g.box.shrink(tol) or g.box, g.index)
+                  or g.box.shrink(tol) or g.box, g.index, mid_hold=g.mid_hold)
             for g in win.goals
         ]
         self.final = goals[-1] if (goals and win.terminal and _ends_in(win.goals, win.ref)) else None

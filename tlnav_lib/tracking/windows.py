@@ -6,7 +6,7 @@ or consecutive receding windows with look-ahead for long horizons (:func:`_track
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -27,8 +27,11 @@ class _Part:
 def _solve_window(ctx: _Context, ref, start, v0, goals, terminal, offset):
     """One MILP over ``ref`` (steps ``offset .. offset + len(ref) - 1`` of the whole horizon).
 
-    Goals that must be entered deeper than the solver tolerance are relaxed to the tolerance (and a
-    warning says so) before the window is declared infeasible.
+    Where that is infeasible, each goal's depth is asked for in the middle of the hold of its deepest
+    waypoint rather than on its first copy (from rest, e.g. at a lasso's loop point, the first copy
+    may come too soon to be ``goal_margin_m`` deep, and the last too late to come out again). Only
+    then are goals that must be entered deeper than the solver tolerance relaxed to the tolerance
+    (and a warning says so) before the window is declared infeasible.
 
     Returns (X (n,4), U (n-1,2), _Part, LP-relaxation value or None).
     """
@@ -39,6 +42,12 @@ def _solve_window(ctx: _Context, ref, start, v0, goals, terminal, offset):
         deep = [g for g in goals if (ctx.settings.goal_margin_m if g.margin is None else g.margin) > tol]
         if not deep:
             raise
+        mid = [replace(g, mid_hold=True) for g in goals]
+        if any(_visit_step(a, ref) != _visit_step(b, ref) for a, b in zip(goals, mid)):
+            try:
+                return _solve_window_once(ctx, ref, start, v0, mid, terminal, offset)
+            except InfeasibleError:
+                pass
         shallow = [_Goal(g.name, g.box, g.index, tol) for g in goals]
         out = _solve_window_once(ctx, ref, start, v0, shallow, terminal, offset)
         names = ", ".join(sorted({g.name for g in deep}))
@@ -84,7 +93,7 @@ def _structure(win: _Window) -> tuple:
     changes must move, ``MilpSettings.label_shift_steps``, gives other ones)."""
     cands = () if win.cands is None else (tuple(len(c) for c in win.cands), np.concatenate(win.cands).tobytes())
     labels = None if win.labels is None else win.labels.control.tobytes()
-    return (win.free_start, tuple((g.name, g.index) for g in win.goals), cands, labels)
+    return (win.free_start, tuple((g.name, g.index, g.mid_hold) for g in win.goals), cands, labels)
 
 
 def _built_for(ctx: _Context, win: _Window) -> _Built:
