@@ -229,10 +229,10 @@ class Tracker:
             return hit[:4] + hit[5:]
         gm, start = self.grid_map, self.start
         d_start = float(gm.signed_distance(start[None])[0])
-        if d_start < margin:
+        if d_start < rho_min:  # the start is given exactly: rho_min itself is safe (no solver tolerance)
             raise InfeasibleError(
-                f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall or the map's edge (the edge "
-                f"counts as a wall), less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
+                f"the start {_fmt(start)} is {d_start:.3g} m from the nearest wall or the map's edge (the edge "
+                f"counts as a wall), less than rho_min = {rho_min:g} m: no safe trajectory can begin there"
             )
         labels, note = self.labels, None
         assert self._free is not None  # made by track() before the corridor is asked for
