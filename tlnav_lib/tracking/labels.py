@@ -79,6 +79,10 @@ class LabelBounds:
         The same for the Bézier control point ``c_k`` of step ``k``.
     changes : int ndarray, shape (N - 1,)
         Number of regions that change membership on each step.
+    control_closed : ndarray, shape (N - 1, 4), optional
+        ``control`` with the closed boxes (no ``tol``). A point given exactly (the start) needs no
+        solver tolerance: where it meets these, the tracking MILP widens step 0's control bounds
+        to hold it (the start may lie on a region's edge, as its closed box's label says).
     """
 
     names: tuple
@@ -86,6 +90,31 @@ class LabelBounds:
     sample: np.ndarray
     control: np.ndarray
     changes: np.ndarray
+    control_closed: np.ndarray | None = None
+
+    def control_from(self, start: ArrayLike) -> np.ndarray:
+        """``control`` with step 0's bounds widened to hold ``start`` where it meets them in the closed boxes.
+
+        Step 0's control point is the start itself when the motion starts there at rest; the arc
+        of step 0 is then in the closed boxes of its label (the start is, by ``control_closed``,
+        and the rest of the arc by the bounds with ``tol``), so the label is kept.
+
+        Parameters
+        ----------
+        start : array_like, shape (2,)
+            The start (m), the control point of step 0.
+        """
+        c = self.control
+        if self.control_closed is None or len(c) == 0:
+            return c
+        p = np.asarray(start, dtype=float).reshape(2)
+        lo, hi = self.control_closed[0, [0, 2]], self.control_closed[0, [1, 3]]
+        if not ((p >= lo).all() and (p <= hi).all()):
+            return c
+        c = c.copy()
+        c[0, [0, 2]] = np.minimum(c[0, [0, 2]], p)
+        c[0, [1, 3]] = np.maximum(c[0, [1, 3]], p)
+        return c
 
     def label(self, k: int) -> frozenset:
         """Region names of waypoint ``k``.
@@ -108,8 +137,9 @@ class LabelBounds:
             Steps in the window (``steps + 1`` samples).
         """
         sl = slice(offset, offset + steps + 1)
+        closed = None if self.control_closed is None else self.control_closed[offset : offset + steps]
         return LabelBounds(self.names, self.labels[sl], self.sample[sl], self.control[offset : offset + steps],
-                           self.changes[offset : offset + steps])
+                           self.changes[offset : offset + steps], closed)
 
 
 def _boxes(regions: Mapping[str, Box]) -> tuple[tuple, np.ndarray]:
@@ -279,7 +309,10 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
         sample[rows, [0, 2]] = np.maximum(sample[rows, [0, 2]], b[:, [0, 2]])
         sample[rows, [1, 3]] = np.minimum(sample[rows, [1, 3]], b[:, [1, 3]])
     change = inside[:-1] != inside[1:]
-    return LabelBounds(names, inside, sample, control, change.sum(axis=1).astype(np.int64))
+    closed = _pair_bounds(anchor[:1], anchor[1:2], inside[:1], inside[1:2], r, 0.0)[2] if n > 1 else None
+    if closed is not None:
+        closed = np.vstack([closed, control[1:]])  # only step 0's are read (control_from)
+    return LabelBounds(names, inside, sample, control, change.sum(axis=1).astype(np.int64), closed)
 
 
 @dataclass(frozen=True)

@@ -286,9 +286,12 @@ class _Builder:
         lab = self.win.labels
         if lab is None or self.H == 0:
             return
+        control = lab.control
+        if self.win.offset == 0 and not np.any(self.win.v0):
+            control = lab.control_from(self.win.start)  # step 0's control point is the start, given exactly
         for dim, (clo, chi) in enumerate(((0, 1), (2, 3))):
             for col, sense in ((clo, 1.0), (chi, -1.0)):
-                bound = lab.control[:, col]
+                bound = control[:, col]
                 rows = np.flatnonzero(np.isfinite(bound))
                 if len(rows):  # sense * q >= sense * bound
                     self._add_rows(-sense * self._point_rows(rows, dim, control=True), -sense * bound[rows])
