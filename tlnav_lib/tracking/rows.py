@@ -88,6 +88,7 @@ class _Built:
     x_bounds: Any = None  # (lower, upper) (H+1, 4) state bounds of a kept problem, written into its compiled data
     kept: dict = field(default_factory=dict)  # what a new margin must leave the same (see _Builder.numbers)
     proven_bound: float | None = None  # the bound our own proof gave the last solve (no HiGHS MILP): LP relaxation or branch and bound
+    time_limit_gap: float | None = None  # the last solve stopped at HiGHS's time limit: its relative gap (nan: unknown); None: it did not
 
 
 class _Builder:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -161,10 +162,22 @@ class _Compiled:
             except ValueError as exc:
                 raise ConfigError(f"bad HiGHS option in MilpSettings.highs_options: {exc}") from None
         solve_s = time.perf_counter() - t0
-        self.built.problem.unpack_results(raw, self.chain, self.inverse)
+        _unpack(self.built.problem, raw, self.chain, self.inverse)
         found = raw.get("solution") if isinstance(raw, dict) else None
         self.col_value = np.asarray(found.col_value, float) if found is not None and found.value_valid else None
         return self.built.problem.status, solve_s
+
+
+def _unpack(problem: cp.Problem, raw, chain, inverse) -> None:
+    """``problem.unpack_results``, without cvxpy's "Solution may be inaccurate" warning.
+
+    cvxpy warns on every status it counts as inaccurate, HiGHS's time limit among them. The
+    library does not print: a time limit is said in the result's status and warnings instead
+    (:func:`_solve_milp`), and a point HiGHS left there is checked before it is used.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+        problem.unpack_results(raw, chain, inverse)
 
 
 def _solve(built: _Built, settings: MilpSettings, chain=None) -> tuple[str, float, float]:
@@ -228,6 +241,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
     start_vals: dict | np.ndarray = {}
     lp: float | None = None
     built.proven_bound = None
+    built.time_limit_gap = None
     use_bnb = settings.branch_and_bound and 0 < built.num_binaries <= _BNB_MAX_BINARIES  # our search, else HiGHS's MILP
     hit, built.relaxed = built.relaxed, None
     previous = False  # the start comes from a previous solution
@@ -284,6 +298,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
         val = _better_of_chain(ctx, built, comp, opts, chain, val)
     if math.isfinite(val):
         gap = (val - bound) / max(abs(val), 1e-9) if bound is not None else math.nan
+        built.time_limit_gap = gap
         ctx.notes.append(
             f"HiGHS reached its time limit ({settings.time_limit_s:g} s) with a solution"
             + (f" within {100 * gap:.1f} % of the optimum" if math.isfinite(gap) else "")
@@ -340,7 +355,7 @@ def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infe
     if st != "optimal" or raw is None:
         return False, lp, start_vals
     t1 = time.perf_counter()
-    built.problem.unpack_results(raw, comp.chain, comp.inverse)  # the relaxation's values: the rounding reads them
+    _unpack(built.problem, raw, comp.chain, comp.inverse)  # the relaxation's values: the rounding reads them
     offset = float(built.problem.value) - search.root_value  # cvxpy's constant, outside HiGHS's objective
     if lp is None:
         lp = float(built.problem.value)
@@ -356,7 +371,7 @@ def _branch_and_bound(ctx: _Context, built: _Built, comp: _Compiled, chain, infe
     if out.status == "infeasible":
         raise infeasible()
     if out.status == "optimal" and out.raw is not None and out.x is not None:
-        built.problem.unpack_results(out.raw, comp.chain, comp.inverse)
+        _unpack(built.problem, out.raw, comp.chain, comp.inverse)
         comp.col_value = out.x
         built.proven_bound = out.bound + offset
         return True, lp, start_vals

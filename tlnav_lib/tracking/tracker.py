@@ -421,7 +421,12 @@ class Tracker:
         )
         built = parts[-1].built
         below = s.safety and r.uni is not None and r.uni_d < rho_min
-        status = ("preview: " if preview else "") + built.problem.status + (" (rho below rho_min)" if below else "")
+        gaps = [p.built.time_limit_gap for p in parts if p.built.time_limit_gap is not None]
+        solved = built.problem.status
+        if gaps:  # HiGHS stopped at its time limit (the solution kept may be an LP's, whose status is "optimal")
+            worst = max(gaps, key=lambda g: -1.0 if math.isnan(g) else g)
+            solved = "time limit" + (f" (gap {100 * worst:.1f} %)" if math.isfinite(worst) else " (gap unknown)")
+        status = ("preview: " if preview else "") + solved + (" (rho below rho_min)" if below else "")
         timings["milp_s"] = time.perf_counter() - t_all
         dt = float(controller.dt)
         return TrackingResult(
