@@ -38,14 +38,18 @@ def _walk(rng, n, size=10):
     return np.array(path, float)
 
 
-def _offgrid_regions(rng, k, size=10):
-    """``k`` boxes at least one cell wide, their edges on quarter cells (not on the cells' edges)."""
-    out = {}
-    for i in range(k):
+def _offgrid_regions(rng, k, size=10, apart=0.0):
+    """``k`` boxes at least one cell wide, their edges on quarter cells (not only on the cells' edges),
+    at least ``apart`` (m, L-infinity) from each other."""
+    out: dict = {}
+    while len(out) < k:
         w, h = rng.integers(4, 13, size=2) / 4.0
         x0 = rng.integers(0, 4 * (size - w)) / 4.0
         y0 = rng.integers(0, 4 * (size - h)) / 4.0
-        out[f"r{i}"] = Box(float(x0), float(x0 + w), float(y0), float(y0 + h))
+        b = Box(float(x0), float(x0 + w), float(y0), float(y0 + h))
+        if all(max(o.x_min - b.x_max, b.x_min - o.x_max, o.y_min - b.y_max, b.y_min - o.y_max) >= apart
+               for o in out.values()):
+            out[f"r{len(out)}"] = b
     return out
 
 
@@ -95,12 +99,14 @@ def _open_grid_oracle(sc, names) -> bool:
 @pytest.mark.parametrize("seed", range(8))
 def test_offgrid_regions_on_an_open_map_are_planned(seed):
     """The campaign's kind of task: an open map, regions off the cells' edges, dt 0.5 (re-timed
-    moves). Where the grid oracle says the spec is satisfiable, tlnav plans it, certified."""
+    moves). Where the grid oracle says the spec is satisfiable, tlnav plans it, certified. The
+    regions are a cell apart: one grid move never changes two labels (moves that do are the
+    reference's concern, tested with the planning stage)."""
     from tlnav_lib.pipeline import run
 
     rng = np.random.default_rng(100 + seed)
     occ = np.zeros((12, 10), bool)
-    regions = {n: (b.x_min, b.x_max, b.y_min, b.y_max) for n, b in _offgrid_regions(rng, 2, size=9).items()}
+    regions = {n: (b.x_min, b.x_max, b.y_min, b.y_max) for n, b in _offgrid_regions(rng, 2, size=9, apart=1.0).items()}
     spec = ["G F r0", "F r0 & F r1", "G F r0 & G F r1"][seed % 3]
     sc = make_scenario(occ, (0.5 + rng.integers(12), 0.5 + rng.integers(10)), regions, spec, rho_min=0.3,
                        inflate=0.3, dt=0.5, u_max=0.5, v_max=2.0)

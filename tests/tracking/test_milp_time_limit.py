@@ -49,3 +49,23 @@ def test_a_time_limited_solve_is_never_worse_than_the_box_sequence_lp(cluttered,
     replaced = [w for w in res.warnings if "fewest-change box sequence" in w]
     if replaced:  # the kept solution is that LP's: the same J as solving it alone
         assert res.tracking.J == pytest.approx(lp.tracking.J, rel=1e-5)
+
+
+def test_a_time_limit_is_the_status_and_leaves_no_raw_warning(cluttered):
+    """The status of a solve stopped by HiGHS's time limit says so, with the gap, even where the kept
+    solution is the box sequence's LP (solved to optimality); cvxpy's "Solution may be inaccurate"
+    never reaches the caller: the result's warnings say what happened."""
+    import math
+    import re
+    import warnings
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        res = pipeline.run(cluttered, stage="full", milp_settings=MilpSettings(time_limit_s=0.5, max_rounds=1))
+    assert not [w for w in seen if "inaccurate" in str(w.message)]
+    m = re.fullmatch(r"time limit \(gap (\d+\.\d) %\)", res.tracking.status)
+    assert m, res.tracking.status
+    bound = res.tracking.mip_bound
+    assert bound is not None and math.isfinite(bound)
+    assert float(m.group(1)) == pytest.approx(100 * (res.tracking.J - bound) / res.tracking.J, abs=0.06)
+    assert any("time limit" in w for w in res.warnings)
