@@ -230,8 +230,9 @@ class Tracker:
         gm, start = self.grid_map, self.start
         d_start = float(gm.signed_distance(start[None])[0])
         if d_start < rho_min:  # the start is given exactly: rho_min itself is safe (no solver tolerance)
+            shown = f"{d_start:.2f}" if round(d_start, 2) < rho_min else f"{d_start:.6g}"  # never "0.50 < 0.5"
             raise InfeasibleError(
-                f"the start {_fmt(start)} is {d_start:.3g} m from the nearest wall or the map's edge (the edge "
+                f"the start {_fmt(start)} is {shown} m from the nearest wall or the map's edge (the edge "
                 f"counts as a wall), less than rho_min = {rho_min:g} m: no safe trajectory can begin there"
             )
         labels, note = self.labels, None
