@@ -112,7 +112,9 @@ class TrackingResult:
     sizes : TrackingSizes
         Variables, binaries and constraints of the MILP, horizon, boxes, pairs, windows.
     status : str
-        Solver status of the last round (``"optimal"``...), plus a note if ρ stayed below rho_min.
+        Solver status of the last round (``"optimal"``...), or ``"time limit (gap 12.3 %)"`` where
+        HiGHS stopped at its time limit in some window (the largest gap; the solution kept is then
+        safe, not proven optimal), plus a note if ρ stayed below rho_min.
     iterations : int
         Rounds of Algorithm 1 performed.
     timings : TrackingTimings
