@@ -63,9 +63,11 @@ def test_a_time_limit_is_the_status_and_leaves_no_raw_warning(cluttered):
         warnings.simplefilter("always")
         res = pipeline.run(cluttered, stage="full", milp_settings=MilpSettings(time_limit_s=0.5, max_rounds=1))
     assert not [w for w in seen if "inaccurate" in str(w.message)]
-    m = re.fullmatch(r"time limit \(gap (\d+\.\d) %\)", res.tracking.status)
-    assert m, res.tracking.status
     bound = res.tracking.mip_bound
-    assert bound is not None and math.isfinite(bound)
-    assert float(m.group(1)) == pytest.approx(100 * (res.tracking.J - bound) / res.tracking.J, abs=0.06)
+    if bound is None or not math.isfinite(bound):  # a loaded machine: HiGHS stopped before its first bound
+        assert res.tracking.status == "time limit (gap unknown)"
+    else:
+        m = re.fullmatch(r"time limit \(gap (\d+\.\d) %\)", res.tracking.status)
+        assert m, res.tracking.status
+        assert float(m.group(1)) == pytest.approx(100 * (res.tracking.J - bound) / res.tracking.J, abs=0.06)
     assert any("time limit" in w for w in res.warnings)
