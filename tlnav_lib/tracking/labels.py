@@ -79,6 +79,10 @@ class LabelBounds:
         The same for the Bézier control point ``c_k`` of step ``k``.
     changes : int ndarray, shape (N - 1,)
         Number of regions that change membership on each step.
+    control_closed : ndarray, shape (N - 1, 4), optional
+        ``control`` with the closed boxes (no ``tol``). A point given exactly (the start) needs no
+        solver tolerance: where it meets these, the tracking MILP widens step 0's control bounds
+        to hold it (the start may lie on a region's edge, as its closed box's label says).
     """
 
     names: tuple
@@ -86,6 +90,31 @@ class LabelBounds:
     sample: np.ndarray
     control: np.ndarray
     changes: np.ndarray
+    control_closed: np.ndarray | None = None
+
+    def control_from(self, start: ArrayLike) -> np.ndarray:
+        """``control`` with step 0's bounds widened to hold ``start`` where it meets them in the closed boxes.
+
+        Step 0's control point is the start itself when the motion starts there at rest; the arc
+        of step 0 is then in the closed boxes of its label (the start is, by ``control_closed``,
+        and the rest of the arc by the bounds with ``tol``), so the label is kept.
+
+        Parameters
+        ----------
+        start : array_like, shape (2,)
+            The start (m), the control point of step 0.
+        """
+        c = self.control
+        if self.control_closed is None or len(c) == 0:
+            return c
+        p = np.asarray(start, dtype=float).reshape(2)
+        lo, hi = self.control_closed[0, [0, 2]], self.control_closed[0, [1, 3]]
+        if not ((p >= lo).all() and (p <= hi).all()):
+            return c
+        c = c.copy()
+        c[0, [0, 2]] = np.minimum(c[0, [0, 2]], p)
+        c[0, [1, 3]] = np.maximum(c[0, [1, 3]], p)
+        return c
 
     def label(self, k: int) -> frozenset:
         """Region names of waypoint ``k``.
@@ -108,8 +137,9 @@ class LabelBounds:
             Steps in the window (``steps + 1`` samples).
         """
         sl = slice(offset, offset + steps + 1)
+        closed = None if self.control_closed is None else self.control_closed[offset : offset + steps]
         return LabelBounds(self.names, self.labels[sl], self.sample[sl], self.control[offset : offset + steps],
-                           self.changes[offset : offset + steps])
+                           self.changes[offset : offset + steps], closed)
 
 
 def _boxes(regions: Mapping[str, Box]) -> tuple[tuple, np.ndarray]:
@@ -148,15 +178,52 @@ def _apply_outside(b: np.ndarray, mask: np.ndarray, side: np.ndarray, r: np.ndar
         b[:, col] = fn(b[:, col], red)
 
 
+def _anchors(ref: np.ndarray, regions: Mapping[str, Box], at: np.ndarray, lab: np.ndarray) -> np.ndarray:
+    """``(M, 2)``: for each query (waypoint ``at[i]``, label ``lab[i]``) the nearest waypoint that has that label.
+
+    The sides the bounds keep a sample beyond (which side of a region it is outside of, which side an
+    arc crosses) are read off a point that has the sample's label. A waypoint's label need not be
+    the closed boxes holding it: a re-timed path's in-between waypoints take the label of the nearer
+    grid cell (:func:`tlnav_lib.planning.reference.retime`), and where a region is not aligned with
+    the cells such a waypoint lies inside a region its label is out of (or the converse). Its
+    sides would then be read from the wrong place (a region "between" two waypoints that are both
+    out of it, while one of them is in the box). The nearest waypoint (by index, the later on a
+    tie, as ``retime`` takes the later cell at a move's midpoint) whose boxes give exactly that
+    label is its grid cell, or an in-between waypoint closer to it; with none, the waypoint itself.
+    """
+    at = np.asarray(at, dtype=np.int64)
+    out = ref[at].copy()
+    if len(at) == 0 or lab.shape[1] == 0:
+        return out
+    geo = labels_of(ref, regions)
+    idx = np.arange(len(ref))
+    uniq, inv = np.unique(lab, axis=0, return_inverse=True)
+    inv = np.asarray(inv).reshape(-1)
+    for u in range(len(uniq)):
+        q = np.flatnonzero(inv == u)
+        ok = (geo == uniq[u][None, :]).all(axis=1)
+        if not ok.any():
+            continue
+        prev = np.maximum.accumulate(np.where(ok, idx, -1))
+        nxt = np.minimum.accumulate(np.where(ok, idx, len(ref))[::-1])[::-1]
+        k = at[q]
+        p, n = prev[k], nxt[k]
+        dp = np.where(p >= 0, k - p, np.iinfo(np.int64).max)
+        dn = np.where(n < len(ref), n - k, np.iinfo(np.int64).max)
+        out[q] = ref[np.where(dn <= dp, np.minimum(n, len(ref) - 1), np.maximum(p, 0))]
+    return out
+
+
 def _pair_bounds(pa: np.ndarray, pb: np.ndarray, la: np.ndarray, lb: np.ndarray, r: np.ndarray,
                  tol: float) -> tuple:
     """The bounds one step puts on its two samples and its control point, vectorised over M steps.
 
-    ``pa``, ``pb`` (M, 2) are the step's waypoints, ``la``, ``lb`` (M, R) the labels its two samples
-    must have, ``r`` (R, 4) the region boxes. Returns ``(start, end, control, thin)``: the bounds
-    (M, 4) of the first sample, the second sample and the control point (see the module
+    ``pa``, ``pb`` (M, 2) are points with the step's two labels (its waypoints, or :func:`_anchors`'
+    points where a waypoint's boxes are not its label), ``la``, ``lb`` (M, R) the labels its two
+    samples must have, ``r`` (R, 4) the region boxes. Returns ``(start, end, control, thin)``: the
+    bounds (M, 4) of the first sample, the second sample and the control point (see the module
     docstring), and ``thin`` (M, R), a region in neither label that no common side keeps the two
-    waypoints out of (the bound is kept, on the side they are least inside of).
+    points out of (the bound is kept, on the side they are least inside of).
     """
     m = len(pa)
     free = np.tile([-np.inf, np.inf, -np.inf, np.inf], (m, 1)).astype(float)
@@ -226,7 +293,8 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
     control = free[:-1].copy()
     if len(names) == 0 or n == 0:
         return LabelBounds(names, inside, sample, control, np.zeros(max(n - 1, 0), dtype=np.int64))
-    start, end, control, thin = _pair_bounds(ref[:-1], ref[1:], inside[:-1], inside[1:], r, tol)
+    anchor = ref if labels is None else _anchors(ref, regions, np.arange(n), inside)
+    start, end, control, thin = _pair_bounds(anchor[:-1], anchor[1:], inside[:-1], inside[1:], r, tol)
     if strict and thin.any():
         k, q = np.argwhere(thin)[0]
         raise InfeasibleError(
@@ -241,7 +309,10 @@ def label_bounds(reference: ArrayLike, regions: Mapping[str, Box], *, tol: float
         sample[rows, [0, 2]] = np.maximum(sample[rows, [0, 2]], b[:, [0, 2]])
         sample[rows, [1, 3]] = np.minimum(sample[rows, [1, 3]], b[:, [1, 3]])
     change = inside[:-1] != inside[1:]
-    return LabelBounds(names, inside, sample, control, change.sum(axis=1).astype(np.int64))
+    closed = _pair_bounds(anchor[:1], anchor[1:2], inside[:1], inside[1:2], r, 0.0)[2] if n > 1 else None
+    if closed is not None:
+        closed = np.vstack([closed, control[1:]])  # only step 0's are read (control_from)
+    return LabelBounds(names, inside, sample, control, change.sum(axis=1).astype(np.int64), closed)
 
 
 @dataclass(frozen=True)
@@ -367,7 +438,8 @@ def label_changes(reference: ArrayLike, regions: Mapping[str, Box], labels: Arra
     _, r = _boxes(regions)
     letters = lab[np.concatenate([[0], steps + 1]).astype(int)]
     if len(r) and len(ks):
-        start, end, _, _ = _pair_bounds(ref[ks], ref[ks + 1], letters[a], letters[b], r, tol)
+        start, end, _, _ = _pair_bounds(_anchors(ref, regions, ks, letters[a]), _anchors(ref, regions, ks + 1, letters[b]),
+                                        letters[a], letters[b], r, tol)
     else:
         start = end = np.tile([-np.inf, np.inf, -np.inf, np.inf], (len(ks), 1)).astype(float)
     return LabelChanges(ref, regions, lab, steps, lo, hi, float(tol), ks, a, b, start, end)

@@ -88,6 +88,7 @@ class _Built:
     x_bounds: Any = None  # (lower, upper) (H+1, 4) state bounds of a kept problem, written into its compiled data
     kept: dict = field(default_factory=dict)  # what a new margin must leave the same (see _Builder.numbers)
     proven_bound: float | None = None  # the bound our own proof gave the last solve (no HiGHS MILP): LP relaxation or branch and bound
+    time_limit_gap: float | None = None  # the last solve stopped at HiGHS's time limit: its relative gap (nan: unknown); None: it did not
 
 
 class _Builder:
@@ -147,7 +148,7 @@ class _Builder:
         tol = s.tolerance_m
         goals = [
             _Goal(g.name, g.box.shrink(max(tol, s.goal_margin_m) if g.margin is None else g.margin)
-                  or g.box.shrink(tol) or g.box, g.index)
+                  or g.box.shrink(tol) or g.box, g.index, mid_hold=g.mid_hold)
             for g in win.goals
         ]
         self.final = goals[-1] if (goals and win.terminal and _ends_in(win.goals, win.ref)) else None
@@ -286,9 +287,12 @@ class _Builder:
         lab = self.win.labels
         if lab is None or self.H == 0:
             return
+        control = lab.control
+        if self.win.offset == 0 and not np.any(self.win.v0):
+            control = lab.control_from(self.win.start)  # step 0's control point is the start, given exactly
         for dim, (clo, chi) in enumerate(((0, 1), (2, 3))):
             for col, sense in ((clo, 1.0), (chi, -1.0)):
-                bound = lab.control[:, col]
+                bound = control[:, col]
                 rows = np.flatnonzero(np.isfinite(bound))
                 if len(rows):  # sense * q >= sense * bound
                     self._add_rows(-sense * self._point_rows(rows, dim, control=True), -sense * bound[rows])

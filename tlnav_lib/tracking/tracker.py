@@ -229,10 +229,11 @@ class Tracker:
             return hit[:4] + hit[5:]
         gm, start = self.grid_map, self.start
         d_start = float(gm.signed_distance(start[None])[0])
-        if d_start < margin:
+        if d_start < rho_min:  # the start is given exactly: rho_min itself is safe (no solver tolerance)
+            shown = f"{d_start:.2f}" if round(d_start, 2) < rho_min else f"{d_start:.6g}"  # never "0.50 < 0.5"
             raise InfeasibleError(
-                f"the start {_fmt(start)} is {d_start:.2f} m from the nearest wall or the map's edge (the edge "
-                f"counts as a wall), less than rho_min = {rho_min:g} m (+ tolerance): no safe trajectory can begin there"
+                f"the start {_fmt(start)} is {shown} m from the nearest wall or the map's edge (the edge "
+                f"counts as a wall), less than rho_min = {rho_min:g} m: no safe trajectory can begin there"
             )
         labels, note = self.labels, None
         assert self._free is not None  # made by track() before the corridor is asked for
@@ -421,7 +422,12 @@ class Tracker:
         )
         built = parts[-1].built
         below = s.safety and r.uni is not None and r.uni_d < rho_min
-        status = ("preview: " if preview else "") + built.problem.status + (" (rho below rho_min)" if below else "")
+        gaps = [p.built.time_limit_gap for p in parts if p.built.time_limit_gap is not None]
+        solved = built.problem.status
+        if gaps:  # HiGHS stopped at its time limit (the solution kept may be an LP's, whose status is "optimal")
+            worst = max(gaps, key=lambda g: -1.0 if math.isnan(g) else g)
+            solved = "time limit" + (f" (gap {100 * worst:.1f} %)" if math.isfinite(worst) else " (gap unknown)")
+        status = ("preview: " if preview else "") + solved + (" (rho below rho_min)" if below else "")
         timings["milp_s"] = time.perf_counter() - t_all
         dt = float(controller.dt)
         return TrackingResult(
