@@ -32,6 +32,7 @@ import numpy as np
 
 from tlnav_lib import paper_scenario, pipeline
 from tlnav_lib.io.paths import figures_path
+from tlnav_lib.io.scenario_toml import scenario_with_changes
 from tlnav_lib.logic.stl import robustness
 from tlnav_lib.tracking.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals, synthesize_scenario, wall_rectangles
 from tlnav_lib.world.maps import GridMap
@@ -44,7 +45,7 @@ def crop(sc, width: int, height: int, goals):
     gm = GridMap(np.asarray(sc.grid_map.occupied)[:width, :height].copy(), sc.grid_map.cell_size)
     regions = {n: sc.regions[n] for n in goals}
     spec = " & ".join(f"F {n}" for n in goals) + " & G !obstacle"
-    return sc.with_changes(grid_map=gm, regions=regions, spec=spec, name=f"complex crop {width}x{height}")
+    return scenario_with_changes(sc, grid_map=gm, regions=regions, spec=spec, name=f"complex crop {width}x{height}")
 
 
 def room(sc):
@@ -55,7 +56,7 @@ def room(sc):
     occ = np.zeros((20, 16), bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
     occ[9:11, 0:10] = True
-    return sc.with_changes(grid_map=GridMap(occ, 1.0), inflate_radius=1.0, start=(3.5, 3.5),
+    return scenario_with_changes(sc, grid_map=GridMap(occ, 1.0), inflate_radius=1.0, start=(3.5, 3.5),
                            regions={"g1": Region("g1", Box(14.0, 17.0, 2.0, 5.0))}, spec="F g1 & G !obstacle",
                            name="room 20x16")
 

@@ -28,6 +28,7 @@ from .logic.stl import Robustness, phi_robustness
 from .planning.reference import (
     Goal,
     ReferencePlan,
+    check_milp_estimate,
     hold_steps,
     labels_of,
     milp_goals,
@@ -274,6 +275,8 @@ def _track_plan(scenario: Scenario, plan: ReferencePlan, regions: dict[str, Box]
     n = steps_per_move(ref, c)
     lab0 = labels_of(ref, regions) if regions else np.zeros((len(ref), 0), bool)
     for attempt in range(2):
+        check_milp_estimate(c, scenario.grid_map.cell_size, len(ref) - 1, len(goals), loop_start is not None,
+                            per_move=n, what=f"the reference of {len(ref) - 1} grid moves")
         tref, tlab, tgoals, tloop, idx = milp_reference(ref, goals, loop_start, lab0, n, hold)
         if preview:
             assert trackers is not None  # pipeline.preview requires them
@@ -487,6 +490,8 @@ def _run(scenario: Scenario, *, stage: str, ts: TransitionSystem | None, milp_se
     text = spec if spec is not None else scenario.spec
     if preview and is_timed(text):
         return None  # a timed spec's MILP is not kept between runs
+    if stage == "full" or is_timed(text):  # the MILP's horizon (a timed spec's schedules) must fit: refused before
+        check_milp_estimate(scenario.controller, scenario.grid_map.cell_size)  # anything is built
     r = _plan_stage(scenario, text, ts, reference, timed=reference is None and is_timed(text))
     t_ltl = time.perf_counter() - t0
     t1 = time.perf_counter()

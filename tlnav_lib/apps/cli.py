@@ -115,6 +115,20 @@ def _load(path: str):
     return load_scenario(p)
 
 
+def _check_out(out: str | None, scenario) -> None:
+    """Refuse an ``--out`` that names the scenario file read (it would be overwritten by the output)."""
+    if out is None or scenario.source is None:
+        return
+    o, src = Path(out), Path(scenario.source)
+    try:
+        same = o.exists() and o.samefile(src)
+    except OSError:
+        same = False
+    if same or o.resolve() == src.resolve():
+        raise ConfigError(f"--out {out} is the scenario file itself: it would be overwritten; write the output "
+                          "to another file")
+
+
 def _write(text: str, out: str | None) -> None:
     if out is None or out == "-":
         sys.stdout.write(text)
@@ -145,12 +159,14 @@ def _cmd_plan(args) -> int:
     from ..logic.timed import is_timed
     from ..pipeline import run, verify_result  # the scenario, maps and transition system too
     from ..planning.product import plan_reference
+    from ..planning.reference import check_milp_estimate
     from ..planning.transition_system import build_transition_system
 
     milp_settings = _milp_settings(args) if args.stage == "full" and not stl_milp else None  # imports cvxpy
     parts = {"import_s": time.perf_counter() - t_start}
     t0 = time.perf_counter()
     scenario = _load(args.scenario)
+    _check_out(args.out, scenario)
     changes = {k: getattr(args, k) for k, _ in _CONTROLLER_OPTIONS if getattr(args, k) is not None}
     if changes or args.inflate_radius is not None:
         scenario = scenario.with_changes(
@@ -161,6 +177,8 @@ def _cmd_plan(args) -> int:
         return _plan_stl_milp(args, scenario)
     _check_two_stage(args, scenario)
     spec = args.spec if args.spec is not None else scenario.spec
+    if args.stage == "full" or is_timed(spec):  # the MILP's horizon must fit, refused before anything is built
+        check_milp_estimate(scenario.controller, scenario.grid_map.cell_size)
     t0 = time.perf_counter()
     ts = build_transition_system(scenario)
     parts["transition_system_s"] = time.perf_counter() - t0
@@ -361,6 +379,7 @@ def _cmd_smv(args) -> int:
     from ..planning.nusmv import to_smv  # builds a transition system (scipy)
 
     scenario = _load(args.scenario)
+    _check_out(args.out, scenario)
     spec = args.spec if args.spec is not None else scenario.spec
     _write(to_smv(scenario, spec, chunk=True if args.chunk else None, margin=args.margin), args.out)
     return EXIT_OK

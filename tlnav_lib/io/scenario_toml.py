@@ -55,13 +55,22 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import MapError, ScenarioError, SpecError
 from ..logic.ltl import parse_ltl
 from ..logic.stl import parse_stl
-from ..world.maps import Box, GridMap, check_cell_size, load_image_map, load_movingai_map, load_text_map
+from ..world.maps import (
+    Box,
+    GridMap,
+    check_cell_size,
+    load_image_map,
+    load_movingai_map,
+    load_text_map,
+    read_limited_text,
+)
 from ..world.scenario import (
     DISCRETIZATIONS,
     STL_MILP_KEYS,
@@ -75,7 +84,20 @@ from ..world.scenario import (
 )
 from .paths import data_path
 
-__all__ = ["load_scenario", "scenario_from_dict", "paper_scenario", "scenario_to_toml"]
+__all__ = ["TABLES", "TOP_LEVEL_KEYS", "MAX_TOML_INT", "MAX_SCENARIO_FILE_BYTES", "load_scenario", "scenario_from_dict",
+           "scenario_with_changes", "paper_scenario", "scenario_to_toml"]
+
+#: The tables a scenario file may have (any other, e.g. a misspelt ``[controler]``, is refused).
+TABLES = ("map", "world", "start", "regions", "spec", "controller", "stl_milp")
+#: The keys a scenario file may have outside its tables.
+TOP_LEVEL_KEYS = ("name",)
+#: Largest integer (in absolute value) a scenario file may hold: 2**53, the last of the run of
+#: integers a float represents exactly. Every number is checked at load time (integers within
+#: this bound, floats finite: no ``inf`` or ``nan``), with the key that holds it named.
+MAX_TOML_INT = 2**53
+#: Largest scenario file read, bytes (10 MB); checked, like a map file, before it is opened
+#: (not a regular file, e.g. a FIFO or a device: refused).
+MAX_SCENARIO_FILE_BYTES = 10_000_000
 
 
 # ---- reading ------------------------------------------------------------------------------------
@@ -105,8 +127,8 @@ class _Reader:
                 raise ScenarioError(f"{self.source}: missing key '{full}' (a number)")
             return default
         v = t[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.fail(full, f"expected a number, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+            self.fail(full, f"expected a finite number, got {_show(v)}")
         if positive and v <= 0:
             self.fail(full, f"must be positive, got {v}")
         if nonneg and v < 0:
@@ -120,9 +142,9 @@ class _Reader:
         v = t[key]
         if (not isinstance(v, list) or len(v) != n
                 or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in v)):
-            self.fail(full, f"expected {what} (a list of {n} numbers), got {v!r}")
-        if not all(math.isfinite(a) for a in v):
-            self.fail(full, f"expected {what} (finite numbers), got {v!r}")
+            self.fail(full, f"expected {what} (a list of {n} numbers), got {_show(v)}")
+        if not all(_finite(a) for a in v):
+            self.fail(full, f"expected {what} (finite numbers), got {_show(v)}")
         return [float(a) for a in v]
 
     def string(self, t: Mapping, key: str, prefix: str) -> str:
@@ -164,11 +186,15 @@ def load_scenario(path: str | Path) -> Scenario:
     if not path.exists():
         raise ScenarioError(f"{path}: scenario file not found")
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = read_limited_text(path, MAX_SCENARIO_FILE_BYTES, "scenario file")
+    except MapError as exc:
+        raise ScenarioError(str(exc)) from None
+    try:
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid TOML (nested too deeply)") from None
     return scenario_from_dict(doc, base_dir=path.parent, source=path)
 
 
@@ -191,6 +217,9 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
     """
     src = str(source) if source is not None else "<scenario>"
     r = _Reader(src)
+    if not isinstance(doc, Mapping):
+        raise ScenarioError(f"{src}: a scenario document must be a mapping of tables, got {type(doc).__name__}")
+    _check_numbers(r, doc, "")
     base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
     name = doc.get("name", Path(src).stem)
     if not isinstance(name, str):
@@ -205,6 +234,7 @@ def scenario_from_dict(doc: Mapping[str, Any], base_dir: Path | None = None,
     stl_milp = _read_stl_milp(r, r.table(doc, "stl_milp", required=False))
     if stl is not None:
         _check_stl(r, stl, regions, controller.dt)
+    _check_tables(r, doc)
     scenario = Scenario(
         name=name,
         grid_map=the_map,
@@ -318,6 +348,49 @@ def _read_controller(r: _Reader, c: Mapping[str, Any]) -> ControllerSettings:
         raise ScenarioError(f"{src}: [controller] {exc}") from None
 
 
+def _finite(v: int | float) -> bool:
+    """Whether the number ``v`` is finite and, an integer, at most :data:`MAX_TOML_INT` in absolute value."""
+    if isinstance(v, int):
+        return abs(v) <= MAX_TOML_INT
+    return math.isfinite(v)
+
+
+def _show(v: object) -> str:
+    """``repr(v)``, a huge integer shown by its number of digits (a 400-digit literal stays out of the message)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > MAX_TOML_INT:
+        return f"an integer of {len(str(abs(v)))} digits"
+    if isinstance(v, list):
+        return "[" + ", ".join(_show(a) for a in v) + "]"
+    text = repr(v)
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
+def _check_numbers(r: _Reader, value: Any, key: str) -> None:
+    """Every number in the document is finite and, an integer, within :data:`MAX_TOML_INT` (the key named)."""
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            _check_numbers(r, v, f"{key}.{k}" if key else str(k))
+    elif isinstance(value, list):
+        for n, v in enumerate(value):
+            _check_numbers(r, v, f"{key}[{n}]")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool) and not _finite(value):
+        limit = f"integers within ±2**53 = ±{MAX_TOML_INT:,}" if isinstance(value, int) else "finite numbers (no inf or nan)"
+        shown = _show(value) if isinstance(value, int) else f"the number {value!r}"
+        r.fail(key, f"{shown} is out of range: scenario files hold {limit}")
+
+
+def _check_tables(r: _Reader, doc: Mapping[str, Any]) -> None:
+    """No table or top-level key the reader does not know (a misspelt ``[controler]`` is refused, not ignored)."""
+    for k, v in doc.items():
+        if k in TABLES or k in TOP_LEVEL_KEYS:
+            continue
+        if isinstance(v, Mapping):
+            raise ScenarioError(f"{r.source}: unknown table [{k}]; the known tables are "
+                                f"{', '.join(f'[{t}]' for t in TABLES)}")
+        r.fail(k, f"unknown key; outside the tables a scenario file has only {', '.join(repr(t) for t in TOP_LEVEL_KEYS)} "
+                  f"(the tables are {', '.join(f'[{t}]' for t in TABLES)})")
+
+
 def _check_ltl(src: str, spec: str, scenario: Scenario) -> None:
     """The file's spec names only this file's propositions (a saved file stays plannable).
 
@@ -420,6 +493,46 @@ def _load_map(r: _Reader, m: Mapping, base_dir: Path, cell_size: float) -> GridM
     except MapError as exc:
         raise ScenarioError(f"{r.source}: [map] {exc}") from None
 
+
+
+def scenario_with_changes(scenario: Scenario, **changes: Any) -> Scenario:
+    """:meth:`Scenario.with_changes` that may also replace ``spec`` and ``stl``, checked as the reader checks them.
+
+    The copy's specs are checked against its regions and ``dt`` (also when only those change): the
+    LTL (or timed) spec names only its propositions, the STL parses with bounds whole multiples of
+    ``dt``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to copy.
+    **changes
+        Fields to replace (``controller`` may be a mapping of settings).
+
+    Raises
+    ------
+    ScenarioError
+        The copy is not a valid scenario, or a spec does not parse (the message names it).
+    ConfigError
+        A name that is not a field of Scenario.
+    """
+    specs = {k: changes.pop(k) for k in ("spec", "stl") if k in changes}
+    src = str(scenario.source) if scenario.source else f"scenario '{scenario.name}'"
+    r = _Reader(src)
+    if "spec" in specs and not isinstance(specs["spec"], str):
+        r.fail("spec.ltl", f"expected a string, got {_show(specs['spec'])}")
+    if specs.get("stl") is not None and not isinstance(specs["stl"], str):
+        r.fail("spec.stl", f"expected a string or None, got {_show(specs['stl'])}")
+    new = scenario.with_changes(**changes) if changes else scenario
+    if specs:
+        new = replace(new, **specs)
+    if not new.spec and new.stl is None:
+        r.fail("spec.ltl", "the scenario needs a spec: an LTL string, or an STL one in 'stl'")
+    if new.stl is not None:
+        _check_stl(r, new.stl, new.regions, new.controller.dt)
+    if new.spec:
+        _check_ltl(src, new.spec, new)
+    return new
 
 
 def paper_scenario(name: str) -> Scenario:

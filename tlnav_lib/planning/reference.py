@@ -7,7 +7,8 @@ spec names (:func:`spec_regions`), the waypoints' labels (:func:`labels_of`) and
 (:func:`reference_word`, a :class:`~tlnav_lib.logic.words.LabelWord`), whether a lasso's cycle
 may be replaced by resting at its loop point (:func:`rest_instead_of_cycle`), and its re-timing
 to the MILP's steps (:func:`steps_per_move`, :func:`retime`, with the holds of :func:`hold_steps`:
-:func:`milp_reference`).
+:func:`milp_reference`), and the size of that MILP estimated before any of it is built
+(:func:`milp_estimate`, :func:`check_milp_estimate`, refused over :data:`MAX_PLAN_MEMORY_BYTES`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import TYPE_CHECKING, Mapping, NamedTuple, overload
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..logic.ltl import OBSTACLE
 from ..logic.stl import box_margin
 from ..logic.words import LabelWord, holds
@@ -31,6 +33,8 @@ if TYPE_CHECKING:
 __all__ = [
     "ReferencePlan", "Goal", "MilpReference", "labels_of", "deepest_in_visit", "spec_regions", "milp_goals",
     "reference_word", "rest_instead_of_cycle", "retime", "steps_per_move", "hold_steps", "milp_reference",
+    "MILP_VARIABLES_PER_STEP", "BYTES_PER_VARIABLE", "MAX_PLAN_MEMORY_BYTES", "MilpEstimate", "milp_estimate",
+    "check_milp_estimate",
 ]
 
 
@@ -410,3 +414,124 @@ def milp_reference(ref: np.ndarray, goals: tuple[Goal, ...], loop_start: int | N
     tgoals = tuple(g._replace(step=int(first[g.step * n])) for g in goals)
     tloop = None if loop_start is None else int(last[loop_start * n])
     return MilpReference(tref[idx], tlab[idx], tgoals, tloop, idx)
+
+
+# ---- the size of the MILP, before it is built --------------------------------------------------
+#: Variables of the tracking MILP per step: the state (4), the input (2), ``|u|`` (2),
+#: ``|y - τ|`` (2), a slack (1) and at least one box binary (1).
+MILP_VARIABLES_PER_STEP = 12
+#: Memory per variable and step of a whole run (bytes): the re-timed reference and its labels, the
+#: MILP windows, the unicycle simulated at 10 substeps per step, the result and its JSON. Measured
+#: on the Simple scenario re-timed to 84, 831 and 3,084 steps: about 20 kB per step.
+BYTES_PER_VARIABLE = 2_000
+#: Most memory a plan may need by :func:`milp_estimate` (2 GB): a larger one is refused before
+#: anything is built, with its horizon and memory.
+MAX_PLAN_MEMORY_BYTES = 2_000_000_000
+
+
+class MilpEstimate(NamedTuple):
+    """The size of the tracking MILP of a reference (:func:`milp_estimate`); floats, as they may be huge."""
+
+    #: MILP steps per grid move (:func:`steps_per_move` of one cell).
+    steps_per_move: float
+    #: Steps of each hold (:func:`hold_steps`).
+    hold_steps: float
+    #: MILP steps of the whole reference.
+    horizon: float
+    #: ``horizon * MILP_VARIABLES_PER_STEP``.
+    variables: float
+    #: ``variables * BYTES_PER_VARIABLE``.
+    memory_bytes: float
+
+    @property
+    def fits(self) -> bool:
+        """Whether the memory is within :data:`MAX_PLAN_MEMORY_BYTES`."""
+        return self.memory_bytes <= MAX_PLAN_MEMORY_BYTES
+
+
+def _div(a: float, b: float) -> float:
+    """``a / b`` for positive ``a``, inf where ``b`` underflowed to 0 or the quotient overflows."""
+    try:
+        return a / b
+    except (ZeroDivisionError, OverflowError):
+        return math.inf
+
+
+def _ceil(x: float) -> float:
+    """``ceil(x)`` as a float (inf stays inf), at least 1."""
+    return max(1.0, float(math.ceil(x - 1e-9))) if math.isfinite(x) else math.inf
+
+
+def milp_estimate(controller: ControllerSettings, cell_size: float, moves: int = 1, goals: int = 0,
+                  loop: bool = False, per_move: int | None = None) -> MilpEstimate:
+    """The horizon and memory of tracking a reference of ``moves`` grid moves, computed before building it.
+
+    The re-timing makes each move of one cell ``⌈cell / (v_max / 2 · dt)⌉`` MILP steps
+    (:func:`steps_per_move`); the reference holds its first waypoint, each goal visit and (no
+    cycle) its last ``⌈v_max / (u_max · dt)⌉`` steps each (:func:`hold_steps`,
+    :func:`milp_reference`). The memory is ``horizon × MILP_VARIABLES_PER_STEP × BYTES_PER_VARIABLE``.
+
+    Parameters
+    ----------
+    controller : ControllerSettings
+        Uses ``dt``, ``u_max`` and ``v_max``.
+    cell_size : float
+        The grid's cell (m): the length of one move.
+    moves : int
+        Grid moves of the reference (1: the shortest plan, an estimate before planning).
+    goals : int
+        Goal visits held.
+    loop : bool
+        A lasso (its last waypoint is not held).
+    per_move : int, optional
+        Steps per move, if known (default: from ``cell_size``).
+
+    Examples
+    --------
+    >>> from tlnav_lib.world.scenario import ControllerSettings
+    >>> milp_estimate(ControllerSettings(dt=0.5, v_max=2.0, u_max=1.0), 1.0, moves=10).horizon
+    29.0
+    """
+    dt, u_max, v_max = float(controller.dt), float(controller.u_max), float(controller.v_max)
+    n = float(per_move) if per_move is not None else _ceil(_div(float(cell_size), 0.5 * v_max * dt))
+    h = _div(v_max, u_max * dt)
+    hold = max(0.0, float(math.ceil(h - 1e-9))) if math.isfinite(h) else math.inf
+    holds = 1 + int(goals) + (0 if loop else 1)
+    horizon = max(0, int(moves)) * n + 1 + hold * holds
+    variables = horizon * MILP_VARIABLES_PER_STEP
+    return MilpEstimate(n, hold, horizon, variables, variables * BYTES_PER_VARIABLE)
+
+
+def _count(x: float) -> str:
+    return f"{x:,.0f}" if x < 1e15 else f"{x:.3g}"
+
+
+def check_milp_estimate(controller: ControllerSettings, cell_size: float, moves: int = 1, goals: int = 0,
+                        loop: bool = False, per_move: int | None = None, what: str = "") -> MilpEstimate:
+    """:func:`milp_estimate`, refused with ConfigError (the horizon and memory named) over :data:`MAX_PLAN_MEMORY_BYTES`.
+
+    Parameters
+    ----------
+    controller, cell_size, moves, goals, loop, per_move :
+        As for :func:`milp_estimate`.
+    what : str
+        What is estimated, for the message (default: the shortest plan, one move).
+
+    Raises
+    ------
+    ConfigError
+        The estimate is over the limit: the message gives ``dt``, ``u_max``, ``v_max``, the steps per
+        move and per hold, the horizon and the memory it would need.
+    """
+    e = milp_estimate(controller, cell_size, moves, goals, loop, per_move)
+    if e.fits:
+        return e
+    c = controller
+    what = what or "even the shortest plan (one grid move)"
+    raise ConfigError(
+        f"dt = {float(c.dt):g} s, u_max = {float(c.u_max):g} m/s², v_max = {float(c.v_max):g} m/s on "
+        f"{float(cell_size):g} m cells make {_count(e.steps_per_move)} MILP steps per grid move and holds of "
+        f"{_count(e.hold_steps)} steps: {what} needs a horizon of {_count(e.horizon)} steps and about "
+        f"{e.memory_bytes / 1e9:,.3g} GB of memory, over the limit of {MAX_PLAN_MEMORY_BYTES / 1e9:g} GB; "
+        "use a larger dt, v_max or u_max"
+    )

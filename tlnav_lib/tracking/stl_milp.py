@@ -85,7 +85,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "StlMilpSettings", "StlMilpResult", "synthesize", "synthesize_scenario", "scenario_settings", "scenario_formula",
-    "stl_horizon", "ltl_to_stl", "wall_rectangles", "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
+    "stl_horizon", "ltl_to_stl", "wall_rectangles", "wall_rows_estimate", "MAX_STL_MILP_MEMORY_BYTES",
+    "BYTES_PER_WALL_ROW", "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
 ]
 
 #: The objectives and discretisations (the scenario file's contract, :mod:`tlnav_lib.world.scenario`).
@@ -112,7 +113,10 @@ class StlMilpSettings:
         Exact zero-order hold (default) or forward Euler (``p⁺ = p + dt v``, ``v⁺ = v + dt u``,
         stlpy's ``DoubleIntegrator``). With Euler the straight segment between samples is certified.
     time_limit_s : float
-        HiGHS time limit, seconds (the incumbent is returned with status ``"time_limit"``).
+        Time limit of the whole synthesis, seconds, building the MILP included: HiGHS gets what is
+        left (its incumbent is returned with status ``"time_limit"``); a build that outlasts it
+        returns status ``"no_solution"`` with the reason in ``warnings``. A MILP too large for
+        :data:`MAX_STL_MILP_MEMORY_BYTES` (:func:`wall_rows_estimate`) is refused before it is built.
     mip_gap : float
         Relative MIP gap at which HiGHS stops.
     threads : int
@@ -460,10 +464,14 @@ def _dynamics(dt: float, discretization: str):
     return A, B
 
 
-def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0):
-    """Per step, wall and side one binary; the points of the step on that side. Returns (#binaries, #hard)."""
+def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0, deadline: float = math.inf):
+    """Per step, wall and side one binary; the points of the step on that side. Returns (#binaries, #hard).
+
+    Raises _OutOfTime when ``time.perf_counter()`` passes ``deadline`` (checked at every step)."""
     nz = nz0
     for k in range(H):
+        if time.perf_counter() > deadline:
+            raise _OutOfTime(f"the wall rows of step {k} of {H}")
         pts = [(lo[k], hi[k], [(4 * k, 1.0)], [(4 * k + 1, 1.0)]),
                (lo[k + 1], hi[k + 1], [(4 * (k + 1), 1.0)], [(4 * (k + 1) + 1, 1.0)])]
         if with_control:
@@ -513,6 +521,58 @@ def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control
     return nz - nz0
 
 
+#: Most memory the monolithic MILP may need by :func:`wall_rows_estimate` (2 GB): a larger one is
+#: refused before it is built, with its horizon, rows and memory.
+MAX_STL_MILP_MEMORY_BYTES = 2_000_000_000
+#: Memory per row of the wall encoding, bytes, from building the rows to HiGHS's model (cvxpy's
+#: canonicalisation included): the Berlin street map (1,149 wall rectangles) at horizon 400 peaked
+#: at 7.2 GB for 5.07 million rows by :func:`wall_rows_estimate` (1.4 kB a row; building the rows
+#: alone takes 0.2 kB a row).
+BYTES_PER_WALL_ROW = 1_500
+
+
+def wall_rows_estimate(walls, grow: float, lo: np.ndarray, hi: np.ndarray, qlo: np.ndarray, qhi: np.ndarray,
+                       H: int) -> int:
+    """An upper bound on the rows :func:`_walls_rows` adds, computed from the bounds alone (vectorised).
+
+    A wall rectangle costs rows at step ``k`` only when the step's points (its two samples and the
+    control point) may reach it; it then costs at most one row per side and point and its choice row.
+    """
+    if not walls or H < 1:
+        return 0
+    w = np.array([[b.x_min - grow, b.x_max + grow, b.y_min - grow, b.y_max + grow] for b in walls], float)
+    plo = np.minimum(np.minimum(lo[:-1], lo[1:]), qlo[:-1])  # (H, 2): the step's points' box
+    phi = np.maximum(np.maximum(hi[:-1], hi[1:]), qhi[:-1])
+    total = 0
+    for k0 in range(0, H, 256):  # in blocks: at most 256 x walls booleans at once
+        a, b = plo[k0:k0 + 256], phi[k0:k0 + 256]
+        near = ((a[:, None, 0] < w[None, :, 1]) & (b[:, None, 0] > w[None, :, 0])
+                & (a[:, None, 1] < w[None, :, 3]) & (b[:, None, 1] > w[None, :, 2]))
+        total += int(near.sum())
+    return total * 13
+
+
+def _check_size(s: "_Setup", walls) -> int:
+    """Refuse (ConfigError) a monolithic MILP whose wall rows would not fit in :data:`MAX_STL_MILP_MEMORY_BYTES`."""
+    rows = wall_rows_estimate(walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H)
+    need = rows * BYTES_PER_WALL_ROW
+    if need > MAX_STL_MILP_MEMORY_BYTES:
+        raise ConfigError(
+            f"the monolithic STL MILP over a horizon of {s.H} steps ({s.H * s.dt:g} s) near {len(walls)} wall "
+            f"rectangles would have up to {rows:,} wall rows and need about {need / 1e9:,.1f} GB of memory, over the "
+            f"limit of {MAX_STL_MILP_MEMORY_BYTES / 1e9:g} GB: shorten the horizon (--horizon), use a larger dt, "
+            "or plan with the two-stage planner")
+    return rows
+
+
+class _OutOfTime(Exception):
+    """The time limit passed while the MILP was being built (internal: becomes status ``no_solution``)."""
+
+    def __init__(self, where: str):
+        super().__init__(where)
+        self.where = where
+
+
 def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, controller: ControllerSettings,
                settings: StlMilpSettings | None = None, grid_map: GridMap | None = None,
                bounds: Sequence[float] | None = None) -> StlMilpResult:
@@ -552,6 +612,7 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
     """
     t_all = time.perf_counter()
     s = _setup(spec, regions, start, controller, settings or StlMilpSettings(), grid_map, bounds)
+    deadline = t_all + float(s.settings.time_limit_s)  # the build counts against the time limit too
     t0 = time.perf_counter()
     rows = RowSet()
     enc = StlEncoder(s.boxes, s.lo, s.hi, s.rho_lo, s.rho_hi, rows, s.H)
@@ -561,14 +622,22 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
     wall_bins = 0
     if grid_map is not None:
         walls = wall_rectangles(grid_map)
-        wall_bins = _walls_rows(rows, walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H, s.dt,
-                                s.control_points, enc.nz)
+        _check_size(s, walls)
+        try:
+            wall_bins = _walls_rows(rows, walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H,
+                                    s.dt, s.control_points, enc.nz, deadline)
+        except _OutOfTime as exc:
+            return _out_of_time(s, walls, spec_binaries, t_all, exc.where)
     if top is False:
         return _failed("infeasible", s.formula, s.H, walls, spec_binaries, wall_bins, t_all,
                        ("the spec cannot hold within the horizon from this start (decided before solving)",))
     prog = _program(s, rows, enc.nz + wall_bins, enc.nw)
     build_s = time.perf_counter() - t0
-    status, compile_s, solve_s, info, values = _solve_highs(prog.problem, s.settings, prog.nz > 0)
+    if time.perf_counter() > deadline:
+        return _out_of_time(s, walls, spec_binaries, t_all, "the program (before compiling it)")
+    status, compile_s, solve_s, info, values = _solve_highs(prog.problem, s.settings, prog.nz > 0, deadline)
+    if status == "out_of_time":
+        return _out_of_time(s, walls, spec_binaries, t_all, "compiling the program for HiGHS")
     timings = dict(build_s=build_s, compile_s=compile_s, solve_s=solve_s, simulate_s=0.0)
     sm = prog.problem.size_metrics
     sizes = dict(variables=int(sm.num_scalar_variables), binaries=int(prog.nz),
@@ -613,6 +682,11 @@ def _setup(spec, regions, start, controller, settings: StlMilpSettings, grid_map
     dt, u_max, v_max = (float(getattr(controller, n)) for n in ("dt", "u_max", "v_max"))
     rho_min = float(controller.rho_min) if grid_map is not None else 0.0
     H = int(settings.horizon)
+    need = (H + 1) * 6 * BYTES_PER_WALL_ROW  # the states and inputs alone, 6 variables a step
+    if need > MAX_STL_MILP_MEMORY_BYTES:
+        raise ConfigError(f"the monolithic STL MILP over a horizon of {H:,} steps would need about {need / 1e9:,.1f} GB "
+                          f"of memory for its states and inputs alone, over the limit of "
+                          f"{MAX_STL_MILP_MEMORY_BYTES / 1e9:g} GB: shorten the horizon")
     formula = parse_stl(spec, set(boxes) | set(POSITION_SIGNALS), dt=dt) if isinstance(spec, str) else spec
     start = np.asarray(start, float).reshape(2)
     world = _world(grid_map, bounds, start, rho_min, settings.tolerance_m)
@@ -769,8 +843,20 @@ def _failed(status, formula, H, walls, spec_bins, wall_bins, t_all, warnings) ->
                          walls=walls, warnings=tuple(warnings))
 
 
-def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
+def _out_of_time(s: "_Setup", walls, spec_bins: int, t_all: float, where: str) -> StlMilpResult:
+    """The result of a build that used up the time limit: status ``no_solution`` (as HiGHS's time limit without
+    an incumbent), no trajectory, the reason in its warnings."""
+    return _failed("no_solution", s.formula, s.H, walls, spec_bins, 0, t_all,
+                   (f"the time limit of {float(s.settings.time_limit_s):g} s passed while building the MILP "
+                    f"({where}), before HiGHS could start: no trajectory; shorten the horizon or raise the time "
+                    "limit",))
+
+
+def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool, deadline: float = math.inf):
     """Compile with cvxpy, solve with HiGHS quietly; keep the incumbent at a time limit.
+
+    HiGHS gets the time left until ``deadline`` (at most ``settings.time_limit_s``); none left after
+    compiling: status ``"out_of_time"``, not solved.
 
     Returns (status, compile seconds, solve seconds, HiGHS info, {variable: value} or None).
     """
@@ -782,6 +868,10 @@ def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
     t0 = time.perf_counter()
     data, chain, inverse = problem.get_problem_data(cp.HIGHS, canon_backend=cp.SCIPY_CANON_BACKEND)
     compile_s = time.perf_counter() - t0
+    left = deadline - time.perf_counter()
+    if left <= 0:
+        return "out_of_time", compile_s, 0.0, None, None
+    opts["time_limit"] = min(float(opts["time_limit"]), left)
     t0 = time.perf_counter()
     try:
         with highs_session():

@@ -106,8 +106,10 @@ class ControllerSettings:
                                 f"{', '.join(repr(d) for d in DISCRETIZATIONS)}, got {self.discretization!r}")
         for name, (low, high, low_open, high_open, unit) in CONTROLLER_RANGES.items():
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ScenarioError(f"controller setting {name} must be a number, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite_float(v):
+                shown = f"an integer of {len(str(abs(v)))} digits" if isinstance(v, int) else repr(v)
+                raise ScenarioError(f"controller setting {name} must be a finite number, got {shown}")
+            v = float(v)
             if name in ("dt", "u_max", "v_max") and v <= 0:
                 raise ScenarioError(f"controller setting {name} must be positive, got {v:g}")
             if v < 0:
@@ -118,6 +120,14 @@ class ControllerSettings:
                     f"controller setting {name} = {v:g}{unit} is out of range: it must lie in "
                     f"{interval}{unit} (larger values make the tracking MILP numerically meaningless)"
                 )
+
+
+def _finite_float(v: int | float) -> bool:
+    """Whether ``v`` converts to a finite float (a 400-digit integer does not: OverflowError)."""
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
 
 
 def controller_settings(controller: Any) -> ControllerSettings:
@@ -235,7 +245,28 @@ class Scenario:
         return self.grid_map.cell_of(cx, cy)
 
     def with_changes(self, **changes: Any) -> "Scenario":
-        """A validated copy with some fields replaced (``inflate_radius`` re-inflates the map)."""
+        """A validated copy with some fields replaced (``inflate_radius`` re-inflates the map).
+
+        The specs (``spec``, ``stl``) cannot be replaced here: checking them needs the spec parsers,
+        a stage above this one. :func:`tlnav_lib.io.scenario_toml.scenario_with_changes` replaces
+        them and checks them as the scenario reader does.
+
+        Raises
+        ------
+        ConfigError
+            ``spec`` or ``stl`` among the changes, or a name that is not a field.
+        ScenarioError
+            The copy is not a valid scenario (the message names the problem).
+        """
+        specs = sorted(k for k in ("spec", "stl") if k in changes)
+        if specs:
+            raise ConfigError(
+                f"Scenario.with_changes cannot check a new {' or '.join(specs)} (the spec parsers are a stage "
+                "above the scenario types): use tlnav_lib.io.scenario_toml.scenario_with_changes(scenario, "
+                f"{', '.join(f'{k}=...' for k in specs)}), which checks it as the scenario reader does")
+        unknown = sorted(set(changes) - set(self.__dataclass_fields__))
+        if unknown:
+            raise ConfigError(f"Scenario has no field {', '.join(repr(k) for k in unknown)}")
         if "controller" in changes and isinstance(changes["controller"], Mapping):
             changes["controller"] = replace(self.controller, **changes["controller"])
         if "grid_map" in changes or "inflate_radius" in changes:
