@@ -128,7 +128,7 @@ class _Reader:
             return default
         v = t[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
-            self.fail(full, f"expected a finite number, got {_show(v)}")
+            self.fail(full, f"expected a number, got {_show(v)}")
         if positive and v <= 0:
             self.fail(full, f"must be positive, got {v}")
         if nonneg and v < 0:
@@ -365,18 +365,19 @@ def _show(v: object) -> str:
     return text if len(text) <= 200 else text[:200] + "..."
 
 
-def _check_numbers(r: _Reader, value: Any, key: str) -> None:
-    """Every number in the document is finite and, an integer, within :data:`MAX_TOML_INT` (the key named)."""
+def _check_numbers(r: _Reader, value: Any, key: str, item: str = "") -> None:
+    """Every number in the document is finite and, an integer, within :data:`MAX_TOML_INT` (the key named,
+    and for a list the item: ``item [1]`` is the second)."""
     if isinstance(value, Mapping):
         for k, v in value.items():
             _check_numbers(r, v, f"{key}.{k}" if key else str(k))
     elif isinstance(value, list):
         for n, v in enumerate(value):
-            _check_numbers(r, v, f"{key}[{n}]")
+            _check_numbers(r, v, key, f"{item}[{n}]")
     elif isinstance(value, (int, float)) and not isinstance(value, bool) and not _finite(value):
         limit = f"integers within ±2**53 = ±{MAX_TOML_INT:,}" if isinstance(value, int) else "finite numbers (no inf or nan)"
-        shown = _show(value) if isinstance(value, int) else f"the number {value!r}"
-        r.fail(key, f"{shown} is out of range: scenario files hold {limit}")
+        r.fail(key, f"{f'item {item}: ' if item else ''}expected a number within range, got {_show(value)}: "
+                    f"scenario files hold {limit}")
 
 
 def _check_tables(r: _Reader, doc: Mapping[str, Any]) -> None:

@@ -75,6 +75,7 @@ from . import highs
 from .highs import highs_session
 from .milp import HIGHS_DEFAULTS
 from .stl_encoding import POSITION_SIGNALS, RowSet, StlEncoder, predicate_rows, row_range
+from .stl_size import OutOfTime, check_horizon, check_wall_rows
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -85,8 +86,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "StlMilpSettings", "StlMilpResult", "synthesize", "synthesize_scenario", "scenario_settings", "scenario_formula",
-    "stl_horizon", "ltl_to_stl", "wall_rectangles", "wall_rows_estimate", "MAX_STL_MILP_MEMORY_BYTES",
-    "BYTES_PER_WALL_ROW", "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
+    "stl_horizon", "ltl_to_stl", "wall_rectangles", "stl_signals", "POSITION_SIGNALS", "OBJECTIVES", "DISCRETIZATIONS",
 ]
 
 #: The objectives and discretisations (the scenario file's contract, :mod:`tlnav_lib.world.scenario`).
@@ -467,11 +467,11 @@ def _dynamics(dt: float, discretization: str):
 def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0, deadline: float = math.inf):
     """Per step, wall and side one binary; the points of the step on that side. Returns (#binaries, #hard).
 
-    Raises _OutOfTime when ``time.perf_counter()`` passes ``deadline`` (checked at every step)."""
+    Raises OutOfTime when ``time.perf_counter()`` passes ``deadline`` (checked at every step)."""
     nz = nz0
     for k in range(H):
         if time.perf_counter() > deadline:
-            raise _OutOfTime(f"the wall rows of step {k} of {H}")
+            raise OutOfTime(f"the wall rows of step {k} of {H}")
         pts = [(lo[k], hi[k], [(4 * k, 1.0)], [(4 * k + 1, 1.0)]),
                (lo[k + 1], hi[k + 1], [(4 * (k + 1), 1.0)], [(4 * (k + 1) + 1, 1.0)])]
         if with_control:
@@ -519,58 +519,6 @@ def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control
                 first = nz - len(feasible)
                 rows.add([("z", first + n, 1.0) for n in range(len(feasible))], -1.0)
     return nz - nz0
-
-
-#: Most memory the monolithic MILP may need by :func:`wall_rows_estimate` (2 GB): a larger one is
-#: refused before it is built, with its horizon, rows and memory.
-MAX_STL_MILP_MEMORY_BYTES = 2_000_000_000
-#: Memory per row of the wall encoding, bytes, from building the rows to HiGHS's model (cvxpy's
-#: canonicalisation included): the Berlin street map (1,149 wall rectangles) at horizon 400 peaked
-#: at 7.2 GB for 5.07 million rows by :func:`wall_rows_estimate` (1.4 kB a row; building the rows
-#: alone takes 0.2 kB a row).
-BYTES_PER_WALL_ROW = 1_500
-
-
-def wall_rows_estimate(walls, grow: float, lo: np.ndarray, hi: np.ndarray, qlo: np.ndarray, qhi: np.ndarray,
-                       H: int) -> int:
-    """An upper bound on the rows :func:`_walls_rows` adds, computed from the bounds alone (vectorised).
-
-    A wall rectangle costs rows at step ``k`` only when the step's points (its two samples and the
-    control point) may reach it; it then costs at most one row per side and point and its choice row.
-    """
-    if not walls or H < 1:
-        return 0
-    w = np.array([[b.x_min - grow, b.x_max + grow, b.y_min - grow, b.y_max + grow] for b in walls], float)
-    plo = np.minimum(np.minimum(lo[:-1], lo[1:]), qlo[:-1])  # (H, 2): the step's points' box
-    phi = np.maximum(np.maximum(hi[:-1], hi[1:]), qhi[:-1])
-    total = 0
-    for k0 in range(0, H, 256):  # in blocks: at most 256 x walls booleans at once
-        a, b = plo[k0:k0 + 256], phi[k0:k0 + 256]
-        near = ((a[:, None, 0] < w[None, :, 1]) & (b[:, None, 0] > w[None, :, 0])
-                & (a[:, None, 1] < w[None, :, 3]) & (b[:, None, 1] > w[None, :, 2]))
-        total += int(near.sum())
-    return total * 13
-
-
-def _check_size(s: "_Setup", walls) -> int:
-    """Refuse (ConfigError) a monolithic MILP whose wall rows would not fit in :data:`MAX_STL_MILP_MEMORY_BYTES`."""
-    rows = wall_rows_estimate(walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H)
-    need = rows * BYTES_PER_WALL_ROW
-    if need > MAX_STL_MILP_MEMORY_BYTES:
-        raise ConfigError(
-            f"the monolithic STL MILP over a horizon of {s.H} steps ({s.H * s.dt:g} s) near {len(walls)} wall "
-            f"rectangles would have up to {rows:,} wall rows and need about {need / 1e9:,.1f} GB of memory, over the "
-            f"limit of {MAX_STL_MILP_MEMORY_BYTES / 1e9:g} GB: shorten the horizon (--horizon), use a larger dt, "
-            "or plan with the two-stage planner")
-    return rows
-
-
-class _OutOfTime(Exception):
-    """The time limit passed while the MILP was being built (internal: becomes status ``no_solution``)."""
-
-    def __init__(self, where: str):
-        super().__init__(where)
-        self.where = where
 
 
 def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, controller: ControllerSettings,
@@ -622,11 +570,11 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
     wall_bins = 0
     if grid_map is not None:
         walls = wall_rectangles(grid_map)
-        _check_size(s, walls)
+        check_wall_rows(walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H, s.dt)
         try:
             wall_bins = _walls_rows(rows, walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H,
                                     s.dt, s.control_points, enc.nz, deadline)
-        except _OutOfTime as exc:
+        except OutOfTime as exc:
             return _out_of_time(s, walls, spec_binaries, t_all, exc.where)
     if top is False:
         return _failed("infeasible", s.formula, s.H, walls, spec_binaries, wall_bins, t_all,
@@ -682,11 +630,7 @@ def _setup(spec, regions, start, controller, settings: StlMilpSettings, grid_map
     dt, u_max, v_max = (float(getattr(controller, n)) for n in ("dt", "u_max", "v_max"))
     rho_min = float(controller.rho_min) if grid_map is not None else 0.0
     H = int(settings.horizon)
-    need = (H + 1) * 6 * BYTES_PER_WALL_ROW  # the states and inputs alone, 6 variables a step
-    if need > MAX_STL_MILP_MEMORY_BYTES:
-        raise ConfigError(f"the monolithic STL MILP over a horizon of {H:,} steps would need about {need / 1e9:,.1f} GB "
-                          f"of memory for its states and inputs alone, over the limit of "
-                          f"{MAX_STL_MILP_MEMORY_BYTES / 1e9:g} GB: shorten the horizon")
+    check_horizon(H)
     formula = parse_stl(spec, set(boxes) | set(POSITION_SIGNALS), dt=dt) if isinstance(spec, str) else spec
     start = np.asarray(start, float).reshape(2)
     world = _world(grid_map, bounds, start, rho_min, settings.tolerance_m)
