@@ -275,3 +275,19 @@ def test_plan_takes_a_shipped_scenario_by_name(tmp_path):
     bad = run_cli("plan", "no_such_scenario", "--stage", "ltl")
     assert bad.returncode == 2 and "no_such_scenario does not exist" in bad.stderr
     assert "simple" in bad.stderr.split("by name:")[1] and "complex_deadline" in bad.stderr
+
+
+@pytest.mark.parametrize("command", ["plan", "smv"])
+def test_out_naming_the_scenario_file_is_refused_before_running(tmp_path, monkeypatch, capsys, command):
+    # `tlnav plan s.toml --out s.toml` overwrote the scenario with JSON and exited 0.
+    (tmp_path / "m.txt").write_text("....\n....\n....\n")
+    scen = tmp_path / "s.toml"
+    text = ('[map]\ngrid = "m.txt"\n[start]\nposition = [0.5, 0.5]\n[regions]\na = [2.0, 3.0, 1.0, 2.0]\n'
+            '[spec]\nltl = "F a"\n[controller]\nrho_min = 0.0\n')
+    scen.write_text(text)
+    monkeypatch.chdir(tmp_path)
+    for out in (str(scen), "s.toml", "./s.toml"):
+        assert main([command, str(scen), "--out", out]) == 2
+        assert scen.read_text() == text
+        err = capsys.readouterr().err
+        assert "is the scenario file itself" in err and len(err.strip().splitlines()) == 1
