@@ -75,6 +75,7 @@ from . import highs
 from .highs import highs_session
 from .milp import HIGHS_DEFAULTS
 from .stl_encoding import POSITION_SIGNALS, RowSet, StlEncoder, predicate_rows, row_range
+from .stl_size import OutOfTime, check_horizon, check_wall_rows
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -112,7 +113,10 @@ class StlMilpSettings:
         Exact zero-order hold (default) or forward Euler (``p⁺ = p + dt v``, ``v⁺ = v + dt u``,
         stlpy's ``DoubleIntegrator``). With Euler the straight segment between samples is certified.
     time_limit_s : float
-        HiGHS time limit, seconds (the incumbent is returned with status ``"time_limit"``).
+        Time limit of the whole synthesis, seconds, building the MILP included: HiGHS gets what is
+        left (its incumbent is returned with status ``"time_limit"``); a build that outlasts it
+        returns status ``"no_solution"`` with the reason in ``warnings``. A MILP too large for
+        :data:`MAX_STL_MILP_MEMORY_BYTES` (:func:`wall_rows_estimate`) is refused before it is built.
     mip_gap : float
         Relative MIP gap at which HiGHS stops.
     threads : int
@@ -460,10 +464,14 @@ def _dynamics(dt: float, discretization: str):
     return A, B
 
 
-def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0):
-    """Per step, wall and side one binary; the points of the step on that side. Returns (#binaries, #hard)."""
+def _walls_rows(rows: RowSet, walls, grow, lo, hi, qlo, qhi, H, dt, with_control, nz0, deadline: float = math.inf):
+    """Per step, wall and side one binary; the points of the step on that side. Returns (#binaries, #hard).
+
+    Raises OutOfTime when ``time.perf_counter()`` passes ``deadline`` (checked at every step)."""
     nz = nz0
     for k in range(H):
+        if time.perf_counter() > deadline:
+            raise OutOfTime(f"the wall rows of step {k} of {H}")
         pts = [(lo[k], hi[k], [(4 * k, 1.0)], [(4 * k + 1, 1.0)]),
                (lo[k + 1], hi[k + 1], [(4 * (k + 1), 1.0)], [(4 * (k + 1) + 1, 1.0)])]
         if with_control:
@@ -552,6 +560,7 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
     """
     t_all = time.perf_counter()
     s = _setup(spec, regions, start, controller, settings or StlMilpSettings(), grid_map, bounds)
+    deadline = t_all + float(s.settings.time_limit_s)  # the build counts against the time limit too
     t0 = time.perf_counter()
     rows = RowSet()
     enc = StlEncoder(s.boxes, s.lo, s.hi, s.rho_lo, s.rho_hi, rows, s.H)
@@ -561,14 +570,22 @@ def synthesize(spec: str | Formula, *, regions: Mapping, start: ArrayLike, contr
     wall_bins = 0
     if grid_map is not None:
         walls = wall_rectangles(grid_map)
-        wall_bins = _walls_rows(rows, walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H, s.dt,
-                                s.control_points, enc.nz)
+        check_wall_rows(walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H, s.dt)
+        try:
+            wall_bins = _walls_rows(rows, walls, s.rho_min + s.settings.tolerance_m, s.lo, s.hi, s.qlo, s.qhi, s.H,
+                                    s.dt, s.control_points, enc.nz, deadline)
+        except OutOfTime as exc:
+            return _out_of_time(s, walls, spec_binaries, t_all, exc.where)
     if top is False:
         return _failed("infeasible", s.formula, s.H, walls, spec_binaries, wall_bins, t_all,
                        ("the spec cannot hold within the horizon from this start (decided before solving)",))
     prog = _program(s, rows, enc.nz + wall_bins, enc.nw)
     build_s = time.perf_counter() - t0
-    status, compile_s, solve_s, info, values = _solve_highs(prog.problem, s.settings, prog.nz > 0)
+    if time.perf_counter() > deadline:
+        return _out_of_time(s, walls, spec_binaries, t_all, "the program (before compiling it)")
+    status, compile_s, solve_s, info, values = _solve_highs(prog.problem, s.settings, prog.nz > 0, deadline)
+    if status == "out_of_time":
+        return _out_of_time(s, walls, spec_binaries, t_all, "compiling the program for HiGHS")
     timings = dict(build_s=build_s, compile_s=compile_s, solve_s=solve_s, simulate_s=0.0)
     sm = prog.problem.size_metrics
     sizes = dict(variables=int(sm.num_scalar_variables), binaries=int(prog.nz),
@@ -613,6 +630,7 @@ def _setup(spec, regions, start, controller, settings: StlMilpSettings, grid_map
     dt, u_max, v_max = (float(getattr(controller, n)) for n in ("dt", "u_max", "v_max"))
     rho_min = float(controller.rho_min) if grid_map is not None else 0.0
     H = int(settings.horizon)
+    check_horizon(H)
     formula = parse_stl(spec, set(boxes) | set(POSITION_SIGNALS), dt=dt) if isinstance(spec, str) else spec
     start = np.asarray(start, float).reshape(2)
     world = _world(grid_map, bounds, start, rho_min, settings.tolerance_m)
@@ -769,8 +787,20 @@ def _failed(status, formula, H, walls, spec_bins, wall_bins, t_all, warnings) ->
                          walls=walls, warnings=tuple(warnings))
 
 
-def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
+def _out_of_time(s: "_Setup", walls, spec_bins: int, t_all: float, where: str) -> StlMilpResult:
+    """The result of a build that used up the time limit: status ``no_solution`` (as HiGHS's time limit without
+    an incumbent), no trajectory, the reason in its warnings."""
+    return _failed("no_solution", s.formula, s.H, walls, spec_bins, 0, t_all,
+                   (f"the time limit of {float(s.settings.time_limit_s):g} s passed while building the MILP "
+                    f"({where}), before HiGHS could start: no trajectory; shorten the horizon or raise the time "
+                    "limit",))
+
+
+def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool, deadline: float = math.inf):
     """Compile with cvxpy, solve with HiGHS quietly; keep the incumbent at a time limit.
+
+    HiGHS gets the time left until ``deadline`` (at most ``settings.time_limit_s``); none left after
+    compiling: status ``"out_of_time"``, not solved.
 
     Returns (status, compile seconds, solve seconds, HiGHS info, {variable: value} or None).
     """
@@ -782,6 +812,10 @@ def _solve_highs(problem: cp.Problem, settings: StlMilpSettings, mip: bool):
     t0 = time.perf_counter()
     data, chain, inverse = problem.get_problem_data(cp.HIGHS, canon_backend=cp.SCIPY_CANON_BACKEND)
     compile_s = time.perf_counter() - t0
+    left = deadline - time.perf_counter()
+    if left <= 0:
+        return "out_of_time", compile_s, 0.0, None, None
+    opts["time_limit"] = min(float(opts["time_limit"]), left)
     t0 = time.perf_counter()
     try:
         with highs_session():

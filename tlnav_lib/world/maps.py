@@ -22,13 +22,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import MapError
+from .files import MAX_MAP_FILE_BYTES, check_map_file, read_limited_text
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
 __all__ = [
     "WALL_CHARS", "FREE_CHARS", "MOVINGAI_FREE", "MOVINGAI_BLOCKED", "MAX_CELLS", "BYTES_PER_CELL",
-    "check_map_size", "check_cell_size", "Box", "GridMap", "parse_text_map", "load_text_map",
+    "MAX_MAP_FILE_BYTES", "check_map_file", "read_limited_text", "check_map_size", "check_cell_size", "Box", "GridMap", "parse_text_map", "load_text_map",
     "save_text_map", "load_movingai_map", "load_image_map", "distance_field_edt",
     "ImageLattice", "image_lattice", "dark_fraction", "LATTICE_PITCH_RANGE", "LATTICE_MIN_GAIN",
 ]
@@ -46,8 +47,6 @@ MAX_CELLS = 50_000_000
 BYTES_PER_CELL = 120
 #: Allowed cell sizes, metres (1 mm to 1 km).
 MIN_CELL_SIZE, MAX_CELL_SIZE = 1e-3, 1e3
-
-
 def check_map_size(columns: int, rows: int, source: str = "map") -> None:
     """Raise MapError when a ``columns x rows`` map exceeds :data:`MAX_CELLS` (with a memory estimate).
 
@@ -234,6 +233,13 @@ class GridMap:
         x, y : float
             Position in metres, origin at the map's lower-left corner.
         """
+        try:
+            fx, fy = float(x), float(y)
+        except (TypeError, ValueError, OverflowError):
+            raise MapError(f"point ({x!r:.40}, {y!r:.40}) is not a pair of finite numbers (metres)") from None
+        if not (math.isfinite(fx) and math.isfinite(fy)):
+            raise MapError(f"point ({fx:g}, {fy:g}) m is not finite")
+        x, y = fx, fy
         i, j = math.floor(x / self.cell_size), math.floor(y / self.cell_size)
         if not self.in_bounds(i, j):
             raise MapError(
@@ -585,13 +591,7 @@ class GridMap:
 
 # ---- loaders ------------------------------------------------------------------------------------
 def _read_text(path: str | Path) -> str:
-    path = Path(path)
-    if not path.exists():
-        raise MapError(f"{path}: map file not found")
-    try:
-        return path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapError(f"{path}: cannot read map file ({exc})") from None
+    return read_limited_text(path)
 
 
 def _from_rows(rows: list[list[bool]], cell_size: float) -> GridMap:
@@ -630,6 +630,8 @@ def parse_text_map(text: str, cell_size: float = 1.0, source: str = "<text>") ->
     source : str
         What the text comes from (a file name), named in error messages with line and column.
     """
+    if not isinstance(text, str):
+        raise MapError(f"{source}: a text grid must be a string, got {type(text).__name__}")
     lines = [ln.rstrip("\r") for ln in text.splitlines()]
     while lines and not lines[-1].strip():
         lines.pop()
@@ -760,9 +762,7 @@ def load_image_map(
     """
     from PIL import Image, UnidentifiedImageError
 
-    path = Path(path)
-    if not path.exists():
-        raise MapError(f"{path}: map image not found")
+    path = check_map_file(path, what="map image")
     if shape is not None:
         cols, rows = shape
         if not (isinstance(cols, int) and isinstance(rows, int) and cols > 0 and rows > 0):
