@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tlnav_lib.logic.stl import Always, And, Eventually, Implies, Not, Num, Or, Predicate, Until, Var
 from tlnav_lib.world.maps import Box, GridMap
 from tlnav_lib.world.scenario import ControllerSettings, Region, Scenario
 
@@ -86,3 +87,48 @@ def spot_holds(spec: str, word, atoms) -> bool:
     """Whether the Spot word of ``word`` satisfies ``spec`` (Spot's own translation and product)."""
     pytest.importorskip("spot")
     return spot.translate(spot.formula(spec)).intersects(spot_word(word, atoms).as_automaton())
+
+# ---- STL: our AST in rtamt's syntax, and rtamt's robustness (the oracle for logic.stl and the STL MILP) ----
+def _rtamt_expr(e) -> str:
+    if isinstance(e, Var):
+        return e.name
+    if isinstance(e, Num):
+        return f"({e.value!r})" if e.value >= 0 else f"(0 - {-e.value!r})"
+    return f"({_rtamt_expr(e.left)} {e.op} {_rtamt_expr(e.right)})"
+
+
+def rtamt_text(f) -> str:
+    """Our AST in rtamt's syntax (written independently of ``str(f)``)."""
+    def iv(lo, hi):
+        return "" if hi is None else f"[{lo},{hi}]"
+    if isinstance(f, Predicate):
+        return f"({_rtamt_expr(f.lhs)} {f.op} {_rtamt_expr(f.rhs)})"
+    if isinstance(f, Not):
+        return f"not({rtamt_text(f.arg)})"
+    if isinstance(f, And):
+        return f"(({rtamt_text(f.left)}) and ({rtamt_text(f.right)}))"
+    if isinstance(f, Or):
+        return f"(({rtamt_text(f.left)}) or ({rtamt_text(f.right)}))"
+    if isinstance(f, Implies):
+        return f"(({rtamt_text(f.left)}) -> ({rtamt_text(f.right)}))"
+    if isinstance(f, Always):
+        return f"always{iv(f.lo, f.hi)}({rtamt_text(f.arg)})"
+    if isinstance(f, Eventually):
+        return f"eventually{iv(f.lo, f.hi)}({rtamt_text(f.arg)})"
+    if isinstance(f, Until):
+        return f"(({rtamt_text(f.left)}) until{iv(f.lo, f.hi)} ({rtamt_text(f.right)}))"
+    raise TypeError(f)
+
+
+def rtamt_robustness(text: str, signals: dict[str, np.ndarray]) -> np.ndarray:
+    import rtamt  # the independent STL robustness oracle
+
+    spec = rtamt.StlDiscreteTimeSpecification()
+    for name in signals:
+        spec.declare_var(name, "float")
+    spec.spec = text
+    spec.parse()
+    n = len(next(iter(signals.values())))
+    data = {"time": list(range(n))}
+    data.update({k: [float(v) for v in vals] for k, vals in signals.items()})
+    return np.array([value for _, value in spec.evaluate(data)], dtype=float)

@@ -35,6 +35,9 @@ from tlnav_lib.world.maps import Box, GridMap
 
 rtamt = pytest.importorskip("rtamt")
 
+from oracles import rtamt_robustness as _rtamt_robustness  # noqa: E402
+from oracles import rtamt_text as _rtamt_text  # noqa: E402
+
 SIGNALS = ("x", "y", "z")
 
 
@@ -73,49 +76,6 @@ def _random_formula(rng, depth):
     if kind == "F":
         return Eventually(sub(), lo, hi)
     return Until(sub(), sub(), lo, hi)
-
-
-def _rtamt_expr(e) -> str:
-    if isinstance(e, Var):
-        return e.name
-    if isinstance(e, Num):
-        return f"({e.value!r})" if e.value >= 0 else f"(0 - {-e.value!r})"
-    return f"({_rtamt_expr(e.left)} {e.op} {_rtamt_expr(e.right)})"
-
-
-def _rtamt_text(f) -> str:
-    """Our AST in rtamt's syntax (written independently of ``str(f)``)."""
-    def iv(lo, hi):
-        return "" if hi is None else f"[{lo},{hi}]"
-    if isinstance(f, Predicate):
-        return f"({_rtamt_expr(f.lhs)} {f.op} {_rtamt_expr(f.rhs)})"
-    if isinstance(f, Not):
-        return f"not({_rtamt_text(f.arg)})"
-    if isinstance(f, And):
-        return f"(({_rtamt_text(f.left)}) and ({_rtamt_text(f.right)}))"
-    if isinstance(f, Or):
-        return f"(({_rtamt_text(f.left)}) or ({_rtamt_text(f.right)}))"
-    if isinstance(f, Implies):
-        return f"(({_rtamt_text(f.left)}) -> ({_rtamt_text(f.right)}))"
-    if isinstance(f, Always):
-        return f"always{iv(f.lo, f.hi)}({_rtamt_text(f.arg)})"
-    if isinstance(f, Eventually):
-        return f"eventually{iv(f.lo, f.hi)}({_rtamt_text(f.arg)})"
-    if isinstance(f, Until):
-        return f"(({_rtamt_text(f.left)}) until{iv(f.lo, f.hi)} ({_rtamt_text(f.right)}))"
-    raise TypeError(f)
-
-
-def _rtamt_robustness(text: str, signals: dict[str, np.ndarray]) -> np.ndarray:
-    spec = rtamt.StlDiscreteTimeSpecification()
-    for name in signals:
-        spec.declare_var(name, "float")
-    spec.spec = text
-    spec.parse()
-    n = len(next(iter(signals.values())))
-    data = {"time": list(range(n))}
-    data.update({k: [float(v) for v in vals] for k, vals in signals.items()})
-    return np.array([value for _, value in spec.evaluate(data)], dtype=float)
 
 
 @pytest.mark.slow

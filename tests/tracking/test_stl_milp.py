@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 from scipy.optimize import linprog
-from test_stl import _rtamt_robustness, _rtamt_text
 
 from tlnav_lib.errors import SpecError, TlnavError
 from tlnav_lib.logic.stl import parse_stl
@@ -24,6 +23,9 @@ from tlnav_lib.tracking.stl_milp import StlMilpSettings, ltl_to_stl, stl_signals
 from tlnav_lib.vehicle.dynamics import continuous_double_integrator
 from tlnav_lib.world.maps import Box, GridMap
 from tlnav_lib.world.scenario import ControllerSettings
+
+from oracles import rtamt_robustness as _rtamt_robustness
+from oracles import rtamt_text as _rtamt_text
 
 CTRL = ControllerSettings(dt=1.0, u_max=1.0, v_max=2.0, rho_min=0.5, q1=7.0, q2=0.4)
 
