@@ -86,6 +86,40 @@ class LabelWord:
     def __len__(self) -> int:
         return len(self.prefix) + len(self.loop)
 
+    def stutter_free(self) -> LabelWord:
+        """The same word with repeats removed: the word on which ``X`` means "the next change of label".
+
+        Consecutive equal letters are merged (in the loop also across its wrap-around, and the
+        prefix's last run into the loop's first); a merged letter keeps the time and step of its
+        first occurrence. A loop of one repeated letter stays, once: ``u · a^ω``.
+
+        Examples
+        --------
+        >>> w = LabelWord(prefix=[set(), {"a"}, {"a"}], loop=[{"a"}, {"b"}, {"a"}])
+        >>> str(w.stutter_free())
+        '{} ({a} {b})^ω'
+        """
+        pre = list(range(len(self.prefix)))
+        loop = list(range(len(self.prefix), len(self)))
+        letters = self.letters
+
+        def runs(idx):
+            return [i for n, i in enumerate(idx) if n == 0 or letters[i] != letters[idx[n - 1]]]
+
+        loop = runs(loop)
+        if len(loop) > 1 and letters[loop[-1]] == letters[loop[0]]:
+            loop = loop[:-1]
+        pre = runs(pre)
+        first = list(loop)
+        if pre and letters[pre[-1]] == letters[loop[0]]:
+            first[0] = pre[-1]
+            pre = pre[:-1]
+        times = [self.times[i] for i in pre + first]
+        steps = [self.steps[i] for i in pre + first]
+        return LabelWord(prefix=tuple(letters[i] for i in pre), loop=tuple(letters[i] for i in loop),
+                         times=() if all(t is None for t in times) else tuple(times),
+                         steps=() if all(k is None for k in steps) else tuple(steps))
+
     def to_json(self) -> dict:
         """Plain JSON types: letters as sorted lists of names, times in seconds."""
         return {

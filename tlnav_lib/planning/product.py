@@ -17,6 +17,23 @@ after reading the labels of every cell visited so far, this one included". So
 A cell without any move (an isolated free cell) stays where it is, as NuSMV's ``TRUE : state``
 default does, so every run is infinite.
 
+:func:`plan_reference` searches this product for the *word the flown motion has*, which is the
+word the independent check (:mod:`tlnav_lib.check.spec_check`) reads:
+
+* **Letters passed between two cells.** A move whose straight segment crosses the edges of
+  several regions at different points passes labels neither cell has
+  (:attr:`~tlnav_lib.planning.transition_system.TransitionSystem.passing_labels`). Such a move
+  is read as a chain of moves through virtual states, one per letter passed (:func:`reading_system`),
+  so the automaton reads those letters too; the plan's cells are the real ones.
+* **X on the stutter-free word.** ``X`` means "at the next change of label". For a spec with
+  ``X`` the automaton reads the label word with repeats removed: a move that keeps the letter
+  does not advance it (:class:`LetterMemo`). A spec without ``X`` cannot tell the two words
+  apart, so it is searched on the plain product above (the same plans).
+* **Resting.** If no lasso with a moving cycle exists, the planner looks for the shortest
+  prefix after which *staying in its last cell for ever* (reading that cell's letter for
+  ever) is accepted, e.g. ``F G a`` on a one-cell region; the plan has ``loop_start = None``
+  and the vehicle stops at its end.
+
 Results:
 
 * co-safe spec: the fewest moves from the start to a product state whose automaton state is in
@@ -43,14 +60,17 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from ..errors import ConfigError, NoPlanError, UnknownPropositionError
 from ..logic import automata, ltl
 from ..logic.ltl import OBSTACLE
+from ..logic.words import format_letter
 from .lasso import _COMPLETION_MAX_SETS, SearchResult, _adjacency, _search_compiled, letter_map
 from .reference import ReferencePlan
 
@@ -63,7 +83,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ENGINES", "MEMORY_LIMIT_BYTES", "ReferencePlan", "SearchResult", "letter_map", "build_product_graph",
     "LASSO_WORK_FACTOR", "product_memory_estimate", "MAX_ACCEPTANCE_SETS", "search_product",
-    "region_visits", "plan_reference",
+    "region_visits", "plan_reference", "LetterMemo", "reading_system", "accepts_constant",
 ]
 
 ENGINES = ("compiled", "networkx")
@@ -214,6 +234,235 @@ def _shortest_accepting_cycle(g, v, full, limit):
 
 
 # --------------------------------------------------------------------------------------------
+# what the automaton reads: letters passed between cells, stutter-free words, resting
+
+#: Name of the extra proposition that marks the virtual states of :func:`reading_system` (no
+#: region can have it: names are identifiers).
+VIRTUAL = "<virtual>"
+
+
+@dataclass(frozen=True, eq=False)
+class _ReadingSystem:
+    """A transition system with virtual states for the letters passed inside moves.
+
+    Duck-types the parts of :class:`~tlnav_lib.planning.transition_system.TransitionSystem` the
+    searches read (``propositions``, ``labels``, ``csr``, ``cells``, ``start_index``).
+    ``real[k]`` is the real state of state ``k`` (-1 for a virtual one); ``passes[k]`` the
+    ``(source, target)`` move a virtual state lies on.
+    """
+
+    propositions: tuple
+    labels: np.ndarray
+    csr: sp.csr_array
+    cells: np.ndarray
+    start_index: int
+    real: np.ndarray
+    passes: dict
+
+
+def _destutter(seq: Sequence[int]) -> list[int]:
+    out: list[int] = []
+    for m in seq:
+        if not out or out[-1] != m:
+            out.append(m)
+    return out
+
+
+def reading_system(ts: TransitionSystem, propositions: Iterable[str]) -> TransitionSystem | _ReadingSystem:
+    """``ts`` with each move that passes other letters (over ``propositions``) split at them.
+
+    A move ``a -> b`` whose straight segment passes the letters ``B1 .. Bm`` (over
+    ``propositions``, repeats removed; :attr:`TransitionSystem.passing_labels`) becomes the chain
+    ``a -> v1 -> .. -> vm -> b`` of virtual states labelled ``B1 .. Bm`` and the proposition
+    :data:`VIRTUAL`. ``ts`` itself is returned when no move passes another letter.
+
+    Parameters
+    ----------
+    ts : TransitionSystem
+    propositions : iterable of str
+        The propositions the automaton reads (the others are ignored).
+    """
+    props = tuple(ts.propositions)
+    keep = 0
+    for name in propositions:
+        if name in props:
+            keep |= 1 << props.index(name)
+    labels = np.asarray(ts.labels, dtype=np.int64)
+    chains = {}
+    for (a, b), seq in ts.passing_labels.items():
+        d = _destutter([int(labels[a]) & keep] + [m & keep for m in seq] + [int(labels[b]) & keep])
+        if len(d) > 2:
+            chains[a, b] = d[1:-1]
+    if not chains:
+        return ts
+    n = ts.num_states
+    vbit = 1 << len(props)
+    coo = ts.csr.tocoo()
+    split = {(a, b) for a, b in chains}
+    rows, cols = [], []
+    for a, b in zip(coo.row.tolist(), coo.col.tolist()):
+        if (a, b) not in split:
+            rows.append(a)
+            cols.append(b)
+    vlabels: list[int] = []
+    passes: dict[int, tuple[int, int]] = {}
+    for (a, b), mids in sorted(chains.items()):
+        prev = a
+        for m in mids:
+            v = n + len(vlabels)
+            vlabels.append(m | vbit)
+            passes[v] = (a, b)
+            rows.append(prev)
+            cols.append(v)
+            prev = v
+        rows.append(prev)
+        cols.append(b)
+    total = n + len(vlabels)
+    csr = sp.csr_array((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(total, total))
+    csr.sort_indices()
+    # virtual cells are off the map and distinct (the networkx engine names nodes by cell)
+    vcells = np.stack([-1 - np.arange(len(vlabels)), np.full(len(vlabels), -1)], axis=1)
+    return _ReadingSystem(
+        propositions=props + (VIRTUAL,),
+        labels=np.concatenate([labels, np.asarray(vlabels, dtype=np.int64)]),
+        csr=csr, cells=np.concatenate([np.asarray(ts.cells, dtype=np.int64), vcells]),
+        start_index=int(ts.start_index),
+        real=np.concatenate([np.arange(n), np.full(len(vlabels), -1)]).astype(np.int64),
+        passes=passes,
+    )
+
+
+def accepts_constant(aut: Automaton, letter: int) -> np.ndarray:
+    """``(num_states,)`` bool: from which states ``aut`` accepts ``letter`` read for ever.
+
+    A run on ``letter^ω`` is accepted iff it reaches a cycle of ``letter``-edges that carries
+    every acceptance mark: a non-trivial strongly connected component of the ``letter``-edges
+    whose inner edges carry them all.
+
+    Parameters
+    ----------
+    aut : Automaton
+    letter : int
+        A letter over ``aut.propositions``.
+    """
+    nq = int(aut.num_states)
+    full = (1 << int(aut.num_acceptance_sets)) - 1
+    edges = [(q, q2, acc) for q in range(nq) for q2, acc in aut.step(q, int(letter))]
+    if not edges:
+        return np.zeros(nq, dtype=bool)
+    src = np.array([e[0] for e in edges])
+    dst = np.array([e[1] for e in edges])
+    g = sp.csr_array((np.ones(len(edges), dtype=np.int8), (src, dst)), shape=(nq, nq))
+    _, comp = csgraph.connected_components(g, directed=True, connection="strong")
+    marks: dict[int, int] = {}
+    for q, q2, acc in edges:
+        if comp[q] == comp[q2]:
+            marks[int(comp[q])] = marks.get(int(comp[q]), 0) | int(acc)
+    good = np.array([marks.get(int(c), -1) & full == full and int(c) in marks for c in comp])
+    # backwards reachability to a good component
+    ok = good.copy()
+    changed = True
+    while changed:
+        changed = False
+        hit = ok[dst] & ~ok[src]
+        if hit.any():
+            ok[src[hit]] = True
+            changed = True
+    return ok
+
+
+class LetterMemo:
+    """An automaton that remembers the last letter read: what a stutter-free reading and resting need.
+
+    States are ``0`` (initial: nothing read yet) and ``(q, c, v)``: the automaton ``aut`` is in
+    ``q`` after reading letter class ``c`` last, at a virtual state of :func:`reading_system`
+    (``v = 1``) or a real cell (``v = 0``). Its letters are those of ``aut`` plus the
+    :data:`VIRTUAL` bit.
+
+    Parameters
+    ----------
+    aut : Automaton
+        The spec's automaton.
+    letters : sequence of int
+        Every letter (over ``aut.propositions``) the transition system has.
+    stutter : bool
+        Read the word with repeats removed: a letter equal to the last one read does not
+        advance ``aut`` (and carries no acceptance mark).
+    rest : bool
+        ``final`` is then the set of states at a real cell from which reading the last letter
+        for ever is accepted (:func:`accepts_constant`): the good prefixes of "then stay".
+        Otherwise ``final`` and ``cosafe`` are ``aut``'s.
+    virtual : bool
+        Whether the transition system has the :data:`VIRTUAL` proposition (:func:`reading_system`
+        split some moves).
+    """
+
+    def __init__(self, aut: Automaton, letters: Sequence[int], *, stutter: bool, rest: bool,
+                 virtual: bool = True):
+        self.aut = aut
+        self.stutter = bool(stutter)
+        self.letters = tuple(sorted({int(a) for a in letters}))
+        self._class = {a: c for c, a in enumerate(self.letters)}
+        self.propositions = tuple(aut.propositions) + ((VIRTUAL,) if virtual else ())
+        self._vbit = len(aut.propositions)
+        self.num_states = 1 + 2 * int(aut.num_states) * len(self.letters)
+        self.initial = 0
+        self.num_acceptance_sets = int(aut.num_acceptance_sets)
+        self.cosafe = True if rest else bool(aut.cosafe)
+        if rest:
+            ok = {a: accepts_constant(aut, a) for a in self.letters}
+            self.final = frozenset(self._id(q, c, 0) for c, a in enumerate(self.letters)
+                                   for q in np.flatnonzero(ok[a]).tolist())
+        else:
+            base = frozenset(getattr(aut, "final", ()) or ())
+            self.final = frozenset(self._id(q, c, v) for q in base for c in range(len(self.letters))
+                                   for v in (0, 1))
+
+    def _id(self, q: int, c: int, v: int) -> int:
+        return 1 + 2 * (int(q) * len(self.letters) + int(c)) + int(v)
+
+    def is_empty(self) -> bool:
+        return bool(self.aut.is_empty())
+
+    def step(self, s: int, letter: int) -> tuple[tuple[int, int], ...]:
+        """``(state', acc_bitmask)`` pairs after reading ``letter`` (with its :data:`VIRTUAL` bit) in ``s``."""
+        v = letter >> self._vbit & 1
+        a = letter & ~(1 << self._vbit)
+        c = self._class.get(a)
+        if c is None:
+            return ()
+        if s == 0:
+            return tuple((self._id(q2, c, v), acc) for q2, acc in self.aut.step(self.aut.initial, a))
+        q, rem = divmod(s - 1, 2 * len(self.letters))
+        if self.stutter and rem // 2 == c:
+            return ((self._id(q, c, v), 0),)
+        return tuple((self._id(q2, c, v), acc) for q2, acc in self.aut.step(q, a))
+
+
+def _real_path(system, res: SearchResult) -> SearchResult:
+    """``res`` on :func:`reading_system`'s states mapped to the real cells (virtual states dropped).
+
+    A lasso's cycle that starts at a virtual state is rotated to start at the next real one; a
+    good prefix that ends inside a move is completed to its real cell.
+    """
+    real = getattr(system, "real", None)
+    if real is None or not res.nodes:
+        return res
+    nodes, loop = list(res.nodes), res.loop_start
+    succ = system.csr.indices
+    if loop is None:
+        while real[nodes[-1]] < 0:
+            nodes.append(int(succ[system.csr.indptr[nodes[-1]]]))
+    else:
+        while real[nodes[loop]] < 0:
+            loop += 1
+            nodes.append(nodes[loop])
+    keep = [k for k in nodes if real[k] >= 0]
+    new_loop = None if loop is None else sum(1 for k in nodes[:loop] if real[k] >= 0)
+    return SearchResult(tuple(int(real[k]) for k in keep), new_loop, res.explored, res.optimality_gap)
+
+
+# --------------------------------------------------------------------------------------------
 # the planner
 
 
@@ -274,7 +523,7 @@ def _check_memory(ts, aut, cosafe: bool, engine: str) -> None:
         )
 
 
-def search_product(ts: TransitionSystem, aut: Automaton, *, cosafe: bool | None = None, engine: str = "compiled") -> SearchResult:
+def search_product(ts: TransitionSystem | _ReadingSystem, aut: Automaton | LetterMemo, *, cosafe: bool | None = None, engine: str = "compiled") -> SearchResult:
     """Shortest run of ``ts`` accepted by ``aut`` (see the module docstring for the semantics).
 
     Parameters
@@ -309,6 +558,59 @@ def search_product(ts: TransitionSystem, aut: Automaton, *, cosafe: bool | None 
     if engine == "networkx":
         return _search_networkx(ts, aut, cosafe)
     raise ConfigError(f"unknown engine {engine!r}; use one of {', '.join(ENGINES)}")
+
+
+def _has_next(f) -> bool:
+    stack = [f]
+    while stack:
+        g = stack.pop()
+        if g.op == "X":
+            return True
+        stack.extend(g.children)
+    return False
+
+
+def _search_flown(system, aut, stutter: bool, engine: str) -> tuple[SearchResult, bool]:
+    """Shortest run of the word the motion flies (module docstring): ``(result on real cells, rests)``.
+
+    ``stutter``: read the word with repeats removed (a spec with ``X``). Without a lasso whose
+    cycle moves, the shortest prefix after which resting is accepted (``rests`` is then True).
+    """
+    letters = np.unique(letter_map(system, aut)).tolist() if stutter or not aut.cosafe else []
+    virtual = VIRTUAL in system.propositions
+    reader = LetterMemo(aut, letters, stutter=True, rest=False, virtual=virtual) if stutter else aut
+    res = search_product(system, reader, cosafe=bool(aut.cosafe), engine=engine)
+    if res.nodes or aut.cosafe:
+        return _real_path(system, res), False
+    rest = LetterMemo(aut, letters, stutter=stutter, rest=True, virtual=virtual)
+    if not rest.final:
+        return res, False
+    out = search_product(system, rest, cosafe=True, engine=engine)
+    return _real_path(system, out), bool(out.nodes)
+
+
+def _passing_reason(ts, system, aut, engine: str) -> str:
+    """Why the cell centres' word is not enough, when a plan on it exists but the flown word has none."""
+    if system is ts:
+        return ""
+    try:
+        plain, _ = _search_flown(ts, aut, False, engine)
+    except NoPlanError:
+        return ""
+    if not plain.nodes:
+        return ""
+    for a, b in zip(plain.nodes[:-1], plain.nodes[1:]):
+        mids = [k for k, ab in system.passes.items() if ab == (a, b)]
+        if mids:
+            def word(ms):
+                return " ".join(format_letter(ts.props_of_mask(int(m) & ~(1 << len(ts.propositions))) & set(aut.propositions))
+                                for m in ms)
+            ca, cb = (tuple(int(v) for v in ts.cells[k]) for k in (a, b))
+            return (f"; a path exists on the cell centres' labels, but the motion between them passes labels "
+                    f"that the spec forbids, e.g. the move from cell [{ca[0]}, {ca[1]}] to [{cb[0]}, {cb[1]}] "
+                    f"passes {word([system.labels[k] for k in sorted(mids)])} between {word([ts.labels[a]])} "
+                    f"and {word([ts.labels[b]])} (regions whose edges do not coincide change on one move)")
+    return ""
 
 
 def _constant_propositions(ts, atoms) -> dict:
@@ -477,12 +779,17 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
     t1 = time.perf_counter()
     aut = automata.translate(g)
     t2 = time.perf_counter()
-    res = search_product(ts, aut, cosafe=bool(aut.cosafe), engine=engine) if not aut.is_empty() else None
+    system = reading_system(ts, aut.propositions)
+    res, rests = _search_flown(system, aut, _has_next(g), engine) if not aut.is_empty() else (None, False)
     t3 = time.perf_counter()
     if res is None or not res.nodes:
         if not automata.is_satisfiable(f):
             raise NoPlanError(f"the specification {f} is unsatisfiable: no path can satisfy it")
-        raise NoPlanError(_no_plan_reason(ts, f, g, constants))
+        raise NoPlanError(_no_plan_reason(ts, f, g, constants) + _passing_reason(ts, system, aut, engine))
+    if rests:
+        i, j = (int(v) for v in ts.cells[res.nodes[-1]])
+        notes.append(f"no cycle of moves satisfies {g}, but staying in cell [{i}, {j}] for ever does: "
+                     "the plan ends there at rest")
     if res.optimality_gap:
         notes.append(
             f"the lasso search stopped at its work limit (tlnav_lib.planning.product.LASSO_WORK_FACTOR): "

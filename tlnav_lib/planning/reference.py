@@ -225,11 +225,15 @@ def reference_word(ref: np.ndarray, regions: dict[str, Box], loop_start: int | N
     loop_start : int or None
         Index into ``ref`` where a lasso's cycle starts (``ref[loop_start]`` equals ``ref[-1]``,
         which is not repeated in the loop); None: the word ends with its last letter for ever.
+
+    The word has its repeats removed (:meth:`~tlnav_lib.logic.words.LabelWord.stutter_free`), as
+    the flown word of the check has: ``X`` is "at the next change of label" on both.
     """
     letters = _letters(ref, regions)
     if loop_start is None:
-        return LabelWord(prefix=tuple(letters[:-1]), loop=(letters[-1],))
-    return LabelWord(prefix=tuple(letters[:loop_start]), loop=tuple(letters[loop_start:-1]) or (letters[-1],))
+        return LabelWord(prefix=tuple(letters[:-1]), loop=(letters[-1],)).stutter_free()
+    return LabelWord(prefix=tuple(letters[:loop_start]),
+                     loop=tuple(letters[loop_start:-1]) or (letters[-1],)).stutter_free()
 
 
 def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict[str, Box], loop_start: int | None) -> bool:
@@ -252,7 +256,7 @@ def rest_instead_of_cycle(spec: str, ref: np.ndarray, regions: dict[str, Box], l
     if loop_start is None:
         return False
     letters = _letters(ref, regions)
-    return holds(spec, LabelWord(prefix=tuple(letters[:loop_start]), loop=(letters[loop_start],)))
+    return holds(spec, LabelWord(prefix=tuple(letters[:loop_start]), loop=(letters[loop_start],)).stutter_free())
 
 
 @overload

@@ -14,6 +14,12 @@ Two equivalent representations are kept:
   ``labels`` (n,) bitmasks over ``propositions``.
 
 The networkx graph is built on first access, so code that only searches pays for the arrays only.
+
+A move between two cells is flown as a (nearly) straight arc between their centres. Where it
+crosses the edges of several regions at different points (nested or overlapping regions, a gap
+between two regions, a region thinner than a cell), the motion passes labels that neither cell
+has: :attr:`TransitionSystem.passing_labels` lists them for every such move, so that the product
+(:func:`tlnav_lib.planning.product.plan_reference`) reads them too.
 """
 
 from __future__ import annotations
@@ -136,6 +142,25 @@ class TransitionSystem:
         return np.flatnonzero(self.labels >> b & 1)
 
     @cached_property
+    def passing_labels(self) -> dict[tuple[int, int], tuple[int, ...]]:
+        """Labels passed *between* the two cells of a move, for the moves that pass any.
+
+        The move from state ``a`` to state ``b`` is read along the straight segment between the
+        cell centres, on the closed region boxes: its labels in order, repeats removed, are
+        ``labels[a], *passing_labels[a, b], labels[b]``. A point on an edge belongs to the box,
+        so two regions sharing the edge a move crosses are both held at that instant. Moves that
+        only pass their own two labels (every move that crosses at most one region edge) are
+        left out.
+
+        Returns
+        -------
+        dict
+            ``(a, b) -> (mask, ...)``: the intermediate label bitmasks (over
+            :attr:`propositions`), in the order the move passes them.
+        """
+        return _passing_labels(self)
+
+    @cached_property
     def positions(self) -> np.ndarray:
         """Cell centres (n, 2) in metres."""
         return self.grid_map.cell_centers(self.cells)
@@ -155,6 +180,53 @@ class TransitionSystem:
         g.graph["start"] = self.start_cell
         g.graph["propositions"] = self.propositions
         return g
+
+
+#: Tolerance (in units of the move's length) that puts a point computed on a region's edge on it.
+_EDGE_EPS = 1e-9
+
+
+def _passing_labels(ts: TransitionSystem) -> dict[tuple[int, int], tuple[int, ...]]:
+    """See :attr:`TransitionSystem.passing_labels`."""
+    if not ts.regions or ts.num_edges == 0:
+        return {}
+    coo = ts.csr.tocoo()
+    src, dst = np.asarray(coo.row, dtype=np.int64), np.asarray(coo.col, dtype=np.int64)
+    p, q = ts.positions[src], ts.positions[dst]
+    d = q - p
+    lo = np.zeros((len(ts.regions), len(src)))
+    hi = np.ones((len(ts.regions), len(src)))
+    for r, reg in enumerate(ts.regions):
+        b = reg.box
+        for axis, (m0, m1) in enumerate(((b.x_min, b.x_max), (b.y_min, b.y_max))):
+            da, pa = d[:, axis], p[:, axis]
+            moving = da != 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t0 = np.where(moving, (m0 - pa) / np.where(moving, da, 1.0), -np.inf)
+                t1 = np.where(moving, (m1 - pa) / np.where(moving, da, 1.0), np.inf)
+            still_in = (pa >= m0) & (pa <= m1)
+            lo[r] = np.maximum(lo[r], np.where(moving, np.minimum(t0, t1), np.where(still_in, -np.inf, np.inf)))
+            hi[r] = np.minimum(hi[r], np.where(moving, np.maximum(t0, t1), np.where(still_in, np.inf, -np.inf)))
+    empty = lo > hi + _EDGE_EPS
+    inner = lambda t: (t > _EDGE_EPS) & (t < 1 - _EDGE_EPS)  # noqa: E731
+    breaks = ~empty & (inner(lo) | inner(hi))
+    out: dict[tuple[int, int], tuple[int, ...]] = {}
+    for e in np.flatnonzero(breaks.sum(axis=0) > 0):
+        ts_ = sorted({0.0, 1.0} | {float(t) for t in np.concatenate([lo[:, e], hi[:, e]])[
+            np.concatenate([breaks[:, e], breaks[:, e]])] if _EDGE_EPS < t < 1 - _EDGE_EPS})
+        samples = [t for a, b in zip(ts_[:-1], ts_[1:]) for t in (a, 0.5 * (a + b))][1:]
+        seq = [int(ts.labels[src[e]])]
+        for t in samples:
+            inside = ~empty[:, e] & (lo[:, e] <= t + _EDGE_EPS) & (hi[:, e] >= t - _EDGE_EPS)
+            mask = int(sum(1 << int(r) for r in np.flatnonzero(inside)))
+            if mask != seq[-1]:
+                seq.append(mask)
+        last = int(ts.labels[dst[e]])
+        if seq[-1] == last:
+            seq.pop()
+        if len(seq) > 1:
+            out[int(src[e]), int(dst[e])] = tuple(seq[1:])
+    return out
 
 
 def build_transition_system(scenario: Scenario, grid_map: GridMap | None = None,
