@@ -156,7 +156,35 @@ def oracle_length(sc: Scenario, text: str, cosafe: bool):
             depth += 1
         if found is not None and (best is None or dv + found < best):
             best = dv + found
+    if best is None:
+        # no cycle of moves: the shortest prefix after which staying in its last cell for ever
+        # (reading that cell's letter for ever) is accepted
+        rests = [d for (c, q), d in dist.items() if accepts_forever(aut, q, letter(c))]
+        return min(rests) if rests else None
     return best
+
+
+def accepts_forever(aut, q, a) -> bool:
+    """Whether ``aut`` accepts the one-letter word ``a^ω`` from ``q`` (brute force on (state, marks))."""
+    full = (1 << aut.num_acceptance_sets) - 1
+    reach, todo = {q}, [q]
+    while todo:
+        u = todo.pop()
+        for w, _ in aut.step(u, a):
+            if w not in reach:
+                reach.add(w)
+                todo.append(w)
+    for v in reach:
+        seen, todo = set(), [(w, m) for w, m in aut.step(v, a)]
+        while todo:
+            w, m = todo.pop()
+            if w == v and m == full:
+                return True
+            if (w, m) in seen:
+                continue
+            seen.add((w, m))
+            todo += [(x, m | b) for x, b in aut.step(w, a)]
+    return False
 
 
 # ------------------------------------------------------------------------------ LTL evaluator
@@ -252,7 +280,10 @@ def check_path(sc: Scenario, plan, text: str):
     assert np.allclose(plan.path, np.asarray(cells) + 0.5)
     _, label, _ = grid_model(sc)
     word = [label[c] for c in cells]
-    if plan.loop_start is None:
+    if plan.loop_start is None and not plan.cosafe:
+        # no cycle of moves: the plan rests in its last cell for ever
+        assert satisfies(text, word, len(word) - 1)
+    elif plan.loop_start is None:
         # a good prefix: every continuation satisfies the formula; try a few continuations
         for tail in (word[-1], frozenset(), frozenset(PROPS)):
             assert satisfies(text, word + [tail], len(word))
@@ -303,7 +334,10 @@ def test_shortest_lengths_match_spot_oracle(seed, engine):
             assert plan.num_moves <= want, (seed, text)
             res = search_product(ts, SpotAutomaton(oracle_text, ts.propositions), cosafe=False,
                                  engine=engine)
-            assert len(res.nodes) - 1 == want, (seed, text)
+            if plan.loop_start is None:  # resting: no lasso of moves exists, the prefix is exact
+                assert not res.nodes and plan.num_moves == want, (seed, text)
+            else:
+                assert len(res.nodes) - 1 == want, (seed, text)
 
 
 @pytest.mark.parametrize("seed", range(8, 20))
