@@ -106,8 +106,12 @@ def grid_model(sc: Scenario):
     return nbrs, label, sc.inflated_map.cell_of(*sc.start)
 
 
-def oracle_length(sc: Scenario, text: str, cosafe: bool):
-    """Shortest good prefix (co-safe) or shortest accepting lasso (moves) by brute force; None if none."""
+def oracle_length(sc: Scenario, text: str, cosafe: bool, rest: bool = False):
+    """Shortest good prefix (co-safe) or shortest accepting lasso (moves) by brute force; None if none.
+
+    ``rest``: without a lasso, the shortest prefix after which resting is accepted (plan_reference's
+    fallback; search_product itself only searches lassos of moves).
+    """
     props = PROPS + ("obstacle",)
     aut = SpotAutomaton(text, props)
     nbrs, label, s0 = grid_model(sc)
@@ -156,7 +160,7 @@ def oracle_length(sc: Scenario, text: str, cosafe: bool):
             depth += 1
         if found is not None and (best is None or dv + found < best):
             best = dv + found
-    if best is None:
+    if best is None and rest:
         # no cycle of moves: the shortest prefix after which staying in its last cell for ever
         # (reading that cell's letter for ever) is accepted
         rests = [d for (c, q), d in dist.items() if accepts_forever(aut, q, letter(c))]
@@ -316,7 +320,7 @@ def test_shortest_lengths_match_spot_oracle(seed, engine):
         # obstacle holds at no free cell: the oracle may use that too (spot's 0 = false)
         oracle_text = str(spot.formula(text.replace("obstacle", "0")))
         cosafe = spot.formula(oracle_text).is_syntactic_guarantee()
-        want = oracle_length(sc, oracle_text, cosafe)
+        want = oracle_length(sc, oracle_text, cosafe, rest=True)
         if want is None:
             with pytest.raises(NoPlanError):
                 plan_reference(ts, text, engine=engine)
