@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from ..logic.automata import Automaton
     from .transition_system import TransitionSystem
 
-__all__ = ["SearchResult", "letter_map"]
+__all__ = ["SearchResult", "letter_map", "move_letters", "step_word"]
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,59 @@ def letter_map(ts: TransitionSystem, aut: Automaton) -> np.ndarray:
     return letters
 
 
+def move_letters(ts, aut) -> dict[tuple[int, int], tuple[int, ...]]:
+    """Automaton letters passed *inside* moves: ``(a, b) -> (letter, ...)``, for the moves that pass any.
+
+    The letters of :attr:`~tlnav_lib.planning.transition_system.TransitionSystem.passing_labels`
+    (if ``ts`` has it) over ``aut.propositions``, repeats removed; moves whose letters, so read,
+    are only their two cells' are left out. The product reads them, in order, before the
+    letter of ``b``.
+
+    Parameters
+    ----------
+    ts : TransitionSystem
+    aut : Automaton
+    """
+    passing = getattr(ts, "passing_labels", None) or {}
+    if not passing:
+        return {}
+    ts_props = tuple(ts.propositions)
+    bits = [(ts_props.index(name), bit) for bit, name in enumerate(aut.propositions)]
+
+    def project(mask: int) -> int:
+        return sum(1 << bit for k, bit in bits if mask >> k & 1)
+
+    labels = np.asarray(ts.labels, dtype=np.int64)
+    out = {}
+    for (a, b), seq in passing.items():
+        word = [project(int(labels[a]))]
+        for m in [*seq, int(labels[b])]:
+            if project(m) != word[-1]:
+                word.append(project(m))
+        if len(word) > 2:
+            out[int(a), int(b)] = tuple(word[1:-1])
+    return out
+
+
+def step_word(aut, q: int, word: tuple) -> tuple[tuple[int, int], ...]:
+    """``(q', marks)`` after reading the letters of ``word`` from ``q`` (marks: the union along the way).
+
+    Parameters
+    ----------
+    aut : Automaton
+    q : int
+        The automaton state.
+    word : tuple of int
+        Letters over ``aut.propositions``; one letter is ``aut.step``.
+    """
+    if len(word) == 1:
+        return aut.step(q, int(word[0]))
+    cur = {(int(q), 0)}
+    for a in word:
+        cur = {(int(q2), m | int(acc)) for q1, m in cur for q2, acc in aut.step(q1, int(a))}
+    return tuple(sorted(cur))
+
+
 def _adjacency(ts):
     """CSR arrays ``(indptr, indices)`` of the TS with a self-loop on cells without any move."""
     csr = ts.csr.tocsr()
@@ -106,9 +159,26 @@ class _Tables:
         letters = letter_map(ts, aut)
         self.class_letters, self.cls = np.unique(letters, return_inverse=True)
         self.cls = self.cls.astype(np.int64)
-        steps = [[aut.step(q, int(a)) for a in self.class_letters] for q in range(self.nq)]
+        self.indptr, self.indices = _adjacency(ts)
+        # a move that passes other letters reads them before its target's: a class of its own
+        words: list[tuple[int, ...]] = [(int(a),) for a in self.class_letters]
+        self.edge_cls = None
+        passing = move_letters(ts, aut)
+        if passing:
+            self.edge_cls = self.cls[self.indices]
+            index: dict[tuple, int] = {}
+            for (a, b), mids in sorted(passing.items()):
+                lo, hi = int(self.indptr[a]), int(self.indptr[a + 1])
+                e = lo + int(np.searchsorted(self.indices[lo:hi], b))
+                assert e < hi and self.indices[e] == b, "the TS's adjacency rows must be sorted"
+                w = (*mids, int(letters[b]))
+                if w not in index:
+                    index[w] = len(words)
+                    words.append(w)
+                self.edge_cls[e] = index[w]
+        steps = [[step_word(aut, q, w) for w in words] for q in range(self.nq)]
         width = max([len(s) for row in steps for s in row] + [1])
-        nc = len(self.class_letters)
+        nc = len(words)
         self.succ_q = np.full((self.nq, nc, width), -1, dtype=np.int64)
         self.succ_acc = np.zeros((self.nq, nc, width), dtype=np.int64)
         for q, row in enumerate(steps):
@@ -116,7 +186,6 @@ class _Tables:
                 for m, (q2, acc) in enumerate(succ):
                     self.succ_q[q, c, m] = q2
                     self.succ_acc[q, c, m] = acc
-        self.indptr, self.indices = _adjacency(ts)
         self.cells = ts.cells
         s0 = int(ts.start_index)
         c0 = int(self.cls[s0])
@@ -150,7 +219,7 @@ class _Tables:
         nb = self.indices[offs]
         src = np.repeat(np.arange(states.size, dtype=np.int64), deg)
         qrep = np.repeat(q, deg)
-        c = self.cls[nb]
+        c = self.cls[nb] if self.edge_cls is None else self.edge_cls[offs]
         q2 = self.succ_q[qrep, c]  # (E, M)
         acc = self.succ_acc[qrep, c]
         ok = q2 >= 0

@@ -22,9 +22,9 @@ word the independent check (:mod:`tlnav_lib.check.spec_check`) reads:
 
 * **Letters passed between two cells.** A move whose straight segment crosses the edges of
   several regions at different points passes labels neither cell has
-  (:attr:`~tlnav_lib.planning.transition_system.TransitionSystem.passing_labels`). Such a move
-  is read as a chain of moves through virtual states, one per letter passed (:func:`reading_system`),
-  so the automaton reads those letters too; the plan's cells are the real ones.
+  (:attr:`~tlnav_lib.planning.transition_system.TransitionSystem.passing_labels`). The product
+  edge of such a move reads those letters, in order, before the letter of its target
+  (:func:`~tlnav_lib.planning.lasso.move_letters`); it is still one move.
 * **X on the stutter-free word.** ``X`` means "at the next change of label". For a spec with
   ``X`` the automaton reads the label word with repeats removed: a move that keeps the letter
   does not advance it (:class:`LetterMemo`). A spec without ``X`` cannot tell the two words
@@ -71,7 +71,15 @@ from ..errors import ConfigError, NoPlanError, UnknownPropositionError
 from ..logic import automata, ltl
 from ..logic.ltl import OBSTACLE
 from ..logic.words import format_letter
-from .lasso import _COMPLETION_MAX_SETS, SearchResult, _adjacency, _search_compiled, letter_map
+from .lasso import (
+    _COMPLETION_MAX_SETS,
+    SearchResult,
+    _adjacency,
+    _search_compiled,
+    letter_map,
+    move_letters,
+    step_word,
+)
 from .reference import ReferencePlan
 
 if TYPE_CHECKING:
@@ -83,7 +91,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ENGINES", "MEMORY_LIMIT_BYTES", "ReferencePlan", "SearchResult", "letter_map", "build_product_graph",
     "LASSO_WORK_FACTOR", "product_memory_estimate", "MAX_ACCEPTANCE_SETS", "search_product",
-    "region_visits", "plan_reference", "LetterMemo", "reading_system", "accepts_constant",
+    "region_visits", "plan_reference", "LetterMemo", "accepts_constant",
 ]
 
 ENGINES = ("compiled", "networkx")
@@ -114,7 +122,8 @@ def build_product_graph(ts: TransitionSystem, aut: Automaton) -> nx.DiGraph:
     networkx.DiGraph
         Nodes ``(cell, q)`` (``cell = (i, j)``) with attribute ``final`` (``q`` in
         ``aut.final``); edges carry ``accs``, the tuple of acceptance bitmasks of the automaton
-        edges realising them (several automaton edges may join the same two states).
+        edges realising them (several automaton edges may join the same two states). A move
+        that passes other letters reads them first (:func:`~tlnav_lib.planning.lasso.move_letters`).
         ``G.graph["initial"]`` lists the initial product states ``(s0, q)``, ``q`` in
         ``step(initial, L(s0))``; ``G.graph["num_acceptance_sets"]`` is copied from ``aut``.
         See the module docstring for the semantics.
@@ -134,11 +143,12 @@ def build_product_graph(ts: TransitionSystem, aut: Automaton) -> nx.DiGraph:
     todo = deque(initial)
     for k, q in initial:
         g.add_node((cells[k], q), final=q in final, index=k)
+    passing = move_letters(ts, aut)
     while todo:
         k, q = todo.popleft()
         for k2 in indices[indptr[k] : indptr[k + 1]]:
             k2 = int(k2)
-            for q2, acc in aut.step(q, int(letters[k2])):
+            for q2, acc in step_word(aut, q, passing.get((k, k2), ()) + (int(letters[k2]),)):
                 u, v = (cells[k], q), (cells[k2], q2)
                 if (k2, q2) not in seen:
                     seen.add((k2, q2))
@@ -236,100 +246,20 @@ def _shortest_accepting_cycle(g, v, full, limit):
 # --------------------------------------------------------------------------------------------
 # what the automaton reads: letters passed between cells, stutter-free words, resting
 
-#: Name of the extra proposition that marks the virtual states of :func:`reading_system` (no
-#: region can have it: names are identifiers).
-VIRTUAL = "<virtual>"
-
-
 @dataclass(frozen=True, eq=False)
-class _ReadingSystem:
-    """A transition system with virtual states for the letters passed inside moves.
+class _CentresOnly:
+    """The transition system read at its cell centres only (no letters passed inside moves).
 
-    Duck-types the parts of :class:`~tlnav_lib.planning.transition_system.TransitionSystem` the
-    searches read (``propositions``, ``labels``, ``csr``, ``cells``, ``start_index``).
-    ``real[k]`` is the real state of state ``k`` (-1 for a virtual one); ``passes[k]`` the
-    ``(source, target)`` move a virtual state lies on.
+    Duck-types what the searches read of a
+    :class:`~tlnav_lib.planning.transition_system.TransitionSystem`; used to explain a refusal.
     """
 
     propositions: tuple
     labels: np.ndarray
-    csr: sp.csr_array
+    csr: object
     cells: np.ndarray
     start_index: int
-    real: np.ndarray
-    passes: dict
-
-
-def _destutter(seq: Sequence[int]) -> list[int]:
-    out: list[int] = []
-    for m in seq:
-        if not out or out[-1] != m:
-            out.append(m)
-    return out
-
-
-def reading_system(ts: TransitionSystem, propositions: Iterable[str]) -> TransitionSystem | _ReadingSystem:
-    """``ts`` with each move that passes other letters (over ``propositions``) split at them.
-
-    A move ``a -> b`` whose straight segment passes the letters ``B1 .. Bm`` (over
-    ``propositions``, repeats removed; :attr:`TransitionSystem.passing_labels`) becomes the chain
-    ``a -> v1 -> .. -> vm -> b`` of virtual states labelled ``B1 .. Bm`` and the proposition
-    :data:`VIRTUAL`. ``ts`` itself is returned when no move passes another letter.
-
-    Parameters
-    ----------
-    ts : TransitionSystem
-    propositions : iterable of str
-        The propositions the automaton reads (the others are ignored).
-    """
-    props = tuple(ts.propositions)
-    keep = 0
-    for name in propositions:
-        if name in props:
-            keep |= 1 << props.index(name)
-    labels = np.asarray(ts.labels, dtype=np.int64)
-    chains = {}
-    for (a, b), seq in ts.passing_labels.items():
-        d = _destutter([int(labels[a]) & keep] + [m & keep for m in seq] + [int(labels[b]) & keep])
-        if len(d) > 2:
-            chains[a, b] = d[1:-1]
-    if not chains:
-        return ts
-    n = ts.num_states
-    vbit = 1 << len(props)
-    coo = ts.csr.tocoo()
-    split = {(a, b) for a, b in chains}
-    rows, cols = [], []
-    for a, b in zip(coo.row.tolist(), coo.col.tolist()):
-        if (a, b) not in split:
-            rows.append(a)
-            cols.append(b)
-    vlabels: list[int] = []
-    passes: dict[int, tuple[int, int]] = {}
-    for (a, b), mids in sorted(chains.items()):
-        prev = a
-        for m in mids:
-            v = n + len(vlabels)
-            vlabels.append(m | vbit)
-            passes[v] = (a, b)
-            rows.append(prev)
-            cols.append(v)
-            prev = v
-        rows.append(prev)
-        cols.append(b)
-    total = n + len(vlabels)
-    csr = sp.csr_array((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(total, total))
-    csr.sort_indices()
-    # virtual cells are off the map and distinct (the networkx engine names nodes by cell)
-    vcells = np.stack([-1 - np.arange(len(vlabels)), np.full(len(vlabels), -1)], axis=1)
-    return _ReadingSystem(
-        propositions=props + (VIRTUAL,),
-        labels=np.concatenate([labels, np.asarray(vlabels, dtype=np.int64)]),
-        csr=csr, cells=np.concatenate([np.asarray(ts.cells, dtype=np.int64), vcells]),
-        start_index=int(ts.start_index),
-        real=np.concatenate([np.arange(n), np.full(len(vlabels), -1)]).astype(np.int64),
-        passes=passes,
-    )
+    passing_labels: dict
 
 
 def accepts_constant(aut: Automaton, letter: int) -> np.ndarray:
@@ -374,92 +304,68 @@ def accepts_constant(aut: Automaton, letter: int) -> np.ndarray:
 class LetterMemo:
     """An automaton that remembers the last letter read: what a stutter-free reading and resting need.
 
-    States are ``0`` (initial: nothing read yet) and ``(q, c, v)``: the automaton ``aut`` is in
-    ``q`` after reading letter class ``c`` last, at a virtual state of :func:`reading_system`
-    (``v = 1``) or a real cell (``v = 0``). Its letters are those of ``aut`` plus the
-    :data:`VIRTUAL` bit.
+    States are ``0`` (initial: nothing read yet) and ``(q, c)``: the automaton ``aut`` is in
+    ``q`` after reading letter class ``c`` last. It reads the letters of ``aut``.
 
     Parameters
     ----------
     aut : Automaton
         The spec's automaton.
     letters : sequence of int
-        Every letter (over ``aut.propositions``) the transition system has.
+        Every letter (over ``aut.propositions``) the transition system has, at its cells and
+        inside its moves.
     stutter : bool
         Read the word with repeats removed: a letter equal to the last one read does not
         advance ``aut`` (and carries no acceptance mark).
     rest : bool
-        ``final`` is then the set of states at a real cell from which reading the last letter
-        for ever is accepted (:func:`accepts_constant`): the good prefixes of "then stay".
-        Otherwise ``final`` and ``cosafe`` are ``aut``'s.
-    virtual : bool
-        Whether the transition system has the :data:`VIRTUAL` proposition (:func:`reading_system`
-        split some moves).
+        ``final`` is then the set of states from which reading the last letter for ever is
+        accepted (:func:`accepts_constant`): the good prefixes of "then stay", and ``cosafe`` is
+        True. Otherwise ``final`` and ``cosafe`` are ``aut``'s.
     """
 
-    def __init__(self, aut: Automaton, letters: Sequence[int], *, stutter: bool, rest: bool,
-                 virtual: bool = True):
+    def __init__(self, aut: Automaton, letters: Sequence[int], *, stutter: bool, rest: bool):
         self.aut = aut
         self.stutter = bool(stutter)
         self.letters = tuple(sorted({int(a) for a in letters}))
         self._class = {a: c for c, a in enumerate(self.letters)}
-        self.propositions = tuple(aut.propositions) + ((VIRTUAL,) if virtual else ())
-        self._vbit = len(aut.propositions)
-        self.num_states = 1 + 2 * int(aut.num_states) * len(self.letters)
+        self.propositions = tuple(aut.propositions)
+        self.num_states = 1 + int(aut.num_states) * len(self.letters)
         self.initial = 0
         self.num_acceptance_sets = int(aut.num_acceptance_sets)
         self.cosafe = True if rest else bool(aut.cosafe)
         if rest:
             ok = {a: accepts_constant(aut, a) for a in self.letters}
-            self.final = frozenset(self._id(q, c, 0) for c, a in enumerate(self.letters)
+            self.final = frozenset(self._id(q, c) for c, a in enumerate(self.letters)
                                    for q in np.flatnonzero(ok[a]).tolist())
         else:
             base = frozenset(getattr(aut, "final", ()) or ())
-            self.final = frozenset(self._id(q, c, v) for q in base for c in range(len(self.letters))
-                                   for v in (0, 1))
+            self.final = frozenset(self._id(q, c) for q in base for c in range(len(self.letters)))
 
-    def _id(self, q: int, c: int, v: int) -> int:
-        return 1 + 2 * (int(q) * len(self.letters) + int(c)) + int(v)
+    def _id(self, q: int, c: int) -> int:
+        return 1 + int(q) * len(self.letters) + int(c)
 
     def is_empty(self) -> bool:
         return bool(self.aut.is_empty())
 
     def step(self, s: int, letter: int) -> tuple[tuple[int, int], ...]:
-        """``(state', acc_bitmask)`` pairs after reading ``letter`` (with its :data:`VIRTUAL` bit) in ``s``."""
-        v = letter >> self._vbit & 1
-        a = letter & ~(1 << self._vbit)
-        c = self._class.get(a)
+        """``(state', acc_bitmask)`` pairs after reading ``letter`` in state ``s``.
+
+        Parameters
+        ----------
+        s : int
+            A state of this automaton.
+        letter : int
+            A letter over :attr:`propositions`.
+        """
+        c = self._class.get(int(letter))
         if c is None:
             return ()
         if s == 0:
-            return tuple((self._id(q2, c, v), acc) for q2, acc in self.aut.step(self.aut.initial, a))
-        q, rem = divmod(s - 1, 2 * len(self.letters))
-        if self.stutter and rem // 2 == c:
-            return ((self._id(q, c, v), 0),)
-        return tuple((self._id(q2, c, v), acc) for q2, acc in self.aut.step(q, a))
-
-
-def _real_path(system, res: SearchResult) -> SearchResult:
-    """``res`` on :func:`reading_system`'s states mapped to the real cells (virtual states dropped).
-
-    A lasso's cycle that starts at a virtual state is rotated to start at the next real one; a
-    good prefix that ends inside a move is completed to its real cell.
-    """
-    real = getattr(system, "real", None)
-    if real is None or not res.nodes:
-        return res
-    nodes, loop = list(res.nodes), res.loop_start
-    succ = system.csr.indices
-    if loop is None:
-        while real[nodes[-1]] < 0:
-            nodes.append(int(succ[system.csr.indptr[nodes[-1]]]))
-    else:
-        while real[nodes[loop]] < 0:
-            loop += 1
-            nodes.append(nodes[loop])
-    keep = [k for k in nodes if real[k] >= 0]
-    new_loop = None if loop is None else sum(1 for k in nodes[:loop] if real[k] >= 0)
-    return SearchResult(tuple(int(real[k]) for k in keep), new_loop, res.explored, res.optimality_gap)
+            return tuple((self._id(q2, c), acc) for q2, acc in self.aut.step(self.aut.initial, letter))
+        q, c0 = divmod(s - 1, len(self.letters))
+        if self.stutter and c0 == c:
+            return ((s, 0),)
+        return tuple((self._id(q2, c), acc) for q2, acc in self.aut.step(q, letter))
 
 
 # --------------------------------------------------------------------------------------------
@@ -523,7 +429,7 @@ def _check_memory(ts, aut, cosafe: bool, engine: str) -> None:
         )
 
 
-def search_product(ts: TransitionSystem | _ReadingSystem, aut: Automaton | LetterMemo, *, cosafe: bool | None = None, engine: str = "compiled") -> SearchResult:
+def search_product(ts: TransitionSystem | _CentresOnly, aut: Automaton | LetterMemo, *, cosafe: bool | None = None, engine: str = "compiled") -> SearchResult:
     """Shortest run of ``ts`` accepted by ``aut`` (see the module docstring for the semantics).
 
     Parameters
@@ -570,46 +476,51 @@ def _has_next(f) -> bool:
     return False
 
 
-def _search_flown(system, aut, stutter: bool, engine: str) -> tuple[SearchResult, bool]:
-    """Shortest run of the word the motion flies (module docstring): ``(result on real cells, rests)``.
+def _search_flown(ts, aut, stutter: bool, engine: str) -> tuple[SearchResult, bool]:
+    """Shortest run of the word the motion flies (module docstring): ``(result, rests)``.
 
     ``stutter``: read the word with repeats removed (a spec with ``X``). Without a lasso whose
     cycle moves, the shortest prefix after which resting is accepted (``rests`` is then True).
     """
-    letters = np.unique(letter_map(system, aut)).tolist() if stutter or not aut.cosafe else []
-    virtual = VIRTUAL in system.propositions
-    reader = LetterMemo(aut, letters, stutter=True, rest=False, virtual=virtual) if stutter else aut
-    res = search_product(system, reader, cosafe=bool(aut.cosafe), engine=engine)
+    letters: list[int] = []
+    if stutter or not aut.cosafe:
+        inside = {a for word in move_letters(ts, aut).values() for a in word}
+        letters = sorted(set(np.unique(letter_map(ts, aut)).tolist()) | inside)
+    reader = LetterMemo(aut, letters, stutter=True, rest=False) if stutter else aut
+    res = search_product(ts, reader, cosafe=bool(aut.cosafe), engine=engine)
     if res.nodes or aut.cosafe:
-        return _real_path(system, res), False
-    rest = LetterMemo(aut, letters, stutter=stutter, rest=True, virtual=virtual)
+        return res, False
+    rest = LetterMemo(aut, letters, stutter=stutter, rest=True)
     if not rest.final:
         return res, False
-    out = search_product(system, rest, cosafe=True, engine=engine)
-    return _real_path(system, out), bool(out.nodes)
+    out = search_product(ts, rest, cosafe=True, engine=engine)
+    return out, bool(out.nodes)
 
 
-def _passing_reason(ts, system, aut, engine: str) -> str:
+def _passing_reason(ts, aut, stutter: bool, engine: str) -> str:
     """Why the cell centres' word is not enough, when a plan on it exists but the flown word has none."""
-    if system is ts:
+    passing = move_letters(ts, aut)
+    if not passing:
         return ""
+    centres = _CentresOnly(tuple(ts.propositions), ts.labels, ts.csr, ts.cells, int(ts.start_index), {})
     try:
-        plain, _ = _search_flown(ts, aut, False, engine)
+        plain, _ = _search_flown(centres, aut, stutter, engine)
     except NoPlanError:
         return ""
-    if not plain.nodes:
-        return ""
+    props = set(aut.propositions)
     for a, b in zip(plain.nodes[:-1], plain.nodes[1:]):
-        mids = [k for k, ab in system.passes.items() if ab == (a, b)]
-        if mids:
-            def word(ms):
-                return " ".join(format_letter(ts.props_of_mask(int(m) & ~(1 << len(ts.propositions))) & set(aut.propositions))
-                                for m in ms)
+        if (a, b) in passing:
+            def letter(m: int) -> str:
+                return format_letter(frozenset(p for k, p in enumerate(aut.propositions) if m >> k & 1))
+
+            def label(k: int) -> str:
+                return format_letter(ts.props_of(k) & props)
+
             ca, cb = (tuple(int(v) for v in ts.cells[k]) for k in (a, b))
             return (f"; a path exists on the cell centres' labels, but the motion between them passes labels "
                     f"that the spec forbids, e.g. the move from cell [{ca[0]}, {ca[1]}] to [{cb[0]}, {cb[1]}] "
-                    f"passes {word([system.labels[k] for k in sorted(mids)])} between {word([ts.labels[a]])} "
-                    f"and {word([ts.labels[b]])} (regions whose edges do not coincide change on one move)")
+                    f"passes {' '.join(letter(m) for m in passing[a, b])} between {label(a)} and {label(b)} "
+                    "(regions whose edges do not coincide change on one move)")
     return ""
 
 
@@ -779,13 +690,13 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
     t1 = time.perf_counter()
     aut = automata.translate(g)
     t2 = time.perf_counter()
-    system = reading_system(ts, aut.propositions)
-    res, rests = _search_flown(system, aut, _has_next(g), engine) if not aut.is_empty() else (None, False)
+    stutter = _has_next(g)
+    res, rests = _search_flown(ts, aut, stutter, engine) if not aut.is_empty() else (None, False)
     t3 = time.perf_counter()
     if res is None or not res.nodes:
         if not automata.is_satisfiable(f):
             raise NoPlanError(f"the specification {f} is unsatisfiable: no path can satisfy it")
-        raise NoPlanError(_no_plan_reason(ts, f, g, constants) + _passing_reason(ts, system, aut, engine))
+        raise NoPlanError(_no_plan_reason(ts, f, g, constants) + _passing_reason(ts, aut, stutter, engine))
     if rests:
         i, j = (int(v) for v in ts.cells[res.nodes[-1]])
         notes.append(f"no cycle of moves satisfies {g}, but staying in cell [{i}, {j}] for ever does: "

@@ -192,7 +192,17 @@ def _passing_labels(ts: TransitionSystem) -> dict[tuple[int, int], tuple[int, ..
         return {}
     coo = ts.csr.tocoo()
     src, dst = np.asarray(coo.row, dtype=np.int64), np.asarray(coo.col, dtype=np.int64)
-    p, q = ts.positions[src], ts.positions[dst]
+    # only moves with an end within a cell of some region can cross its edges
+    pos = ts.positions
+    near = np.zeros(len(pos), dtype=bool)
+    h = float(ts.grid_map.cell_size) * (1 + 1e-6)
+    for reg in ts.regions:
+        b = reg.box
+        near |= ((pos[:, 0] >= b.x_min - h) & (pos[:, 0] <= b.x_max + h)
+                 & (pos[:, 1] >= b.y_min - h) & (pos[:, 1] <= b.y_max + h))
+    cand = near[src] | near[dst]
+    src, dst = src[cand], dst[cand]
+    p, q = pos[src], pos[dst]
     d = q - p
     lo = np.zeros((len(ts.regions), len(src)))
     hi = np.ones((len(ts.regions), len(src)))
