@@ -55,7 +55,7 @@ def segment_letters(p, q, boxes: dict) -> list[frozenset]:
         for v in ((b.x_min, b.x_max) if axis == 0 else (b.y_min, b.y_max)):
             if lo < v < hi:
                 cuts.add(float(v))
-    cuts = sorted(cuts, reverse=p[axis] > q[axis])
+    cuts = sorted(cuts, reverse=bool(p[axis] > q[axis]))
     pts = []
     for u, w in zip(cuts[:-1], cuts[1:]):
         pts += [u, (u + w) / 2]
