@@ -93,11 +93,17 @@ class SpotDFA:
         return dst
 
 
+def spec_boxes(sc: Scenario, text: str) -> dict:
+    """The boxes of the regions ``text`` names: the word is over the spec's propositions (the check's)."""
+    atoms = {str(a) for a in spot.atomic_prop_collect(spot.formula(text))}
+    return {n: r.box for n, r in sc.regions.items() if n in atoms}
+
+
 def oracle_shortest(sc: Scenario, text: str) -> int | None:
     """Fewest moves to a good prefix of ``text`` on the stutter-free flown word (straight moves)."""
     occ = sc.inflated_map.occupied
     free = {(i, j) for i in range(occ.shape[0]) for j in range(occ.shape[1]) if not occ[i, j]}
-    boxes = {n: r.box for n, r in sc.regions.items() if n in PROPS}
+    boxes = spec_boxes(sc, text)
     dfa = SpotDFA(text)
     s0 = sc.inflated_map.cell_of(*sc.start)
     a0 = segment_letters((s0[0] + 0.5, s0[1] + 0.5), (s0[0] + 0.6, s0[1] + 0.5), boxes)[0]
@@ -123,9 +129,9 @@ def oracle_shortest(sc: Scenario, text: str) -> int | None:
     return None
 
 
-def flown_word(sc: Scenario, cells) -> LabelWord:
-    """The stutter-free word of the straight reference through ``cells``, resting at its end."""
-    boxes = {n: r.box for n, r in sc.regions.items() if n in PROPS}
+def flown_word(sc: Scenario, cells, text: str) -> LabelWord:
+    """The stutter-free word (over ``text``'s regions) of the straight reference through ``cells``, resting at its end."""
+    boxes = spec_boxes(sc, text)
     seq: list[frozenset] = []
     for c, c2 in zip(cells[:-1], cells[1:]):
         for a in segment_letters((c[0] + 0.5, c[1] + 0.5), (c2[0] + 0.5, c2[1] + 0.5), boxes):
@@ -172,7 +178,7 @@ def test_x_and_passing_letters_agree_with_the_flown_word_oracle(seed):
             continue
         plan = plan_reference(ts, text)
         assert plan.loop_start is None and plan.num_moves == want, (seed, text)
-        word = flown_word(sc, [tuple(c) for c in plan.cells])
+        word = flown_word(sc, [tuple(c) for c in plan.cells], text)
         assert spot_holds(text, word, list(PROPS)), (seed, text, str(word))
 
 
