@@ -525,8 +525,13 @@ def _passing_reason(ts, aut, stutter: bool, engine: str) -> str:
 
 
 def _constant_propositions(ts, atoms) -> dict:
-    """Propositions of ``atoms`` that hold at no TS node (-> False) or at every node (-> True)."""
-    labels = np.asarray(ts.labels, dtype=np.int64)
+    """Propositions of ``atoms`` that hold at no TS node (-> False) or at every node (-> True).
+
+    The letters passed inside moves count too: a region thinner than a cell that a move
+    crosses is not constant.
+    """
+    passed = [m for seq in (getattr(ts, "passing_labels", None) or {}).values() for m in seq]
+    labels = np.concatenate([np.asarray(ts.labels, dtype=np.int64), np.asarray(passed, dtype=np.int64)])
     out = {}
     for name in sorted(atoms):
         if name not in ts.propositions:
