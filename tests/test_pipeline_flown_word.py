@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,18 +18,24 @@ from tlnav_lib.errors import NoSolutionError
 from tlnav_lib.io.scenario_toml import load_scenario
 from tlnav_lib.pipeline import run
 
-from oracles import make_scenario, spot_holds
+from oracles import make_scenario
 
 spot = pytest.importorskip("spot")
 
 DATA = Path(__file__).resolve().parent / "data" / "defects"
 
 
-def atoms_of(spec: str, word) -> list:
-    names = {str(a) for a in spot.atomic_prop_collect(spot.formula(spec))}
-    for a in word.letters:
-        names |= set(a)
-    return sorted(names)
+def spot_holds(spec: str, word, regions) -> bool:
+    """Spot's verdict on the lasso word (names quoted: Spot would read ``Goal`` as ``G oal``)."""
+    names = sorted(set(regions) | {n for a in word.letters for n in a}, key=len, reverse=True)
+    quoted = re.sub(r"[A-Za-z_][A-Za-z_0-9]*", lambda m: f'"{m[0]}"' if m[0] in names else m[0], spec)
+
+    def letter(a):
+        return " & ".join(f'"{p}"' if p in a else f'!"{p}"' for p in names) or "1"
+
+    cycle = "cycle{" + "; ".join(letter(a) for a in word.loop) + "}"
+    text = "; ".join([letter(a) for a in word.prefix] + [cycle])
+    return spot.translate(spot.formula(quoted)).intersects(spot.parse_word(text).as_automaton())
 
 
 @pytest.mark.slow
@@ -48,7 +55,7 @@ def test_reproducers_answer(case, satisfiable):
         return
     res = run(sc)  # a violation would raise SpecViolationError
     assert res.spec_satisfied is True
-    assert spot_holds(sc.spec, res.verdict.word, atoms_of(sc.spec, res.verdict.word))
+    assert spot_holds(sc.spec, res.verdict.word, sc.regions)
 
 
 SPECS = ["F(a & X b)", "X !a & F b & F a", "X a & F b", "!a U (b & X !b)", "F G a", "F(a & X !a) & F b"]
@@ -74,4 +81,4 @@ def test_random_x_tasks_pass_their_check(seed):
     except NoSolutionError:
         return  # a refusal; exit 3 (SpecViolationError) is what this test is about
     assert res.spec_satisfied is True
-    assert spot_holds(spec, res.verdict.word, atoms_of(spec, res.verdict.word))
+    assert spot_holds(spec, res.verdict.word, sc.regions)
