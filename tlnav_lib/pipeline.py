@@ -415,8 +415,8 @@ def preview(scenario: Scenario, *, trackers: dict, ts: TransitionSystem | None =
 
 
 #: The note of a spec that uses X (next).
-_NEXT_NOTE = ("the spec uses X (next): the trajectory is checked on its label word with repeats removed, "
-              "so X reads as 'at the next change of label', not 'one time step later'")
+_NEXT_NOTE = ("the spec uses X (next): the plan is made and the trajectory checked on the label word with "
+              "repeats removed, so X reads as 'at the next change of label', not 'one time step later'")
 
 
 class _Timing(NamedTuple):

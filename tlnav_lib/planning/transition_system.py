@@ -221,7 +221,9 @@ def _passing_labels(ts: TransitionSystem) -> dict[tuple[int, int], tuple[int, ..
     inner = lambda t: (t > _EDGE_EPS) & (t < 1 - _EDGE_EPS)  # noqa: E731
     breaks = ~empty & (inner(lo) | inner(hi))
     out: dict[tuple[int, int], tuple[int, ...]] = {}
-    for e in np.flatnonzero(breaks.sum(axis=0) > 0):
+    # one edge crossed on a move passes no other letter: look at moves with two or more
+    crossings = (~empty & inner(lo)).sum(axis=0) + (~empty & inner(hi)).sum(axis=0)
+    for e in np.flatnonzero(crossings >= 2):
         ts_ = sorted({0.0, 1.0} | {float(t) for t in np.concatenate([lo[:, e], hi[:, e]])[
             np.concatenate([breaks[:, e], breaks[:, e]])] if _EDGE_EPS < t < 1 - _EDGE_EPS})
         samples = [t for a, b in zip(ts_[:-1], ts_[1:]) for t in (a, 0.5 * (a + b))][1:]
