@@ -517,7 +517,7 @@ def _passing_reason(ts, aut, stutter: bool, engine: str) -> str:
                 return format_letter(ts.props_of(k) & props)
 
             ca, cb = (tuple(int(v) for v in ts.cells[k]) for k in (a, b))
-            return (f"; a path exists on the cell centres' labels, but the motion between them passes labels "
+            return (f"a path exists on the cell centres' labels, but the motion between them passes labels "
                     f"that the spec forbids, e.g. the move from cell [{ca[0]}, {ca[1]}] to [{cb[0]}, {cb[1]}] "
                     f"passes {' '.join(letter(m) for m in passing[a, b])} between {label(a)} and {label(b)} "
                     "(regions whose edges do not coincide change on one move)")
@@ -701,7 +701,12 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
     if res is None or not res.nodes:
         if not automata.is_satisfiable(f):
             raise NoPlanError(f"the specification {f} is unsatisfiable: no path can satisfy it")
-        raise NoPlanError(_no_plan_reason(ts, f, g, constants) + _passing_reason(ts, aut, stutter, engine))
+        passing = _passing_reason(ts, aut, stutter, engine)
+        if passing:
+            si, sj = ts.start_cell
+            raise NoPlanError(f"no path from the start cell [{si}, {sj}] satisfies {f} on the labels the motion "
+                              f"passes: {passing}")
+        raise NoPlanError(_no_plan_reason(ts, f, g, constants))
     if rests:
         i, j = (int(v) for v in ts.cells[res.nodes[-1]])
         notes.append(f"no cycle of moves satisfies {g}, but staying in cell [{i}, {j}] for ever does: "
