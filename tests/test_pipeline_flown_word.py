@@ -62,7 +62,7 @@ SPECS = ["F(a & X b)", "X !a & F b & F a", "X a & F b", "!a U (b & X !b)", "F G 
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(10))
 def test_random_x_tasks_pass_their_check(seed):
     rng = np.random.default_rng(1000 + seed)
     occ = np.zeros((12, 6), bool)
