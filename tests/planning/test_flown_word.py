@@ -166,7 +166,8 @@ def random_overlapping_scenario(seed: int) -> Scenario:
 # ------------------------------------------------------------------------------ tests
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", range(12))
-def test_x_and_passing_letters_agree_with_the_flown_word_oracle(seed):
+@pytest.mark.parametrize("engine", ["compiled", "networkx"])
+def test_x_and_passing_letters_agree_with_the_flown_word_oracle(seed, engine):
     """Plan exists iff the oracle finds one, with its length; the plan's flown word satisfies the spec."""
     sc = random_overlapping_scenario(seed)
     ts = build_transition_system(sc)
@@ -174,9 +175,9 @@ def test_x_and_passing_letters_agree_with_the_flown_word_oracle(seed):
         want = oracle_shortest(sc, text)
         if want is None:
             with pytest.raises(NoPlanError):
-                plan_reference(ts, text)
+                plan_reference(ts, text, engine=engine)
             continue
-        plan = plan_reference(ts, text)
+        plan = plan_reference(ts, text, engine=engine)
         assert plan.loop_start is None and plan.num_moves == want, (seed, text)
         word = flown_word(sc, [tuple(c) for c in plan.cells], text)
         assert spot_holds(text, word, list(PROPS)), (seed, text, str(word))
