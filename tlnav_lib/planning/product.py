@@ -17,6 +17,23 @@ after reading the labels of every cell visited so far, this one included". So
 A cell without any move (an isolated free cell) stays where it is, as NuSMV's ``TRUE : state``
 default does, so every run is infinite.
 
+:func:`plan_reference` searches this product for the *word the flown motion has*, which is the
+word the independent check (:mod:`tlnav_lib.check.spec_check`) reads:
+
+* **Letters passed between two cells.** A move whose straight segment crosses the edges of
+  several regions at different points passes labels neither cell has
+  (:attr:`~tlnav_lib.planning.transition_system.TransitionSystem.passing_labels`). The product
+  edge of such a move reads those letters, in order, before the letter of its target
+  (:func:`~tlnav_lib.planning.lasso.move_letters`); it is still one move.
+* **X on the stutter-free word.** ``X`` means "at the next change of label". For a spec with
+  ``X`` the automaton reads the label word with repeats removed: a move that keeps the letter
+  does not advance it (:class:`LetterMemo`). A spec without ``X`` cannot tell the two words
+  apart, so it is searched on the plain product above (the same plans).
+* **Resting.** If no lasso with a moving cycle exists, the planner looks for the shortest
+  prefix after which *staying in its last cell for ever* (reading that cell's letter for
+  ever) is accepted, e.g. ``F G a`` on a one-cell region; the plan has ``loop_start = None``
+  and the vehicle stops at its end.
+
 Results:
 
 * co-safe spec: the fewest moves from the start to a product state whose automaton state is in
@@ -43,15 +60,26 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from ..errors import ConfigError, NoPlanError, UnknownPropositionError
 from ..logic import automata, ltl
 from ..logic.ltl import OBSTACLE
-from .lasso import _COMPLETION_MAX_SETS, SearchResult, _adjacency, _search_compiled, letter_map
+from ..logic.words import format_letter
+from .lasso import (
+    _COMPLETION_MAX_SETS,
+    SearchResult,
+    _adjacency,
+    _search_compiled,
+    letter_map,
+    move_letters,
+    step_word,
+)
 from .reference import ReferencePlan
 
 if TYPE_CHECKING:
@@ -63,7 +91,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ENGINES", "MEMORY_LIMIT_BYTES", "ReferencePlan", "SearchResult", "letter_map", "build_product_graph",
     "LASSO_WORK_FACTOR", "product_memory_estimate", "MAX_ACCEPTANCE_SETS", "search_product",
-    "region_visits", "plan_reference",
+    "region_visits", "plan_reference", "LetterMemo", "accepts_constant",
 ]
 
 ENGINES = ("compiled", "networkx")
@@ -94,7 +122,8 @@ def build_product_graph(ts: TransitionSystem, aut: Automaton) -> nx.DiGraph:
     networkx.DiGraph
         Nodes ``(cell, q)`` (``cell = (i, j)``) with attribute ``final`` (``q`` in
         ``aut.final``); edges carry ``accs``, the tuple of acceptance bitmasks of the automaton
-        edges realising them (several automaton edges may join the same two states).
+        edges realising them (several automaton edges may join the same two states). A move
+        that passes other letters reads them first (:func:`~tlnav_lib.planning.lasso.move_letters`).
         ``G.graph["initial"]`` lists the initial product states ``(s0, q)``, ``q`` in
         ``step(initial, L(s0))``; ``G.graph["num_acceptance_sets"]`` is copied from ``aut``.
         See the module docstring for the semantics.
@@ -114,11 +143,12 @@ def build_product_graph(ts: TransitionSystem, aut: Automaton) -> nx.DiGraph:
     todo = deque(initial)
     for k, q in initial:
         g.add_node((cells[k], q), final=q in final, index=k)
+    passing = move_letters(ts, aut)
     while todo:
         k, q = todo.popleft()
         for k2 in indices[indptr[k] : indptr[k + 1]]:
             k2 = int(k2)
-            for q2, acc in aut.step(q, int(letters[k2])):
+            for q2, acc in step_word(aut, q, passing.get((k, k2), ()) + (int(letters[k2]),)):
                 u, v = (cells[k], q), (cells[k2], q2)
                 if (k2, q2) not in seen:
                     seen.add((k2, q2))
@@ -214,6 +244,131 @@ def _shortest_accepting_cycle(g, v, full, limit):
 
 
 # --------------------------------------------------------------------------------------------
+# what the automaton reads: letters passed between cells, stutter-free words, resting
+
+@dataclass(frozen=True, eq=False)
+class _CentresOnly:
+    """The transition system read at its cell centres only (no letters passed inside moves).
+
+    Duck-types what the searches read of a
+    :class:`~tlnav_lib.planning.transition_system.TransitionSystem`; used to explain a refusal.
+    """
+
+    propositions: tuple
+    labels: np.ndarray
+    csr: object
+    cells: np.ndarray
+    start_index: int
+    passing_labels: dict
+
+
+def accepts_constant(aut: Automaton, letter: int) -> np.ndarray:
+    """``(num_states,)`` bool: from which states ``aut`` accepts ``letter`` read for ever.
+
+    A run on ``letter^ω`` is accepted iff it reaches a cycle of ``letter``-edges that carries
+    every acceptance mark: a non-trivial strongly connected component of the ``letter``-edges
+    whose inner edges carry them all.
+
+    Parameters
+    ----------
+    aut : Automaton
+    letter : int
+        A letter over ``aut.propositions``.
+    """
+    nq = int(aut.num_states)
+    full = (1 << int(aut.num_acceptance_sets)) - 1
+    edges = [(q, q2, acc) for q in range(nq) for q2, acc in aut.step(q, int(letter))]
+    if not edges:
+        return np.zeros(nq, dtype=bool)
+    src = np.array([e[0] for e in edges])
+    dst = np.array([e[1] for e in edges])
+    g = sp.csr_array((np.ones(len(edges), dtype=np.int8), (src, dst)), shape=(nq, nq))
+    _, comp = csgraph.connected_components(g, directed=True, connection="strong")
+    marks: dict[int, int] = {}
+    for q, q2, acc in edges:
+        if comp[q] == comp[q2]:
+            marks[int(comp[q])] = marks.get(int(comp[q]), 0) | int(acc)
+    good = np.array([marks.get(int(c), -1) & full == full and int(c) in marks for c in comp])
+    # backwards reachability to a good component
+    ok = good.copy()
+    changed = True
+    while changed:
+        changed = False
+        hit = ok[dst] & ~ok[src]
+        if hit.any():
+            ok[src[hit]] = True
+            changed = True
+    return ok
+
+
+class LetterMemo:
+    """An automaton that remembers the last letter read: what a stutter-free reading and resting need.
+
+    States are ``0`` (initial: nothing read yet) and ``(q, c)``: the automaton ``aut`` is in
+    ``q`` after reading letter class ``c`` last. It reads the letters of ``aut``.
+
+    Parameters
+    ----------
+    aut : Automaton
+        The spec's automaton.
+    letters : sequence of int
+        Every letter (over ``aut.propositions``) the transition system has, at its cells and
+        inside its moves.
+    stutter : bool
+        Read the word with repeats removed: a letter equal to the last one read does not
+        advance ``aut`` (and carries no acceptance mark).
+    rest : bool
+        ``final`` is then the set of states from which reading the last letter for ever is
+        accepted (:func:`accepts_constant`): the good prefixes of "then stay", and ``cosafe`` is
+        True. Otherwise ``final`` and ``cosafe`` are ``aut``'s.
+    """
+
+    def __init__(self, aut: Automaton, letters: Sequence[int], *, stutter: bool, rest: bool):
+        self.aut = aut
+        self.stutter = bool(stutter)
+        self.letters = tuple(sorted({int(a) for a in letters}))
+        self._class = {a: c for c, a in enumerate(self.letters)}
+        self.propositions = tuple(aut.propositions)
+        self.num_states = 1 + int(aut.num_states) * len(self.letters)
+        self.initial = 0
+        self.num_acceptance_sets = int(aut.num_acceptance_sets)
+        self.cosafe = True if rest else bool(aut.cosafe)
+        if rest:
+            ok = {a: accepts_constant(aut, a) for a in self.letters}
+            self.final = frozenset(self._id(q, c) for c, a in enumerate(self.letters)
+                                   for q in np.flatnonzero(ok[a]).tolist())
+        else:
+            base = frozenset(getattr(aut, "final", ()) or ())
+            self.final = frozenset(self._id(q, c) for q in base for c in range(len(self.letters)))
+
+    def _id(self, q: int, c: int) -> int:
+        return 1 + int(q) * len(self.letters) + int(c)
+
+    def is_empty(self) -> bool:
+        return bool(self.aut.is_empty())
+
+    def step(self, s: int, letter: int) -> tuple[tuple[int, int], ...]:
+        """``(state', acc_bitmask)`` pairs after reading ``letter`` in state ``s``.
+
+        Parameters
+        ----------
+        s : int
+            A state of this automaton.
+        letter : int
+            A letter over :attr:`propositions`.
+        """
+        c = self._class.get(int(letter))
+        if c is None:
+            return ()
+        if s == 0:
+            return tuple((self._id(q2, c), acc) for q2, acc in self.aut.step(self.aut.initial, letter))
+        q, c0 = divmod(s - 1, len(self.letters))
+        if self.stutter and c0 == c:
+            return ((s, 0),)
+        return tuple((self._id(q2, c), acc) for q2, acc in self.aut.step(q, letter))
+
+
+# --------------------------------------------------------------------------------------------
 # the planner
 
 
@@ -274,7 +429,7 @@ def _check_memory(ts, aut, cosafe: bool, engine: str) -> None:
         )
 
 
-def search_product(ts: TransitionSystem, aut: Automaton, *, cosafe: bool | None = None, engine: str = "compiled") -> SearchResult:
+def search_product(ts: TransitionSystem | _CentresOnly, aut: Automaton | LetterMemo, *, cosafe: bool | None = None, engine: str = "compiled") -> SearchResult:
     """Shortest run of ``ts`` accepted by ``aut`` (see the module docstring for the semantics).
 
     Parameters
@@ -311,9 +466,72 @@ def search_product(ts: TransitionSystem, aut: Automaton, *, cosafe: bool | None 
     raise ConfigError(f"unknown engine {engine!r}; use one of {', '.join(ENGINES)}")
 
 
+def _has_next(f) -> bool:
+    stack = [f]
+    while stack:
+        g = stack.pop()
+        if g.op == "X":
+            return True
+        stack.extend(g.children)
+    return False
+
+
+def _search_flown(ts, aut, stutter: bool, engine: str) -> tuple[SearchResult, bool]:
+    """Shortest run of the word the motion flies (module docstring): ``(result, rests)``.
+
+    ``stutter``: read the word with repeats removed (a spec with ``X``). Without a lasso whose
+    cycle moves, the shortest prefix after which resting is accepted (``rests`` is then True).
+    """
+    letters: list[int] = []
+    if stutter or not aut.cosafe:
+        inside = {a for word in move_letters(ts, aut).values() for a in word}
+        letters = sorted(set(np.unique(letter_map(ts, aut)).tolist()) | inside)
+    reader = LetterMemo(aut, letters, stutter=True, rest=False) if stutter else aut
+    res = search_product(ts, reader, cosafe=bool(aut.cosafe), engine=engine)
+    if res.nodes or aut.cosafe:
+        return res, False
+    rest = LetterMemo(aut, letters, stutter=stutter, rest=True)
+    if not rest.final:
+        return res, False
+    out = search_product(ts, rest, cosafe=True, engine=engine)
+    return out, bool(out.nodes)
+
+
+def _passing_reason(ts, aut, stutter: bool, engine: str) -> str:
+    """Why the cell centres' word is not enough, when a plan on it exists but the flown word has none."""
+    passing = move_letters(ts, aut)
+    if not passing:
+        return ""
+    centres = _CentresOnly(tuple(ts.propositions), ts.labels, ts.csr, ts.cells, int(ts.start_index), {})
+    try:
+        plain, _ = _search_flown(centres, aut, stutter, engine)
+    except NoPlanError:
+        return ""
+    props = set(aut.propositions)
+    for a, b in zip(plain.nodes[:-1], plain.nodes[1:]):
+        if (a, b) in passing:
+            def letter(m: int) -> str:
+                return format_letter(frozenset(p for k, p in enumerate(aut.propositions) if m >> k & 1))
+
+            def label(k: int) -> str:
+                return format_letter(ts.props_of(k) & props)
+
+            ca, cb = (tuple(int(v) for v in ts.cells[k]) for k in (a, b))
+            return (f"a path exists on the cell centres' labels, but the motion between them passes labels "
+                    f"that the spec forbids, e.g. the move from cell [{ca[0]}, {ca[1]}] to [{cb[0]}, {cb[1]}] "
+                    f"passes {' '.join(letter(m) for m in passing[a, b])} between {label(a)} and {label(b)} "
+                    "(regions whose edges do not coincide change on one move)")
+    return ""
+
+
 def _constant_propositions(ts, atoms) -> dict:
-    """Propositions of ``atoms`` that hold at no TS node (-> False) or at every node (-> True)."""
-    labels = np.asarray(ts.labels, dtype=np.int64)
+    """Propositions of ``atoms`` that hold at no TS node (-> False) or at every node (-> True).
+
+    The letters passed inside moves count too: a region thinner than a cell that a move
+    crosses is not constant.
+    """
+    passed = [m for seq in (getattr(ts, "passing_labels", None) or {}).values() for m in seq]
+    labels = np.concatenate([np.asarray(ts.labels, dtype=np.int64), np.asarray(passed, dtype=np.int64)])
     out = {}
     for name in sorted(atoms):
         if name not in ts.propositions:
@@ -485,12 +703,22 @@ def plan_reference(ts: TransitionSystem, spec: str | ltl.Formula, *, engine: str
     t1 = time.perf_counter()
     aut = automata.translate(g)
     t2 = time.perf_counter()
-    res = search_product(ts, aut, cosafe=bool(aut.cosafe), engine=engine) if not aut.is_empty() else None
+    stutter = _has_next(g)
+    res, rests = _search_flown(ts, aut, stutter, engine) if not aut.is_empty() else (None, False)
     t3 = time.perf_counter()
     if res is None or not res.nodes:
         if not automata.is_satisfiable(f):
             raise NoPlanError(f"the specification {f} is unsatisfiable: no path can satisfy it")
+        passing = _passing_reason(ts, aut, stutter, engine)
+        if passing:
+            si, sj = ts.start_cell
+            raise NoPlanError(f"no path from the start cell [{si}, {sj}] satisfies {f} on the labels the motion "
+                              f"passes: {passing}")
         raise NoPlanError(_no_plan_reason(ts, f, g, constants))
+    if rests:
+        i, j = (int(v) for v in ts.cells[res.nodes[-1]])
+        notes.append(f"no cycle of moves satisfies {g}, but staying in cell [{i}, {j}] for ever does: "
+                     "the plan ends there at rest")
     if res.optimality_gap:
         notes.append(
             f"the lasso search stopped at its work limit (tlnav_lib.planning.product.LASSO_WORK_FACTOR): "
