@@ -242,6 +242,11 @@ def formula_depth(node) -> int:
     A leaf (signal, number, ``true``/``false``) is 0 deep, any other node one more than its deepest
     child: ``d > 1`` is 1 deep, ``F[0,2] (d > 1)`` 2, ``a & b & c`` 3.
 
+    Parameters
+    ----------
+    node : Formula or expression
+        The root of the tree.
+
     Examples
     --------
     >>> formula_depth(parse_stl("F[0,2] (d > 1)"))
@@ -262,6 +267,11 @@ def check_depth(node) -> None:
 
     :func:`parse_stl` refuses such text itself; a formula built from the node classes is checked
     by the robustness functions before they walk it (they recurse one frame per level).
+
+    Parameters
+    ----------
+    node : Formula
+        The formula to check.
     """
     depth = formula_depth(node)
     if depth > MAX_NESTING:
@@ -577,6 +587,13 @@ def _line_col(text: str, pos: int) -> tuple[int, int]:
 
 def name_set(names: Iterable[str], what: str) -> frozenset[str]:
     """``names`` as a frozenset of strings; ConfigError naming ``what`` for a single string or a non-name.
+
+    Parameters
+    ----------
+    names : iterable of str
+        The signal or region names.
+    what : str
+        What they are, for the error message (e.g. ``"regions"``).
 
     Examples
     --------
