@@ -185,50 +185,37 @@ def inflated_walls(occ: np.ndarray, s: float, r: float) -> np.ndarray:
 
 
 class Labeller:
-    """Letters (frozensets of the spec's atoms) of points: closed boxes, ``obstacle`` = closed inflated-wall squares."""
+    """Letters of points, tlnav's documented semantics: the set of *all* the scenario's regions (closed
+    boxes) a point is in, plus ``obstacle`` where its clearance to the raw map's walls (and edge) is
+    below ``rho_min`` (``check.spec_check``'s definition). Repeats are removed on these full letters;
+    only then are letters projected on the spec's atoms (:meth:`project`), for Spot.
+    """
 
-    def __init__(self, regions: dict, atoms, infl: np.ndarray, s: float):
-        self.atoms = sorted(atoms)
-        self.boxes = {n: b for n, b in regions.items() if n in self.atoms}
-        self.obstacle = "obstacle" in self.atoms
-        self.infl, self.s = infl, s
+    def __init__(self, regions: dict, spec_atoms, occ: np.ndarray, s: float, rho_min: float):
+        self.atoms = sorted(spec_atoms)
+        self.boxes = dict(regions)
+        self.occ, self.s, self.rho = occ, s, rho_min
 
     def labels(self, pts) -> list:
         p = np.asarray(pts, float).reshape(-1, 2)
         cols = {}
         for n, (x0, x1, y0, y1) in self.boxes.items():
             cols[n] = (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
-        if self.obstacle:
-            cols["obstacle"] = self._in_walls(p)
+        cols["obstacle"] = clearance(self.occ, self.s, p) < self.rho
         names = list(cols)
-        m = np.stack([cols[n] for n in names], axis=1) if names else np.zeros((len(p), 0), bool)
+        m = np.stack([cols[n] for n in names], axis=1)
         return [frozenset(n for n, v in zip(names, row) if v) for row in m]
 
-    def _in_walls(self, p):
-        """Points in a closed inflated-wall square (a point on a cell's edge is in both squares), or off the map."""
-        s, (nx, ny) = self.s, self.infl.shape
-        hit = (p[:, 0] < 0) | (p[:, 1] < 0) | (p[:, 0] > nx * s) | (p[:, 1] > ny * s)
-        i0, j0 = np.floor(p[:, 0] / s).astype(int), np.floor(p[:, 1] / s).astype(int)
-        for di in (0, -1):
-            for dj in (0, -1):
-                i, j = i0 + di, j0 + dj
-                ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny) & ~hit
-                if di:
-                    ok &= p[:, 0] == i0 * s
-                if dj:
-                    ok &= p[:, 1] == j0 * s
-                hit[ok] |= self.infl[i[ok], j[ok]]
-        return hit
+    def project(self, letter) -> frozenset:
+        return frozenset(letter) & frozenset(self.atoms)
 
     def segment_word(self, p, q) -> tuple:
-        """The exact word (repeats removed) of the straight segment p -> q."""
+        """The exact word (repeats removed) of the straight segment p -> q (boxes clipped exactly;
+        ``obstacle`` only at the probes: the callers keep segments whose clearance is >= rho_min)."""
         p, q = np.asarray(p, float), np.asarray(q, float)
         d = q - p
         ts = {0.0, 1.0}
-        bounds = [(b[0], b[1], b[2], b[3]) for b in self.boxes.values()]
-        if self.obstacle:
-            bounds += [(i * self.s, (i + 1) * self.s, j * self.s, (j + 1) * self.s) for i, j in np.argwhere(self.infl)]
-        for x0, x1, y0, y1 in bounds:
+        for x0, x1, y0, y1 in self.boxes.values():
             for k, (lo, hi) in enumerate(((x0, x1), (y0, y1))):
                 if d[k] != 0:
                     for v in (lo, hi):
@@ -253,6 +240,7 @@ def collapse(seq) -> tuple:
 
 # ------------------------------------------------------------------------------ Spot
 def bdd_of(letter, atoms, aut):
+    """The BDD of the letter projected on ``atoms`` (every atom assigned)."""
     f = " & ".join(a if a in letter else f"!{a}" for a in atoms) if atoms else "1"
     return spot.formula_to_bdd(spot.formula(f), aut.get_dict(), aut)
 
@@ -308,7 +296,7 @@ def conservative(task, margin: str) -> bool:
     """Whether a robust centre polyline with ``rho_min + margin`` clearance satisfies the spec (Spot)."""
     occ, s, rho, spec = task["occ"], task["s"], task["rho_min"], task["spec"]
     atoms = sorted(str(a) for a in spot.atomic_prop_collect(spot.formula(spec)))
-    lab = Labeller(task["regions"], atoms, task["infl"], s)
+    lab = Labeller(task["regions"], atoms, occ, s, rho)
     need = rho + (s * math.sqrt(2) if margin == "sure" else s * math.sqrt(2) / 2 + 0.1 * s)
     nx, ny = occ.shape
     c = centres(occ.shape, s).reshape(nx, ny, 2)
@@ -394,7 +382,7 @@ def permissive(task) -> bool | None:
         return None
     occ, s, rho = task["occ"], task["s"], task["rho_min"]
     atoms = sorted(str(a) for a in spot.atomic_prop_collect(f))
-    lab = Labeller(task["regions"], atoms, task["infl"], s)
+    lab = Labeller(task["regions"], atoms, occ, s, rho)
     nx, ny = occ.shape
     c = centres(occ.shape, s).reshape(nx, ny, 2)
     cl = clearance(occ, s, c.reshape(-1, 2)).reshape(nx, ny)
@@ -409,8 +397,8 @@ def permissive(task) -> bool | None:
         px = xs + [(a + b) / 2 for a, b in zip(xs, xs[1:])]
         py = ys + [(a + b) / 2 for a, b in zip(ys, ys[1:])]
         pts = [(x, y) for x in px for y in py]
-        ls = set(lab.labels(pts))  # obstacle: the closed squares' own points, edges included
-        letters[(i, j)] = ls
+        # a valid motion keeps rho_min: obstacle never holds on it
+        letters[(i, j)] = {a - {"obstacle"} for a in lab.labels(pts)}
     aut = spot.translate(f)
     ts = TS(aut, atoms)
     for (i, j), ls in letters.items():
@@ -471,7 +459,8 @@ def recheck_exit0(task, res: dict) -> list:
         problems.append(f"clearance {d.min():.4f} m < rho_min {task['rho_min']} at ({pts[k, 0]:.3f}, {pts[k, 1]:.3f})")
     spec = task["spec"]
     atoms = sorted(str(a) for a in spot.atomic_prop_collect(spot.formula(spec)))
-    letters = Labeller(task["regions"], atoms, task["infl"], task["s"]).labels(pts)
+    lab = Labeller(task["regions"], atoms, task["occ"], task["s"], task["rho_min"])
+    letters = lab.labels(pts)
     m = res.get("tracked_loop_start")
     if m is None:
         seq = collapse(letters)
