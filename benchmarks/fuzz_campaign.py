@@ -9,8 +9,9 @@ overlapping another); starts anywhere free, a third of them exactly ``rho_min`` 
 spec templates of :data:`TEMPLATES` (reach-avoid, any order, ordered, ``G F`` patrol, ``F G``,
 until, negated until, conditional avoid, ``X`` forms), half of them with ``& G !obstacle``; random
 controller settings in sane ranges. Every task is planned through the real command line
-(``python -m tlnav_lib plan scen.toml --out r.json``: a subprocess, 60 s, 4 GB), or in process
-with ``--inprocess`` (the test's fast mode).
+(``tlnav_lib.apps.cli.main(["plan", "scen.toml", "--out", "r.json"])`` in a child process that
+imports tlnav once: 60 s per task, 4 GB; ``--mode subprocess``: ``python -m tlnav_lib plan`` per task;
+``--mode inprocess``: the test's fast mode, no limits).
 
 Oracles (nothing of tlnav's planner or checker is used: the maps and boxes are re-read from the
 task's own files; Spot decides every LTL question):
@@ -23,7 +24,8 @@ task's own files; Spot decides every LTL question):
   word is computed exactly (closed boxes, interval clipping) and kept only where it is robust (the
   same word for the segment shifted ``EPS`` cells either side), and only cells whose centre has
   clearance >= ``rho_min + margin`` (``margin`` = the cell's diagonal: *sure*, or half of it
-  plus a tenth of a cell: *likely*). A non-empty product proves the task satisfiable.
+  plus a tenth of a cell: *tight*). A non-empty product proves the task satisfiable (the polyline,
+  flown exactly and stopping at its corners, is such a motion); the margin is room for the tracker.
   *Permissive* (``X``-free specs only): every cell any point of which is ``rho_min`` clear, every
   letter met anywhere in the closed cell, moves between 8-neighbours; an empty product proves
   the task unsatisfiable.
@@ -33,8 +35,8 @@ task's own files; Spot decides every LTL question):
   every wall square and to the map's edge >= ``rho_min``.
 
 Outcome classes: ``ok`` (exit 0, re-check passed), ``wrong0`` (exit 0, re-check failed),
-``refused_false`` (exit 1, conservative *sure* proof), ``refused_likely_false`` (exit 1,
-*likely* proof only), ``refused_true`` (exit 1, permissive proof of unsatisfiability),
+``refused_false`` (exit 1, conservative proof with the full diagonal), ``refused_false_tight``
+(exit 1, a proof with the tight margin only: satisfiable too, with less room for the tracker), ``refused_true`` (exit 1, permissive proof of unsatisfiability),
 ``refused_unclear``, ``rejected_tiny`` (exit 2: "region … contains no cell centre", tlnav's documented
 rule for regions thinner than a cell), ``exit2``, ``exit3``, ``traceback`` (another exit status, or "Traceback" on
 stderr), ``timeout`` (60 s or the memory limit). Failures (written to ``--out``, one folder per
@@ -86,7 +88,7 @@ DENSE = 100
 #: Robustness shift of a segment (in cells) for the conservative oracle.
 EPS = 0.05
 FAILURES = ("wrong0", "oracle_disagrees", "refused_false", "exit3", "traceback", "timeout", "exit2")
-CLASSES = ("ok", "wrong0", "oracle_disagrees", "refused_false", "refused_likely_false", "refused_true", "refused_unclear",
+CLASSES = ("ok", "wrong0", "oracle_disagrees", "refused_false", "refused_false_tight", "refused_true", "refused_unclear",
            "rejected_tiny", "exit2", "exit3", "traceback", "timeout")
 
 
@@ -141,7 +143,7 @@ def random_map(rng, kind: str) -> np.ndarray:
     elif kind == "corridor":  # walls everywhere but a few straight corridors 2-4 cells wide
         occ[:] = True
         for _ in range(int(rng.integers(2, 5))):
-            wd = int(rng.integers(2, 5))
+            wd = int(rng.integers(2, 7))
             if rng.random() < 0.5:
                 j = int(rng.integers(0, max(1, ny - wd)))
                 occ[:, j:j + wd] = False
@@ -420,11 +422,12 @@ def permissive(task) -> bool | None:
 
 
 def grid_product_oracle(task) -> str:
-    """``sure`` / ``likely`` (satisfiable), ``unsat`` (surely not), ``unclear``."""
+    """``sure`` / ``tight`` (satisfiable: a polyline with the cell's diagonal / half of it plus a tenth
+    of a cell of clearance beyond ``rho_min``), ``unsat`` (surely not), ``unclear``."""
     if conservative(task, "sure"):
         return "sure"
-    if conservative(task, "likely"):
-        return "likely"
+    if conservative(task, "tight"):
+        return "tight"
     if permissive(task) is False:
         return "unsat"
     return "unclear"
@@ -488,7 +491,7 @@ def random_box(rng, occ, s, free_cells):
     """A box at random real coordinates near a free cell: tiny, one cell, small or large."""
     nx, ny = occ.shape
     i, j = free_cells[int(rng.integers(len(free_cells)))]
-    size = rng.choice(["tiny", "cell", "small", "large", "aligned"], p=[0.04, 0.16, 0.38, 0.27, 0.15])
+    size = rng.choice(["tiny", "cell", "small", "large", "aligned"], p=[0.05, 0.16, 0.37, 0.27, 0.15])
     if size == "cell":
         return [i * s, (i + 1) * s, j * s, (j + 1) * s]
     if size == "aligned":
@@ -523,7 +526,7 @@ def make_task(rng, map_kind: str | None = None, template: str | None = None) -> 
             fx, fy = sorted(rng.uniform(0, 1, 2)), sorted(rng.uniform(0, 1, 2))
             regions[n] = [round(b[0] + fx[0] * (b[1] - b[0]), 4), round(b[0] + fx[1] * (b[1] - b[0]), 4),
                           round(b[2] + fy[0] * (b[3] - b[2]), 4), round(b[2] + fy[1] * (b[3] - b[2]), 4)]
-            if regions[n][1] - regions[n][0] < 0.02 or regions[n][3] - regions[n][2] < 0.02:
+            if regions[n][1] - regions[n][0] < s or regions[n][3] - regions[n][2] < s:  # thin: tiny boxes are random_box's
                 regions[n] = random_box(rng, occ, s, free)
         elif regions and r < 0.3:  # overlapping an earlier box
             b = regions[str(rng.choice(sorted(regions)))]
@@ -531,7 +534,7 @@ def make_task(rng, map_kind: str | None = None, template: str | None = None) -> 
             nx_, ny_ = occ.shape[0] * s, occ.shape[1] * s
             regions[n] = [round(max(0.0, b[0] + dx), 4), round(min(nx_, b[1] + dx), 4),
                           round(max(0.0, b[2] + dy), 4), round(min(ny_, b[3] + dy), 4)]
-            if regions[n][1] - regions[n][0] < 0.02 or regions[n][3] - regions[n][2] < 0.02:
+            if regions[n][1] - regions[n][0] < s or regions[n][3] - regions[n][2] < s:  # thin: tiny boxes are random_box's
                 regions[n] = random_box(rng, occ, s, free)
         else:
             regions[n] = random_box(rng, occ, s, free)
@@ -613,10 +616,80 @@ def _limit_memory():  # pragma: no cover - runs in the child
     os.nice(5)
 
 
-def run_tlnav(folder: Path, inprocess: bool, timeout: float = 60.0):
-    """(exit status or 'timeout', stderr, seconds) of ``tlnav plan scen.toml --out r.json`` in ``folder``."""
+_WORKER = r"""
+import contextlib, io, os, sys, traceback
+proto = os.fdopen(os.dup(1), "w")  # the answers; fd 1 itself (C libraries' prints) goes to /dev/null
+os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+from tlnav_lib.apps.cli import main
+for line in sys.stdin:
+    folder = line.strip()
+    os.chdir(folder)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(["plan", "scen.toml", "--out", "r.json"])
+        except SystemExit as e:
+            code = e.code
+        except BaseException:
+            err.write(traceback.format_exc())
+            code = "traceback"
+    with open("stderr.txt", "w") as f:
+        f.write(err.getvalue())
+    print(code, file=proto, flush=True)
+"""
+
+
+class Worker:
+    """One ``python`` child (``nice``, 4 GB address space) that imports tlnav once and runs
+    ``tlnav_lib.apps.cli.main(["plan", "scen.toml", "--out", "r.json"])`` in each folder it is sent;
+    a task that takes longer than ``timeout`` seconds kills the child (a new one serves the next)."""
+
+    def __init__(self, timeout: float = 60.0):
+        self.timeout, self.proc = timeout, None
+
+    def _start(self):
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        self.log = tempfile.TemporaryFile("w+")  # the child's own stderr (C libraries, a crash)
+        self.proc = subprocess.Popen([sys.executable, "-c", _WORKER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=self.log, text=True, env=env, preexec_fn=_limit_memory)
+
+    def run(self, folder: Path):
+        import select
+
+        if self.proc is None or self.proc.poll() is not None:
+            self._start()
+        t0 = time.perf_counter()
+        self.proc.stdin.write(f"{folder}\n")
+        self.proc.stdin.flush()
+        ready, _, _ = select.select([self.proc.stdout], [], [], self.timeout)
+        line = self.proc.stdout.readline() if ready else None
+        secs = time.perf_counter() - t0
+        err_file = Path(folder) / "stderr.txt"
+        if not line:  # no answer in time, or the child died (memory limit, a crash)
+            self.log.seek(0)
+            tail = self.log.read()[-2000:]
+            self.close()
+            died = f"the worker died: {tail}" if ready else f"no answer within {self.timeout:.0f} s"
+            return ("timeout" if not ready else "crash"), died, secs
+        code = line.strip()
+        err = err_file.read_text() if err_file.exists() else ""
+        return (int(code) if code.lstrip("-").isdigit() else code), err, secs
+
+    def close(self):
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.wait()
+            self.proc = None
+
+
+def run_tlnav(folder: Path, mode: str = "worker", timeout: float = 60.0, worker: Worker | None = None):
+    """(exit status, 'timeout' or 'traceback'; stderr; seconds) of ``tlnav plan scen.toml --out r.json``
+    in ``folder``: ``mode`` ``subprocess`` (``python -m tlnav_lib``, a fresh process, 60 s, 4 GB),
+    ``worker`` (:class:`Worker`) or ``inprocess`` (no time or memory limit: the test's fast mode)."""
     t0 = time.perf_counter()
-    if inprocess:
+    if mode == "worker":
+        return worker.run(folder)
+    if mode == "inprocess":
         from tlnav_lib.apps.cli import main
 
         err = io.StringIO()
@@ -641,14 +714,14 @@ def run_tlnav(folder: Path, inprocess: bool, timeout: float = 60.0):
         cp = subprocess.run([sys.executable, "-m", "tlnav_lib", "plan", "scen.toml", "--out", "r.json"], cwd=folder,
                             capture_output=True, text=True, timeout=timeout, env=env, preexec_fn=_limit_memory)
         return cp.returncode, cp.stderr, time.perf_counter() - t0
-    except subprocess.TimeoutExpired as e:
-        return "timeout", (e.stderr or b"").decode() if isinstance(e.stderr, bytes) else (e.stderr or ""), timeout
+    except subprocess.TimeoutExpired:
+        return "timeout", f"no answer within {timeout:.0f} s", timeout
 
 
 def classify(task, code, err: str, folder: Path) -> tuple[str, str]:
     """The outcome class and a one-line reason."""
-    if code == "timeout":
-        return "timeout", "no answer within 60 s"
+    if code in ("timeout", "crash"):
+        return "timeout", err or "the process died (memory limit or a crash)"
     if "Traceback" in err or code not in (0, 1, 2, 3):
         return ("timeout" if "MemoryError" in err else "traceback"), err.strip().splitlines()[-1] if err.strip() else str(code)
     if code == 3:
@@ -662,7 +735,7 @@ def classify(task, code, err: str, folder: Path) -> tuple[str, str]:
         return ("wrong0", "; ".join(problems)) if problems else ("ok", "")
     verdict = grid_product_oracle(task)
     reason = err.strip().splitlines()[-1][:200] if err.strip() else ""
-    return {"sure": "refused_false", "likely": "refused_likely_false", "unsat": "refused_true",
+    return {"sure": "refused_false", "tight": "refused_false_tight", "unsat": "refused_true",
             "unclear": "refused_unclear"}[verdict], reason
 
 
@@ -673,18 +746,21 @@ def write_case(task, folder: Path):
     (folder / "cmd.sh").write_text("ulimit -v 4000000; timeout 60 tlnav plan scen.toml --out r.json; echo exit $?\n")
 
 
-def campaign(n: int, seed: int, out: Path | None = None, inprocess: bool = False, map_kinds=MAP_KINDS,
+def campaign(n: int, seed: int, out: Path | None = None, mode: str = "worker", map_kinds=MAP_KINDS,
              templates=None, verbose: bool = False, log=print, keep=()) -> list[dict]:
     """Run ``n`` tasks; returns one record per task (class, kinds, reason, seconds, exit status)."""
     rng = np.random.default_rng(seed)
     templates = sorted(templates or TEMPLATES)
     records = []
-    with tempfile.TemporaryDirectory(prefix="fuzz-campaign-") as tmp:
+    worker = Worker() if mode == "worker" else None
+    with tempfile.TemporaryDirectory(prefix="fuzz-campaign-") as tmp, contextlib.ExitStack() as stack:
+        if worker is not None:
+            stack.callback(worker.close)
         for k in range(n):
             task = make_task(rng, str(map_kinds[k % len(map_kinds)]), str(templates[int(rng.integers(len(templates)))]))
             folder = Path(tmp) / f"case{k:04d}"
             write_case(task, folder)
-            code, err, secs = run_tlnav(folder, inprocess)
+            code, err, secs = run_tlnav(folder, mode, worker=worker)
             try:
                 cls, why = classify(task, code, err, folder)
             except Exception as e:  # an oracle failure: report it, never hide it as a tlnav outcome
@@ -724,7 +800,9 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=100, help="number of tasks (default 100)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None, help="folder for every failing case's files")
-    ap.add_argument("--inprocess", action="store_true", help="call tlnav's CLI in this process (no time/memory limit)")
+    ap.add_argument("--mode", choices=("worker", "subprocess", "inprocess"), default="worker",
+                    help="worker (default): one child process (60 s per task, 4 GB) that imports tlnav once; "
+                         "subprocess: python -m tlnav_lib per task; inprocess: no time or memory limit")
     ap.add_argument("--verbose", action="store_true")
     ap.add_argument("--keep", default="", help="comma-separated classes also written to --out (e.g. refused_unclear)")
     ap.add_argument("--json", type=Path, default=None, help="write every record here")
@@ -732,7 +810,7 @@ def main(argv=None) -> int:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    records = campaign(args.n, args.seed, args.out, args.inprocess, verbose=args.verbose,
+    records = campaign(args.n, args.seed, args.out, args.mode, verbose=args.verbose,
                        keep=[c for c in args.keep.split(",") if c])
     print(f"\n{args.n} tasks, seed {args.seed}, {time.perf_counter() - t0:.0f} s\n")
     print(summary(records))
