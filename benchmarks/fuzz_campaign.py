@@ -189,7 +189,7 @@ def inflated_walls(occ: np.ndarray, s: float, r: float) -> np.ndarray:
 class Labeller:
     """Letters of points, tlnav's documented semantics: the set of *all* the scenario's regions (closed
     boxes) a point is in, plus ``obstacle`` where its clearance to the raw map's walls (and edge) is
-    below ``rho_min`` (``check.spec_check``'s definition). Repeats are removed on these full letters;
+    below ``rho_min`` (``check.spec_check``'s definition; 1e-9 m of rounding allowed). Repeats are removed on these full letters;
     only then are letters projected on the spec's atoms (:meth:`project`), for Spot.
     """
 
@@ -203,7 +203,7 @@ class Labeller:
         cols = {}
         for n, (x0, x1, y0, y1) in self.boxes.items():
             cols[n] = (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
-        cols["obstacle"] = clearance(self.occ, self.s, p) < self.rho
+        cols["obstacle"] = clearance(self.occ, self.s, p) < self.rho - 1e-9  # "exactly rho_min" in decimals
         names = list(cols)
         m = np.stack([cols[n] for n in names], axis=1)
         return [frozenset(n for n, v in zip(names, row) if v) for row in m]
@@ -411,7 +411,7 @@ def permissive(task) -> bool | None:
                     for b in letters.get(n, ()):
                         ts.edge((i, j, a), (n[0], n[1], b), b)
     p = np.asarray(task["start"], float)
-    a0 = lab.labels(p[None])[0]
+    a0 = lab.labels(p[None])[0] - {"obstacle"}
     i0, j0 = min(int(p[0] // s), nx - 1), min(int(p[1] // s), ny - 1)
     for di in (-1, 0):  # the start may lie on a cell's edge
         for dj in (-1, 0):
@@ -491,7 +491,7 @@ def random_box(rng, occ, s, free_cells):
     """A box at random real coordinates near a free cell: tiny, one cell, small or large."""
     nx, ny = occ.shape
     i, j = free_cells[int(rng.integers(len(free_cells)))]
-    size = rng.choice(["tiny", "cell", "small", "large", "aligned"], p=[0.05, 0.16, 0.37, 0.27, 0.15])
+    size = rng.choice(["tiny", "cell", "small", "large", "aligned"], p=[0.02, 0.17, 0.39, 0.27, 0.15])
     if size == "cell":
         return [i * s, (i + 1) * s, j * s, (j + 1) * s]
     if size == "aligned":
@@ -539,6 +539,14 @@ def make_task(rng, map_kind: str | None = None, template: str | None = None) -> 
         else:
             regions[n] = random_box(rng, occ, s, free)
     start = start_point(rng, occ, s, rho, infl, free)
+    if template == "until" and rng.random() < 0.7:  # a U b: start in a (else it holds only if b holds at once)
+        x0, x1, y0, y1 = regions["a"]
+        for _ in range(50):
+            p = (round(float(rng.uniform(x0, x1)), 6), round(float(rng.uniform(y0, y1)), 6))
+            i, j = min(int(p[0] // s), occ.shape[0] - 1), min(int(p[1] // s), occ.shape[1] - 1)
+            if not infl[i, j] and clearance(occ, s, [p])[0] >= rho:
+                start = p
+                break
     spec = str(rng.choice(TEMPLATES[template]))
     if rng.random() < 0.5:
         spec = f"({spec}) & G !obstacle"
