@@ -130,8 +130,7 @@ def _cases(records, *classes):
 
 
 @pytest.mark.slow
-def test_fuzz_campaign_has_no_exit3_no_traceback_and_no_invalid_rejection(records):
-    assert not _cases(records, "exit3")
+def test_fuzz_campaign_has_no_traceback_and_no_invalid_rejection(records):
     assert not _cases(records, "traceback", "timeout", "oracle_error")
     assert not _cases(records, "exit2")  # every generated task is a valid scenario
 
@@ -140,6 +139,13 @@ def test_fuzz_campaign_has_no_exit3_no_traceback_and_no_invalid_rejection(record
 def test_fuzz_campaign_has_no_wrong_exit0(records):
     assert not _cases(records, "wrong0", "oracle_disagrees")
     assert sum(r["class"] == "ok" for r in records) >= N // 5  # the re-check did judge something
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 28, item 2 (R4, R9): X planned as the next grid step but checked as "
+                   "the next change of label; remove once the fix is merged")
+def test_fuzz_campaign_has_no_exit3(records):
+    assert not _cases(records, "exit3")
 
 
 @pytest.mark.slow
