@@ -41,8 +41,8 @@ Outcome classes: ``ok`` (exit 0, re-check passed), ``wrong0`` (exit 0, re-check 
 rule for regions thinner than a cell), ``exit2``, ``exit3``, ``traceback`` (another exit status, or "Traceback" on
 stderr), ``timeout`` (60 s or the memory limit). Failures (written to ``--out``, one folder per
 case with ``scen.toml``, its map, ``cmd.sh``, ``stderr.txt`` and ``why.txt``): ``wrong0``,
-``oracle_disagrees`` (an exit 0 that passed the re-check while the permissive product is empty:
-one of the oracles is wrong),
+``oracle_disagrees`` (an exit 0 that passed the re-check, or a conservative proof, while the
+permissive product is empty: one of the oracles is wrong),
 ``refused_false``, ``exit3``, ``traceback``, ``timeout`` and ``exit2`` (every generated task is a
 valid scenario).
 """
@@ -743,6 +743,8 @@ def classify(task, code, err: str, folder: Path) -> tuple[str, str]:
         return ("wrong0", "; ".join(problems)) if problems else ("ok", "")
     verdict = grid_product_oracle(task)
     reason = err.strip().splitlines()[-1][:200] if err.strip() else ""
+    if verdict in ("sure", "tight") and permissive(task) is False:  # a proof each way: one oracle is wrong
+        return "oracle_disagrees", f"conservative {verdict} but the permissive grid product is empty; {reason}"
     return {"sure": "refused_false", "tight": "refused_false_tight", "unsat": "refused_true",
             "unclear": "refused_unclear"}[verdict], reason
 
