@@ -1,6 +1,8 @@
 """Issue 28's fuzz campaign: random tasks of the campaign's kinds, judged by oracles outside tlnav.
 
-Run: ``python benchmarks/fuzz_campaign.py --n 300 --seed 0 --out /tmp/fuzz-out [--jobs 1]``
+Run: ``python benchmarks/fuzz_campaign.py --n 300 --seed 0 --out /tmp/fuzz-out``; after a fix, the same
+seed gives the same tasks (the generator uses no tlnav code), and ``--rerun /tmp/fuzz-out`` plans and
+judges the saved failing cases again.
 
 Tasks (:func:`make_task`): random small text-grid maps (open, random wall blocks, corridors) and
 crops of the MovingAI maps in ``tlnav_lib/data/maps/movingai/``; 2-4 regions at random real
@@ -37,8 +39,8 @@ task's own files; Spot decides every LTL question):
 Outcome classes: ``ok`` (exit 0, re-check passed), ``wrong0`` (exit 0, re-check failed),
 ``refused_false`` (exit 1, conservative proof with the full diagonal), ``refused_false_tight``
 (exit 1, a proof with the tight margin only: satisfiable too, with less room for the tracker), ``refused_true`` (exit 1, permissive proof of unsatisfiability),
-``refused_unclear``, ``rejected_tiny`` (exit 2: "region … contains no cell centre", tlnav's documented
-rule for regions thinner than a cell), ``exit2``, ``exit3``, ``traceback`` (another exit status, or "Traceback" on
+``refused_unclear``, ``rejected_by_rule`` (exit 2: "region … contains no cell centre" or "lies
+entirely inside walls", tlnav's rules for regions; the generator avoids the second), ``exit2``, ``exit3``, ``traceback`` (another exit status, or "Traceback" on
 stderr), ``timeout`` (60 s or the memory limit). Failures (written to ``--out``, one folder per
 case with ``scen.toml``, its map, ``cmd.sh``, ``stderr.txt`` and ``why.txt``): ``wrong0``,
 ``oracle_disagrees`` (an exit 0 that passed the re-check, or a conservative proof, while the
@@ -89,7 +91,7 @@ DENSE = 100
 EPS = 0.05
 FAILURES = ("wrong0", "oracle_disagrees", "refused_false", "exit3", "traceback", "timeout", "exit2")
 CLASSES = ("ok", "wrong0", "oracle_disagrees", "refused_false", "refused_false_tight", "refused_true", "refused_unclear",
-           "rejected_tiny", "exit2", "exit3", "traceback", "timeout")
+           "rejected_by_rule", "exit2", "exit3", "traceback", "timeout")
 
 
 # ------------------------------------------------------------------------------ maps
@@ -171,6 +173,30 @@ def clearance(occ: np.ndarray, s: float, points) -> np.ndarray:
         gap = np.maximum(np.maximum(walls[None] - q, q - walls[None] - s), 0.0)
         out[a:a + 1024] = np.minimum(out[a:a + 1024], np.sqrt((gap ** 2).sum(axis=2)).min(axis=1))
     return out
+
+
+def segment_clearance(occ: np.ndarray, s: float, p, q) -> float:
+    """The exact least clearance along the segment p -> q: the distance to each wall square is convex
+    along the segment (ternary search, all squares at once); the distance to the edge is linear."""
+    p, q = np.asarray(p, float), np.asarray(q, float)
+    d = q - p
+    w, h = occ.shape[0] * s, occ.shape[1] * s
+    best = min(min(v[0], w - v[0], v[1], h - v[1]) for v in (p, q))
+    walls = wall_squares(occ, s)
+    if not len(walls):
+        return float(best)
+
+    def dist(t):
+        x = p[None] + t[:, None] * d[None]
+        gap = np.maximum(np.maximum(walls - x, x - walls - s), 0.0)
+        return np.sqrt((gap ** 2).sum(axis=1))
+
+    lo, hi = np.zeros(len(walls)), np.ones(len(walls))
+    for _ in range(100):
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        left = dist(m1) <= dist(m2)
+        hi, lo = np.where(left, m2, hi), np.where(left, lo, m1)
+    return float(min(best, dist(lo).min(), dist(np.zeros(len(walls))).min(), dist(np.ones(len(walls))).min()))
 
 
 def centres(shape, s):
@@ -351,8 +377,7 @@ def conservative(task, margin: str) -> bool:
     for (i, j) in letter:
         if abs(i - i0) > 3 or abs(j - j0) > 3:
             continue
-        seg = p[None] + np.linspace(0, 1, 200)[:, None] * (c[i, j] - p)[None]
-        if clearance(occ, s, seg).min() < rho - 1e-9:
+        if segment_clearance(occ, s, p, c[i, j]) < rho - 1e-9:
             continue
         w = robust_word(lab, p, c[i, j], e, fixed_start=True)
         if w is None:
@@ -538,6 +563,14 @@ def make_task(rng, map_kind: str | None = None, template: str | None = None) -> 
                 regions[n] = random_box(rng, occ, s, free)
         else:
             regions[n] = random_box(rng, occ, s, free)
+    nxy = occ.shape
+    for n, b in list(regions.items()):  # tlnav refuses a box whose cell centres are all walls: redraw those
+        for _ in range(20):
+            inside = [(i, j) for i in range(nxy[0]) for j in range(nxy[1])
+                      if b[0] <= (i + 0.5) * s <= b[1] and b[2] <= (j + 0.5) * s <= b[3]]
+            if not inside or any(not infl[k] for k in inside):  # no centre at all: a tiny box, kept
+                break
+            b = regions[n] = random_box(rng, occ, s, free)
     start = start_point(rng, occ, s, rho, infl, free)
     if template == "until" and rng.random() < 0.7:  # a U b: start in a (else it holds only if b holds at once)
         x0, x1, y0, y1 = regions["a"]
@@ -734,8 +767,9 @@ def classify(task, code, err: str, folder: Path) -> tuple[str, str]:
         return ("timeout" if "MemoryError" in err else "traceback"), err.strip().splitlines()[-1] if err.strip() else str(code)
     if code == 3:
         return "exit3", err.strip()[-300:]
-    if code == 2:  # tlnav's documented rule: a region must contain a cell centre (a clear refusal)
-        return ("rejected_tiny" if "contains no cell centre" in err else "exit2"), err.strip()[-300:]
+    if code == 2:  # tlnav's rules: a region must contain a cell centre, and one outside the walls
+        rule = "contains no cell centre" in err or "lies entirely inside walls" in err
+        return ("rejected_by_rule" if rule else "exit2"), err.strip()[-300:]
     if code == 0:
         problems = recheck_exit0(task, json.loads((folder / "r.json").read_text()))
         if not problems and permissive(task) is False:  # the oracles cross-checked on tlnav's successes
@@ -788,6 +822,30 @@ def campaign(n: int, seed: int, out: Path | None = None, mode: str = "worker", m
     return records
 
 
+def rerun(folder: Path, mode: str = "worker") -> list[dict]:
+    """Every saved case under ``folder`` (``<class>_<case>_<map kind>_<template>/``) planned and judged again."""
+    records = []
+    worker = Worker() if mode == "worker" else None
+    try:
+        for case in sorted(p for p in Path(folder).iterdir() if (p / "scen.toml").is_file()):
+            task = task_from_folder(case)
+            import re
+
+            m = re.match(r"^(.*)_(\d+)_([a-z]+)_(.*)$", case.name)
+            before, mk, tp = (m.group(1), m.group(3), m.group(4)) if m else ("?", "?", "?")
+            with tempfile.TemporaryDirectory() as tmp:
+                shutil.copy(case / "scen.toml", tmp)
+                shutil.copy(case / task["doc"]["map"]["grid"], tmp)
+                code, err, secs = run_tlnav(Path(tmp), mode, worker=worker)
+                cls, why = classify(task, code, err, Path(tmp))
+            records.append({"case": case.name, "class": cls, "before": before, "map_kind": mk, "template": tp,
+                            "spec": task["spec"], "exit": code, "seconds": round(secs, 2), "why": why})
+    finally:
+        if worker is not None:
+            worker.close()
+    return records
+
+
 def summary(records) -> str:
     cls = [c for c in CLASSES if any(r["class"] == c for r in records)] + \
         sorted({r["class"] for r in records} - set(CLASSES))
@@ -816,7 +874,17 @@ def main(argv=None) -> int:
     ap.add_argument("--verbose", action="store_true")
     ap.add_argument("--keep", default="", help="comma-separated classes also written to --out (e.g. refused_unclear)")
     ap.add_argument("--json", type=Path, default=None, help="write every record here")
+    ap.add_argument("--rerun", type=Path, default=None,
+                    help="plan and judge again every case saved under this folder by an earlier run (after a fix)")
     args = ap.parse_args(argv)
+    if args.rerun is not None:
+        records = rerun(args.rerun, args.mode)
+        moves = Counter((r["before"], r["class"]) for r in records)
+        print(f"{len(records)} saved cases planned again (class before -> now):")
+        for (b, a), k in sorted(moves.items()):
+            print(f"  {b:22s} -> {a:22s} {k:5d}")
+        still = [r for r in records if r["class"] in FAILURES + ("oracle_error",)]
+        return 1 if still else 0
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
