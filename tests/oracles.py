@@ -86,3 +86,25 @@ def spot_holds(spec: str, word, atoms) -> bool:
     """Whether the Spot word of ``word`` satisfies ``spec`` (Spot's own translation and product)."""
     pytest.importorskip("spot")
     return spot.translate(spot.formula(spec)).intersects(spot_word(word, atoms).as_automaton())
+
+
+def fuzz_campaign():
+    """``benchmarks/fuzz_campaign.py`` as a module (needs Spot): issue 28's task generator and its oracles.
+
+    ``grid_product_oracle(task)`` ("sure" / "tight": satisfiable, "unsat", "unclear": a transition
+    system built from the map and the boxes, Spot's automaton and Spot's emptiness check of the
+    product), ``recheck_exit0(task, json)`` (dense ZOH arcs, Spot on their word, brute-force
+    clearance), ``make_task``, ``campaign``; see the module's docstring.
+    """
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("spot")
+    if "fuzz_campaign" not in sys.modules:
+        path = Path(__file__).resolve().parent.parent / "benchmarks" / "fuzz_campaign.py"
+        spec = importlib.util.spec_from_file_location("fuzz_campaign", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules["fuzz_campaign"] = module
+    return sys.modules["fuzz_campaign"]

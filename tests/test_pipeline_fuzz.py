@@ -16,19 +16,15 @@ input the generator made valid refused as bad, and no false refusal.
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-spot = pytest.importorskip("spot")
+from oracles import fuzz_campaign
 
-_PATH = Path(__file__).resolve().parent.parent / "benchmarks" / "fuzz_campaign.py"
-_spec = importlib.util.spec_from_file_location("fuzz_campaign", _PATH)
-fc = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fc)
+spot = pytest.importorskip("spot")
+fc = fuzz_campaign()
 
 SEED, N = 2028, 28
 
