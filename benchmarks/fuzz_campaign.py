@@ -854,12 +854,13 @@ def summary(records) -> str:
         tab = defaultdict(Counter)
         for r in records:
             tab[r[key]][r["class"]] += 1
-        head = f"{key:12s} " + " ".join(f"{c:>10.10s}" for c in cls) + "      n"
+        head = f"{key:12s} " + " ".join(f"{c:>{max(len(c), 4)}s}" for c in cls) + "      n"
         lines += [head, "-" * len(head)]
         for k in sorted(tab):
-            lines.append(f"{k:12s} " + " ".join(f"{tab[k][c]:10d}" for c in cls) + f" {sum(tab[k].values()):6d}")
+            lines.append(f"{k:12s} " + " ".join(f"{tab[k][c]:{max(len(c), 4)}d}" for c in cls)
+                         + f" {sum(tab[k].values()):6d}")
         tot = Counter(r["class"] for r in records)
-        lines += [f"{'total':12s} " + " ".join(f"{tot[c]:10d}" for c in cls) + f" {len(records):6d}", ""]
+        lines += [f"{'total':12s} " + " ".join(f"{tot[c]:{max(len(c), 4)}d}" for c in cls) + f" {len(records):6d}", ""]
     return "\n".join(lines)
 
 
@@ -872,7 +873,8 @@ def main(argv=None) -> int:
                     help="worker (default): one child process (60 s per task, 4 GB) that imports tlnav once; "
                          "subprocess: python -m tlnav_lib per task; inprocess: no time or memory limit")
     ap.add_argument("--verbose", action="store_true")
-    ap.add_argument("--keep", default="", help="comma-separated classes also written to --out (e.g. refused_unclear)")
+    ap.add_argument("--keep", default="refused_false_tight",
+                    help="comma-separated classes also written to --out (default refused_false_tight)")
     ap.add_argument("--json", type=Path, default=None, help="write every record here")
     ap.add_argument("--rerun", type=Path, default=None,
                     help="plan and judge again every case saved under this folder by an earlier run (after a fix)")
