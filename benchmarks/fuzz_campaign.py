@@ -26,7 +26,7 @@ task's own files; Spot decides every LTL question):
   word is computed exactly (closed boxes, interval clipping) and kept only where it is robust (the
   same word for the segment shifted ``EPS`` cells either side), and only cells whose centre has
   clearance >= ``rho_min + margin`` (``margin`` = the cell's diagonal: *sure*, or half of it
-  plus a tenth of a cell: *tight*). A non-empty product proves the task satisfiable (the polyline,
+  plus a tenth of a cell: *tight*; half a cell, so that the polyline itself keeps ``rho_min``: *edge*). A non-empty product proves the task satisfiable (the polyline,
   flown exactly and stopping at its corners, is such a motion); the margin is room for the tracker.
   *Permissive* (``X``-free specs only): every cell any point of which is ``rho_min`` clear, every
   letter met anywhere in the closed cell, moves between 8-neighbours; an empty product proves
@@ -38,7 +38,9 @@ task's own files; Spot decides every LTL question):
 
 Outcome classes: ``ok`` (exit 0, re-check passed), ``wrong0`` (exit 0, re-check failed),
 ``refused_false`` (exit 1, conservative proof with the full diagonal), ``refused_false_tight``
-(exit 1, a proof with the tight margin only: satisfiable too, with less room for the tracker), ``refused_true`` (exit 1, permissive proof of unsatisfiability),
+(exit 1, a proof with the tight margin only: satisfiable too, with less room for the tracker),
+``refused_false_edge`` (exit 1, a proof whose centre polyline keeps exactly ``rho_min``: satisfiable,
+with no room for the tracker), ``refused_true`` (exit 1, permissive proof of unsatisfiability),
 ``refused_unclear``, ``rejected_by_rule`` (exit 2: "region … contains no cell centre" or "lies
 entirely inside walls", tlnav's rules for regions; the generator avoids the second), ``exit2``, ``exit3``, ``traceback`` (another exit status, or "Traceback" on
 stderr), ``timeout`` (60 s or the memory limit). Failures (written to ``--out``, one folder per
@@ -90,7 +92,7 @@ DENSE = 100
 #: Robustness shift of a segment (in cells) for the conservative oracle.
 EPS = 0.05
 FAILURES = ("wrong0", "oracle_disagrees", "refused_false", "exit3", "traceback", "timeout", "exit2")
-CLASSES = ("ok", "wrong0", "oracle_disagrees", "refused_false", "refused_false_tight", "refused_true", "refused_unclear",
+CLASSES = ("ok", "wrong0", "oracle_disagrees", "refused_false", "refused_false_tight", "refused_false_edge", "refused_true", "refused_unclear",
            "rejected_by_rule", "exit2", "exit3", "traceback", "timeout")
 
 
@@ -325,7 +327,7 @@ def conservative(task, margin: str) -> bool:
     occ, s, rho, spec = task["occ"], task["s"], task["rho_min"], task["spec"]
     atoms = sorted(str(a) for a in spot.atomic_prop_collect(spot.formula(spec)))
     lab = Labeller(task["regions"], atoms, occ, s, rho)
-    need = rho + (s * math.sqrt(2) if margin == "sure" else s * math.sqrt(2) / 2 + 0.1 * s)
+    need = rho + {"sure": s * math.sqrt(2), "tight": s * math.sqrt(2) / 2 + 0.1 * s, "edge": s / 2}[margin]
     nx, ny = occ.shape
     c = centres(occ.shape, s).reshape(nx, ny, 2)
     clear = (clearance(occ, s, c.reshape(-1, 2)).reshape(nx, ny) >= need) & ~occ
@@ -447,12 +449,15 @@ def permissive(task) -> bool | None:
 
 
 def grid_product_oracle(task) -> str:
-    """``sure`` / ``tight`` (satisfiable: a polyline with the cell's diagonal / half of it plus a tenth
-    of a cell of clearance beyond ``rho_min``), ``unsat`` (surely not), ``unclear``."""
+    """``sure`` / ``tight`` / ``edge`` (satisfiable: a polyline through cell centres whose every cell has
+    the cell's diagonal / half of it plus a tenth of a cell / nothing of clearance beyond ``rho_min``),
+    ``unsat`` (surely not), ``unclear``."""
     if conservative(task, "sure"):
         return "sure"
     if conservative(task, "tight"):
         return "tight"
+    if conservative(task, "edge"):
+        return "edge"
     if permissive(task) is False:
         return "unsat"
     return "unclear"
@@ -777,9 +782,9 @@ def classify(task, code, err: str, folder: Path) -> tuple[str, str]:
         return ("wrong0", "; ".join(problems)) if problems else ("ok", "")
     verdict = grid_product_oracle(task)
     reason = err.strip().splitlines()[-1][:200] if err.strip() else ""
-    if verdict in ("sure", "tight") and permissive(task) is False:  # a proof each way: one oracle is wrong
+    if verdict in ("sure", "tight", "edge") and permissive(task) is False:  # a proof each way: one oracle is wrong
         return "oracle_disagrees", f"conservative {verdict} but the permissive grid product is empty; {reason}"
-    return {"sure": "refused_false", "tight": "refused_false_tight", "unsat": "refused_true",
+    return {"sure": "refused_false", "tight": "refused_false_tight", "edge": "refused_false_edge", "unsat": "refused_true",
             "unclear": "refused_unclear"}[verdict], reason
 
 
@@ -873,8 +878,8 @@ def main(argv=None) -> int:
                     help="worker (default): one child process (60 s per task, 4 GB) that imports tlnav once; "
                          "subprocess: python -m tlnav_lib per task; inprocess: no time or memory limit")
     ap.add_argument("--verbose", action="store_true")
-    ap.add_argument("--keep", default="refused_false_tight",
-                    help="comma-separated classes also written to --out (default refused_false_tight)")
+    ap.add_argument("--keep", default="refused_false_tight,refused_false_edge",
+                    help="comma-separated classes also written to --out (default: the other false refusals)")
     ap.add_argument("--json", type=Path, default=None, help="write every record here")
     ap.add_argument("--rerun", type=Path, default=None,
                     help="plan and judge again every case saved under this folder by an earlier run (after a fix)")
