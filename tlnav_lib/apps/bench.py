@@ -36,23 +36,28 @@ import tomllib  # noqa: F401 - kept importable here (tests read task files with 
 from .bench_jobs import (
     ARC_SAMPLES,
     LEGACY_COLUMNS,
+    MAX_ROWS,
     MILP_PLANNERS,
     PLANNERS,
     RESULT_COLUMNS,
     Job,
+    check_row_count,
     exact_clearance,
     make_jobs,
     rrt_settings,
     run_job,
 )
-from .bench_plots import SUMMARY_COLUMNS, plot_bench, results_frame, summarize, write_summary
+from .bench_plots import SUMMARY_COLUMNS, plot_bench, results_frame, setting_key, summarize, write_summary
 from .bench_tasks import (
     BENCH_RHO_MIN,
+    EXTRAS,
     SPEC_KINDS,
     BenchError,
+    MissingDependencyError,
     Task,
     generate_tasks,
     read_scen,
+    require_extra,
     scen_tasks,
     task_from_scenario_file,
     task_scenario_doc,
@@ -60,7 +65,7 @@ from .bench_tasks import (
     write_task_files,
 )
 from .runner import RunReport, _csv_value, done_keys, open_client, read_results, run_jobs  # noqa: F401 - _csv_value: tests
-from .sweep import parse_grid, plot_sweep, sweep_jobs
+from .sweep import grid_extent, parse_grid, plot_sweep, sweep_jobs
 
 __all__ = [
     "PLANNERS", "SPEC_KINDS", "BENCH_RHO_MIN", "RESULT_COLUMNS", "SUMMARY_COLUMNS", "Task", "Job", "BenchError",
@@ -68,4 +73,5 @@ __all__ = [
     "make_jobs", "sweep_jobs", "parse_grid", "run_job", "exact_clearance", "open_client", "run_jobs",
     "done_keys", "read_results", "results_frame", "task_from_scenario_file", "summarize", "write_summary",
     "plot_bench", "plot_sweep", "RunReport", "MILP_PLANNERS", "rrt_settings", "LEGACY_COLUMNS", "ARC_SAMPLES",
+    "MAX_ROWS", "check_row_count", "grid_extent", "setting_key", "EXTRAS", "MissingDependencyError", "require_extra",
 ]

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, TlnavError
 from ..logic.stl import safety_robustness
-from .bench_tasks import BenchError, Task, task_scenario_doc
+from .bench_tasks import BenchError, Task, require_extra, task_scenario_doc
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -28,8 +28,8 @@ if TYPE_CHECKING:
     from ..world.maps import GridMap
     from ..world.scenario import Scenario
 
-__all__ = ["PLANNERS", "MILP_PLANNERS", "RESULT_COLUMNS", "LEGACY_COLUMNS", "ARC_SAMPLES", "Job", "make_jobs",
-           "exact_clearance", "rrt_settings", "run_job"]
+__all__ = ["PLANNERS", "MILP_PLANNERS", "RESULT_COLUMNS", "LEGACY_COLUMNS", "ARC_SAMPLES", "MAX_ROWS", "Job",
+           "make_jobs", "check_row_count", "exact_clearance", "rrt_settings", "run_job"]
 
 #: Planners a benchmark row can run. ``astar`` is A* alone (no tracking), for ``.scen`` problems;
 #: ``stl-milp`` is the monolithic STL MILP (:mod:`tlnav_lib.tracking.stl_milp`), for small tasks only: its
@@ -47,6 +47,11 @@ RESULT_COLUMNS = (
 )
 #: Old names of result columns, read as the new ones (``results.csv`` files written before the rename).
 LEGACY_COLUMNS = {"inflate": "inflate_radius"}
+
+#: Most rows one ``tlnav bench`` or ``tlnav sweep`` run may have (``--max-rows``; a larger grid is
+#: refused with its size before any work): every row is a plan of seconds, and every pending row a
+#: Dask future. The committed runs have at most 800 rows; split a larger run, it resumes anyway.
+MAX_ROWS = 10_000
 
 #: Samples per ZOH arc (per MILP step) in :func:`exact_clearance`.
 ARC_SAMPLES = 8
@@ -89,6 +94,31 @@ class Job:
         return (self.task.task_id, self.planner, self.setting_id)
 
 
+def check_row_count(rows: int, max_rows: int | None = MAX_ROWS, what: str = "the run") -> None:
+    """Refuse a run of more than ``max_rows`` rows (None: no limit), naming its size.
+
+    Parameters
+    ----------
+    rows : int
+        Rows the run would have.
+    max_rows : int, optional
+        The limit (default :data:`MAX_ROWS`).
+    what : str
+        What the rows are, for the message (``"the sweep: 1001 x 1001 values x 1 planner"``).
+
+    Examples
+    --------
+    >>> check_row_count(10, 100)
+    >>> check_row_count(1000, 100)
+    Traceback (most recent call last):
+    ...
+    tlnav_lib.apps.bench_tasks.BenchError: the run would have 1,000 rows, more than the limit of 100 ...
+    """
+    if max_rows is not None and rows > max_rows:
+        raise BenchError(f"{what} would have {rows:,} rows, more than the limit of {max_rows:,} rows "
+                         "(--max-rows): make it smaller, or split it into runs")
+
+
 def make_jobs(tasks: Iterable[Task], planners: Sequence[str], time_limit_s: float | None = None,
               milp_time_limit_s: float | None = None) -> list[Job]:
     """Every (task, planner) job; patrol tasks get the ``ltl`` planner only (their MILP is not flown).
@@ -115,12 +145,17 @@ def make_jobs(tasks: Iterable[Task], planners: Sequence[str], time_limit_s: floa
 
 
 def _check_planners(planners: Sequence[str]) -> tuple:
+    """The planner names, checked: known, and their optional dependency installed (RRT*: ompl)."""
     planners = tuple(p.strip() for p in planners if p.strip())
     if not planners:
         raise BenchError(f"no planner given; use some of {', '.join(PLANNERS)}")
     for p in planners:
         if p not in PLANNERS:
             raise BenchError(f"unknown planner {p!r}; use some of {', '.join(PLANNERS)}")
+    if "rrtstar-milp" in planners:
+        others = ",".join(p for p in planners if p != "rrtstar-milp")
+        require_extra("baselines", "the planner rrtstar-milp (RRT*)",
+                      f"run without it: --planners {others}" if others else None)
     return planners
 
 

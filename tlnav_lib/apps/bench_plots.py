@@ -17,12 +17,14 @@ from .runner import read_results
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["SUMMARY_COLUMNS", "results_frame", "summarize", "write_summary", "plot_bench"]
+__all__ = ["SUMMARY_COLUMNS", "setting_key", "results_frame", "summarize", "write_summary", "plot_bench"]
 
-#: Columns of ``summary.csv``.
+#: Columns of ``summary.csv``. ``rho_achieved_min_m`` and ``rho_achieved_median_m`` are the least
+#: and the median clearance the successful rows achieved (their ``rho_exact``), not the setting
+#: ``rho_min`` of ``results.csv``.
 SUMMARY_COLUMNS = ("map", "planner", "setting", "tasks", "successes", "success_rate", "time_median_s",
-                   "time_q25_s", "time_q75_s", "time_iqr_s", "rho_min_m", "rho_median_m", "J_median",
-                   "errors")
+                   "time_q25_s", "time_q75_s", "time_iqr_s", "rho_achieved_min_m", "rho_achieved_median_m",
+                   "J_median", "errors")
 
 
 # ---------------------------------------------------------------------------------- summary
@@ -52,11 +54,27 @@ def results_frame(rows: Any) -> pd.DataFrame:
     return df
 
 
+def setting_key(setting: str) -> tuple:
+    """Sort key of a ``setting`` string (``"rho_min=0.5,q1=7"``) by its names and numeric values.
+
+    Examples
+    --------
+    >>> sorted(["q1=20", "q1=7", "q1=1"], key=setting_key)
+    ['q1=1', 'q1=7', 'q1=20']
+    """
+    try:
+        return (0, tuple((k, float(v)) for k, v in (part.split("=", 1) for part in str(setting).split(",") if part)), "")
+    except ValueError:  # not NAME=NUMBER pairs: after those, as text
+        return (1, (), str(setting))
+
+
 def summarize(rows: Any, by: Sequence[str] = ("map", "planner", "setting")) -> pd.DataFrame:
     """Summary table (pandas DataFrame with :data:`SUMMARY_COLUMNS`) of result rows.
 
     Per group: tasks, successes, success rate, median and quartiles of ``total_s`` (successes),
-    min and median of ``rho_exact`` (successes), median J, and the error types with their counts.
+    min and median of ``rho_exact`` (successes: ``rho_achieved_min_m``, ``rho_achieved_median_m``),
+    median J, and the error types with their counts. Groups are in order of their keys, a
+    setting's values as numbers (``q1=7`` before ``q1=20``, :func:`setting_key`).
 
     Parameters
     ----------
@@ -69,7 +87,10 @@ def summarize(rows: Any, by: Sequence[str] = ("map", "planner", "setting")) -> p
 
     df = results_frame(rows)
     out = []
-    for key, g in df.groupby(list(by), sort=True, dropna=False):
+    groups = sorted(df.groupby(list(by), sort=False, dropna=False),
+                    key=lambda kg: tuple(setting_key(v) if c == "setting" else (0, (), str(v))
+                                         for c, v in zip(by, kg[0] if isinstance(kg[0], tuple) else (kg[0],))))
+    for key, g in groups:
         key = key if isinstance(key, tuple) else (key,)
         ok = g[g["success"]]
         t = ok["total_s"].dropna()
@@ -78,8 +99,8 @@ def summarize(rows: Any, by: Sequence[str] = ("map", "planner", "setting")) -> p
         rec = dict(zip(by, key))
         rec.update(tasks=len(g), successes=len(ok), success_rate=len(ok) / len(g) if len(g) else math.nan,
                    time_median_s=q50, time_q25_s=q25, time_q75_s=q75, time_iqr_s=q75 - q25,
-                   rho_min_m=ok["rho_exact"].min() if len(ok) else math.nan,
-                   rho_median_m=ok["rho_exact"].median() if len(ok) else math.nan,
+                   rho_achieved_min_m=ok["rho_exact"].min() if len(ok) else math.nan,
+                   rho_achieved_median_m=ok["rho_exact"].median() if len(ok) else math.nan,
                    J_median=ok["J"].median() if len(ok) else math.nan,
                    errors="; ".join(f"{k}: {v}" for k, v in errs.items()))
         out.append(rec)

@@ -4,12 +4,19 @@
 single-goal problems of a ``.scen`` file; :func:`task_from_scenario_file` makes the one task of
 ``tlnav sweep`` from a scenario file; :func:`write_task_files` saves each task as a scenario TOML
 ``tlnav plan`` re-runs alone. Re-exported by :mod:`tlnav_lib.apps.bench`.
+
+:func:`require_extra` is the one check of an optional dependency (an extra of ``pyproject.toml``:
+``ompl`` for RRT*, Dask for the runner, ipywidgets for the playground): a
+:class:`MissingDependencyError` naming the extra to install, before any work starts.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import math
 import os
 import re
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +26,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["SPEC_KINDS", "BENCH_RHO_MIN", "BenchError", "Task", "generate_tasks", "read_scen", "scen_tasks", "task_scenario_doc",
+__all__ = ["SPEC_KINDS", "BENCH_RHO_MIN", "BenchError", "EXTRAS", "MissingDependencyError", "require_extra", "Task", "generate_tasks", "read_scen", "scen_tasks", "task_scenario_doc",
            "task_to_toml", "write_task_files", "task_from_scenario_file"]
 
 #: Spec kinds of generated tasks: any order ``F g1 & ... & F gk``, ordered ``F(g1 & F(g2 & ...))``,
@@ -35,6 +42,52 @@ BENCH_RHO_MIN = 0.5
 
 class BenchError(ConfigError):
     """A benchmark or sweep was asked for with bad arguments (the message names which)."""
+
+
+#: The extras of ``pyproject.toml`` that :func:`require_extra` checks, and the modules each provides.
+EXTRAS = {"baselines": ("ompl",), "bench": ("dask", "distributed"), "notebooks": ("ipywidgets", "ipympl")}
+
+
+class MissingDependencyError(ConfigError):
+    """An optional dependency is not installed; the message names the extra that installs it."""
+
+
+def _importable(module: str) -> bool:
+    """Whether ``module`` can be imported, without importing it (None in ``sys.modules``: not)."""
+    if module in sys.modules:
+        return sys.modules[module] is not None
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def require_extra(extra: str, needed_for: str, otherwise: str | None = None) -> None:
+    """Raise :class:`MissingDependencyError` unless every module of the extra ``extra`` is importable.
+
+    The check finds the modules without importing them, so it is cheap enough to run before any
+    work (the command line exits 2 with the message).
+
+    Parameters
+    ----------
+    extra : str
+        A key of :data:`EXTRAS` (``"baselines"``, ``"bench"``, ``"notebooks"``).
+    needed_for : str
+        What needs it, for the message (``"tlnav reproduce (the RRT* baseline)"``).
+    otherwise : str, optional
+        What works without it, appended to the message (``"run without it: --planners ltl"``).
+
+    Examples
+    --------
+    >>> sorted(EXTRAS)
+    ['baselines', 'bench', 'notebooks']
+    """
+    missing = [m for m in EXTRAS[extra] if not _importable(m)]
+    if missing:
+        raise MissingDependencyError(
+            f"{needed_for} needs the optional dependency {', '.join(missing)}, which is not installed: "
+            f"pip install 'tlnav[{extra}]' (in a checkout: pip install -e '.[{extra}]')"
+            + (f"; or {otherwise}" if otherwise else ""))
 
 
 # ---------------------------------------------------------------------------------- tasks
@@ -167,10 +220,14 @@ def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 
         raise BenchError(f"unknown spec kind {kind!r}; use one of {', '.join(SPEC_KINDS)}")
     if int(n) < 0 or int(goals) < 1:
         raise BenchError(f"need tasks >= 0 and goals >= 1, got tasks={n}, goals={goals}")
-    if region_size <= 0 or min_spacing < 0 or inflate_radius < 0 or rho_min < 0:
-        raise BenchError("region size must be positive; spacing, inflation and rho_min must not be negative")
+    sizes = (region_size, min_spacing, inflate_radius, rho_min)
+    if not all(math.isfinite(v) for v in sizes) or region_size <= 0 or min(sizes) < 0:
+        raise BenchError("region size must be positive; spacing, inflation and rho_min must not be negative "
+                         f"(all finite), got {region_size:g}, {min_spacing:g}, {inflate_radius:g}, {rho_min:g}")
     path = Path(map_path).resolve()
     gm = load_movingai_map(path, cell_size)
+    if region_size > max(gm.nx, gm.ny) * cell_size:
+        raise BenchError(f"{path.name}: a {region_size:g} m goal box does not fit the {gm.nx} x {gm.ny} cell map")
     inf = gm.inflate(float(inflate_radius))
     free = ~inf.occupied
     labels, _ = ndimage.label(free)  # 4-connected, as the transition system

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -50,7 +51,7 @@ from ..errors import (
 )
 from ..logic.automata import translate
 from ..logic.ltl import parse_ltl
-from . import bench
+from . import bench, bench_jobs
 
 if TYPE_CHECKING:
     from ..pipeline import PipelineTimings
@@ -100,19 +101,26 @@ def _milp_settings(args):
     return MilpSettings(**kw) if kw else None
 
 
-def _load(path: str):
-    """A scenario file, or the name of a scenario shipped with the package (``simple``, ``complex``, …)."""
+def _scenario_file(path: str) -> Path:
+    """The file of a scenario argument: a path, or the name of a scenario shipped with the package
+    (``simple``, ``complex``, …; ``tlnav plan`` and ``tlnav sweep`` alike)."""
     from ..io.paths import data_path
-    from ..io.scenario_toml import load_scenario  # scipy (maps): not for --version or hoa
 
     p = Path(path)
     if not p.is_file():
         shipped = data_path("scenarios")
         if p.suffix == "" and len(p.parts) == 1 and (shipped / f"{path}.toml").is_file():
-            return load_scenario(shipped / f"{path}.toml")
+            return shipped / f"{path}.toml"
         names = ", ".join(sorted(q.stem for q in shipped.glob("*.toml")))
         raise FileNotFoundError(f"scenario file {path} does not exist (the shipped scenarios, by name: {names})")
-    return load_scenario(p)
+    return p
+
+
+def _load(path: str):
+    """A scenario file, or the name of a scenario shipped with the package (:func:`_scenario_file`)."""
+    from ..io.scenario_toml import load_scenario  # scipy (maps): not for --version or hoa
+
+    return load_scenario(_scenario_file(path))
 
 
 def _write(text: str, out: str | None) -> None:
@@ -130,6 +138,94 @@ def _json_safe(obj):
     if isinstance(obj, (list, tuple)):
         return [_json_safe(v) for v in obj]
     return obj
+
+
+# ---------------------------------------------------------------------------------- option values
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with its errors as one line (``tlnav bench: error: argument --workers: …``), exit 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _range_problem(v: float, low: float | None, high: float | None, low_open: bool = False,
+                   high_open: bool = False, unit: str = "", integer: bool = False) -> str | None:
+    """Why ``v`` is outside the interval (None: inside); NaN and infinities never are."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return "must be a finite number"
+    if (low is not None and (v <= low if low_open else v < low)) or (
+            high is not None and (v >= high if high_open else v > high)):
+        if high is None:
+            return f"must be {'an integer' if integer else 'a number'} {'>' if low_open else '>='} {low:g}{unit}"
+        lo = "-inf" if low is None else f"{low:g}"
+        return f"must lie in {'(' if low_open else '['}{lo}, {high:g}{')' if high_open else ']'}{unit}"
+    return None
+
+
+def _number(kind: type = float, low: float | None = None, high: float | None = None, low_open: bool = False,
+            high_open: bool = False, unit: str = ""):
+    """An argparse ``type``: a finite ``kind`` (int or float) in the interval, else exit 2 naming the
+    option and the value. Every numeric option of every subcommand is read by one of these."""
+
+    def convert(text: str):
+        try:
+            v = int(text) if kind is int else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
+                                             f"got {text!r}") from None
+        problem = _range_problem(v, low, high, low_open, high_open, unit, integer=kind is int)
+        if problem:
+            raise argparse.ArgumentTypeError(f"{problem}, got {text!r}")
+        return v
+
+    convert.__name__ = kind.__name__
+    return convert
+
+
+def _setting(name: str):
+    """An argparse ``type`` for a [controller] setting: its range is the scenario's own
+    (:data:`~tlnav_lib.world.scenario.CONTROLLER_RANGES`, imported when an option is given)."""
+
+    def convert(text: str) -> float:
+        from ..world.scenario import CONTROLLER_RANGES  # scipy (maps): not at import
+
+        low, high, low_open, high_open, unit = CONTROLLER_RANGES[name]
+        return _number(float, low, high, low_open, high_open, unit.strip() and " " + unit.strip())(text)
+
+    convert.__name__ = "float"
+    return convert
+
+
+def _grid(name: str):
+    """An argparse ``type`` for a swept setting: the text of a grid (:func:`~tlnav_lib.apps.sweep.parse_grid`:
+    START:STOP:STEP or a list, finite values) whose least and largest values lie in the setting's
+    range (:func:`_setting`). Its values are made only after the whole grid's size is checked."""
+
+    def convert(text: str) -> str:
+        try:
+            _, low, high = bench.grid_extent(text, name)
+        except bench.BenchError as e:
+            raise argparse.ArgumentTypeError(str(e).split(": ", 1)[1]) from None
+        check = _setting(name)
+        for v in (low, high):
+            try:
+                check(repr(v))
+            except argparse.ArgumentTypeError as e:
+                got = f"{v:g}" if text.strip() == f"{v:g}" else f"{v:g} (in {text.strip()!r})"
+                raise argparse.ArgumentTypeError(f"{str(e).rsplit(', got', 1)[0]}, got {got}") from None
+        return text
+
+    convert.__name__ = "grid"
+    return convert
+
+
+def _scheduler_address(text: str) -> str:
+    """An argparse ``type``: a Dask scheduler address, ``[PROTOCOL://]HOST:PORT``."""
+    m = re.fullmatch(r"(?:(tcp|tls|ws|wss|ucx)://)?(\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):(\d{1,5})", text.strip())
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a Dask scheduler address [tcp://]HOST:PORT (PORT 1-65535), "
+                                         f"got {text!r}")
+    return text.strip()
 
 
 # ---------------------------------------------------------------------------------- plan
@@ -198,8 +294,7 @@ def _cmd_plan(args) -> int:
         result = res.to_json()
         result["ltl_timings"] = _ltl_timings(res.plan)
         result["timings"] = _timings(parts | _stage_parts(res.timings), t_start)
-    _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
-    _summary(result, args.out)
+    _emit(result, args.out)
     return EXIT_OK
 
 
@@ -222,6 +317,15 @@ def _timings(parts: dict, t_start: float) -> dict:
     named["other_s"] = max(0.0, time.perf_counter() - t_start - sum(named.values()))
     named["total_s"] = sum(named.values())
     return named
+
+
+def _emit(result: dict, out: str | None) -> None:
+    """Write a plan's JSON (to ``out`` or stdout), its warnings on stderr (one line each, also when
+    the JSON went to stdout, where no one reads them), and the summary line (:func:`_summary`)."""
+    _write(json.dumps(_json_safe(result), indent=1) + "\n", out)
+    for warning in result.get("warnings") or []:
+        print(f"tlnav plan: warning: {' '.join(str(warning).split())}", file=sys.stderr)
+    _summary(result, out)
 
 
 def _summary(result: dict, out: str | None) -> None:
@@ -321,8 +425,7 @@ def _plan_stl_milp(args, scenario) -> int:
         result["verdict"] = verdict.to_json()
         satisfied = satisfied and bool(verdict.satisfied)
     result["spec_satisfied"] = satisfied
-    _write(json.dumps(_json_safe(result), indent=1) + "\n", args.out)
-    _summary(result, args.out)
+    _emit(result, args.out)
     if not satisfied:
         raise SpecViolationError(f"internal error (please report): the STL MILP's trajectory fails its independent "
                                  f"check (robustness of the samples {res.robustness_check:.4g} m)")
@@ -337,21 +440,21 @@ def _add_plan(sub) -> None:
     p.add_argument("--spec", default=None, help="LTL spec instead of the scenario's")
     p.add_argument("--out", default=None, help="JSON output file (default: stdout)")
     for name, what in _CONTROLLER_OPTIONS:
-        p.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+        p.add_argument("--" + name.replace("_", "-"), dest=name, type=_setting(name), default=None,
                        help=f"override the scenario's {name} ({what})")
-    p.add_argument("--inflate-radius", "--inflate", dest="inflate_radius", type=float, default=None,
+    p.add_argument("--inflate-radius", "--inflate", dest="inflate_radius", type=_number(float, 0.0), default=None,
                    help="override the scenario's inflate_radius ([map] inflate): walls grown for the symbolic "
                         "planner (m)")
-    p.add_argument("--goal-margin", dest="goal_margin", type=float, default=None,
+    p.add_argument("--goal-margin", dest="goal_margin", type=_number(float, 0.0), default=None,
                    help="how deep (m) every goal visit must be entered (default 0.5; less where the region is "
                         "smaller, relaxed to the solver tolerance when infeasible)")
-    p.add_argument("--time-limit", dest="time_limit", type=float, default=None,
+    p.add_argument("--time-limit", dest="time_limit", type=_number(float, 0.0, low_open=True), default=None,
                    help="HiGHS time limit per MILP solve, seconds (default 30; stl-milp: [stl_milp] time_limit_s, "
                         "else 60)")
     p.add_argument("--planner", choices=("two-stage", "stl-milp"), default="two-stage",
                    help="two-stage (default): LTL reference path, then the tracking MILP; stl-milp: the whole task "
                         "as one STL MILP (needed for a [world] scenario or an STL spec)")
-    p.add_argument("--horizon", type=int, default=None,
+    p.add_argument("--horizon", type=_number(int, 1), default=None,
                    help="stl-milp: steps (default [stl_milp] horizon, else the STL spec's own horizon, else 40)")
     p.set_defaults(func=_cmd_plan)
 
@@ -372,7 +475,7 @@ def _add_smv(sub) -> None:
     p.add_argument("--spec", default=None, help="LTL spec instead of the scenario's")
     p.add_argument("--chunk", action="store_true",
                    help="model only the bounding box of the start and the spec's regions")
-    p.add_argument("--margin", type=int, default=1, help="cells around the chunk (default 1)")
+    p.add_argument("--margin", type=_number(int, 0), default=1, help="cells around the chunk (default 1)")
     p.add_argument("--out", default=None, help="output file (default: stdout)")
     p.set_defaults(func=_cmd_smv)
 
@@ -466,13 +569,16 @@ def _finish_run(args, report, kind: str) -> int:
     return EXIT_OK
 
 
-def _run_options(p) -> None:
-    p.add_argument("--out", default="bench", help="output folder: results.csv, summary.csv, tasks/, plots (default bench)")
-    p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: start a LocalCluster)")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
-    p.add_argument("--time-limit", dest="time_limit", type=float, default=None,
+def _run_options(p, out: str) -> None:
+    p.add_argument("--out", default=out, help=f"output folder: results.csv, summary.csv, tasks/, plots (default {out})")
+    p.add_argument("--scheduler", type=_scheduler_address, default=None,
+                   help="address of a running Dask scheduler, [tcp://]HOST:PORT (default: start a LocalCluster)")
+    p.add_argument("--workers", type=_number(int, 1), default=None, help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--max-rows", dest="max_rows", type=_number(int, 1), default=bench.MAX_ROWS,
+                   help=f"refuse a run of more rows than this, before any work (default {bench.MAX_ROWS:,})")
+    p.add_argument("--time-limit", dest="time_limit", type=_number(float, 0.0, low_open=True), default=None,
                    help="per-task limit, seconds (HiGHS limit per solve; a longer row is recorded 'timeout')")
-    p.add_argument("--milp-time-limit", dest="milp_time_limit", type=float, default=None,
+    p.add_argument("--milp-time-limit", dest="milp_time_limit", type=_number(float, 0.0, low_open=True), default=None,
                    help="HiGHS limit per MILP solve, seconds (default --time-limit); a solve reaching it "
                         "returns HiGHS's incumbent, with its gap in the row's mip_gap")
     p.add_argument("--no-plots", dest="no_plots", action="store_true", help="write no figures")
@@ -486,7 +592,13 @@ def _cmd_bench(args) -> int:
     for f in list(args.map or []) + ([args.scen] if args.scen else []):
         if not Path(f).is_file():
             raise bench.BenchError(f"file {f} does not exist")
-    planners = [p for p in args.planners.split(",")]
+    planners = bench_jobs._check_planners(args.planners.split(","))
+    scen_rows = 0 if not args.scen else len(bench.read_scen(args.scen))
+    scen_rows = scen_rows if args.limit is None else min(scen_rows, args.limit)
+    bench.check_row_count((args.tasks * len(args.map or []) + scen_rows) * len(planners), args.max_rows,
+                          f"the benchmark (({args.tasks:,} tasks x {len(args.map or [])} map(s)"
+                          + (f" + {scen_rows:,} .scen problems" if args.scen else "") + f") x {len(planners)} planner(s))")
+    bench.require_extra("bench", "tlnav bench (the runner on Dask)")
     tasks = []
     for m in args.map or []:
         tasks += bench.generate_tasks(m, args.tasks, goals=args.goals, seed=args.seed, kind=args.kind,
@@ -508,32 +620,39 @@ def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmark planners on many tasks of real maps (on Dask, resumable)")
     p.add_argument("--map", action="append", default=None, help="MovingAI .map file (repeat for several maps)")
     p.add_argument("--scen", default=None, help="MovingAI .scen file: its single-goal problems as tasks")
-    p.add_argument("--limit", type=int, default=None, help="only the first N problems of --scen")
-    p.add_argument("--tasks", type=int, default=50, help="generated tasks per map (default 50)")
-    p.add_argument("--goals", type=int, default=3, help="goal regions per task (default 3)")
+    p.add_argument("--limit", type=_number(int, 1), default=None, help="only the first N problems of --scen")
+    p.add_argument("--tasks", type=_number(int, 0), default=50, help="generated tasks per map (default 50)")
+    p.add_argument("--goals", type=_number(int, 1), default=3, help="goal regions per task (default 3)")
     p.add_argument("--kind", choices=bench.SPEC_KINDS, default="any",
                    help="spec: any order (default), ordered, or patrol (G F, LTL stage only)")
-    p.add_argument("--seed", type=int, default=0, help="task generator seed (default 0)")
-    p.add_argument("--region-size", dest="region_size", type=float, default=4.0, help="goal box side, m (default 4)")
-    p.add_argument("--min-spacing", dest="min_spacing", type=float, default=40.0,
+    p.add_argument("--seed", type=_number(int, 0), default=0, help="task generator seed (default 0)")
+    p.add_argument("--region-size", dest="region_size", type=_number(float, 0.0, low_open=True), default=4.0,
+                   help="goal box side, m (default 4)")
+    p.add_argument("--min-spacing", dest="min_spacing", type=_number(float, 0.0), default=40.0,
                    help="least distance between goal centres and from the start, m (default 40)")
     p.add_argument("--planners", default="ltl-milp,astar-milp,rrtstar-milp,ltl",
                    help=f"comma-separated, from {', '.join(bench.PLANNERS)} (default ltl-milp,astar-milp,rrtstar-milp,ltl)")
-    p.add_argument("--inflate-radius", "--inflate", dest="inflate_radius", type=float, default=None,
+    p.add_argument("--inflate-radius", "--inflate", dest="inflate_radius", type=_number(float, 0.0), default=None,
                    help="walls grown for the symbolic planner, m (default 1; 0 for --scen)")
-    p.add_argument("--rho-min", dest="rho_min", type=float, default=None, help=f"required clearance, m (default {bench.BENCH_RHO_MIN:g})")
-    _run_options(p)
+    p.add_argument("--rho-min", dest="rho_min", type=_setting("rho_min"), default=None,
+                   help=f"required clearance, m (default {bench.BENCH_RHO_MIN:g})")
+    _run_options(p, "bench")
     p.set_defaults(func=_cmd_bench)
 
 
 def _cmd_sweep(args) -> int:
-    if not Path(args.scenario).is_file():
-        raise bench.BenchError(f"scenario file {args.scenario} does not exist")
-    task = bench.task_from_scenario_file(args.scenario)
-    grid = {k: bench.parse_grid(getattr(args, k), k) for k in ("rho_min", "q1", "q2", "dt") if getattr(args, k)}
-    if not grid:
+    texts = {k: getattr(args, k) for k in ("rho_min", "q1", "q2", "dt") if getattr(args, k)}
+    if not texts:
         raise bench.BenchError("give at least one of --rho-min, --q1, --q2, --dt to sweep")
-    jobs = bench.sweep_jobs(task, grid, args.planners.split(","), args.time_limit, args.milp_time_limit)
+    planners = bench_jobs._check_planners(args.planners.split(","))
+    sizes = {k: bench.grid_extent(t, k)[0] for k, t in texts.items()}
+    bench.check_row_count(math.prod(sizes.values()) * len(planners), args.max_rows,
+                          "the sweep (" + " x ".join(f"{n:,} {k}" for k, n in sizes.items())
+                          + f" values x {len(planners)} planner{'s' if len(planners) > 1 else ''})")
+    bench.require_extra("bench", "tlnav sweep (the runner on Dask)")
+    task = bench.task_from_scenario_file(_scenario_file(args.scenario))
+    grid = {k: bench.parse_grid(t, k, max_values=None) for k, t in texts.items()}
+    jobs = bench.sweep_jobs(task, grid, planners, args.time_limit, args.milp_time_limit, max_rows=args.max_rows)
     bench.write_task_files([task], args.out)
     report = bench.run_jobs(jobs, args.out, scheduler=args.scheduler, workers=args.workers,
                             progress=_progress("sweep"), retry_failed=args.retry_failed)
@@ -542,13 +661,14 @@ def _cmd_sweep(args) -> int:
 
 def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="run the pipeline over a grid of settings (on Dask, resumable)")
-    p.add_argument("scenario", help="scenario TOML file on a MovingAI map")
+    p.add_argument("scenario", help="scenario TOML file with a [map] (a MovingAI map, an image or a text grid), "
+                                    "or a shipped scenario's name (simple, complex, ...)")
     for name, what in (("rho_min", "m"), ("q1", "weight of sum |u|_1"), ("q2", "weight of sum |y - ref|_1"),
                        ("dt", "s")):
-        p.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
+        p.add_argument("--" + name.replace("_", "-"), dest=name, type=_grid(name), default=None,
                        help=f"values of {name} ({what}): START:STOP:STEP or v1,v2,...")
     p.add_argument("--planners", default="ltl-milp", help="comma-separated planners (default ltl-milp)")
-    _run_options(p)
+    _run_options(p, "sweep")
     p.set_defaults(func=_cmd_sweep)
 
 
@@ -558,7 +678,7 @@ SUBCOMMANDS = [_add_plan, _add_smv, _add_hoa, _add_reproduce, _add_bench, _add_s
 
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser with every subcommand of :data:`SUBCOMMANDS`."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="tlnav", description="Temporal-logic guided safe navigation (LTL planning + STL-safe MILP tracking)."
     )
     parser.add_argument("--version", action="version", version=f"tlnav {__version__}")

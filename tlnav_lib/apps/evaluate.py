@@ -28,6 +28,7 @@ from ..io.paths import data_path
 from ..planning.baselines import BaselinePath, RRTStarSettings, path_length, plan_astar, resample_path, rrt_star
 from ..planning.transition_system import build_transition_system
 from ..tracking.labels import Goal
+from .bench_tasks import require_extra
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -169,8 +170,13 @@ def evaluate_planners(scenario: Scenario, key: str | None = None, *, ts: Transit
     Returns
     -------
     dict planner -> PlannerRun, in :data:`PLANNERS` order.
-    """
 
+    Raises
+    ------
+    MissingDependencyError
+        ``ompl`` (the extra ``baselines``, for RRT*) is not installed.
+    """
+    require_extra("baselines", "the RRT* row of Table 1")  # before any work, not after three planners
     key = key or scenario.name
     note = progress or (lambda _text: None)
     note(f"{key}: LTL")

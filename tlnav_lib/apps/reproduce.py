@@ -26,6 +26,7 @@ from ..io.paths import figures_path
 from ..io.scenario_toml import paper_scenario
 from ..planning.transition_system import build_transition_system
 from . import evaluate, plotting
+from .bench_tasks import require_extra
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -386,9 +387,15 @@ def run_all(out_dir: str | Path | None = None, progress: Callable[[str], None] |
     Returns
     -------
     ReproduceResult
+
+    Raises
+    ------
+    MissingDependencyError
+        ``ompl`` (the extra ``baselines``, for the RRT* baseline) is not installed; nothing is written.
     """
     from ..planning.nusmv import to_smv
 
+    require_extra("baselines", "tlnav reproduce (RRT*, a baseline of Table 1 and Figures 2-3)")  # before any work
     t_all = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else figures_path()
     out.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
 from .bench_jobs import LEGACY_COLUMNS, RESULT_COLUMNS, Job, _empty_row, run_job
-from .bench_tasks import BenchError
+from .bench_tasks import BenchError, require_extra
 
 __all__ = ["open_client", "read_results", "done_keys", "RunReport", "run_jobs"]
 
@@ -37,20 +37,20 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     workers : int, optional
         Worker processes of the new LocalCluster (default one per core).
     """
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise BenchError("the benchmark runner needs Dask: pip install dask distributed "
-                         "(or the project's extra: pip install -e '.[bench]')") from None
+    require_extra("bench", "the benchmark runner (tlnav bench, tlnav sweep)")
+    from distributed import Client, LocalCluster
 
     if scheduler:
-        client = Client(scheduler, timeout="30s")
+        try:
+            client = Client(scheduler, timeout="30s")
+        except (ValueError, TypeError, OSError) as e:  # a malformed address, nothing listening there, a timeout
+            raise BenchError(f"cannot connect to the Dask scheduler {scheduler!r}: {' '.join(str(e).split())}") from None
         try:
             yield client
         finally:
             client.close()
         return
-    n = int(workers) if workers else (os.cpu_count() or 1)
+    n = int(workers) if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise BenchError(f"--workers must be at least 1, got {workers}")
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
