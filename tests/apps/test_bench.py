@@ -174,7 +174,7 @@ def test_summary_numbers():
     s = bench.summarize(rows).iloc[0]
     assert (s.tasks, s.successes, s.success_rate) == (5, 4, 0.8)
     assert s.time_median_s == np.median([1, 2, 3, 4]) and s.time_iqr_s == pytest.approx(3.25 - 1.75)
-    assert s.rho_min_m == 0.5 and s.rho_median_m == 2.0 and s.J_median == 15.0
+    assert s.rho_achieved_min_m == 0.5 and s.rho_achieved_median_m == 2.0 and s.J_median == 15.0
     assert s.errors == "InfeasibleError: 1"
 
 

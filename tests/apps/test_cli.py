@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
 from tlnav_lib import data_path
+from tlnav_lib.apps import bench
 from tlnav_lib.apps.cli import build_parser, main
 
 from oracles import brute_force_wall_distance
@@ -153,7 +157,7 @@ def test_no_solution_errors_share_a_parent_and_bad_arguments_are_value_errors():
 def test_bad_override_is_one_line_exit_2():
     r = run_cli("plan", SIMPLE, "--dt", "-1")
     assert r.returncode == 2
-    assert r.stderr.strip() == "tlnav plan: error: controller setting dt must be positive, got -1"
+    assert r.stderr.strip() == "tlnav plan: error: argument --dt: must lie in (0, 60] s, got '-1' (see tlnav plan --help)"
 
 
 # ---- tlnav plan --planner stl-milp (issue 11)
@@ -275,3 +279,151 @@ def test_plan_takes_a_shipped_scenario_by_name(tmp_path):
     bad = run_cli("plan", "no_such_scenario", "--stage", "ltl")
     assert bad.returncode == 2 and "no_such_scenario does not exist" in bad.stderr
     assert "simple" in bad.stderr.split("by name:")[1] and "complex_deadline" in bad.stderr
+
+
+# ---- hostile option values (issue 28: R17), optional dependencies (the wheel without ompl), conventions
+MAP_TEXT = "type octile\nheight 12\nwidth 16\nmap\n" + "................\n" * 12
+
+
+def _exit_code(argv) -> int:
+    """``main(argv)``'s exit status, also when argparse refuses the arguments (SystemExit)."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return int(e.code)
+
+
+@pytest.mark.parametrize("argv, option, value", [
+    (["bench", "--map", "m.map", "--region-size", "nan"], "--region-size", "nan"),
+    (["bench", "--map", "m.map", "--rho-min", "nan"], "--rho-min", "nan"),
+    (["bench", "--map", "m.map", "--rho-min", "1e400"], "--rho-min", "1e400"),  # inf
+    (["bench", "--map", "m.map", "--workers", "-2"], "--workers", "-2"),
+    (["bench", "--map", "m.map", "--workers", "0"], "--workers", "0"),
+    (["bench", "--map", "m.map", "--tasks", "-1"], "--tasks", "-1"),
+    (["bench", "--map", "m.map", "--seed", "-1"], "--seed", "-1"),
+    (["bench", "--map", "m.map", "--goals", "2.5"], "--goals", "2.5"),
+    (["bench", "--map", "m.map", "--time-limit", "inf"], "--time-limit", "inf"),
+    (["bench", "--map", "m.map", "--milp-time-limit", "0"], "--milp-time-limit", "0"),
+    (["bench", "--map", "m.map", "--scheduler", "not-an-address"], "--scheduler", "not-an-address"),
+    (["bench", "--map", "m.map", "--scheduler", "tcp://host:99999"], "--scheduler", "tcp://host:99999"),
+    (["sweep", "simple", "--q2", "0:inf:1"], "--q2", "0:inf:1"),
+    (["sweep", "simple", "--q1", "1:2:0"], "--q1", "1:2:0"),  # a zero step
+    (["sweep", "simple", "--q1", "1:2:-0.5"], "--q1", "1:2:-0.5"),
+    (["sweep", "simple", "--q1", "0:1:1e-320"], "--q1", "0:1:1e-320"),  # (STOP - START) / STEP overflows
+    (["sweep", "simple", "--q1", "1,nan"], "--q1", "1,nan"),
+    (["sweep", "simple", "--dt", "0"], "--dt", "0"),
+    (["sweep", "simple", "--rho-min=-0.5:1:0.5"], "--rho-min", "-0.5"),
+    (["sweep", "simple", "--q1", "1", "--max-rows", "0"], "--max-rows", "0"),
+    (["plan", "simple", "--dt", "nan"], "--dt", "nan"),
+    (["plan", "simple", "--u-max=-inf"], "--u-max", "-inf"),
+    (["plan", "simple", "--horizon", "0"], "--horizon", "0"),
+    (["plan", "simple", "--time-limit", "-1"], "--time-limit", "-1"),
+    (["plan", "simple", "--goal-margin", "nan"], "--goal-margin", "nan"),
+    (["smv", "simple", "--margin", "-1"], "--margin", "-1"),
+])
+def test_hostile_option_values_exit_2_naming_the_option_and_the_value(argv, option, value, capsys, tmp_path,
+                                                                       monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _exit_code(argv + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"argument {option}:" in err and value in err
+    assert list(tmp_path.iterdir()) == []  # refused before any work
+
+
+def test_a_grid_over_the_row_limit_is_refused_with_its_size_before_any_work(capsys, tmp_path):
+    out = tmp_path / "o"
+    t0 = time.perf_counter()
+    assert _exit_code(["sweep", "simple", "--rho-min", "0:999:0.001", "--out", str(out)]) == 2
+    assert "999,001 rows" in capsys.readouterr().err
+    assert _exit_code(["sweep", "simple", "--dt", "0.5:1:1e-12", "--q1", "1,7", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "1,000,000,000,002 rows" in err and "500,000,000,001 dt" in err and "--max-rows" in err
+    assert _exit_code(["sweep", "simple", "--q1", "0:99:1", "--q2", "0:200:1", "--out", str(out)]) == 2
+    assert "20,100 rows" in capsys.readouterr().err  # 100 x 201: each option alone is under the limit
+    m = tmp_path / "m.map"
+    m.write_text(MAP_TEXT)
+    assert _exit_code(["bench", "--map", str(m), "--tasks", "9" * 40, "--out", str(out)]) == 2
+    assert "rows, more than the limit of 10,000 rows" in capsys.readouterr().err
+    assert _exit_code(["bench", "--map", str(m), "--tasks", "3000", "--planners", "ltl,astar-milp,ltl-milp,astar",
+                       "--out", str(out)]) == 2
+    assert "12,000 rows" in capsys.readouterr().err
+    assert not out.exists() and time.perf_counter() - t0 < 20
+    # the library refuses the same before making a value
+    with pytest.raises(bench.BenchError, match="1,000,001 rows"):
+        bench.parse_grid("0:1000:0.001", "rho_min")
+    assert len(bench.parse_grid("0:1000:0.001", "rho_min", max_values=None)) == 1_000_001
+    with pytest.raises(bench.BenchError, match="finite"):
+        bench.parse_grid("0:inf:1", "q2")
+    assert bench.grid_extent("0.5:1:1e-12", "dt")[0] == 500_000_000_001
+
+
+def test_a_bad_scheduler_address_and_a_huge_goal_box_are_one_line_errors(tmp_path):
+    pytest.importorskip("distributed")
+    with pytest.raises(bench.BenchError, match="cannot connect to the Dask scheduler 'nowhere'"):
+        with bench.open_client("nowhere"):
+            pass
+    m = tmp_path / "m.map"
+    m.write_text(MAP_TEXT)
+    with pytest.raises(bench.BenchError, match="does not fit the 16 x 12 cell map"):
+        bench.generate_tasks(m, 1, region_size=1e300)
+    with pytest.raises(bench.BenchError, match="finite"):
+        bench.generate_tasks(m, 1, min_spacing=math.inf)
+
+
+@pytest.mark.parametrize("module, argv, extra", [
+    ("ompl", ["reproduce"], "baselines"),
+    ("ompl", ["bench", "--map", "M", "--planners", "ltl,rrtstar-milp"], "baselines"),
+    ("distributed", ["sweep", "simple", "--q1", "1,7"], "bench"),
+    ("distributed", ["bench", "--map", "M", "--planners", "ltl"], "bench"),
+])
+def test_a_missing_optional_dependency_exits_2_naming_the_extra(module, argv, extra, monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, module, None)  # as if not installed: import fails, find_spec finds nothing
+    m = tmp_path / "m.map"
+    m.write_text(MAP_TEXT)
+    argv = [str(m) if a == "M" else a for a in argv]
+    out = tmp_path / "out"
+    assert _exit_code(argv + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"needs {module}" in err and f"pip install 'tlnav[{extra}]'" in err
+    assert not out.exists()  # before any work
+    if "rrtstar-milp" in argv:
+        assert "--planners ltl" in err  # what works without it
+    with pytest.raises(bench.MissingDependencyError, match=f"tlnav\\[{extra}\\]"):
+        bench.require_extra(extra, "this")
+
+
+def test_cli_conventions(monkeypatch, capsys, tmp_path):
+    # tlnav plan without --out: the JSON on stdout, its warnings also on stderr
+    assert main(["plan", "simple", "--stage", "ltl"]) == 0
+    cap = capsys.readouterr()
+    warnings = json.loads(cap.out)["warnings"]
+    assert warnings and cap.err.splitlines() == [f"tlnav plan: warning: {' '.join(w.split())}" for w in warnings]
+    # tlnav sweep takes a shipped scenario by name, writes to sweep/ by default, and its help says so
+    seen = {}
+
+    def fake_run_jobs(jobs, out_dir, **kw):
+        seen.update(jobs=jobs, out=Path(out_dir))
+        raise bench.BenchError("stopped before Dask")
+
+    monkeypatch.setattr(bench, "run_jobs", fake_run_jobs)
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "simple", "--q1", "20,7,1", "--planners", "ltl"]) == 2
+    assert "stopped before Dask" in capsys.readouterr().err
+    assert seen["out"] == Path("sweep") and (tmp_path / "sweep" / "tasks").is_dir()
+    assert Path(seen["jobs"][0].task.scenario_file).resolve() == data_path("scenarios", "simple.toml").resolve()
+    assert [j.setting for j in seen["jobs"]] == [(("q1", 20.0),), (("q1", 7.0),), (("q1", 1.0),)]
+    sweep_help = next(a for a in build_parser()._actions if a.dest == "command").choices["sweep"].format_help()
+    sweep_help = " ".join(sweep_help.split())
+    assert "on a MovingAI map" not in sweep_help and "shipped scenario's name" in sweep_help
+    assert "(default sweep)" in sweep_help
+    # the summary: settings in numeric order; the achieved clearance named apart from the setting rho_min
+    rows = [dict.fromkeys(bench.RESULT_COLUMNS, "") | {"map": "m", "planner": "ltl", "task_id": "t", "success": "True",
+                                                       "setting": f"q1={q},q2=0.4", "rho_exact": "1.5", "rho_min": "0.5"}
+            for q in ("20", "7", "1", "100")]
+    summary = bench.summarize(rows)
+    assert list(summary["setting"]) == ["q1=1,q2=0.4", "q1=7,q2=0.4", "q1=20,q2=0.4", "q1=100,q2=0.4"]
+    assert "rho_min_m" not in summary.columns and (summary["rho_achieved_min_m"] == 1.5).all()
+    for folder in ("movingai", "movingai_50", "sweep_complex"):  # the committed summaries use today's columns
+        header = data_path("bench", folder, "summary.csv").read_text().splitlines()[0]
+        assert header.split(",") == list(bench.SUMMARY_COLUMNS)

@@ -85,7 +85,7 @@ def require_extra(extra: str, needed_for: str, otherwise: str | None = None) -> 
     missing = [m for m in EXTRAS[extra] if not _importable(m)]
     if missing:
         raise MissingDependencyError(
-            f"{needed_for} needs the optional dependency {', '.join(missing)}, which is not installed: "
+            f"{needed_for} needs {' and '.join(missing)} (optional, not installed): "
             f"pip install 'tlnav[{extra}]' (in a checkout: pip install -e '.[{extra}]')"
             + (f"; or {otherwise}" if otherwise else ""))
 
