@@ -205,7 +205,7 @@ def _grid(name: str):
         try:
             _, low, high = bench.grid_extent(text, name)
         except bench.BenchError as e:
-            raise argparse.ArgumentTypeError(str(e).split(": ", 1)[1]) from None
+            raise argparse.ArgumentTypeError(f"{str(e).split(': ', 1)[1]}, got {text!r}") from None
         check = _setting(name)
         for v in (low, high):
             try:
