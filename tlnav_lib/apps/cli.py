@@ -495,6 +495,7 @@ def _add_hoa(sub) -> None:
 
 
 def _cmd_reproduce(args) -> int:
+    bench.require_extra("baselines", "tlnav reproduce (RRT*, a baseline of Table 1 and Figures 2-3)")  # before the imports
     from . import reproduce  # matplotlib, pandas, cvxpy
 
     if sys.stderr.isatty():
