@@ -135,8 +135,9 @@ def test_bad_arguments_exit_2(small_map, tmp_path, capsys):
     assert "line 2: expected 9 tab-separated fields" in capsys.readouterr().err
     scen = tmp_path / "s.toml"
     scen.write_text(bench.task_to_toml(_tasks(small_map, 1)[0]))
-    assert main(["sweep", str(scen), "--rho-min", "1:0.5:0.1", "--out", out]) == 2
-    assert "START:STOP:STEP" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # refused by the parser: argparse's exit 2
+        main(["sweep", str(scen), "--rho-min", "1:0.5:0.1", "--out", out])
+    assert e.value.code == 2 and "START:STOP:STEP" in capsys.readouterr().err
     assert main(["sweep", str(scen), "--out", out]) == 2
     with pytest.raises(SystemExit) as e:
         main(["bench", "--tasks", "x"])
