@@ -135,8 +135,9 @@ def test_bad_arguments_exit_2(small_map, tmp_path, capsys):
     assert "line 2: expected 9 tab-separated fields" in capsys.readouterr().err
     scen = tmp_path / "s.toml"
     scen.write_text(bench.task_to_toml(_tasks(small_map, 1)[0]))
-    assert main(["sweep", str(scen), "--rho-min", "1:0.5:0.1", "--out", out]) == 2
-    assert "START:STOP:STEP" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # refused by the parser: argparse's exit 2
+        main(["sweep", str(scen), "--rho-min", "1:0.5:0.1", "--out", out])
+    assert e.value.code == 2 and "START:STOP:STEP" in capsys.readouterr().err
     assert main(["sweep", str(scen), "--out", out]) == 2
     with pytest.raises(SystemExit) as e:
         main(["bench", "--tasks", "x"])
@@ -174,7 +175,7 @@ def test_summary_numbers():
     s = bench.summarize(rows).iloc[0]
     assert (s.tasks, s.successes, s.success_rate) == (5, 4, 0.8)
     assert s.time_median_s == np.median([1, 2, 3, 4]) and s.time_iqr_s == pytest.approx(3.25 - 1.75)
-    assert s.rho_min_m == 0.5 and s.rho_median_m == 2.0 and s.J_median == 15.0
+    assert s.rho_achieved_min_m == 0.5 and s.rho_achieved_median_m == 2.0 and s.J_median == 15.0
     assert s.errors == "InfeasibleError: 1"
 
 
