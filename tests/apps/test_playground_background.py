@@ -7,7 +7,7 @@ on the final scenario, from scratch.
 
 from __future__ import annotations
 
-import time
+import threading
 
 import matplotlib
 
@@ -27,16 +27,18 @@ class Posted:
 
     def __init__(self):
         self.queue = []
+        self._cond = threading.Condition()
 
     def __call__(self, fn):
-        self.queue.append(fn)
+        with self._cond:
+            self.queue.append(fn)
+            self._cond.notify_all()
 
     def run_next(self, timeout: float = 120.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not self.queue:
-            assert time.monotonic() < deadline, "the worker posted nothing"
-            time.sleep(0.01)
-        self.queue.pop(0)()
+        with self._cond:  # woken by the worker's post, not by polling
+            assert self._cond.wait_for(lambda: self.queue, timeout), "the worker posted nothing"
+            fn = self.queue.pop(0)
+        fn()
 
 
 class ManualLoop:
@@ -173,8 +175,9 @@ def test_a_slider_move_shows_a_preview_then_the_refined_plan(app):
 
 
 def test_a_newer_move_supersedes_the_refinement_of_a_preview(app):
-    import threading
-
+    # without interrupt the q1 = 3 preview runs to its end whenever the move lands (with it, the move
+    # may stop that preview: test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings)
+    app.interrupt = False
     app.plan_button.click()
     app.posted.run_next()
     real, gate, full_runs = app.ctl.run_plan, threading.Event(), []
@@ -210,18 +213,22 @@ def test_a_newer_move_supersedes_the_refinement_of_a_preview(app):
 def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(app, monkeypatch):
     """With ``interrupt`` (the default) the running MILP solve (our branch and bound) is stopped
     (kInterrupt), its plan is dropped without an error, and the latest settings are planned at
-    once. Each LP of the search is made 20 ms slower (a longer solve, as on a bigger map), so the
-    move lands while it runs."""
+    once. The move lands inside the search whatever the machine's load: the worker is held at the
+    search's first LP after the root (the search is running, registered with the plan's token)
+    until the move has cancelled it; no sleeps, no polling."""
     from tlnav_lib.errors import SolveCancelledError
     from tlnav_lib.tracking import bnb
 
     real_lp = bnb.Search._solve
+    in_search, moved = threading.Event(), threading.Event()
 
-    def slow(self, lo, up, basis=None):
-        time.sleep(0.02)
+    def held(self, lo, up, basis=None):
+        if self.nodes >= 1 and not in_search.is_set():  # the first plan's search, past its root
+            in_search.set()
+            assert moved.wait(120), "the test never moved the slider"
         return real_lp(self, lo, up, basis)
 
-    monkeypatch.setattr(bnb.Search, "_solve", slow)
+    monkeypatch.setattr(bnb.Search, "_solve", held)
 
     app.map_choice.value = "complex"
     real, outcomes = app.ctl.run_plan, []
@@ -235,13 +242,12 @@ def test_a_superseding_move_stops_the_running_solve_and_plans_the_new_settings(a
     q1_old = app.ctl.get_param("q1")
     app.plan_button.click()
     token = app._cancel
-    deadline = time.monotonic() + 120
-    while not (token.started >= 1 and token._running):  # the MILP's search is running
-        assert time.monotonic() < deadline and not app.posted.queue, "the plan ended before its MILP"
-        time.sleep(0.002)
+    assert in_search.wait(120), "the plan's MILP search never started"
+    assert token.started >= 1 and token._running and not app.posted.queue
     app.sliders["q1"].value = q1_old + 2.0
     app.plan_button.click()  # supersedes the running plan: its solve is stopped
-    assert token.cancelled and app._replan_pending
+    assert token.cancelled and app._replan_pending and token.interrupted == 1
+    moved.set()  # the held LP goes on: it finds the token cancelled and stops the search
     app.posted.run_next()  # the stopped plan ends: dropped, and the new settings start at once
     assert app.plans_superseded == 1 and app.solves_interrupted == 1 and app.busy
     assert app.ctl.last_result is None and app.ctl.status.kind == "busy" and app.ctl.plans_done == 0

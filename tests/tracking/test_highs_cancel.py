@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import itertools
 import threading
-import time
 from pathlib import Path
 
 import cvxpy as cp
@@ -133,11 +132,13 @@ def test_a_plan_under_a_token_never_cancelled_equals_the_plain_plan():
     assert np.array_equal(scoped.tracking.positions, plain.tracking.positions)
 
 
-def _cancel_berlin(settings, started_before, wait_s):
-    """Plan Berlin (three goals, windows) in a thread under a token; once ``started_before`` solves
-    have started and one runs, wait ``wait_s`` and cancel. Returns (out, token, started at cancel)."""
+def _cancel_berlin(settings, token, held, cancelled):
+    """Plan Berlin (three goals, windows) in a thread under ``token``; once the worker signals
+    ``held`` (it is held inside a running solve, see the tests), cancel from this thread and set
+    ``cancelled`` to let it go on. Returns (out, started at cancel). Events, not sleeps: the
+    cancel lands inside the solve however loaded the machine is."""
     sc = load_scenario(SCENARIOS / "berlin_3goals.toml")
-    token, out = highs.CancelToken(), {}
+    out = {}
 
     def plan():
         try:
@@ -145,49 +146,63 @@ def _cancel_berlin(settings, started_before, wait_s):
                 out["result"] = run(sc, milp_settings=settings)
         except BaseException as exc:  # noqa: BLE001 - looked at below
             out["error"] = exc
-        out["t_end"] = time.perf_counter()
+        finally:
+            held.set()  # never leave the main thread waiting
 
     worker = threading.Thread(target=plan)
     worker.start()
-    deadline = time.monotonic() + 300
-    while not (token.started >= started_before and token._running) and worker.is_alive():
-        assert time.monotonic() < deadline
-        time.sleep(0.002)
-    assert worker.is_alive(), f"the plan ended before its second window's solve: {out}"
-    time.sleep(wait_s)
+    assert held.wait(300)
+    assert worker.is_alive() and "error" not in out and "result" not in out, f"the plan ended first: {out}"
     started = token.started
     token.cancel()
+    cancelled.set()
     worker.join(120)
     assert not worker.is_alive()
-    return out, token, started
+    return out, started
 
 
 @pytest.mark.slow
 def test_cancel_from_another_thread_stops_a_running_berlin_milp():
     """HiGHS's own MILP (``branch_and_bound=False``): each window solves the LP relaxation, the
-    start's LP, then the MILP; the second window's MILP is cancelled 0.05 s after it started."""
-    out, token, started = _cancel_berlin(MilpSettings(branch_and_bound=False), 6, 0.05)
+    start's LP, then the MILP; the second window's MILP (the 6th solve) is held at its first MIP
+    interrupt callback, inside ``Highs.run``, until it is cancelled from the main thread."""
+    token, held, cancelled = highs.CancelToken(), threading.Event(), threading.Event()
+
+    def hold(e):  # after highspy's own interrupt handler (subscribed first), which reads cancelSolve()
+        if not held.is_set():
+            held.set()
+            assert cancelled.wait(120)
+
+    def on_start(h, n):
+        if n == 6:
+            h.cbMipInterrupt += hold
+
+    token.on_solve_start = on_start
+    out, started = _cancel_berlin(MilpSettings(branch_and_bound=False), token, held, cancelled)
     err = out.get("error")
     assert isinstance(err, SolveCancelledError), out
     assert err.model_status == "kInterrupt"  # HiGHS says it stopped mid-solve
-    assert token.interrupted == 1 and token.started == started  # no solve started after the cancel
+    assert started == 6 and token.interrupted == 1 and token.started == started  # none started after it
     assert "result" not in out
 
 
 def test_cancel_from_another_thread_stops_our_branch_and_bound(monkeypatch):
-    """Our search (the default): the second window's search is cancelled while it runs. Each of its
-    LPs is made 20 ms slower (a longer search, as on a bigger map) so the cancel lands inside it;
-    the LP that runs is stopped or the next one does not start, and no later solve starts."""
+    """Our search (the default): a search is cancelled while it runs. Its first LP after the root,
+    once two solves have started, is held until the main thread has cancelled; that LP then does
+    not start, the search stops (kInterrupt), and no later solve starts."""
     from tlnav_lib.tracking import bnb
 
     real = bnb.Search._solve
+    token, held, cancelled = highs.CancelToken(), threading.Event(), threading.Event()
 
-    def slow(self, lo, up, basis=None):
-        time.sleep(0.02)
+    def hold(self, lo, up, basis=None):
+        if self.nodes >= 1 and token.started >= 2 and not held.is_set():
+            held.set()
+            assert cancelled.wait(120)
         return real(self, lo, up, basis)
 
-    monkeypatch.setattr(bnb.Search, "_solve", slow)
-    out, token, started = _cancel_berlin(MilpSettings(), 2, 0.05)
+    monkeypatch.setattr(bnb.Search, "_solve", hold)
+    out, started = _cancel_berlin(MilpSettings(), token, held, cancelled)
     err = out.get("error")
     assert isinstance(err, SolveCancelledError), out
     assert err.model_status == "kInterrupt"  # the search was stopped in the middle

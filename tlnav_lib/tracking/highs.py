@@ -38,6 +38,8 @@ import contextvars
 import os
 import sys
 import threading
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -59,6 +61,12 @@ class CancelToken:
         HiGHS solves begun under this token.
     interrupted : int
         Solves that were running when :meth:`cancel` stopped them.
+    on_solve_start : callable or None
+        Called as ``on_solve_start(h, n)`` in the solving thread when a solve (a ``highspy.Highs``
+        ``h``, the ``n``-th under this token) has been registered and is about to run; None (the
+        default) does nothing. For tests: a hook can hold that solve (e.g. subscribe to
+        ``h.cbMipInterrupt`` and wait) until another thread has called :meth:`cancel`, so a cancel
+        lands inside a running solve whatever the machine's load.
     """
 
     def __init__(self):
@@ -67,6 +75,7 @@ class CancelToken:
         self._cancelled = False
         self.started = 0
         self.interrupted = 0
+        self.on_solve_start: Callable[[Any, int], None] | None = None
 
     @property
     def cancelled(self) -> bool:
@@ -98,10 +107,13 @@ class CancelToken:
         with self._lock:
             self._running.add(h)
             self.started += 1
+            n = self.started
             cancelled = self._cancelled
         if cancelled:  # cancel() ran before h was registered: it did not reach h
             h.cancelSolve()
         try:
+            if self.on_solve_start is not None:
+                self.on_solve_start(h, n)
             yield
         finally:
             with self._lock:
