@@ -97,3 +97,39 @@ def test_every_module_is_in_the_api_reference():
     modules -= {"__main__"}
     assert modules - documented == set(), "add these modules to a stage page of docs/api/"
     assert documented - modules == set(), "these docs/api/ entries name no module"
+
+
+def _sync_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "docs" / "sync_readme_table.py"
+    spec = importlib.util.spec_from_file_location("sync_readme_table", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_readme_table_1_is_the_committed_figures_table1_md():
+    """README.md shows figures/table1.md (what `tlnav reproduce` writes) verbatim between its markers."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    begin = [ln for ln in readme.splitlines() if ln.startswith("<!-- table1:begin")]
+    assert len(begin) == 1 and readme.count("<!-- table1:end -->") == 1, "the README's Table 1 markers"
+    block = readme.split(begin[0] + "\n", 1)[1].split("<!-- table1:end -->", 1)[0]
+    table = (root / "figures" / "table1.md").read_text(encoding="utf-8")
+    assert block.strip() == table.strip(), "README.md's Table 1 is stale: run python docs/sync_readme_table.py"
+
+
+def test_the_sync_script_rewrites_only_the_block():
+    sync = _sync_script()
+    stale = f"intro\n\n{sync.BEGIN}\n| a |\n|---|\n| 1 |\n{sync.END}\n\nafter\n"
+    new = sync.synced(stale, "| a |\n|---|\n| 2 |\n")
+    assert new == f"intro\n\n{sync.BEGIN}\n| a |\n|---|\n| 2 |\n{sync.END}\n\nafter\n"
+    assert sync.synced(new, "| a |\n|---|\n| 2 |") == new
+    import pytest
+
+    with pytest.raises(ValueError, match="table1:end"):
+        sync.synced("no markers here", "| a |")

@@ -1,4 +1,5 @@
-"""Where the package's data and the project's figures are: :func:`data_path`, :func:`figures_path`.
+"""Where the package's data, the project's figures and the notebooks' outputs are: :func:`data_path`,
+:func:`figures_path`, :func:`notebook_path`.
 
 Examples
 --------
@@ -14,7 +15,7 @@ from pathlib import Path
 
 from ..errors import ScenarioError
 
-__all__ = ["data_path", "figures_path"]
+__all__ = ["data_path", "figures_path", "notebook_path"]
 
 
 def data_path(*parts: str) -> Path:
@@ -53,3 +54,24 @@ def figures_path(*parts: str) -> Path:
     base.mkdir(parents=True, exist_ok=True)
     return base.joinpath(*parts)
 
+
+
+def notebook_path(*parts: str) -> Path:
+    """Path inside the folder the notebooks write their figures and files to, created if needed.
+
+    That folder is ``TLNAV_NOTEBOOK_OUT`` when set; else ``notebooks/`` inside
+    :func:`figures_path`'s folder: ``figures/notebooks/`` in a checkout, which is git-ignored, so a
+    notebook run by hand never rewrites a committed figure (under pytest ``TLNAV_FIGURES`` is a
+    temporary folder, and so is this one). The committed notebook figures (``figures/fig01_maps.png``,
+    ``figures/07_playground.png``, ...) are refreshed on purpose by running the notebook with
+    ``TLNAV_NOTEBOOK_OUT=figures`` (see the tutorials page of the documentation).
+
+    Examples
+    --------
+    >>> notebook_path("fig.png").parent.name in ("notebooks", os.environ.get("TLNAV_NOTEBOOK_OUT", ""))
+    True
+    """
+    root = os.environ.get("TLNAV_NOTEBOOK_OUT")
+    base = Path(root) if root else figures_path("notebooks")
+    base.mkdir(parents=True, exist_ok=True)
+    return base.joinpath(*parts)
