@@ -42,12 +42,15 @@ def test_no_notebook_writes_into_the_committed_figures_folder():
                         r"open\([^)]*['\"]w")
     bad = []
     for nb in sorted((ROOT / "notebooks").glob("*.ipynb")):
-        for cell in json.loads(nb.read_text(encoding="utf-8"))["cells"]:
-            if cell["cell_type"] != "code":
-                continue
-            src = cell["source"] if isinstance(cell["source"], str) else "".join(cell["source"])
-            if "figures_path" in src:
-                bad.append(f"{nb.name}: figures_path")
-            if writes.search(src) and "notebook_path(" not in src:  # a write to a folder not from notebook_path
-                bad += [f"{nb.name}: {ln.strip()}" for ln in src.splitlines() if writes.search(ln)]
+        cells = json.loads(nb.read_text(encoding="utf-8"))["cells"]
+        code = "\n".join(c["source"] if isinstance(c["source"], str) else "".join(c["source"])
+                         for c in cells if c["cell_type"] == "code")
+        if "figures_path" in code:
+            bad.append(f"{nb.name}: figures_path")
+        from_helper = set(re.findall(r"^\s*(\w+) = notebook_path\(", code, re.M))  # e.g. out = notebook_path(...)
+        for line in code.splitlines():
+            if writes.search(line) and "notebook_path(" not in line:
+                args = set(re.findall(r"\b\w+\b", line.split("(", 1)[1]))
+                if not args & from_helper:
+                    bad.append(f"{nb.name}: {line.strip()}")
     assert bad == []
