@@ -2,6 +2,8 @@
 STL MILP for the whole task (tlnav_lib.tracking.stl_milp), same dynamics, same solver, same machine.
 
 Run: python benchmarks/bench_stl_milp.py [--time-limit 120] [--horizons 30,45,60,79] [--no-plot]
+Redraw the figure from the committed CSV only (seconds, nothing solved):
+python benchmarks/bench_stl_milp.py --plot-only [CSV]
 
 Cases:
 * the Simple map with phi_1 = F g1 & G !obstacle (rho_min = 1 m), the monolithic horizon H equal to
@@ -89,13 +91,124 @@ def fmt(v, spec=".2f"):
     return format(v, spec) if isinstance(v, float) else str(v)
 
 
+def read_rows(path) -> list[dict]:
+    """The rows of a CSV that :func:`main` wrote (numbers as numbers, an empty gap as None)."""
+    ints, floats = ("rects", "H", "variables", "binaries", "constraints"), ("gap", "time_s", "J_u", "J", "rho_task",
+                                                                             "clearance")
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            row: dict = dict(r)
+            for k in ints:
+                row[k] = int(r[k])
+            for k in floats:
+                row[k] = float(r[k]) if r[k] != "" else None
+            rows.append(row)
+    return rows
+
+
+# how a status is drawn: (marker filled?, marker override, legend text)
+STATUS_STYLE = {
+    "optimal": (True, None, "solved (optimal within the MIP gap)"),
+    "time_limit": (False, None, "stopped at the time limit (incumbent kept)"),
+    "no_solution": (False, "X", "no solution by the time limit"),
+    "infeasible": (False, "x", "infeasible at this horizon"),
+}
+
+
+def plot(rows: list[dict], time_limit: float, out):
+    """The figure of the README: wall-clock time (log) of both approaches against the horizon H
+    (left: the Simple map and the room, each its own series) and against the number of wall
+    rectangles (right: one point per map, the task as the paper ran it). Filled markers: solved;
+    hollow: stopped at the time limit; crosses: infeasible or no solution. Returns ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    approach_marker = {"two-stage": "o", "monolithic": "s"}
+
+    def draw(ax, pts, color, approach, linestyle):
+        """One series: (x, time, status) points joined by a line, each marker styled by its status."""
+        pts = sorted(pts)
+        if not pts:
+            return
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], color=color, linestyle=linestyle, linewidth=1.2, zorder=2)
+        for x, t, st in pts:
+            filled, marker, _ = STATUS_STYLE.get(st, (False, "d", st))
+            m = marker or approach_marker[approach]
+            face = color if filled or marker else "white"
+            ax.plot([x], [t], marker=m, markersize=8 if marker else 7, markerfacecolor=face, markeredgecolor=color,
+                    markeredgewidth=1.8, linestyle="none", zorder=3)
+
+    fig, (ax_h, ax_r) = plt.subplots(1, 2, figsize=(12.5, 5.2))
+    # left: the horizon sweeps, and each family's headline case at its own H (two-stage at the LTL path's H)
+    families = (("Simple map", "simple", "tab:blue"), ("room 20x16", "room", "tab:orange"))
+    for label, prefix, color in families:
+        fam = [r for r in rows if r["case"].startswith(prefix)]
+        for approach, ls in (("monolithic", "-"), ("two-stage", "--")):
+            draw(ax_h, [(r["H"], r["time_s"], r["status"]) for r in fam if r["approach"] == approach], color,
+                 approach, ls)
+    for r in rows:  # the two-stage points stand alone at their H: say what they are
+        if r["approach"] == "two-stage" and r["case"] in ("simple", "room 20x16, 1 goal"):
+            ax_h.annotate(f"two-stage {r['time_s']:.2f} s", (r["H"], r["time_s"]), xytext=(0, -14),
+                          textcoords="offset points", ha="center", fontsize=7.5)
+    ax_h.set_xlabel("horizon H (time steps of the MILP)")
+    ax_h.set_title("(a) against the horizon H")
+    series = [Line2D([], [], color=c, linestyle=ls, marker=approach_marker[a], markerfacecolor=c,
+                     label=f"{lab}: {a}") for lab, _, c in families for a, ls in (("monolithic", "-"), ("two-stage", "--"))]
+    ax_h.legend(handles=series, fontsize=8, loc="center right", title="case: approach", title_fontsize=8)
+
+    # right: one point per map (the headline cases), x = its wall rectangles, categorical (12 and 13 are close)
+    heads = [r for r in rows if "sweep" not in r["case"]]
+    cases = sorted({(r["rects"], r["case"]) for r in heads})
+    xpos = {case: i for i, (_, case) in enumerate(cases)}
+    for approach, color, ls in (("monolithic", "tab:red", "-"), ("two-stage", "tab:green", "--")):
+        draw(ax_r, [(xpos[r["case"]], r["time_s"], r["status"]) for r in heads if r["approach"] == approach], color,
+             approach, ls)
+    short = {"simple": "Simple", "room 20x16, 1 goal": "room 20x16"}
+    ax_r.set_xticks(range(len(cases)))
+    ax_r.set_xticklabels([f"{short.get(c, c.replace('complex ', 'Complex ').replace(', ', chr(10)))}\n{n} rects"
+                          for n, c in cases], fontsize=7.5)
+    ax_r.set_xlabel("map (the paper's task; wall rectangles of the monolithic encoding)")
+    ax_r.set_title("(b) against the map's walls")
+    ax_r.legend(handles=[Line2D([], [], color=c, linestyle=ls, marker=approach_marker[a], markerfacecolor=c, label=a)
+                         for a, c, ls in (("monolithic", "tab:red", "-"), ("two-stage", "tab:green", "--"))],
+                fontsize=8, loc="center right", title="approach", title_fontsize=8)
+
+    status_handles = [Line2D([], [], color="0.3", marker=m or "s", markersize=7, markerfacecolor="0.3" if f or m else "white",
+                             markeredgewidth=1.6, linestyle="none", label=text)
+                      for f, m, text in STATUS_STYLE.values()]
+    for ax in (ax_h, ax_r):
+        ax.set_yscale("log")
+        ax.set_ylim(0.05, time_limit * 4)
+        ax.axhline(time_limit, color="k", linestyle=":", linewidth=1.0, zorder=1)
+        ax.text(0.01, time_limit * 1.12, f"time limit {time_limit:g} s", transform=ax.get_yaxis_transform(),
+                fontsize=8, va="bottom", ha="left")
+        ax.set_ylabel("wall-clock time, s (log)")
+        ax.grid(True, which="major", axis="y", alpha=0.3)
+    fig.legend(handles=status_handles, loc="lower center", ncol=len(status_handles), fontsize=8, frameon=False)
+    fig.suptitle("Two stages (LTL plan + tracking MILP) vs one monolithic STL MILP: wall-clock time")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--time-limit", type=float, default=120.0, help="HiGHS time limit per monolithic solve, s")
     ap.add_argument("--horizons", default="30,45,60,79", help="H of the Simple-map horizon sweep")
     ap.add_argument("--room-horizons", default="16,20,25,30,40", help="H of the room horizon sweep (solves to optimality)")
     ap.add_argument("--no-plot", action="store_true")
+    ap.add_argument("--plot-only", nargs="?", const=str(figures_path("two_stage_vs_monolithic.csv")), default=None,
+                    metavar="CSV", help="only redraw the figure from a CSV of an earlier run (default: the "
+                    "committed figures/two_stage_vs_monolithic.csv), without solving anything")
     args = ap.parse_args(argv)
+    if args.plot_only is not None:
+        print("wrote", plot(read_rows(args.plot_only), args.time_limit, figures_path("two_stage_vs_monolithic.png")))
+        return
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; HiGHS on 1 thread; "
           f"monolithic time limit {args.time_limit:g} s")
 
@@ -158,35 +271,7 @@ def main(argv=None):
         w.writerows(rows)
     print("wrote", out)
     if not args.no_plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-        for approach, marker in (("two-stage", "o"), ("monolithic", "s")):
-            sel = [r for r in rows if r["approach"] == approach]
-            for key, ax in (("H", axes[0]), ("rects", axes[1])):
-                pts = [(r[key], r["time_s"], r["status"]) for r in sel if not (key == "H" and "sweep" not in r["case"])
-                       and not (key == "rects" and "sweep" in r["case"])]
-                if not pts:
-                    continue
-                x, y, st = zip(*pts)
-                ax.loglog(x, y, marker, label=approach, linestyle="none")
-                for xi, yi, s in zip(x, y, st):
-                    if s != "optimal" and not s.startswith("optimal"):
-                        ax.annotate(s.split()[0], (xi, yi), fontsize=7)
-        axes[0].set_xlabel("horizon H (steps): Simple map and room sweeps")
-        axes[1].set_xlabel("wall rectangles (Simple and Complex crops)")
-        for ax in axes:
-            ax.set_ylabel("wall-clock s")
-            ax.axhline(args.time_limit, color="k", linestyle=":", linewidth=0.8)
-            ax.legend(fontsize=8)
-        fig.suptitle("two-stage (LTL + tracking MILP) vs one monolithic STL MILP")
-        fig.tight_layout()
-        out = figures_path("two_stage_vs_monolithic.png")
-        fig.savefig(out, dpi=120)
-        print("wrote", out)
+        print("wrote", plot(rows, args.time_limit, figures_path("two_stage_vs_monolithic.png")))
 
 
 if __name__ == "__main__":
