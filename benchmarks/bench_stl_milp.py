@@ -145,7 +145,7 @@ def plot(rows: list[dict], time_limit: float, out):
     fig, (ax_h, ax_r) = plt.subplots(1, 2, figsize=(12.5, 5.2))
     # left: the horizon sweeps, and each family's headline case at its own H (two-stage at the LTL path's H)
     families = (("Simple map", "simple", "tab:blue"), ("room 20x16", "room", "tab:orange"))
-    for label, prefix, color in families:
+    for _label, prefix, color in families:
         fam = [r for r in rows if r["case"].startswith(prefix)]
         for approach, ls in (("monolithic", "-"), ("two-stage", "--")):
             draw(ax_h, [(r["H"], r["time_s"], r["status"]) for r in fam if r["approach"] == approach], color,

@@ -43,8 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     if new == readme:
         return 0
     if args.check:
-        print("README.md's Table 1 differs from figures/table1.md: run python docs/sync_readme_table.py",
-              file=sys.stderr)
+        sys.stderr.write("README.md's Table 1 differs from figures/table1.md: run python docs/sync_readme_table.py\n")
         return 1
     readme_path.write_text(new, encoding="utf-8")
     return 0
