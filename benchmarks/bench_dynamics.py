@@ -1,4 +1,4 @@
-"""Benchmark of the unicycle simulation on the Complex map's tracked trajectory (issue 10).
+"""Benchmark of the unicycle simulation on the Complex map's tracked trajectory.
 
 Run: python benchmarks/bench_dynamics.py [--repeat 5]
 Plans the Complex paper scenario with ``pipeline.run``, then simulates the unicycle under the

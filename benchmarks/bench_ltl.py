@@ -2,10 +2,10 @@
 
 Run: ``python benchmarks/bench_ltl.py [--quick]`` (``--quick`` skips the 1000 x 1000 map).
 Targets: Complex map, 3 goals, end to end <= 50 ms; 1000 x 1000 map, 5 goals any order (32
-automaton states) <= 10 s and <= 4 GB peak memory. Lassos (issue 17): reach-avoid
+automaton states) <= 10 s and <= 4 GB peak memory. Lassos: reach-avoid
 ``F a & G !b`` on the MovingAI street map Berlin_1_256 <= 0.3 s, patrol
 ``G F a & G F b & G !c`` there <= 0.5 s and on a 1000 x 1000 map <= 10 s and <= 4 GB. Many
-goals (issue 9): ``F g1 & ... & F g10`` on the Complex map <= 10 s.
+goals: ``F g1 & ... & F g10`` on the Complex map <= 10 s.
 
 The plan column is ``plan_reference`` on a cached transition system (parsing, vacuity check,
 translation and search), "plan CPU" the process time of the same call (steadier than wall time

@@ -1,4 +1,4 @@
-"""Playground latency (issue 10): a re-plan after a slider move, and what the user sees in the browser.
+"""Playground latency: a re-plan after a slider move, and what the user sees in the browser.
 
 Run from the repository root::
 
@@ -6,8 +6,8 @@ Run from the repository root::
 
 Part 1 (always): :meth:`PlaygroundController.plan` after a change of q1, q2 or ρ_min on the paper's
 Simple and Complex maps (MILP stage, the notebook's settings), median over ``--repeat`` changes,
-beside the same re-plans without the cached reference path (the LTL search re-run, as before
-issue 10), with where the time goes (medians of the pipeline's and the MILP's own timings).
+beside the same re-plans without the cached reference path (the LTL search re-run, as before the
+cache), with where the time goes (medians of the pipeline's and the MILP's own timings).
 
 Part 1b (always): the live preview the playground's background plans show first
 (:meth:`PlaygroundController.run_plan` with ``preview=True``: the last solution's boxes

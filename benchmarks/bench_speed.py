@@ -1,11 +1,11 @@
-"""Issue 10's table in one run: the price of safety, pipeline.run on Berlin, and re-solve times.
+"""The speed table of the README in one run: the price of safety, pipeline.run on Berlin, and re-solve times.
 
 Run: PYTHONPATH=. python benchmarks/bench_speed.py [--repeat 3]
 
 For Simple, Complex and Berlin (3 goals far apart, data/scenarios/berlin_3goals.toml) the
 reference that ``pipeline.run`` tracks (re-timed, label-preserving) is captured once and tracked
 with the safe MILP and with the authors' unsafe LP (``MilpSettings(safety=False)``) on the same
-reference; the ratio is the issue's "price of safety" (median of --repeat runs each). Then
+reference; the ratio is the "price of safety" (median of --repeat runs each). Then
 ``pipeline.run`` on Berlin (warm: imports and the map load excluded, printed apart), and the
 :class:`tlnav_lib.tracking.milp.Tracker` re-solve after a q1, q2 or rho_min change on Simple and Complex
 (the playground's path), against a fresh ``track`` call: with the default settings (a re-solve

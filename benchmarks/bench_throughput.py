@@ -1,4 +1,4 @@
-"""Throughput of the bench runner: the same jobs on a LocalCluster of 1 and of 2 workers (issue 12).
+"""Throughput of the bench runner: the same jobs on a LocalCluster of 1 and of 2 workers.
 
 Run: python benchmarks/bench_throughput.py | tail -1 > data/bench/throughput/result.json
 (the last line printed is the JSON; data/bench/throughput/README.md has the committed numbers).

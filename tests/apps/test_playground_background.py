@@ -1,4 +1,4 @@
-"""The playground's Plan button and automatic re-plan in a worker thread (issue 10 / 14).
+"""The playground's Plan button and automatic re-plan in a worker thread.
 
 A real worker thread runs the pipeline; what it posts back to the widgets' thread is queued here
 and run by the test, the way the kernel's event loop would. Oracle: :func:`tlnav_lib.pipeline.run`

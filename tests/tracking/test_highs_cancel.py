@@ -1,4 +1,4 @@
-"""Interruptible HiGHS solves (tlnav_lib.tracking.highs, issue 14).
+"""Interruptible HiGHS solves (tlnav_lib.tracking.highs).
 
 Oracles: cvxpy's own ``HIGHS.solve_via_data`` on the same problem data (the path every solve takes
 outside a cancel scope), a brute-force enumeration of a small MILP's binaries, and HiGHS's own

@@ -1,4 +1,4 @@
-"""An LP-based branch and bound for the tracking MILP, on one warm-started HiGHS LP (issue 10).
+"""An LP-based branch and bound for the tracking MILP, on one warm-started HiGHS LP.
 
 The tracking MILP has few binaries (which box a segment is in, where the reference changes box),
 and its LP relaxation is weak where the corridor turns (a fractional box choice cuts the corner),
@@ -136,7 +136,7 @@ class Search:
         ``lo <= a x <= up`` is ``lo/a <= x <= up/a`` for a > 0); returns the other rows (CSC) and their
         sides. Cvxpy writes a box constraint on one coordinate as such a row; a bound costs the dual
         simplex nothing, a row is one more basic variable in every iteration (a quarter of the
-        tracking MILP's rows, issue 10). Rows on binaries stay (a node fixes the binaries' bounds)."""
+        tracking MILP's rows). Rows on binaries stay (a node fixes the binaries' bounds)."""
         one = np.flatnonzero(np.diff(A.indptr) == 1)
         col = A.indices[A.indptr[one]]
         move = one[~np.isin(col, self.bools)]
@@ -192,7 +192,7 @@ class Search:
         that scores highest, among those holding a fractional binary, is branched on, at its
         fractional binary of largest value; with every score 0 (the points lie where the choice
         does not matter), the most fractional binary. Measured on the 91 windows of 24 street and
-        game map tasks (issue 10), this needs a quarter of the nodes of most-fractional branching
+        game map tasks, this needs a quarter of the nodes of most-fractional branching
         (2234 against 8684 to a proof within 1 %): a fractional choice whose points lie in the
         overlap of its boxes costs nothing and its branches do not move the bound.
 

@@ -1,4 +1,4 @@
-"""The tracking MILP of the paper (Sec. 3.2, Algorithm 1), with the safety the authors left out.
+"""The tracking MILP of the paper (its Section 3.2 and Algorithm 1), with the safety the authors left out.
 
 Given a reference path ``τ_0..τ_H`` (one waypoint per time step, from the LTL planner, A* or RRT*)
 the vehicle's feedback-linearized model, the planar double integrator discretised with zero-order

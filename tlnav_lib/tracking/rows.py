@@ -308,7 +308,7 @@ class _Builder:
     def _add_rows(self, Mx, rhs, Mz=None, shrink: float = 0.0):
         """Rows ``Mx vec(x) + Mz z <= rhs + shrink * self.shrink`` (``shrink``: the coefficient of a
         kept problem's margin Parameter), emitted as one cvxpy constraint by :meth:`_emit_rows`:
-        cvxpy's compilation costs about 1.5 ms per constraint, whatever its size (issue 10)."""
+        cvxpy's compilation costs about 1.5 ms per constraint, whatever its size."""
         self._rows.append((sp.csr_matrix(Mx), Mz, np.ravel(rhs).astype(float), float(shrink)))
 
     def _emit_rows(self):

@@ -92,7 +92,7 @@ class MilpSettings:
         safe continuation is solved again, once, with a look-ahead of ``max(2 * lookahead_steps,
         50)`` steps (the result's warnings say so). 120 / 20 instead of 100 / 50 was measured
         0.75× the time (median) at the same J (within −0.4…+0.6 %) on the 131 windowed LTL + MILP
-        tasks of ``data/bench/movingai_50`` (issue 10).
+        tasks of ``data/bench/movingai_50``.
     window_max_choices : int
         Where the corridor turns often, a window commits fewer steps (down to 20) so that it holds
         at most this many segments with a choice of box (two or more binaries each): HiGHS's time

@@ -271,7 +271,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
             return lp
     if previous:
         # from a previous solution HiGHS fixes columns by reduced cost and restarts its root, which
-        # costs more than it saves on these problems (measured on the paper's maps, issue 10)
+        # costs more than it saves on these problems (measured on the paper's maps)
         opts = {"mip_allow_restart": False, **opts}
     status, s_s = comp.solve(opts, start_vals)
     ctx.timings["solve_s"] += s_s
@@ -300,7 +300,7 @@ def _solve_milp(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, chain
 
 
 #: Nodes (LPs) of :func:`_branch_and_bound` before HiGHS's MILP takes over from its incumbent:
-#: a node costs about 2.5 ms, a HiGHS window 0.3-1.3 s. Measured (issue 10) on 91 windows of 24
+#: a node costs about 2.5 ms, a HiGHS window 0.3-1.3 s. Measured on 91 windows of 24
 #: street and game map tasks, 86 finish within 100 nodes (median 10); on those 24 tasks a limit
 #: of 300 took 69.7 s against 70.6 s in all (some windows faster, others slower), so 100 stays.
 _BNB_MAX_NODES = 100
@@ -308,7 +308,7 @@ _BNB_MAX_NODES = 100
 
 #: Larger MILPs go to HiGHS's MILP at once: on single-window tasks with 111 and 134 binaries
 #: (ost003d), our search handing over to HiGHS after 100 nodes took 5.1 and 15.8 s where HiGHS's
-#: own MILP took 4.7 and 15.3 s (issue 10, with the search's geometric branching); up to 96
+#: own MILP took 4.7 and 15.3 s (with the search's geometric branching); up to 96
 #: binaries (the paper's maps, every window of the street maps) the search wins.
 _BNB_MAX_BINARIES = 96
 
@@ -372,7 +372,7 @@ def _complete_start(ctx: _Context, built: _Built, comp: _Compiled, opts: dict, s
     solved: returns (True, _); its bound is kept in ``built.proven_bound``. Otherwise returns (False,
     the start for HiGHS): every column of the completed start (so HiGHS does not solve that LP
     again), or {} where the start admits no solution (HiGHS would drop it). Measured on the
-    Complex map: 0.19 s of MILP solve become one 0.06 s LP (issue 10).
+    Complex map: 0.19 s of MILP solve become one 0.06 s LP.
     """
     if not _only_box_binaries(built):
         return False, start  # a timed spec's binaries: fixing z and zg alone does not fix every binary

@@ -464,7 +464,7 @@ class GridMap:
     def centre_distance(self, cells: np.ndarray) -> np.ndarray:
         """:meth:`distance_field` at ``cells`` ``(K, 2)`` (valid ``(i, j)``), computed only for the cells
         asked for and kept for the next call: the spec check of a trajectory needs a few thousand
-        of a street map's 65,536 cells, whose whole field takes 1.9 s (issue 10).
+        of a street map's 65,536 cells, whose whole field takes 1.9 s.
 
         Parameters
         ----------
