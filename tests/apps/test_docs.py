@@ -133,3 +133,34 @@ def test_the_sync_script_rewrites_only_the_block():
 
     with pytest.raises(ValueError, match="table1:end"):
         sync.synced("no markers here", "| a |")
+
+
+def test_the_documentation_speaks_of_the_project_not_of_its_work_items():
+    """No "issue 10" and the like in docstrings, pages, notebooks, benchmarks, README or CHANGELOG."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    files = [root / "README.md", root / "CHANGELOG.md"]
+    for folder, exts in (("tlnav_lib", (".py", ".md")), ("docs", (".md", ".rst", ".py")), ("notebooks", (".ipynb",)),
+                         ("benchmarks", (".py", ".md"))):
+        files += [p for p in sorted((root / folder).rglob("*")) if p.suffix in exts and "_build" not in p.parts]
+    pattern = re.compile(r"\bissues? #?\d+", re.IGNORECASE)
+    hits = [f"{p.relative_to(root)}:{n}: {line.strip()[:80]}" for p in files
+            for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1) if pattern.search(line)]
+    assert hits == []
+
+
+def test_no_module_summary_is_cut_at_an_abbreviation():
+    """autosummary's one-line summary ends at the first ". ": "(Sec. 3.2" would cut it."""
+    import re
+
+    cut = []
+    for m in pkgutil.walk_packages(tlnav_lib.__path__, "tlnav_lib."):
+        if m.name.endswith("__main__"):
+            continue
+        first = (importlib.import_module(m.name).__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+        sentence = re.match(r"(.*?\.)(?:\s|$)", first)
+        if sentence and re.search(r"\b(Sec|Secs|Fig|Eq|Eqs|e\.g|i\.e|cf|vs|etc|al|approx|No)\.$", sentence.group(1)):
+            cut.append(f"{m.name}: {sentence.group(1)}")
+    assert cut == []
