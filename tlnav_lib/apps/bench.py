@@ -9,7 +9,7 @@ The pieces, in the order a run uses them:
   ``DIR/tasks/TASK_ID.toml`` (the map referenced by a relative path), so any row can be re-run alone
   with ``tlnav plan``.
 * **Jobs** (:class:`Job`, :mod:`~tlnav_lib.apps.bench_jobs`): one (task, planner, settings) triple;
-  :func:`run_job` runs it and returns one result row (a dict of :data:`RESULT_COLUMNS`). Every error
+  :func:`run_job` runs it and returns one result row (a dict of ``RESULT_COLUMNS``). Every error
   becomes a row: the error type and its message.
 * **The runner** (:func:`run_jobs`, :mod:`~tlnav_lib.apps.runner`): submits the jobs to a Dask
   ``distributed`` cluster (:func:`open_client`: a ``LocalCluster`` with one single-threaded worker

@@ -61,7 +61,7 @@ class Job:
     ----------
     task : Task
     planner : str
-        One of :data:`PLANNERS`.
+        One of ``PLANNERS``.
     setting : tuple of (str, float)
         Controller overrides (``rho_min``, ``q1``, ``q2``, ``dt``...); empty for a benchmark.
     time_limit_s : float or None
@@ -98,7 +98,7 @@ def make_jobs(tasks: Iterable[Task], planners: Sequence[str], time_limit_s: floa
     tasks : iterable of Task
         The tasks.
     planners : sequence of str
-        Planner names from :data:`PLANNERS`.
+        Planner names from ``PLANNERS``.
     time_limit_s : float, optional
         Per-task time limit, seconds (default: the planners' own).
     milp_time_limit_s : float, optional
@@ -232,7 +232,7 @@ def _worker_name() -> str:
 
 
 def run_job(job: Job, grid_map: GridMap | None=None) -> dict:
-    """Run one job and return its result row (a dict with the keys of :data:`RESULT_COLUMNS`).
+    """Run one job and return its result row (a dict with the keys of ``RESULT_COLUMNS``).
 
     Never raises for a failed plan: the row has ``success = False``, ``error`` = the exception's
     type name (``InfeasibleError``, ``NoPlanError``, ``SpecViolationError``, ``TimeLimitError``,

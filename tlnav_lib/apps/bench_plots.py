@@ -53,7 +53,7 @@ def results_frame(rows: Any) -> pd.DataFrame:
 
 
 def summarize(rows: Any, by: Sequence[str] = ("map", "planner", "setting")) -> pd.DataFrame:
-    """Summary table (pandas DataFrame with :data:`SUMMARY_COLUMNS`) of result rows.
+    """Summary table (pandas DataFrame with ``SUMMARY_COLUMNS``) of result rows.
 
     Per group: tasks, successes, success rate, median and quartiles of ``total_s`` (successes),
     min and median of ``rho_exact`` (successes), median J, and the error types with their counts.

@@ -55,7 +55,7 @@ class Task:
     spec : str
         LTL spec.
     kind : str
-        One of :data:`SPEC_KINDS`.
+        One of ``SPEC_KINDS``.
     inflate_radius : float
         Wall inflation for the symbolic planner (the scenario's ``[map] inflate``), metres.
     controller : tuple of (str, float)
@@ -134,7 +134,7 @@ def generate_tasks(map_path: str | Path, n: int, *, goals: int = 3, seed: int = 
         Goal boxes per task (``k``).
     seed : int
     kind : {"any", "ordered", "patrol"}
-        The spec (see :data:`SPEC_KINDS`).
+        The spec (see ``SPEC_KINDS``).
     region_size : float
         Side of each goal box, metres.
     min_spacing : float

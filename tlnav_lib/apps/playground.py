@@ -10,7 +10,7 @@ change of the controller settings (q1, q2, ρ_min, dt, ...) reuses the reference
 depend on them; ρ_min only matters to the MILP and to re-routing, which still runs); editing the
 spec re-plans only the LTL stage's search; painting a wall, moving the start or a region, or
 changing the inflation radius rebuilds everything. A plan can run in a worker thread
-(:meth:`PlaygroundController.start_plan` / :meth:`~PlaygroundController.run_plan` /
+(``PlaygroundController.start_plan`` / ``run_plan`` /
 :meth:`~PlaygroundController.finish_plan`), so the widgets stay responsive and coalesce changes.
 
 The controller also owns what the playground *says* (so it is tested without a browser):
@@ -120,7 +120,7 @@ class PlaygroundController(PlanRunner):
     regions : dict of str -> Region
         Goal regions (boxes in metres), in the order they were added.
     spec : str
-        The LTL spec as last set (possibly invalid: :meth:`set_spec` reports why).
+        The LTL spec as last set (possibly invalid: ``set_spec`` reports why).
     controller : ControllerSettings
         dt, u_max, rho_min, q1, q2, v_max of the tracking MILP.
     last_result : PlaygroundResult or None
@@ -170,7 +170,7 @@ class PlaygroundController(PlanRunner):
         job : PlanJob
             The job that ran.
         outcome : PlanOutcome
-            What :meth:`run_plan` returned for it.
+            What ``run_plan`` returned for it.
         """
         if outcome.result is not None:
             self.last_result = outcome.result
@@ -189,7 +189,7 @@ class PlaygroundController(PlanRunner):
         """Run the pipeline on the current scenario up to ``stage`` (``"ltl"`` or ``"full"``).
 
         Calls :func:`tlnav_lib.pipeline.run` with the cached transition system and the cached
-        reference path (:meth:`reference_plan`; with re-routing, as a fresh run would). A failure
+        reference path (``reference_plan``; with re-routing, as a fresh run would). A failure
         keeps the last good result in ``last_result`` (it is then out of date: :meth:`stale_reasons`).
 
         Parameters

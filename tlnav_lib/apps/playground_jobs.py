@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = ["CURVE_SAMPLES", "PlanRunner", "Debouncer"]
 
-#: Most samples of the unicycle's robustness curve kept for the plot (:attr:`PlaygroundResult.unicycle_curve`).
+#: Most samples of the unicycle's robustness curve kept for the plot (``PlaygroundResult.unicycle_curve``).
 CURVE_SAMPLES = 400
 
 
@@ -63,7 +63,7 @@ class PlanRunner(ScenarioEditor):
         Parameters
         ----------
         ts : TransitionSystem, optional
-            The transition system to plan on; default :meth:`transition_system`.
+            The transition system to plan on; default ``transition_system``.
         spec : str, optional
             The LTL spec; default the controller's ``spec``.
 
@@ -94,7 +94,7 @@ class PlanRunner(ScenarioEditor):
         Parameters
         ----------
         stage : {"ltl", "full"}, optional
-            What the plan runs (as :meth:`set_stage`); default the current stage.
+            What the plan runs (as ``set_stage``); default the current stage.
         milp_settings : MilpSettings, optional
             Options of the tracking MILP, passed to :func:`tlnav_lib.pipeline.run`; default
             ``MilpSettings(warm_start=True)``: a re-plan starts from the previous solution (J within

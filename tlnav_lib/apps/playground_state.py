@@ -48,15 +48,15 @@ if TYPE_CHECKING:
 __all__ = ["STAGES", "PARAMS", "PAPER_MAPS", "MAP_KINDS", "STAGE_LABELS", "PARAM_LABELS", "SpecFeedback",
            "PlaygroundResult", "PlanJob", "PlanOutcome", "ScenarioEditor", "guess_map_kind"]
 
-#: Stages :meth:`PlaygroundController.plan` can run.
+#: Stages ``PlaygroundController.plan`` can run.
 STAGES = ("ltl", "full")  # the pipeline's words (pipeline.STAGES); "milp" is read as "full"
-#: Parameters :meth:`PlaygroundController.set_param` accepts, with their lower bounds
+#: Parameters ``PlaygroundController.set_param`` accepts, with their lower bounds
 #: (``True`` = strictly positive, ``False`` = non-negative).
 PARAMS = {"rho_min": False, "q1": False, "q2": False, "dt": True, "u_max": True, "v_max": True,
           "inflate_radius": False}
-#: Paper maps offered by :meth:`PlaygroundController.load_paper_map`.
+#: Paper maps offered by ``PlaygroundController.load_paper_map``.
 PAPER_MAPS = ("simple", "complex")
-#: File kinds :meth:`PlaygroundController.load_map_file` reads.
+#: File kinds ``PlaygroundController.load_map_file`` reads.
 MAP_KINDS = ("image", "grid", "movingai")
 #: Labels of the stages for people.
 STAGE_LABELS = {"ltl": "LTL path", "full": "LTL + MILP"}
@@ -131,7 +131,7 @@ class PlaygroundResult:
         The full result of :func:`tlnav_lib.pipeline.run` (warnings, goals, ρ margin and goal,
         ``verdict`` of the independent spec check).
     state : dict
-        The editable state it was planned from (:meth:`PlaygroundController.state`), to tell
+        The editable state it was planned from (``PlaygroundController.state``), to tell
         when it is out of date.
     unicycle_curve : (ndarray, ndarray) or None
         ``(t, d)``: times (s) and signed distances (m) to the raw map's walls of the simulated
@@ -170,14 +170,14 @@ class PlaygroundResult:
 
     @property
     def preview(self) -> bool:
-        """Whether this is a live preview (:meth:`PlaygroundController.run_plan` with ``preview=True``):
+        """Whether this is a live preview (``PlaygroundController.run_plan`` with ``preview=True``):
         safe and checked, J certified within ``tracking.lp_gap`` of the optimum, the full MILP to follow."""
         return self.tracking is not None and self.tracking.preview
 
 
 @dataclass(frozen=True)
 class PlanJob:
-    """One plan, taken from the controller's state by :meth:`PlaygroundController.start_plan`.
+    """One plan, taken from the controller's state by ``PlaygroundController.start_plan``.
 
     Attributes
     ----------
@@ -187,7 +187,7 @@ class PlanJob:
     ts : TransitionSystem
         Its transition system (the controller's cached one).
     state : dict
-        :meth:`PlaygroundController.state` when the job was taken: a result is current while
+        ``PlaygroundController.state`` when the job was taken: a result is current while
         the state still equals it.
     milp_settings : MilpSettings or None
     t0 : float
@@ -207,7 +207,7 @@ class PlanJob:
 
 @dataclass(frozen=True)
 class PlanOutcome:
-    """What :meth:`PlaygroundController.run_plan` produced: a result, an error, or both.
+    """What ``PlaygroundController.run_plan`` produced: a result, an error, or both.
 
     Both are set when the result failed its independent spec check (``SpecViolationError``):
     the offending result is kept so it can be looked at.
@@ -228,7 +228,7 @@ def guess_map_kind(filename: str) -> str:
     Returns
     -------
     {"image", "grid", "movingai"}
-        A kind :meth:`PlaygroundController.load_map_file` reads.
+        A kind ``PlaygroundController.load_map_file`` reads.
     """
     suffix = Path(filename).suffix.lower()
     if suffix == ".map":

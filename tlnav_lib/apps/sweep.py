@@ -57,7 +57,7 @@ def sweep_jobs(task: Task, grid: dict, planners: Sequence[str] = ("ltl-milp",),
     grid : dict str -> list of float
         Values of each swept setting.
     planners : sequence of str
-        Planner names from :data:`PLANNERS`.
+        Planner names from ``PLANNERS``.
     time_limit_s : float, optional
         Per-job time limit, seconds.
     milp_time_limit_s : float, optional

@@ -573,7 +573,7 @@ class PlaygroundApp(FigureView):
         starts without waiting for it. Without ``background`` this is :meth:`plan`.
 
         In the worker, a change of q1, q2 or ρ_min is first answered by a live preview
-        (:meth:`~tlnav_lib.apps.playground.PlaygroundController.run_plan` with ``preview=True``: the last solution's boxes
+        (``run_plan`` with ``preview=True``: the last solution's boxes
         re-optimised as an LP, safe and spec-checked), drawn at once with how far its J may be
         from the optimum; the full MILP then refines it and replaces it. A newer request
         arriving before the refinement starts skips it.

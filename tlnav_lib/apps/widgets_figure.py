@@ -1,7 +1,7 @@
 """The playground's figure: the map (walls, regions, start, paths) and the robustness plot.
 
 :class:`FigureView` is the drawing part of :class:`~tlnav_lib.apps.widgets.PlaygroundApp`: every
-artist is made once (:meth:`FigureView._init_artists`) and :meth:`FigureView.redraw` only updates
+artist is made once (``FigureView._init_artists``) and :meth:`FigureView.redraw` only updates
 their data. On the ipympl canvas the static layer (map, axes, ticks) is kept as a background and
 a new result draws only the animated artists over it (the fast path); a paint stroke blits only
 the map axes.

@@ -1,5 +1,6 @@
-"""Where the package's data, the project's figures and the notebooks' outputs are: :func:`data_path`,
-:func:`figures_path`, :func:`notebook_path`.
+"""Where the package's data, the project's figures and the notebooks' outputs are:
+:func:`~tlnav_lib.io.paths.data_path`, :func:`~tlnav_lib.io.paths.figures_path`,
+:func:`~tlnav_lib.io.paths.notebook_path`.
 
 Examples
 --------

@@ -1,6 +1,6 @@
 """Clean-up shared by the two automaton constructions (progression and tableau).
 
-A construction returns a :class:`_RawGraph`; :func:`_finish` prunes the states that cannot reach
+A construction returns a :class:`_RawGraph`; ``_finish`` prunes the states that cannot reach
 an accepting cycle, merges bisimilar states, strips acceptance marks that cannot matter and
 renumbers the states in breadth-first order from the initial one (the final state numbering).
 :class:`_Interner` numbers the states while a construction explores them.
@@ -29,7 +29,7 @@ class _Interner:
 
 
 class _RawGraph(NamedTuple):
-    """An automaton as a construction built it, before :func:`_finish` cleans it up.
+    """An automaton as a construction built it, before ``_finish`` cleans it up.
 
     ``groups[q]`` maps ``(dst, acceptance bitmask)`` to the set of letters (a bitmask over the
     ``letters`` local letters) on which state ``q`` moves there.

@@ -1,8 +1,8 @@
 """Letter sets as truth tables, and the guards of automaton edges.
 
 A set of letters over ``n`` local propositions is an int: bit ``m`` is set iff letter ``m`` (a
-bitmask over the propositions) is in the set. :func:`_var_masks` gives the letters in which each
-proposition holds; :func:`_guard` turns a letter set into a compact sum-of-products
+bitmask over the propositions) is in the set. ``_var_masks`` gives the letters in which each
+proposition holds; ``_guard`` turns a letter set into a compact sum-of-products
 :class:`~tlnav_lib.logic.ltl.Formula` (the guard printed on an edge and in HOA).
 """
 

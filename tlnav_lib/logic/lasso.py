@@ -1,7 +1,7 @@
 """LTL on lasso words ``(letters, loop)``: the cheap probes of the vacuity check.
 
 A lasso word is a finite tuple of letters (frozensets of proposition names) whose suffix from
-index ``loop`` repeats forever. :func:`_lasso_holds` evaluates a formula on one by fixpoints over
+index ``loop`` repeats forever. ``_lasso_holds`` evaluates a formula on one by fixpoints over
 its positions, without an automaton.
 """
 

@@ -230,7 +230,7 @@ def atom(name: str) -> Formula:
     Parameters
     ----------
     name : str
-        The proposition's name (see :data:`IDENTIFIER_RULE`).
+        The proposition's name (see ``IDENTIFIER_RULE``).
     """
     return Formula("ap", (), name)  # checks the name (ValueError)
 

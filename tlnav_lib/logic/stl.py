@@ -459,7 +459,7 @@ class Robustness:
 
     Made by :func:`phi_robustness` (the one place these numbers are computed:
     :attr:`tlnav_lib.tracking.milp.TrackingResult.rho`, :attr:`tlnav_lib.pipeline.PipelineResult.rho` and
-    the Table 1 metrics of :mod:`tlnav_lib.apps.metrics` are all this value).
+    the Table 1 metrics of ``tlnav_lib.apps.metrics`` are all this value).
 
     Attributes
     ----------

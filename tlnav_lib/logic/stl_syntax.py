@@ -1,10 +1,10 @@
-"""Signal temporal logic (STL) syntax: formula nodes and the text parser :func:`parse_stl`.
+"""Signal temporal logic (STL) syntax: formula nodes and the text parser ``parse_stl``.
 
 Time is the sample index ``t = 0, 1, ..., N-1`` (sample ``t`` is taken at ``t * dt`` seconds).
-Temporal bounds are **in samples**; :func:`parse_stl` converts bounds written in seconds when it is
+Temporal bounds are **in samples**; ``parse_stl`` converts bounds written in seconds when it is
 given ``dt`` (they must be whole multiples of ``dt``).  With the authors' ``dt = 1 s`` the two agree.
 
-Text syntax (see :func:`parse_stl`)::
+Text syntax (see ``parse_stl``)::
 
     G[0,10](d > 1)          F[2,5] (x - 3 >= 0)        a U[0,3] b
     alw (d > 1)             ev[0,20] (g1 > 0)         always (d > 1) -> eventually g1

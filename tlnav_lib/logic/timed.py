@@ -567,7 +567,7 @@ def labels_satisfy(spec: TimedSpec, labels: np.ndarray, names: Sequence[str]) ->
     spec : TimedSpec
         From :func:`parse_timed_spec`.
     labels : bool ndarray, shape (K, R)
-        Whether sample ``k`` is in region ``names[r]`` (e.g. :attr:`Schedule.labels`).
+        Whether sample ``k`` is in region ``names[r]`` (e.g. ``Schedule.labels``).
     names : sequence of str
         The region of each column of ``labels``; a region of the spec not among them is never
         entered, and ``obstacle`` never holds.

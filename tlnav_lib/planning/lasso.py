@@ -6,7 +6,7 @@ come from the CSR adjacency of the TS and per-(automaton state, letter class) su
 (:class:`_Tables`), and breadth-first searches expand whole frontiers with numpy. A co-safe spec
 is a shortest path to a final state; a general spec the shortest accepting lasso, by threshold
 rounds over the anchors of the accepting strongly connected components
-(:func:`_lasso_compiled`). The semantics are those of :mod:`tlnav_lib.planning.product`, whose
+(``_lasso_compiled``). The semantics are those of :mod:`tlnav_lib.planning.product`, whose
 networkx engine gives the same lengths.
 """
 
@@ -165,7 +165,7 @@ class _Tables:
 
 
 def _search_compiled(ts, aut, cosafe: bool, work_factor: int) -> SearchResult:
-    """Shortest good prefix (``cosafe``) or accepting lasso; ``work_factor``: see :func:`_lasso_compiled`."""
+    """Shortest good prefix (``cosafe``) or accepting lasso; ``work_factor``: see ``_lasso_compiled``."""
     t = _Tables(ts, aut)
     size = t.nq * t.n
     dtype = np.int32 if size < 2**31 - 1 else np.int64

@@ -73,7 +73,7 @@ ENGINES = ("compiled", "networkx")
 MEMORY_LIMIT_BYTES = 4 * 2**30
 #: Augmented states (product state x acceptance marks seen) that the lasso search may touch,
 #: as a multiple of the augmented accepting part; past it the best lasso found is returned with
-#: its proven gap to the shortest (see :func:`tlnav_lib.planning.lasso._lasso_compiled`).
+#: its proven gap to the shortest (see ``tlnav_lib.planning.lasso._lasso_compiled``).
 LASSO_WORK_FACTOR = 40
 
 

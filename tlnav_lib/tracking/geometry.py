@@ -1,8 +1,8 @@
 """The geometry of the tracking MILP's safe corridor, before any row is written.
 
-The fewest-change chain of safe boxes along the reference (:func:`_chain`), the label changes moved
-where the corridor misses a label (:func:`_label_shift`), each segment's candidate boxes
-(:func:`_candidates`, :func:`_check_geometry`), the goals' visits and depths, and the messages
+The fewest-change chain of safe boxes along the reference (``_chain``), the label changes moved
+where the corridor misses a label (``_label_shift``), each segment's candidate boxes
+(``_candidates``, ``_check_geometry``), the goals' visits and depths, and the messages
 that name a passage too narrow for ``rho_min``. Private to :mod:`tlnav_lib.tracking`.
 """
 
@@ -218,7 +218,7 @@ def _label_shift(fb, margin, ref, start, goals, changes, rho_min) -> tuple[np.nd
     which a chain of overlapping safe boxes follows the labels, or None when none does; and the
     first step no such chain reaches (-1 when one does).
 
-    :func:`_chain`'s dynamic programme over (segment, box), with each segment's phase (which
+    ``_chain``'s dynamic programme over (segment, box), with each segment's phase (which
     block of the label word its two samples are in, :attr:`LabelChanges.phase_step`) as a third
     coordinate: a segment may use a box holding its waypoints that meets the bounds its phase
     puts on both samples, consecutive phases share the middle sample's block, and the cost is the
@@ -299,7 +299,7 @@ def _label_shift(fb, margin, ref, start, goals, changes, rho_min) -> tuple[np.nd
 def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: MilpSettings, labels=None) -> tuple:
     """Per-segment candidate boxes: (shrunk bounds (B,4), valid (B,), list of index arrays, chain (H,)).
 
-    Segment ``k`` is offered every box the fewest-change sequence (:func:`_chain`) uses within
+    Segment ``k`` is offered every box the fewest-change sequence (``_chain``) uses within
     ``switch_steps`` of ``k`` (so the vehicle may change box a little earlier or later than the
     reference does, and a connector box between two corridors is always there), then, up to
     ``candidates_per_step`` boxes in all, other nearby boxes ranked by how close to ``k`` they hold
@@ -344,7 +344,7 @@ def _candidates(fb: FreeBoxes, ref, start, goals, margin, rho_min, settings: Mil
 
 
 def _check_geometry(shr, cands, start) -> list:
-    """Safety net after :func:`_chain`: the candidate boxes reachable from the start, step by step."""
+    """Safety net after ``_chain``: the candidate boxes reachable from the start, step by step."""
     reach = cands[0]  # every first-segment candidate holds the start (see _candidates)
     reach_sets = [reach]
     for k in range(1, len(cands)):

@@ -57,7 +57,7 @@ Modules
 -------
 This module is the entry point, :func:`track`, and re-exports the public names of the modules the
 MILP is written in: :mod:`~tlnav_lib.tracking.settings` (:class:`MilpSettings`,
-:data:`HIGHS_DEFAULTS`, :data:`MODES`), :mod:`~tlnav_lib.tracking.results` (:class:`TrackingResult`,
+``HIGHS_DEFAULTS``, ``MODES``), :mod:`~tlnav_lib.tracking.results` (:class:`TrackingResult`,
 :class:`TrackingSizes`, :class:`TrackingTimings`) and :mod:`~tlnav_lib.tracking.tracker`
 (:class:`Tracker`, Algorithm 1's loop). Behind them, private to the stage:
 :mod:`~tlnav_lib.tracking.geometry` (the box chain, candidate boxes, moved label changes),

@@ -50,7 +50,7 @@ class TrackingSizes:
 
 @dataclass(frozen=True)
 class TrackingTimings:
-    """Where the time of one :func:`track` went (:attr:`TrackingResult.timings`), seconds.
+    """Where the time of one ``track`` went (:attr:`TrackingResult.timings`), seconds.
 
     Summed over Algorithm 1's rounds and the windows of a long horizon; the parts overlap
     nothing, and ``milp_s`` is the wall clock of the whole call (the parts plus bookkeeping).
@@ -137,7 +137,7 @@ class TrackingResult:
         it (then no search runs: HiGHS would stop at its root node with that same proof).
     warnings : tuple of str
     preview : bool
-        True for a :meth:`Tracker.preview`: the binaries were fixed to the previous solution's boxes,
+        True for a ``Tracker.preview``: the binaries were fixed to the previous solution's boxes,
         so the trajectory is a feasible point of the same MILP (same safety certificate) but not
         proven within ``mip_gap`` of the optimum; :attr:`lp_gap` bounds how far it is.
     """

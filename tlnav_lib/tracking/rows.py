@@ -1,6 +1,6 @@
 """The row builder of the tracking MILP: one cvxpy problem per window (:class:`_Builder`).
 
-A :class:`_Window` says what one MILP covers; :func:`_build` turns it into a :class:`_Built`
+A :class:`_Window` says what one MILP covers; ``_build`` turns it into a :class:`_Built`
 (the problem, its variables and the (segment, box) pairs of its binaries). Private to
 :mod:`tlnav_lib.tracking`.
 """

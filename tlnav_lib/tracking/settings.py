@@ -1,6 +1,6 @@
 """Options of the tracking MILP (:func:`tlnav_lib.tracking.milp.track`).
 
-:class:`MilpSettings` (validated when made), :data:`HIGHS_DEFAULTS` (the HiGHS options used unless
+:class:`MilpSettings` (validated when made), ``HIGHS_DEFAULTS`` (the HiGHS options used unless
 the settings override them) and :data:`MODES` (what the row builder builds).
 
 Examples
@@ -28,7 +28,7 @@ HIGHS_DEFAULTS: dict = {"mip_heuristic_run_rins": False, "mip_heuristic_run_rens
 
 @dataclass(frozen=True)
 class MilpSettings:
-    """Options of :func:`track`.
+    """Options of ``track``.
 
     Attributes
     ----------
@@ -46,7 +46,7 @@ class MilpSettings:
         incumbent, which is usually within the gap of the optimum already.
     highs_options : mapping or sequence of (name, value)
         Extra HiGHS options (names as HiGHS spells them, e.g. ``mip_heuristic_effort``), applied
-        after :data:`HIGHS_DEFAULTS` (which switch off HiGHS's RINS/RENS sub-MIP heuristics: with the
+        after ``HIGHS_DEFAULTS`` (which switch off HiGHS's RINS/RENS sub-MIP heuristics: with the
         start they only cost time here).
     max_rounds : int
         Rounds of Algorithm 1 (solve, simulate the unicycle, tighten).
@@ -100,11 +100,11 @@ class MilpSettings:
         street maps). 0 turns it off.
     warm_start : bool
         A :class:`Tracker` re-solve starts its MILP from the previous solution (the preview's, or
-        the boxes of the last :meth:`Tracker.track` where they fit) instead of the rounded LP
+        the boxes of the last ``Tracker.track`` where they fit) instead of the rounded LP
         relaxation; HiGHS's MILP then skips the LP relaxation (unless ``lp_bound``; our branch
         and bound solves it as its root): faster re-plans (the
         playground's), J within ``mip_gap`` of the optimum as always, but a re-solve's trajectory
-        then depends on the one before (it may differ from a fresh :func:`track`'s within the gap).
+        then depends on the one before (it may differ from a fresh ``track``'s within the gap).
     label_shift_steps : int
         Where the safe corridor does not reach the reference's label at the step the reference
         changes it (a region's edge closer than ``rho_min`` to a wall), each label change may move

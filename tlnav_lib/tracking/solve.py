@@ -1,7 +1,7 @@
 """Solving a built tracking MILP: compile once for HiGHS (:class:`_Compiled`), the MIP start, our
-branch and bound (:mod:`tlnav_lib.tracking.bnb`) or HiGHS's MILP (:func:`_solve_milp`), warm starts,
-the previews' fixed binaries (:func:`_solve_fixed`) and the diagnosis of an infeasible MILP
-(:func:`_diagnose`). :class:`_Context` is what the windows of one round share. Private to
+branch and bound (:mod:`tlnav_lib.tracking.bnb`) or HiGHS's MILP (``_solve_milp``), warm starts,
+the previews' fixed binaries (``_solve_fixed``) and the diagnosis of an infeasible MILP
+(``_diagnose``). :class:`_Context` is what the windows of one round share. Private to
 :mod:`tlnav_lib.tracking`.
 """
 

@@ -186,7 +186,7 @@ class Tracker:
         constraints: every sample, segment and ZOH arc at least ``rho_min`` from the walls, the
         label-preserving bounds, the goals), then Algorithm 1's unicycle check runs as usual. The
         LP relaxation of the same MILP gives ``lp_bound``: the result's J is certified within
-        :attr:`TrackingResult.lp_gap` of the optimum, but not within ``MilpSettings.mip_gap`` (call
+        ``TrackingResult.lp_gap`` of the optimum, but not within ``MilpSettings.mip_gap`` (call
         :meth:`track` for that). Meant for a change of ``q1``, ``q2`` or ``rho_min`` only.
 
         Parameters

@@ -1,7 +1,7 @@
-"""The MILP windows of one round of Algorithm 1: one whole-horizon MILP (:func:`_solve_window`),
-or consecutive receding windows with look-ahead for long horizons (:func:`_track_windows`); a
+"""The MILP windows of one round of Algorithm 1: one whole-horizon MILP (``_solve_window``),
+or consecutive receding windows with look-ahead for long horizons (``_track_windows``); a
 :class:`~tlnav_lib.tracking.tracker.Tracker`'s compiled problems are re-used here
-(:func:`_built_for`). Private to :mod:`tlnav_lib.tracking`.
+(``_built_for``). Private to :mod:`tlnav_lib.tracking`.
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ RESERVED_NAMES = frozenset({OBSTACLE}) | KEYWORDS
 
 
 def identifier_problem(name: object) -> str | None:
-    """Why ``name`` cannot be a proposition name (see :data:`IDENTIFIER_RULE`), or None if it can.
+    """Why ``name`` cannot be a proposition name (see ``IDENTIFIER_RULE``), or None if it can.
 
     Parameters
     ----------

@@ -249,8 +249,8 @@ class Scenario:
 def region_name_problem(name: object) -> str | None:
     """Why ``name`` cannot name a region, or None if it can.
 
-    The rule is the spec parser's (:data:`IDENTIFIER_RULE`, the same as
-    :data:`tlnav_lib.logic.ltl.IDENTIFIER_RULE`), so every region name reads back as itself in a
+    The rule is the spec parser's (``IDENTIFIER_RULE``, the same as
+    ``tlnav_lib.logic.ltl.IDENTIFIER_RULE``), so every region name reads back as itself in a
     spec; ``obstacle`` is taken by the inflated walls.
 
     Parameters
