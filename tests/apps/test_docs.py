@@ -97,3 +97,70 @@ def test_every_module_is_in_the_api_reference():
     modules -= {"__main__"}
     assert modules - documented == set(), "add these modules to a stage page of docs/api/"
     assert documented - modules == set(), "these docs/api/ entries name no module"
+
+
+def _sync_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "docs" / "sync_readme_table.py"
+    spec = importlib.util.spec_from_file_location("sync_readme_table", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_readme_table_1_is_the_committed_figures_table1_md():
+    """README.md shows figures/table1.md (what `tlnav reproduce` writes) verbatim between its markers."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    begin = [ln for ln in readme.splitlines() if ln.startswith("<!-- table1:begin")]
+    assert len(begin) == 1 and readme.count("<!-- table1:end -->") == 1, "the README's Table 1 markers"
+    block = readme.split(begin[0] + "\n", 1)[1].split("<!-- table1:end -->", 1)[0]
+    table = (root / "figures" / "table1.md").read_text(encoding="utf-8")
+    assert block.strip() == table.strip(), "README.md's Table 1 is stale: run python docs/sync_readme_table.py"
+
+
+def test_the_sync_script_rewrites_only_the_block():
+    sync = _sync_script()
+    stale = f"intro\n\n{sync.BEGIN}\n| a |\n|---|\n| 1 |\n{sync.END}\n\nafter\n"
+    new = sync.synced(stale, "| a |\n|---|\n| 2 |\n")
+    assert new == f"intro\n\n{sync.BEGIN}\n| a |\n|---|\n| 2 |\n{sync.END}\n\nafter\n"
+    assert sync.synced(new, "| a |\n|---|\n| 2 |") == new
+    import pytest
+
+    with pytest.raises(ValueError, match="table1:end"):
+        sync.synced("no markers here", "| a |")
+
+
+def test_the_documentation_speaks_of_the_project_not_of_its_work_items():
+    """No "issue 10" and the like in docstrings, pages, notebooks, benchmarks, README or CHANGELOG."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    files = [root / "README.md", root / "CHANGELOG.md"]
+    for folder, exts in (("tlnav_lib", (".py", ".md")), ("docs", (".md", ".rst", ".py")), ("notebooks", (".ipynb",)),
+                         ("benchmarks", (".py", ".md"))):
+        files += [p for p in sorted((root / folder).rglob("*")) if p.suffix in exts and "_build" not in p.parts]
+    pattern = re.compile(r"\bissues? #?\d+", re.IGNORECASE)
+    hits = [f"{p.relative_to(root)}:{n}: {line.strip()[:80]}" for p in files
+            for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1) if pattern.search(line)]
+    assert hits == []
+
+
+def test_no_module_summary_is_cut_at_an_abbreviation():
+    """autosummary's one-line summary ends at the first ". ": "(Sec. 3.2" would cut it."""
+    import re
+
+    cut = []
+    for m in pkgutil.walk_packages(tlnav_lib.__path__, "tlnav_lib."):
+        if m.name.endswith("__main__"):
+            continue
+        first = (importlib.import_module(m.name).__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+        sentence = re.match(r"(.*?\.)(?:\s|$)", first)
+        if sentence and re.search(r"\b(Sec|Secs|Fig|Eq|Eqs|e\.g|i\.e|cf|vs|etc|al|approx|No)\.$", sentence.group(1)):
+            cut.append(f"{m.name}: {sentence.group(1)}")
+    assert cut == []
