@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 from typing import Iterable
 
 from .cleanup import _finish
-from .guards import _guard, _var_masks
+from . import guards
+from .guards import _contains, _guard, _iter_letters, _var_masks
 from .lasso import _lasso_holds, _probe_words
 from .ltl import TRUE, Formula, _bottom_up, is_syntactically_cosafe, parse_ltl, to_nnf
 from .progression import _progression
@@ -102,6 +103,10 @@ class Automaton:
     _tables: tuple = field(repr=False, compare=False, default=())
     _local_bits: tuple | None = field(repr=False, compare=False, default=None)
     _proj: tuple | None = field(repr=False, compare=False, default=None)
+    # over many propositions (BDD letter sets): _lazy[q] = ((q', acc_bitmask, letter set), ...)
+    # and step() memoises its answers per (q, local letter) in _memo
+    _lazy: tuple | None = field(repr=False, compare=False, default=None)
+    _memo: dict = field(repr=False, compare=False, default_factory=dict)
 
     @property
     def num_edges(self) -> int:
@@ -126,14 +131,22 @@ class Automaton:
         """
         proj = self._proj
         if proj is not None:
-            return self._tables[q][proj[letter]]
-        if self._local_bits is None:  # the formula uses every proposition, in order
-            return self._tables[q][letter]
-        local = 0
-        for k, bit in enumerate(self._local_bits):
-            if letter & bit:
-                local |= 1 << k
-        return self._tables[q][local]
+            local = proj[letter]
+        elif self._local_bits is None:  # the formula uses every proposition, in order
+            local = letter
+        else:
+            local = 0
+            for k, bit in enumerate(self._local_bits):
+                if letter & bit:
+                    local |= 1 << k
+        if self._lazy is None:
+            return self._tables[q][local]
+        key = (q, local)
+        out = self._memo.get(key)
+        if out is None:
+            out = self._memo[key] = tuple(sorted((dst, acc) for dst, acc, ls in self._lazy[q]
+                                                 if _contains(ls, local)))
+        return out
 
     def to_hoa(self) -> str:
         """The automaton in HOA v1 (readable by ``spot.automaton``)."""
@@ -245,8 +258,9 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
     local = tuple(p for p in props if p in f.atoms())  # letters we actually distinguish
     nnf = to_nnf(f)
     cosafe = is_syntactically_cosafe(nnf)
+    symbolic = len(local) > guards._TRUTH_TABLE_MAX  # BDD letter sets over many propositions
     if cosafe:
-        raw = _progression(nnf, local)
+        raw = _progression(nnf, local, symbolic=symbolic)
     else:
         # "co-safe & G invariant" (e.g. F g1 & F g2 & G !obstacle): progression restricted to
         # letters meeting the invariant gives a small deterministic Büchi automaton.
@@ -254,43 +268,16 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
         inv = [g for g in parts if g.op == "G" and _is_propositional(g.children[0])]
         rest = _conjunction(g for g in parts if g not in inv)
         if inv and is_syntactically_cosafe(rest):
-            raw = _progression(rest, local, invariant=_conjunction(g.children[0] for g in inv))
+            raw = _progression(rest, local, invariant=_conjunction(g.children[0] for g in inv),
+                               symbolic=symbolic)
         else:
-            raw = _tableau(nnf, local)
+            raw = _tableau(nnf, local, symbolic)
     groups, initial, num_acc, final = _finish(raw)
-
+    edges, tables, lazy, deterministic = _edges_and_tables(groups, local, num_acc, symbolic)
+    n = len(groups)
     n_local = len(local)
-    letters = 1 << n_local
     bit_of = {p: 1 << i for i, p in enumerate(props)}
     local_bits = tuple(bit_of[p] for p in local)
-    n = len(groups)
-    tables = []
-    edges = []
-    deterministic = True
-    guards: dict[int, Formula] = {}
-    masks = _var_masks(n_local)
-    lit_cache: dict = {}  # shared literals and cube prefixes of the guards
-    acc_sets: dict[int, frozenset] = {}
-    for q in range(n):
-        row: list[tuple] = [()] * letters
-        for (dst, acc), letterset in groups[q].items():
-            if letterset not in guards:
-                guards[letterset] = _guard(letterset, local, masks, lit_cache)
-            if acc not in acc_sets:
-                acc_sets[acc] = frozenset(i for i in range(num_acc) if acc >> i & 1)
-            edges.append(Edge(q, dst, guards[letterset], acc_sets[acc]))
-            single = ((dst, acc),)
-            s = letterset
-            while s:
-                low = s & -s
-                i = low.bit_length() - 1
-                if row[i]:
-                    row[i] = tuple(sorted(row[i] + single))
-                    deterministic = False
-                else:
-                    row[i] = single
-                s ^= low
-        tables.append(tuple(row))
 
     proj = None
     identity = n_local == len(props)  # local == props (same order)
@@ -307,8 +294,50 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
         propositions=props, num_states=n, initial=initial, num_acceptance_sets=num_acc,
         edges=tuple(edges), cosafe=cosafe, final=frozenset(final), formula=f,
         deterministic=deterministic, translate_s=time.perf_counter() - t0,
-        _tables=tuple(tables), _local_bits=None if identity else local_bits, _proj=proj,
+        _tables=tables, _local_bits=None if identity else local_bits, _proj=proj, _lazy=lazy,
     )
+
+
+def _edges_and_tables(groups, local: tuple[str, ...], num_acc: int, symbolic: bool):
+    """The edges of the finished automaton, its step tables and whether it is deterministic.
+
+    Returns ``(edges, tables, lazy, deterministic)``: with truth-table letter sets ``tables[q]``
+    lists the successors of every local letter and ``lazy`` is None; with BDD letter sets
+    (``symbolic``) there are ``2^n`` letters too many to list, ``tables`` is empty and
+    ``lazy[q]`` holds ``(dst, acc, letter set)`` per edge of ``q`` for :meth:`Automaton.step`.
+    """
+    n_local = len(local)
+    masks = [] if symbolic else _var_masks(n_local)
+    letters = 0 if symbolic else 1 << n_local
+    tables: list[tuple] = []
+    lazy: list[tuple] = []
+    edges = []
+    deterministic = True
+    guards_of: dict = {}
+    lit_cache: dict = {}  # shared literals and cube prefixes of the guards
+    acc_sets: dict[int, frozenset] = {}
+    for q, group in enumerate(groups):
+        row: list[tuple] = [()] * letters
+        seen = 0  # the letters of q's edges so far
+        for (dst, acc), letterset in group.items():
+            if letterset not in guards_of:
+                guards_of[letterset] = _guard(letterset, local, masks, lit_cache)
+            if acc not in acc_sets:
+                acc_sets[acc] = frozenset(i for i in range(num_acc) if acc >> i & 1)
+            edges.append(Edge(q, dst, guards_of[letterset], acc_sets[acc]))
+            if seen & letterset:
+                deterministic = False
+            seen = seen | letterset
+            if symbolic:
+                continue
+            single = ((dst, acc),)
+            for i in _iter_letters(letterset):
+                row[i] = tuple(sorted(row[i] + single)) if row[i] else single
+        if symbolic:
+            lazy.append(tuple((dst, acc, ls) for (dst, acc), ls in group.items()))
+        else:
+            tables.append(tuple(row))
+    return tuple(edges), tuple(tables), tuple(lazy) if symbolic else None, deterministic
 
 
 def _is_propositional(f: Formula) -> bool:

@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections import deque
 from typing import Literal, NamedTuple
 
+from .guards import _lowest_letter
+
 __all__: list[str] = []  # private to the logic stage: no public names
 
 
@@ -185,7 +187,7 @@ def _bisimulation_quotient(groups, initial, final):
         for (d, a), ls in groups[rep[b]].items():
             g[(block[d], a)] = g.get((block[d], a), 0) | ls
         g = _dedupe(g)
-        for (db, _acc), _ in sorted(g.items(), key=lambda kv: ((kv[1] & -kv[1]).bit_length(), kv[0][1])):
+        for (db, _acc), _ in sorted(g.items(), key=lambda kv: (_lowest_letter(kv[1]), kv[0][1])):
             if db not in order:
                 order[db] = len(order)
                 queue.append(db)

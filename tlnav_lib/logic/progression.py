@@ -12,7 +12,7 @@ from collections import deque
 from typing import Iterable
 
 from .cleanup import _Interner, _RawGraph
-from .guards import _var_masks
+from .guards import _letter_algebra
 from .ltl import TRUE, Formula, _bottom_up
 
 __all__: list[str] = []  # private to the logic stage: no public names
@@ -150,9 +150,9 @@ class _Progressor:
     (memoised, computed children first without recursion).
     """
 
-    def __init__(self, local: tuple[str, ...]):
-        self.masks = dict(zip(local, _var_masks(len(local))))
-        self.full = (1 << (1 << len(local))) - 1  # every letter
+    def __init__(self, local: tuple[str, ...], symbolic: bool | None = None):
+        masks, self.full = _letter_algebra(len(local), symbolic)  # self.full: every letter
+        self.masks = dict(zip(local, masks))
         self.memo: dict[Formula, dict[frozenset, int]] = {}
 
     def const(self, d: frozenset) -> dict[frozenset, int]:
@@ -276,13 +276,14 @@ def _merge_into_true(groups: list[dict[tuple[int, int], int]], universal: set[in
             groups[q] = new
 
 
-def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE) -> _RawGraph:
+def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE,
+                 symbolic: bool | None = None) -> _RawGraph:
     """Deterministic automaton of a co-safe NNF formula, on letters meeting ``invariant``.
 
     Returns the raw graph for _finish. With an invariant psi the language is that of
     ``nnf & G psi``: no state is then universal, so ``final`` is empty.
     """
-    progress = _Progressor(local)
+    progress = _Progressor(local, symbolic)
     allowed = progress(invariant).get(_DNF_TRUE, 0)  # letters meeting the invariant
     groups, state_id = _residual_graph(progress, _dnf(nnf), allowed)
     initial = 0  # the residual of nnf itself, numbered first

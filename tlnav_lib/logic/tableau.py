@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections import deque
 
 from .cleanup import _Interner, _RawGraph
-from .guards import _var_masks
+from .guards import _letter_algebra
 from .ltl import Formula, _bottom_up
 
 __all__: list[str] = []  # private to the logic stage: no public names
@@ -151,7 +151,7 @@ class _Expander:
         return [(p, n_, x, all_acc & ~d) for p, n_, x, d in out]
 
 
-def _literal_letters(pos: int, neg: int, masks: list[int], full: int) -> int:
+def _literal_letters(pos: int, neg: int, masks: list, full):
     """The letters (a subset of ``full``) in which the propositions of ``pos`` hold and those of
     ``neg`` do not."""
     ls = full
@@ -163,12 +163,11 @@ def _literal_letters(pos: int, neg: int, masks: list[int], full: int) -> int:
     return ls & full
 
 
-def _tableau(nnf: Formula, local: tuple[str, ...]) -> _RawGraph:
+def _tableau(nnf: Formula, local: tuple[str, ...], symbolic: bool | None = None) -> _RawGraph:
     """Generalized Büchi automaton of any NNF formula by tableau expansion (one acceptance set
     per ``U``/``F``/``M`` subformula)."""
     letters = 1 << len(local)
-    masks = _var_masks(len(local))
-    full_letters = (1 << letters) - 1
+    masks, full_letters = _letter_algebra(len(local), symbolic)
     eventualities = _eventualities(nnf)
     expander = _Expander(local, eventualities)
 
