@@ -11,9 +11,27 @@ from __future__ import annotations
 from collections import deque
 from typing import Literal, NamedTuple
 
+from ..errors import SpecError
 from .guards import _lowest_letter
 
 __all__: list[str] = []  # private to the logic stage: no public names
+
+#: A construction refuses a formula whose automaton needs more transitions than this in all, ...
+_MAX_TRANSITIONS = 200_000
+#: ... more states, or more ways out of one state (successor residuals or tableau options). Some
+#: formulas need exponentially many whatever the letters: ``F g1 & ... & F gn`` 2^n states and
+#: 3^n transitions, ``G F g1 & ... & G F gn`` 2^n transitions (each letter its own marks).
+_MAX_STATES = 100_000
+_MAX_BRANCHING = 4096
+
+
+def _too_large(what: str, limit: int) -> SpecError:
+    """The error for a formula whose automaton would need more than ``limit`` ``what``."""
+    return SpecError(
+        f"the specification is too large for an explicit automaton: it needs more than {limit} "
+        f"{what} (n any-order goals F g1 & ... & F gn need 2^n states and 3^n transitions, n "
+        f"recurring goals G F g1 & ... & G F gn need 2^n transitions); split it into smaller tasks"
+    )
 
 
 class _Interner:

@@ -11,7 +11,9 @@ from __future__ import annotations
 from collections import deque
 from typing import Iterable
 
-from .cleanup import _Interner, _RawGraph
+from .cleanup import (
+    _MAX_BRANCHING, _MAX_STATES, _MAX_TRANSITIONS, _Interner, _RawGraph, _too_large,
+)
 from .guards import _letter_algebra
 from .ltl import TRUE, Formula, _bottom_up
 
@@ -119,6 +121,8 @@ def _p_and(p1: dict, p2: dict) -> dict:
             if ls:
                 d = _dnf_and(d1, d2)
                 out[d] = out.get(d, 0) | ls
+        if len(out) > _MAX_BRANCHING:
+            raise _too_large("successors of one state", _MAX_BRANCHING)
     return out
 
 
@@ -134,6 +138,8 @@ def _p_or(p1: dict, p2: dict) -> dict:
             if ls:
                 d = _dnf_or(d1, d2)
                 out[d] = out.get(d, 0) | ls
+        if len(out) > _MAX_BRANCHING:
+            raise _too_large("successors of one state", _MAX_BRANCHING)
     return out
 
 
@@ -219,6 +225,7 @@ def _residual_graph(progress: _Progressor, start: frozenset, allowed: int) -> tu
     initial = state_id(start)
     todo = deque([initial])
     seen = {initial}
+    transitions = 0
     while todo:
         q = todo.popleft()
         d = states[q]
@@ -236,6 +243,11 @@ def _residual_graph(progress: _Progressor, start: frozenset, allowed: int) -> tu
                         seen.add(r)
                         todo.append(r)
         groups.append(g)
+        transitions += len(g)
+        if transitions > _MAX_TRANSITIONS:
+            raise _too_large("transitions", _MAX_TRANSITIONS)
+        if len(states) > _MAX_STATES:
+            raise _too_large("states", _MAX_STATES)
     return groups, state_id
 
 

@@ -9,11 +9,15 @@ from __future__ import annotations
 
 from collections import deque
 
-from .cleanup import _Interner, _RawGraph
+from .cleanup import _MAX_STATES, _MAX_TRANSITIONS, _Interner, _RawGraph, _too_large
 from .guards import _letter_algebra
 from .ltl import Formula, _bottom_up
 
 __all__: list[str] = []  # private to the logic stage: no public names
+
+#: At most this many pairs of options are combined in one step of an expansion (the options are
+#: then compared pairwise): ``G F g1 & ... & G F gn`` has 2^n options in its one state.
+_MAX_OPTIONS = 1024
 
 
 def _conjuncts(f: Formula) -> frozenset:
@@ -110,6 +114,8 @@ class _Expander:
     def both(self, xs, ys) -> list:
         """Every consistent pair of an option of ``xs`` and one of ``ys``, minimal."""
         absorb = self.absorb
+        if len(xs) * len(ys) > _MAX_OPTIONS:
+            raise _too_large("ways out of one state", _MAX_OPTIONS)
         return _minimal((p1 | p2, n1 | n2, absorb(x1 | x2), d1 | d2) for p1, n1, x1, d1 in xs
                         for p2, n2, x2, d2 in ys if not (p1 | p2) & (n1 | n2))
 
@@ -179,6 +185,7 @@ def _tableau(nnf: Formula, local: tuple[str, ...], symbolic: bool | None = None)
     initial = state_id(init)
     todo = deque([initial])
     seen = {initial}
+    transitions = 0
     while todo:
         q = todo.popleft()
         grp: dict[tuple[int, int], int] = {}
@@ -192,5 +199,9 @@ def _tableau(nnf: Formula, local: tuple[str, ...], symbolic: bool | None = None)
                 seen.add(r)
                 todo.append(r)
         groups.append(grp)
+        transitions += len(grp)
+        if transitions > _MAX_TRANSITIONS or len(states) > _MAX_STATES:
+            limit, what = (_MAX_STATES, "states") if len(states) > _MAX_STATES else (_MAX_TRANSITIONS, "transitions")
+            raise _too_large(what, limit)
     final = {index[frozenset()]} if frozenset() in index else set()
     return _RawGraph(groups, initial, len(eventualities), final, letters, "tableau")
