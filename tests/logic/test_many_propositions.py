@@ -120,8 +120,8 @@ def test_an_inherently_exponential_automaton_is_refused_at_once(spec):
 
 
 def test_a_plan_over_thirty_regions_is_the_shortest_safe_path():
-    """``F r0 & G !r1 & ... & G !r29`` on a grid: the product's path is as short as BFS around the
-    forbidden cells."""
+    """``F r0 & G !r1 & ... & G !r29`` on a grid: the product's lasso reaches r0 as soon as BFS around
+    the forbidden cells does, then loops (two moves) on allowed cells."""
     rng = np.random.default_rng(5)
     nx = ny = 12
     occ = np.zeros((nx, ny), dtype=bool)
@@ -146,6 +146,7 @@ def test_a_plan_over_thirty_regions_is_the_shortest_safe_path():
                 dist[c] = dist[i, j] + 1
                 todo.append(c)
     assert targets[0] in dist  # the seed gives a reachable goal
-    assert len(res.nodes) - 1 == dist[targets[0]]
-    path = [ts.cells[k] for k in res.nodes]
-    assert tuple(path[-1]) == targets[0] and not forbidden & {tuple(c) for c in path}
+    path = [tuple(int(v) for v in ts.cells[k]) for k in res.nodes]
+    assert path.index(targets[0]) == dist[targets[0]]
+    assert len(path) - 1 == dist[targets[0]] + 2 and path[-1] == path[res.loop_start]
+    assert not forbidden & set(path)
