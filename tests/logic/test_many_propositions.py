@@ -99,6 +99,16 @@ def test_bdd_letter_sets_give_the_truth_tables_automaton(monkeypatch):
                 assert b.step(q, letter) == a.step(q, letter)
 
 
+def test_a_long_until_chain_has_one_state_per_suffix():
+    """``r0 U (r1 U (... U r19))``: the residuals were the 2^19 disjunctions of its suffixes (refused
+    as too large); ``b`` implies ``a U b``, so each is its longest suffix: 20 states, as Spot's."""
+    spec = " U ".join(f"r{i}" for i in range(20))
+    aut = translate(spec)
+    assert aut.num_states == 20
+    small = " U ".join(f"r{i}" for i in range(7))
+    assert same_as_spot(small) and translate(small).num_states == spot.translate(small).num_states()
+
+
 def test_satisfiable_and_equivalent_over_many_propositions():
     n = 24
     each = " & ".join(f"G !r{i}" for i in range(n))

@@ -18,8 +18,14 @@ acceptance marks that cannot matter, bisimulation merging):
   unless it postponed that eventuality.
 
 Letters are bitmasks over :attr:`Automaton.propositions` (bit k set iff ``propositions[k]``
-holds). Per-state successor tables over all letters of the formula's own propositions are
-computed once, so :meth:`Automaton.step` is a tuple lookup.
+holds). The constructions never list the letters: a set of letters is a truth table over the
+formula's own propositions when they are few, a BDD when they are many (``tlnav_lib.logic.guards``),
+so ``F r0 & G !r1 & ... & G !r39`` costs what ``F r0 & G !r1`` does. Over few propositions
+per-state successor tables over all letters are computed once (:meth:`Automaton.step` is a tuple
+lookup); over many, :meth:`Automaton.step` tests the edges' letter sets and remembers the answer
+per (state, letter): a product search asks about the few letters that label the map's cells.
+Formulas whose automaton needs exponentially many states or transitions whatever the encoding
+of letters (``F g1 & ... & F g25``) are refused with a :class:`~tlnav_lib.errors.SpecError`.
 
 The semantic checks built on these automata live here too (:mod:`tlnav_lib.logic.ltl` is syntax
 only): :func:`is_satisfiable`, :func:`equivalent` and :func:`vacuous_propositions`.
@@ -36,8 +42,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Iterable
 
-from .cleanup import _finish
 from . import guards
+from .cleanup import _finish
 from .guards import _contains, _guard, _iter_letters, _var_masks
 from .lasso import _lasso_holds, _probe_words
 from .ltl import TRUE, Formula, _bottom_up, is_syntactically_cosafe, parse_ltl, to_nnf
@@ -244,6 +250,11 @@ def translate(spec: str | Formula, propositions: Iterable[str] | None = None) ->
     Raises
     ------
     SpecSyntaxError, UnknownPropositionError
+    SpecError
+        The automaton would need more states or transitions than the constructions allow
+        (``tlnav_lib.logic.cleanup``: 100,000 states, 200,000 transitions, 4,096 successors
+        of one state; ``tlnav_lib.logic.tableau``: 1,024 options of one state), e.g. ``F g1 & ... & F g25`` (2^25 states) or ``G F g1 & ... & G F g20``
+        (2^20 transitions, each letter with its own acceptance marks).
 
     Examples
     --------

@@ -121,7 +121,7 @@ class _Letters:
             return other.node
         if other == 0:  # the int 0 is the empty set (``d.get(key, 0) | letters``)
             return 0
-        return NotImplemented  # type: ignore[return-value]
+        return NotImplemented
 
     def __and__(self, other):
         o = self._other(other)

@@ -12,7 +12,12 @@ from collections import deque
 from typing import Iterable
 
 from .cleanup import (
-    _MAX_BRANCHING, _MAX_STATES, _MAX_TRANSITIONS, _Interner, _RawGraph, _too_large,
+    _MAX_BRANCHING,
+    _MAX_STATES,
+    _MAX_TRANSITIONS,
+    _Interner,
+    _RawGraph,
+    _too_large,
 )
 from .guards import _letter_algebra
 from .ltl import TRUE, Formula, _bottom_up
@@ -53,7 +58,26 @@ def _minimize(cubes: Iterable[frozenset]) -> frozenset:
         else:
             same.append(c)
         out.append(c)
+    if len(units) > 1:
+        implied = _implying_units(units)
+        if implied:
+            out = [c for c in out if len(c) != 1 or c.isdisjoint(implied)]
     return frozenset(out)
+
+
+def _implying_units(units: set) -> set:
+    """The elements of ``units`` that imply another one through the right sides of ``U`` and the
+    bodies of ``F`` (``b`` implies ``a U b`` and ``F b``): as one-element cubes they add nothing to
+    the disjunction. Without this, the residuals of ``r0 U (r1 U (... U r19))`` are the 2^19
+    disjunctions of its suffixes, all equivalent to their longest one."""
+    out = set()
+    for e in units:
+        x = e
+        while x.op in ("U", "F"):
+            x = x.children[-1]
+            if x in units:
+                out.add(x)
+    return out
 
 
 def _dnf_or(a: frozenset, b: frozenset) -> frozenset:
