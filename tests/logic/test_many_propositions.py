@@ -109,6 +109,16 @@ def test_a_long_until_chain_has_one_state_per_suffix():
     assert same_as_spot(small) and translate(small).num_states == spot.translate(small).num_states()
 
 
+def test_twenty_ordered_goals_have_one_state_per_goal():
+    """``F(r0 & F(r1 & ...))``: the residuals held every remaining tail (14 s for 20 goals); ``F(a &
+    F b)`` implies ``F b``, so each is its shortest tail: 21 states, 231 transitions."""
+    spec = "F(r0" + "".join(f" & F(r{i}" for i in range(1, 20)) + ")" * 20
+    aut = translate(spec)
+    assert (aut.num_states, aut.num_edges) == (21, 231)
+    small = "F(r0" + "".join(f" & F(r{i}" for i in range(1, 6)) + ")" * 6
+    assert same_as_spot(small) and same_as_spot("F(a & F(b & F c)) | F c | (b U F(a & F c))")
+
+
 def test_satisfiable_and_equivalent_over_many_propositions():
     n = 24
     each = " & ".join(f"G !r{i}" for i in range(n))

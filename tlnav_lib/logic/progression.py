@@ -66,18 +66,33 @@ def _minimize(cubes: Iterable[frozenset]) -> frozenset:
 
 
 def _implying_units(units: set) -> set:
-    """The elements of ``units`` that imply another one through the right sides of ``U`` and the
-    bodies of ``F`` (``b`` implies ``a U b`` and ``F b``): as one-element cubes they add nothing to
-    the disjunction. Without this, the residuals of ``r0 U (r1 U (... U r19))`` are the 2^19
-    disjunctions of its suffixes, all equivalent to their longest one."""
-    out = set()
+    """Elements of ``units`` that imply another one, which stays: as one-element cubes they add
+    nothing to the disjunction. ``b`` implies ``a U b`` and ``F b`` (through the right sides of
+    ``U`` and the bodies of ``F``), and ``F(a & F b)`` implies ``F b``. Without this the residuals
+    of ``r0 U (r1 U (... U r19))`` are the 2^19 disjunctions of its suffixes (each equivalent to
+    its longest one), and those of ``F(r0 & F(r1 & ...))`` hold every remaining tail."""
+    implies: list[tuple] = []  # (implier, implied)
     for e in units:
         x = e
         while x.op in ("U", "F"):
             x = x.children[-1]
             if x in units:
-                out.add(x)
-    return out
+                implies.append((x, e))
+        if e.op == "F":  # F(a & F(b & F c)) implies F(b & F c) and F c
+            stack = [e.children[0]]
+            while stack:
+                c = stack.pop()
+                if c.op == "&":
+                    stack.extend(c.children)
+                elif c.op == "F":
+                    if c in units:
+                        implies.append((e, c))
+                    stack.append(c.children[0])
+    dropped: set = set()
+    for x, w in implies:  # drop x only while its witness w stays (no cycle drops them all)
+        if w not in dropped:
+            dropped.add(x)
+    return dropped
 
 
 def _dnf_or(a: frozenset, b: frozenset) -> frozenset:
