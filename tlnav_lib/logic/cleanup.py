@@ -51,8 +51,9 @@ class _Interner:
 class _RawGraph(NamedTuple):
     """An automaton as a construction built it, before :func:`_finish` cleans it up.
 
-    ``groups[q]`` maps ``(dst, acceptance bitmask)`` to the set of letters (a bitmask over the
-    ``letters`` local letters) on which state ``q`` moves there.
+    ``groups[q]`` maps ``(dst, acceptance bitmask)`` to the set of letters on which state ``q``
+    moves there (a letter set of ``tlnav_lib.logic.guards``: a truth table over the ``letters``
+    local letters, or a BDD over many propositions).
     """
 
     groups: list[dict[tuple[int, int], int]]

@@ -34,10 +34,11 @@ _DNF_FALSE: frozenset = frozenset()
 
 
 def _minimize(cubes: Iterable[frozenset]) -> frozenset:
-    """The inclusion-minimal cubes.
+    """The inclusion-minimal cubes, without the one-element cubes that imply another one
+    (:func:`_implying_units`).
 
     Only a shorter cube can be a proper subset, and one-element cubes are tested as a set of
-    elements: residuals of long ``U`` chains or disjunctions hold hundreds of one-element cubes.
+    elements: residuals of long disjunctions hold hundreds of one-element cubes.
     """
     cs = set(cubes)
     if frozenset() in cs:
