@@ -11,8 +11,15 @@ from __future__ import annotations
 from collections import deque
 from typing import Iterable
 
-from .cleanup import _Interner, _RawGraph
-from .guards import _var_masks
+from .cleanup import (
+    _MAX_BRANCHING,
+    _MAX_STATES,
+    _MAX_TRANSITIONS,
+    _Interner,
+    _RawGraph,
+    _too_large,
+)
+from .guards import _letter_algebra
 from .ltl import TRUE, Formula, _bottom_up
 
 __all__: list[str] = []  # private to the logic stage: no public names
@@ -27,10 +34,11 @@ _DNF_FALSE: frozenset = frozenset()
 
 
 def _minimize(cubes: Iterable[frozenset]) -> frozenset:
-    """The inclusion-minimal cubes.
+    """The inclusion-minimal cubes, without the one-element cubes that imply another one
+    (:func:`_implying_units`).
 
     Only a shorter cube can be a proper subset, and one-element cubes are tested as a set of
-    elements: residuals of long ``U`` chains or disjunctions hold hundreds of one-element cubes.
+    elements: residuals of long disjunctions hold hundreds of one-element cubes.
     """
     cs = set(cubes)
     if frozenset() in cs:
@@ -51,7 +59,41 @@ def _minimize(cubes: Iterable[frozenset]) -> frozenset:
         else:
             same.append(c)
         out.append(c)
+    if len(units) > 1:
+        implied = _implying_units(units)
+        if implied:
+            out = [c for c in out if len(c) != 1 or c.isdisjoint(implied)]
     return frozenset(out)
+
+
+def _implying_units(units: set) -> set:
+    """Elements of ``units`` that imply another one, which stays: as one-element cubes they add
+    nothing to the disjunction. ``b`` implies ``a U b`` and ``F b`` (through the right sides of
+    ``U`` and the bodies of ``F``), and ``F(a & F b)`` implies ``F b``. Without this the residuals
+    of ``r0 U (r1 U (... U r19))`` are the 2^19 disjunctions of its suffixes (each equivalent to
+    its longest one), and those of ``F(r0 & F(r1 & ...))`` hold every remaining tail."""
+    implies: list[tuple] = []  # (implier, implied)
+    for e in units:
+        x = e
+        while x.op in ("U", "F"):
+            x = x.children[-1]
+            if x in units:
+                implies.append((x, e))
+        if e.op == "F":  # F(a & F(b & F c)) implies F(b & F c) and F c
+            stack = [e.children[0]]
+            while stack:
+                c = stack.pop()
+                if c.op == "&":
+                    stack.extend(c.children)
+                elif c.op == "F":
+                    if c in units:
+                        implies.append((e, c))
+                    stack.append(c.children[0])
+    dropped: set = set()
+    for x, w in implies:  # drop x only while its witness w stays (no cycle drops them all)
+        if w not in dropped:
+            dropped.add(x)
+    return dropped
 
 
 def _dnf_or(a: frozenset, b: frozenset) -> frozenset:
@@ -119,6 +161,8 @@ def _p_and(p1: dict, p2: dict) -> dict:
             if ls:
                 d = _dnf_and(d1, d2)
                 out[d] = out.get(d, 0) | ls
+        if len(out) > _MAX_BRANCHING:
+            raise _too_large("successors of one state", _MAX_BRANCHING)
     return out
 
 
@@ -134,6 +178,8 @@ def _p_or(p1: dict, p2: dict) -> dict:
             if ls:
                 d = _dnf_or(d1, d2)
                 out[d] = out.get(d, 0) | ls
+        if len(out) > _MAX_BRANCHING:
+            raise _too_large("successors of one state", _MAX_BRANCHING)
     return out
 
 
@@ -150,9 +196,9 @@ class _Progressor:
     (memoised, computed children first without recursion).
     """
 
-    def __init__(self, local: tuple[str, ...]):
-        self.masks = dict(zip(local, _var_masks(len(local))))
-        self.full = (1 << (1 << len(local))) - 1  # every letter
+    def __init__(self, local: tuple[str, ...], symbolic: bool | None = None):
+        masks, self.full = _letter_algebra(len(local), symbolic)  # self.full: every letter
+        self.masks = dict(zip(local, masks))
         self.memo: dict[Formula, dict[frozenset, int]] = {}
 
     def const(self, d: frozenset) -> dict[frozenset, int]:
@@ -219,6 +265,7 @@ def _residual_graph(progress: _Progressor, start: frozenset, allowed: int) -> tu
     initial = state_id(start)
     todo = deque([initial])
     seen = {initial}
+    transitions = 0
     while todo:
         q = todo.popleft()
         d = states[q]
@@ -236,6 +283,11 @@ def _residual_graph(progress: _Progressor, start: frozenset, allowed: int) -> tu
                         seen.add(r)
                         todo.append(r)
         groups.append(g)
+        transitions += len(g)
+        if transitions > _MAX_TRANSITIONS:
+            raise _too_large("transitions", _MAX_TRANSITIONS)
+        if len(states) > _MAX_STATES:
+            raise _too_large("states", _MAX_STATES)
     return groups, state_id
 
 
@@ -276,13 +328,14 @@ def _merge_into_true(groups: list[dict[tuple[int, int], int]], universal: set[in
             groups[q] = new
 
 
-def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE) -> _RawGraph:
+def _progression(nnf: Formula, local: tuple[str, ...], invariant: Formula = TRUE,
+                 symbolic: bool | None = None) -> _RawGraph:
     """Deterministic automaton of a co-safe NNF formula, on letters meeting ``invariant``.
 
     Returns the raw graph for _finish. With an invariant psi the language is that of
     ``nnf & G psi``: no state is then universal, so ``final`` is empty.
     """
-    progress = _Progressor(local)
+    progress = _Progressor(local, symbolic)
     allowed = progress(invariant).get(_DNF_TRUE, 0)  # letters meeting the invariant
     groups, state_id = _residual_graph(progress, _dnf(nnf), allowed)
     initial = 0  # the residual of nnf itself, numbered first

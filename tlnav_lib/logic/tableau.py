@@ -9,11 +9,15 @@ from __future__ import annotations
 
 from collections import deque
 
-from .cleanup import _Interner, _RawGraph
-from .guards import _var_masks
+from .cleanup import _MAX_STATES, _MAX_TRANSITIONS, _Interner, _RawGraph, _too_large
+from .guards import _letter_algebra
 from .ltl import Formula, _bottom_up
 
 __all__: list[str] = []  # private to the logic stage: no public names
+
+#: At most this many pairs of options are combined in one step of an expansion (the options are
+#: then compared pairwise): ``G F g1 & ... & G F gn`` has 2^n options in its one state.
+_MAX_OPTIONS = 1024
 
 
 def _conjuncts(f: Formula) -> frozenset:
@@ -110,6 +114,8 @@ class _Expander:
     def both(self, xs, ys) -> list:
         """Every consistent pair of an option of ``xs`` and one of ``ys``, minimal."""
         absorb = self.absorb
+        if len(xs) * len(ys) > _MAX_OPTIONS:
+            raise _too_large("ways out of one state", _MAX_OPTIONS)
         return _minimal((p1 | p2, n1 | n2, absorb(x1 | x2), d1 | d2) for p1, n1, x1, d1 in xs
                         for p2, n2, x2, d2 in ys if not (p1 | p2) & (n1 | n2))
 
@@ -151,7 +157,7 @@ class _Expander:
         return [(p, n_, x, all_acc & ~d) for p, n_, x, d in out]
 
 
-def _literal_letters(pos: int, neg: int, masks: list[int], full: int) -> int:
+def _literal_letters(pos: int, neg: int, masks: list, full):
     """The letters (a subset of ``full``) in which the propositions of ``pos`` hold and those of
     ``neg`` do not."""
     ls = full
@@ -163,12 +169,11 @@ def _literal_letters(pos: int, neg: int, masks: list[int], full: int) -> int:
     return ls & full
 
 
-def _tableau(nnf: Formula, local: tuple[str, ...]) -> _RawGraph:
+def _tableau(nnf: Formula, local: tuple[str, ...], symbolic: bool | None = None) -> _RawGraph:
     """Generalized Büchi automaton of any NNF formula by tableau expansion (one acceptance set
     per ``U``/``F``/``M`` subformula)."""
     letters = 1 << len(local)
-    masks = _var_masks(len(local))
-    full_letters = (1 << letters) - 1
+    masks, full_letters = _letter_algebra(len(local), symbolic)
     eventualities = _eventualities(nnf)
     expander = _Expander(local, eventualities)
 
@@ -180,6 +185,7 @@ def _tableau(nnf: Formula, local: tuple[str, ...]) -> _RawGraph:
     initial = state_id(init)
     todo = deque([initial])
     seen = {initial}
+    transitions = 0
     while todo:
         q = todo.popleft()
         grp: dict[tuple[int, int], int] = {}
@@ -193,5 +199,9 @@ def _tableau(nnf: Formula, local: tuple[str, ...]) -> _RawGraph:
                 seen.add(r)
                 todo.append(r)
         groups.append(grp)
+        transitions += len(grp)
+        if transitions > _MAX_TRANSITIONS or len(states) > _MAX_STATES:
+            limit, what = (_MAX_STATES, "states") if len(states) > _MAX_STATES else (_MAX_TRANSITIONS, "transitions")
+            raise _too_large(what, limit)
     final = {index[frozenset()]} if frozenset() in index else set()
     return _RawGraph(groups, initial, len(eventualities), final, letters, "tableau")
