@@ -82,3 +82,21 @@ def test_random_x_tasks_pass_their_check(seed):
         return  # a refusal; exit 3 (SpecViolationError) is what this test is about
     assert res.spec_satisfied is True
     assert spot_holds(spec, res.verdict.word, sc.regions)
+
+
+def test_x_reads_the_word_over_the_specs_own_regions():
+    # The motion crosses region c, which `F b & X X a` does not name. The planner reads the word over
+    # the spec's propositions; the check read it over every region, so crossing c was "a change of
+    # label" there and the plan was reported as violating its spec (exit 3).
+    from tlnav_lib.check.spec_check import verify_trajectory
+
+    sc = load_scenario(Path(__file__).parent / "data" / "defects" / "X_unnamed_region" / "scen.toml")
+    res = run(sc)
+    assert res.spec_satisfied
+    # on the word over every region (c included) the same flight reads differently: this is the case
+    # the check must not use
+    everything = {n: r.box for n, r in sc.regions.items()}
+    verdict_all = verify_trajectory(sc.spec, res.trajectory, everything, grid_map=sc.grid_map,
+                                    rho_min=float(sc.controller.rho_min), dt=float(sc.controller.dt),
+                                    loop_start=res.loop_start)
+    assert "c" in {p for letter in verdict_all.word.letters for p in letter}

@@ -758,7 +758,9 @@ def verify_result(scenario: Scenario, spec: str, ref: np.ndarray, tracking: Trac
     """
     from .check.spec_check import check_spec, verify_trajectory
 
-    regions = {n: r.box for n, r in scenario.regions.items()}
+    # The word over the spec's own propositions, as the planner reads it: a region the spec does
+    # not name changes no letter (with X, "the next change of label" would otherwise depend on it).
+    regions = spec_regions(scenario, spec)
     if tracking is not None:
         return verify_trajectory(spec, tracking.trajectory, regions, grid_map=scenario.grid_map,
                                  rho_min=float(scenario.controller.rho_min), dt=float(scenario.controller.dt),
