@@ -1,4 +1,4 @@
-"""Issue 28's fuzz campaign: random tasks of the campaign's kinds, judged by oracles outside tlnav.
+"""The hostile-input fuzz campaign: random tasks of the campaign's kinds, judged by oracles outside tlnav.
 
 Run: ``python benchmarks/fuzz_campaign.py --n 300 --seed 0 --out /tmp/fuzz-out``; after a fix, the same
 seed gives the same tasks (the generator uses no tlnav code), and ``--rerun /tmp/fuzz-out`` plans and

@@ -138,14 +138,12 @@ def test_fuzz_campaign_has_no_wrong_exit0(records):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 28, item 2 (R4, R9): X planned as the next grid step but checked as "
-                   "the next change of label; remove once the fix is merged")
 def test_fuzz_campaign_has_no_exit3(records):
     assert not _cases(records, "exit3")
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 28, items 3 and 2: false refusals (regions off the grid, starts "
-                   "exactly rho_min from a wall, F G on one cell, X); remove once the fixes are merged")
+@pytest.mark.xfail(strict=True, reason="false refusals remain (the campaign's saved cases: starts in narrow "
+                   "spots at rho_min, X specs); remove once none is left")
 def test_fuzz_campaign_has_no_false_refusal(records):
     assert not _cases(records, "refused_false")

@@ -51,16 +51,19 @@ def result(tmp_path_factory):
     dump = tmp_path_factory.mktemp("dump") / "result.json"
     nb = nbformat.read(NOTEBOOK, as_version=4)
     nb.cells.append(nbformat.v4.new_code_cell(DUMP_CELL.format(path=str(dump))))
-    before = os.environ.get("TLNAV_FIGURES")
-    os.environ["TLNAV_FIGURES"] = str(out)  # the kernel inherits it
+    # the kernel inherits both: the notebook writes where a notebook writes (notebook_path)
+    names = ("TLNAV_FIGURES", "TLNAV_NOTEBOOK_OUT")
+    before = {k: os.environ.get(k) for k in names}
+    os.environ.update({k: str(out) for k in names})
     try:
         NotebookClient(nb, timeout=900, kernel_name="python3",
                        resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
     finally:
-        if before is None:
-            os.environ.pop("TLNAV_FIGURES", None)
-        else:
-            os.environ["TLNAV_FIGURES"] = before
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     res = json.loads(dump.read_text())
     first = next(c for c in nb.cells if c.cell_type == "code")
     printed = "".join(o.get("text", "") for o in first.outputs if o.output_type == "stream")

@@ -126,13 +126,23 @@ def test_issue9_200_nested_parentheses_parse_and_plan(small_ts):
     assert plan_reference(small_ts, DEEP["200 nested parentheses"]).cells[-1] == (3, 2)
 
 
+def _g1_word_satisfies(cells, text):
+    """The plan's word over g1 (the one cell [3, 2]), repeats removed, resting at its end, satisfies ``text``."""
+    from tlnav_lib.check.spec_check import LabelWord, holds
+
+    letters = [frozenset({"g1"}) if tuple(c) == (3, 2) else frozenset() for c in cells]
+    word = [a for i, a in enumerate(letters) if i == 0 or a != letters[i - 1]]
+    return holds(text, LabelWord(prefix=word[:-1], loop=[word[-1]]))
+
+
 def test_issue9_nesting_just_under_the_limit_parses_and_plans(small_ts):
-    # 491 X: g1 (cell [3, 2]) is 5 moves from the start, an odd number, as 491 is.
+    # 491 X: X is the next change of label, so the plan enters and leaves g1 (cell [3, 2]) until its
+    # 491st change of label enters it.
     text = "X " * (MAX_NESTING - 9) + "g1"
     f = parse_ltl(text)
     assert parse_ltl(str(f)) == f and f.size() == MAX_NESTING - 9
     plan = plan_reference(small_ts, text)
-    assert len(plan.cells) == MAX_NESTING - 9 + 1 and plan.cells[-1] == (3, 2)
+    assert _g1_word_satisfies(plan.cells, text)
 
 
 def _long_disjunction(n):
@@ -183,10 +193,10 @@ def test_issue9_nesting_one_under_the_limit_plans_and_one_over_is_refused(small_
     from tlnav_lib.check.spec_check import LabelWord, holds
     from tlnav_lib.planning.nusmv import to_smv
 
-    # MAX_NESTING - 1 = 499 X: an odd number of moves, like the 5 from the start to g1.
+    # MAX_NESTING - 1 = 499 X: the 499th change of label enters g1.
     text = "X " * (MAX_NESTING - 1) + "g1"
     plan = plan_reference(small_ts, text)
-    assert len(plan.cells) == MAX_NESTING and plan.cells[-1] == (3, 2)
+    assert _g1_word_satisfies(plan.cells, text)
     assert holds(text, LabelWord(prefix=[set()] * (MAX_NESTING - 1), loop=[{"g1"}]))
     assert "X (" * (MAX_NESTING - 1) + "(x.state = 14)" in to_smv(small_ts, text)
     for deep in ("X " * (MAX_NESTING + 1) + "g1", " U ".join(["!g2"] * (MAX_NESTING + 1)) + " U g1"):
@@ -465,9 +475,9 @@ def test_issue9_cli_dt_override_out_of_range():
     r = subprocess.run([sys.executable, "-m", "tlnav_lib", "plan", str(data_path("scenarios", "simple.toml")),
                         "--dt", "1e308"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
+    # one line that names the option, its range and the value given
     assert r.stderr.strip().splitlines() == [
-        "tlnav plan: error: controller setting dt = 1e+308 s is out of range: it must lie in (0, 60] s "
-        "(larger values make the tracking MILP numerically meaningless)"]
+        "tlnav plan: error: argument --dt: must lie in (0, 60] s, got '1e308' (see tlnav plan --help)"]
 
 
 # ---- 7. tlnav smv --chunk --margin -5 ---------------------------------------------------------

@@ -57,6 +57,11 @@ def results_frame(rows: Any) -> pd.DataFrame:
 def setting_key(setting: str) -> tuple:
     """Sort key of a ``setting`` string (``"rho_min=0.5,q1=7"``) by its names and numeric values.
 
+    Parameters
+    ----------
+    setting : str
+        Comma-separated ``name=value`` pairs (empty for no overrides).
+
     Examples
     --------
     >>> sorted(["q1=20", "q1=7", "q1=1"], key=setting_key)
