@@ -215,15 +215,16 @@ def inflated_walls(occ: np.ndarray, s: float, r: float) -> np.ndarray:
 
 
 class Labeller:
-    """Letters of points, tlnav's documented semantics: the set of *all* the scenario's regions (closed
+    """Letters of points, tlnav's documented semantics: the set of the spec's own regions (closed
     boxes) a point is in, plus ``obstacle`` where its clearance to the raw map's walls (and edge) is
-    below ``rho_min`` (``check.spec_check``'s definition; 1e-9 m of rounding allowed). Repeats are removed on these full letters;
-    only then are letters projected on the spec's atoms (:meth:`project`), for Spot.
+    below ``rho_min`` (``check.spec_check``'s definition; 1e-9 m of rounding allowed). A region the
+    spec does not name changes no letter (docs/spec_language.md, on ``X``); repeats are removed on
+    these letters.
     """
 
     def __init__(self, regions: dict, spec_atoms, occ: np.ndarray, s: float, rho_min: float):
         self.atoms = sorted(spec_atoms)
-        self.boxes = dict(regions)
+        self.boxes = {n: b for n, b in regions.items() if n in self.atoms}
         self.occ, self.s, self.rho = occ, s, rho_min
 
     def labels(self, pts) -> list:
