@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..logic.stl import Robustness
-from ..vehicle.trajectory import Trajectory
+from ..vehicle.trajectory import CarriesTrajectory, Trajectory
 
 __all__ = ["TrackingResult", "TrackingSizes", "TrackingTimings"]
 
@@ -84,7 +84,7 @@ class TrackingTimings:
 
 
 @dataclass(frozen=True)
-class TrackingResult:
+class TrackingResult(CarriesTrajectory):
     """The tracked trajectory and how it was found.
 
     Attributes
@@ -164,45 +164,6 @@ class TrackingResult:
     warnings: tuple = ()
     preview: bool = False
 
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times ``(H+1,)`` in seconds (``trajectory.t``)."""
-        return self.trajectory.t
-
-    @property
-    def x(self) -> np.ndarray:
-        """Sample x positions ``(H+1,)`` in metres (``trajectory.x``)."""
-        return self.trajectory.x
-
-    @property
-    def y(self) -> np.ndarray:
-        """Sample y positions ``(H+1,)`` in metres (``trajectory.y``)."""
-        return self.trajectory.y
-
-    @property
-    def vx(self) -> np.ndarray:
-        """Sample x velocities ``(H+1,)`` in m/s (``trajectory.vx``)."""
-        return self.trajectory.vx
-
-    @property
-    def vy(self) -> np.ndarray:
-        """Sample y velocities ``(H+1,)`` in m/s (``trajectory.vy``)."""
-        return self.trajectory.vy
-
-    @property
-    def ax(self) -> np.ndarray:
-        """x accelerations ``(H,)`` in m/s², held over ``[t_k, t_{k+1})`` (``trajectory.ax``)."""
-        return self.trajectory.ax
-
-    @property
-    def ay(self) -> np.ndarray:
-        """y accelerations ``(H,)`` in m/s², held over ``[t_k, t_{k+1})`` (``trajectory.ay``)."""
-        return self.trajectory.ay
-
-    @property
-    def positions(self) -> np.ndarray:
-        """Sample positions ``(H+1, 2)`` in metres."""
-        return self.trajectory.positions
 
     @property
     def lp_gap(self) -> float | None:

@@ -68,7 +68,7 @@ from ..logic.stl import (
     robustness,
 )
 from ..vehicle.dynamics import simulate_inputs, zoh_double_integrator
-from ..vehicle.trajectory import Trajectory
+from ..vehicle.trajectory import CarriesTrajectory, Trajectory
 from ..world.maps import Box, GridMap
 from ..world.scenario import DISCRETIZATIONS, STL_MILP_OBJECTIVES
 from . import highs
@@ -165,7 +165,7 @@ class StlMilpSettings:
 
 
 @dataclass(frozen=True)
-class StlMilpResult:
+class StlMilpResult(CarriesTrajectory):
     """A solution of the monolithic STL MILP (or why there is none).
 
     Attributes
@@ -228,45 +228,6 @@ class StlMilpResult:
         """Whether a trajectory was found (optimal or at the time limit)."""
         return self.status in ("optimal", "time_limit")
 
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times ``(H+1,)`` in seconds (of :attr:`trajectory`)."""
-        return self.trajectory.t
-
-    @property
-    def x(self) -> np.ndarray:
-        """Sample x positions ``(H+1,)`` in metres."""
-        return self.trajectory.x
-
-    @property
-    def y(self) -> np.ndarray:
-        """Sample y positions ``(H+1,)`` in metres."""
-        return self.trajectory.y
-
-    @property
-    def vx(self) -> np.ndarray:
-        """Sample x velocities ``(H+1,)`` in m/s."""
-        return self.trajectory.vx
-
-    @property
-    def vy(self) -> np.ndarray:
-        """Sample y velocities ``(H+1,)`` in m/s."""
-        return self.trajectory.vy
-
-    @property
-    def ax(self) -> np.ndarray:
-        """x accelerations ``(H,)`` in m/s², held over each step."""
-        return self.trajectory.ax
-
-    @property
-    def ay(self) -> np.ndarray:
-        """y accelerations ``(H,)`` in m/s², held over each step."""
-        return self.trajectory.ay
-
-    @property
-    def positions(self) -> np.ndarray:
-        """Sample positions ``(H+1, 2)`` in metres."""
-        return self.trajectory.positions
 
     def to_json(self) -> dict:
         """Plain JSON-serialisable dictionary in the shape of ``tlnav plan``'s output."""

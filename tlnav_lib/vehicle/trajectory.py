@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Trajectory", "TRAJECTORY_FIELDS"]
+__all__ = ["Trajectory", "TRAJECTORY_FIELDS", "CarriesTrajectory"]
 
 #: The fields of a trajectory, in the order of the JSON's ``trajectory`` object.
 TRAJECTORY_FIELDS = ("t", "x", "y", "vx", "vy", "ax", "ay")
@@ -86,3 +86,53 @@ class Trajectory:
     def to_json(self) -> dict[str, list[float]]:
         """The JSON's ``trajectory`` object: each field as a list of floats."""
         return {k: np.asarray(getattr(self, k), float).tolist() for k in TRAJECTORY_FIELDS}
+
+
+class CarriesTrajectory:
+    """The samples of a result's ``trajectory`` (a :class:`Trajectory`) read as its own attributes.
+
+    Both MILPs' results carry one ``trajectory`` and inherit this, so ``result.x`` is
+    ``result.trajectory.x`` (and so on for ``t, y, vx, vy, ax, ay, positions``): nothing is stored twice.
+    """
+
+    trajectory: Trajectory
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times ``(H+1,)`` in seconds."""
+        return self.trajectory.t
+
+    @property
+    def x(self) -> np.ndarray:
+        """Sample x positions ``(H+1,)`` in metres."""
+        return self.trajectory.x
+
+    @property
+    def y(self) -> np.ndarray:
+        """Sample y positions ``(H+1,)`` in metres."""
+        return self.trajectory.y
+
+    @property
+    def vx(self) -> np.ndarray:
+        """Sample x velocities ``(H+1,)`` in m/s."""
+        return self.trajectory.vx
+
+    @property
+    def vy(self) -> np.ndarray:
+        """Sample y velocities ``(H+1,)`` in m/s."""
+        return self.trajectory.vy
+
+    @property
+    def ax(self) -> np.ndarray:
+        """x accelerations ``(H,)`` in m/s², held over ``[t_k, t_{k+1})``."""
+        return self.trajectory.ax
+
+    @property
+    def ay(self) -> np.ndarray:
+        """y accelerations ``(H,)`` in m/s², held over ``[t_k, t_{k+1})``."""
+        return self.trajectory.ay
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Sample positions ``(H+1, 2)`` in metres."""
+        return self.trajectory.positions
