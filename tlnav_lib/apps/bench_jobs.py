@@ -102,7 +102,7 @@ def check_row_count(rows: int, max_rows: int | None = MAX_ROWS, what: str = "the
     rows : int
         Rows the run would have.
     max_rows : int, optional
-        The limit (default :data:`MAX_ROWS`).
+        The limit (default :data:`~tlnav_lib.apps.bench_jobs.MAX_ROWS`).
     what : str
         What the rows are, for the message (``"the sweep: 1001 x 1001 values x 1 planner"``).
 

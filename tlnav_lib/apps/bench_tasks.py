@@ -71,7 +71,7 @@ def require_extra(extra: str, needed_for: str, otherwise: str | None = None) -> 
     Parameters
     ----------
     extra : str
-        A key of :data:`EXTRAS` (``"baselines"``, ``"bench"``, ``"notebooks"``).
+        A key of :data:`~tlnav_lib.apps.bench_tasks.EXTRAS` (``"baselines"``, ``"bench"``, ``"notebooks"``).
     needed_for : str
         What needs it, for the message (``"tlnav reproduce (the RRT* baseline)"``).
     otherwise : str, optional

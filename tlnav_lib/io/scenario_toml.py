@@ -497,7 +497,7 @@ def _load_map(r: _Reader, m: Mapping, base_dir: Path, cell_size: float) -> GridM
 
 
 def scenario_with_changes(scenario: Scenario, **changes: Any) -> Scenario:
-    """:meth:`Scenario.with_changes` that may also replace ``spec`` and ``stl``, checked as the reader checks them.
+    """:meth:`~tlnav_lib.world.scenario.Scenario.with_changes` that may also replace ``spec`` and ``stl``, checked as the reader checks them.
 
     The copy's specs are checked against its regions and ``dt`` (also when only those change): the
     LTL (or timed) spec names only its propositions, the STL parses with bounds whole multiples of

@@ -263,7 +263,7 @@ def formula_depth(node) -> int:
 
 
 def check_depth(node) -> None:
-    """Refuse (SpecError) a formula built in Python deeper than :data:`MAX_NESTING` levels.
+    """Refuse (SpecError) a formula built in Python deeper than :data:`~tlnav_lib.logic.stl_syntax.MAX_NESTING` levels.
 
     :func:`parse_stl` refuses such text itself; a formula built from the node classes is checked
     by the robustness functions before they walk it (they recurse one frame per level).
@@ -623,7 +623,7 @@ def parse_stl(text: str, signals: Iterable[str] | None = None, *, dt: float | No
     ``e1 op e2`` with ``op`` in ``> >= < <=`` between arithmetic expressions (``+ - * /``,
     numbers, signal names, parentheses), and a bare signal name ``s`` meaning ``s > 0``.
     Reserved words cannot name signals: ``G F U alw ev always eventually until not and or implies
-    true false inf``. A formula may nest at most :data:`MAX_NESTING` levels (parentheses, prefix
+    true false inf``. A formula may nest at most :data:`~tlnav_lib.logic.stl_syntax.MAX_NESTING` levels (parentheses, prefix
     operators and each binary operator of a chain count one level each).
 
     Parameters
@@ -646,7 +646,7 @@ def parse_stl(text: str, signals: Iterable[str] | None = None, *, dt: float | No
     ------
     SpecSyntaxError
         With line, column and a caret under the offending token (including unknown signals and a
-        formula nested deeper than :data:`MAX_NESTING`).
+        formula nested deeper than :data:`~tlnav_lib.logic.stl_syntax.MAX_NESTING`).
     ConfigError
         ``text`` is not a ``str``, ``signals`` is a single string or holds a non-string, or ``dt``
         is not a positive finite number.

@@ -247,7 +247,7 @@ def parse_timed_spec(text: str, regions: Sequence[str], dt: float) -> TimedSpec:
         positive number.
     SpecSyntaxError
         With line and column: syntax errors (a formula nested deeper than
-        :data:`tlnav_lib.logic.stl.MAX_NESTING` included), ``b < a``, a bound that is not a multiple of ``dt``,
+        :data:`~tlnav_lib.logic.stl_syntax.MAX_NESTING` included), ``b < a``, a bound that is not a multiple of ``dt``,
         a window longer than any horizon (:data:`MAX_TIMED_STEPS` samples), an LTL-only operator
         (``X R W M``) next to time bounds, a predicate that is not a region name.
     """

@@ -355,7 +355,7 @@ class LetterMemo:
         s : int
             A state of this automaton.
         letter : int
-            A letter over :attr:`propositions`.
+            A letter over :attr:`~tlnav_lib.world.scenario.Scenario.propositions`.
         """
         c = self._class.get(int(letter))
         if c is None:

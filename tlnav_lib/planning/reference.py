@@ -230,6 +230,8 @@ def reference_word(ref: np.ndarray, regions: dict[str, Box], loop_start: int | N
         Index into ``ref`` where a lasso's cycle starts (``ref[loop_start]`` equals ``ref[-1]``,
         which is not repeated in the loop); None: the word ends with its last letter for ever.
 
+    Notes
+    -----
     The word has its repeats removed (:meth:`~tlnav_lib.logic.words.LabelWord.stutter_free`), as
     the flown word of the check has: ``X`` is "at the next change of label" on both.
     """

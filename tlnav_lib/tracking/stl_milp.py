@@ -116,7 +116,7 @@ class StlMilpSettings:
         Time limit of the whole synthesis, seconds, building the MILP included: HiGHS gets what is
         left (its incumbent is returned with status ``"time_limit"``); a build that outlasts it
         returns status ``"no_solution"`` with the reason in ``warnings``. A MILP too large for
-        :data:`MAX_STL_MILP_MEMORY_BYTES` (:func:`wall_rows_estimate`) is refused before it is built.
+        :data:`~tlnav_lib.tracking.stl_size.MAX_STL_MILP_MEMORY_BYTES` (:func:`~tlnav_lib.tracking.stl_size.wall_rows_estimate`) is refused before it is built.
     mip_gap : float
         Relative MIP gap at which HiGHS stops.
     threads : int

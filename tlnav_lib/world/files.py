@@ -3,7 +3,7 @@
 The map loaders (:mod:`tlnav_lib.world.maps`: text grids, MovingAI maps, images) and the scenario
 reader (:mod:`tlnav_lib.io.scenario_toml`) read their files through here, so a device such as
 ``/dev/zero`` or a FIFO (whose ``open`` blocks) is refused at once, and no file is read past its
-limit (:data:`MAX_MAP_FILE_BYTES` for maps).
+limit (:data:`~tlnav_lib.world.files.MAX_MAP_FILE_BYTES` for maps).
 
 Examples
 --------
@@ -38,7 +38,7 @@ def check_map_file(path: str | Path, limit: int = MAX_MAP_FILE_BYTES, what: str 
     path : path-like
         The file.
     limit : int
-        Most bytes allowed (default :data:`MAX_MAP_FILE_BYTES`).
+        Most bytes allowed (default :data:`~tlnav_lib.world.files.MAX_MAP_FILE_BYTES`).
     what : str
         What the file is, for the messages ("map file", "scenario file").
     """
