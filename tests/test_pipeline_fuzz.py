@@ -52,8 +52,9 @@ WALLED[5, :] = True  # a full-height wall: the right half is unreachable
                      "F a & F b & G !(a & b)")),
     ("sure", task(np.zeros((10, 5), bool), (0.5, 2.5), {"a": [2, 4, 0, 5], "b": [4.3, 6, 0, 5]},
                   "F a & F b & G !(a & b)")),
-    # X: at the next change of the label (of every region): leaving b comes before entering a
-    ("unclear", task(OPEN, (4.5, 4.5), {"a": [6, 7, 4, 5], "b": [3.2, 5.8, 3.2, 5.8]}, "X a")),
+    # X: at the next change of the label, over the spec's own regions: b, which `X a` does not name,
+    # changes nothing, so the next change is entering a
+    ("sure", task(OPEN, (4.5, 4.5), {"a": [6, 7, 4, 5], "b": [3.2, 5.8, 3.2, 5.8]}, "X a")),
     ("sure", task(OPEN, (4.5, 4.5), {"a": [7, 8, 4, 5], "b": [3.2, 5.8, 3.2, 5.8]}, "X !b & F a")),
     ("sure", task(OPEN, (1.5, 1.5), {"a": [4, 5, 4, 5], "b": [5, 6, 4, 5]}, "F(a & X b)")),
     ("unclear", task(OPEN, (1.5, 1.5), {"a": [4, 5, 4, 5], "b": [6, 7, 4, 5]}, "F(a & X b)")),
