@@ -67,10 +67,6 @@ python_use_unqualified_type_names = True
 nitpicky = True
 nitpick_ignore_regex = [("py:class", r".*")]
 
-# TODO-merge (stage layout): targets in modules that other branches add. The pages already
-# name them; they resolve once the coordinator adds the modules' automodule (the ".. TODO-merge"
-# comments at the top of docs/api/*.rst list them). Delete this list after the merge, so that a
-# wrong name fails the build again.
 # "more than one target found" for words of type descriptions such as "path" or "name".
 suppress_warnings = ["ref.python"]
 add_module_names = False
